@@ -1,0 +1,1 @@
+"""Packaged YAML configs: defaults, speed/accuracy profiles, material presets."""

@@ -1,0 +1,37 @@
+"""Exceptions that reach the user as one clear line.
+
+Every error a user can cause (bad file, bad setting, a shape that cannot reach
+equilibrium) is a :class:`PhyscompError`; the CLI prints ``str(err)`` and exits
+with ``err.exit_code`` instead of a traceback.
+"""
+
+from __future__ import annotations
+
+
+class PhyscompError(Exception):
+    """Base class: a user-facing failure with a one-line message."""
+
+    exit_code = 1
+
+
+class InputError(PhyscompError):
+    """A file or argument that cannot be used; the message names it."""
+
+    def __init__(self, path, problem: str):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+
+class ConfigError(PhyscompError):
+    """A setting, profile or manifest entry that is invalid."""
+
+
+class MeshingError(PhyscompError):
+    """The tetrahedral mesher failed, crashed or ran out of time."""
+
+
+class NotConvergedError(PhyscompError):
+    """A static solve that did not reach its tolerance (exit code 3)."""
+
+    exit_code = 3

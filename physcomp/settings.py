@@ -1,0 +1,145 @@
+"""Settings: frozen dataclasses filled from YAML (``yaml.safe_load``) and validated.
+
+Each stage owns a frozen dataclass of its settings (fields documented where they
+are defined).  ``configs/defaults.yaml`` holds the default value of every field,
+``configs/profiles.yaml`` the speed/accuracy profiles that override them, and a
+manifest or command line may override single fields.  :func:`from_mapping`
+turns a nested mapping into a dataclass, refusing unknown keys and values of the
+wrong type with a :class:`~physcomp.errors.ConfigError` naming the source.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping, TypeVar
+
+import yaml
+
+from physcomp.errors import ConfigError
+
+T = TypeVar("T")
+
+
+def config_dir() -> Path:
+    """The folder of the packaged YAML configs (``configs/`` in the repository)."""
+    return Path(str(resources.files("configs")))
+
+
+def load_yaml(path: str | Path) -> dict:
+    """Read a YAML mapping with ``safe_load``; a clear error if it is not one."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{where}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if dataclasses.is_dataclass(hint):
+        if isinstance(value, hint):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: expected a mapping")
+        return from_mapping(hint, value, where)
+    if origin is typing.Union or (origin is not None and str(origin) == "<class 'types.UnionType'>"):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if errors else f"{where}: invalid value {value!r}")
+    if origin is typing.Literal:
+        if value not in args:
+            choices = ", ".join(repr(a) for a in args)
+            raise ConfigError(f"{where}: {value!r} is not one of {choices}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list")
+        item = args[0] if args else Any
+        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "settings") -> T:
+    """Build the frozen dataclass ``cls`` from ``data``; missing fields keep defaults.
+
+    Unknown keys and values of the wrong type raise ConfigError naming ``where``.
+    """
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"{where}: unknown setting(s) {', '.join(unknown)} "
+                          f"(known: {', '.join(sorted(names))})")
+    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    try:
+        obj = cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return obj
+
+
+def replace(obj: T, overrides: Mapping[str, Any] | None, where: str = "settings") -> T:
+    """A copy of the dataclass ``obj`` with (possibly nested) ``overrides`` applied."""
+    if not overrides:
+        return obj
+    merged = merge(to_dict(obj), overrides)
+    return from_mapping(type(obj), merged, where)
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict:
+    """Recursive dict merge: values in ``over`` win, nested mappings merge."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain (YAML/JSON-safe) nested dict of a settings dataclass."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    return obj

@@ -1,0 +1,1 @@
+"""The ``physcomp`` command line (Typer): parse, call :mod:`pipelines`, print."""

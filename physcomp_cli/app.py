@@ -1,0 +1,52 @@
+"""The ``physcomp`` Typer application: one module per command, registered here."""
+
+from __future__ import annotations
+
+import typer
+
+from physcomp import __version__
+from physcomp_cli import common
+
+app = typer.Typer(
+    name="physcomp",
+    help="Make single-image 3D reconstructions physical: tetrahedralize, optimize the rest "
+    "shape under gravity, evaluate five physical metrics.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,  # plain tracebacks for cluster logs
+    add_completion=False,
+)
+
+
+def _version(value: bool):
+    if value:
+        typer.echo(f"physcomp {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors."),
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                 help="Print the version and exit."),
+):
+    common.state["debug"] = debug
+
+
+def _register():
+    from physcomp_cli import (evaluate_cmd, optimize_cmd, report_cmd, run_cmd, simulate_cmd,
+                              tetrahedralize_cmd)
+
+    for module in (tetrahedralize_cmd, simulate_cmd, optimize_cmd, evaluate_cmd, run_cmd,
+                   report_cmd):
+        module.register(app)
+
+
+_register()
+
+
+def main():
+    app()
+
+
+if __name__ == "__main__":
+    main()

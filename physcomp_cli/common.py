@@ -1,0 +1,49 @@
+"""What every command shares: the error boundary and the console."""
+
+from __future__ import annotations
+
+import functools
+import sys
+
+import typer
+from rich.console import Console
+
+from physcomp.errors import PhyscompError
+
+console = Console(stderr=False, highlight=False)
+err_console = Console(stderr=True, highlight=False)
+
+#: Set by the ``--debug`` option of the app callback: show tracebacks.
+state = {"debug": False}
+
+
+def user_errors(func):
+    """Turn a PhyscompError into one line on stderr and its exit code.
+
+    With ``physcomp --debug`` the traceback is shown instead.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except PhyscompError as exc:
+            if state["debug"]:
+                raise
+            err_console.print(f"error: {exc}", markup=False, soft_wrap=True)
+            raise typer.Exit(exc.exit_code) from None
+        except KeyboardInterrupt:
+            err_console.print("interrupted", markup=False)
+            raise typer.Exit(130) from None
+
+    return wrapper
+
+
+def not_yet(name: str) -> None:
+    """For a command whose stage has not landed yet: say so, exit code 2."""
+    err_console.print(f"physcomp {name}: not yet available", markup=False)
+    raise typer.Exit(2)
+
+
+def eprint(msg: str) -> None:
+    print(msg, file=sys.stderr)

@@ -1,0 +1,14 @@
+"""`physcomp report`."""
+
+from __future__ import annotations
+
+import typer
+
+from physcomp_cli.common import not_yet
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("report", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+    def report():
+        """Not yet available."""
+        not_yet("report")

@@ -1,0 +1,14 @@
+"""`physcomp simulate`."""
+
+from __future__ import annotations
+
+import typer
+
+from physcomp_cli.common import not_yet
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("simulate", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+    def simulate():
+        """Not yet available."""
+        not_yet("simulate")

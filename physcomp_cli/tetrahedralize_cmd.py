@@ -1,0 +1,14 @@
+"""`physcomp tetrahedralize`."""
+
+from __future__ import annotations
+
+import typer
+
+from physcomp_cli.common import not_yet
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("tetrahedralize", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+    def tetrahedralize():
+        """Not yet available."""
+        not_yet("tetrahedralize")

@@ -1,0 +1,1 @@
+"""The pipeline stages over manifests, the results store, sharding and backends."""

@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Install physcomp into ./.venv on a fresh machine (Debian/Ubuntu, Python >= 3.10).
+# CHOLMOD (scikit-sparse) needs SuiteSparse headers and OpenBLAS from the system; when they cannot
+# be installed (no root, no apt) physcomp falls back to scipy's sparse solver automatically.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+  if ! dpkg -s libsuitesparse-dev libopenblas0-pthread >/dev/null 2>&1; then
+    apt-get update -qq && apt-get install -y -qq libsuitesparse-dev libopenblas0-pthread >/dev/null
+  fi
+fi
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
+if ! .venv/bin/python -m pip install -q -e ".[cholmod,dask,fast,test]" 2>&1 | grep -v '^WARNING: Location'; then :; fi
+if ! .venv/bin/python -c "import physcomp, sksparse" 2>/dev/null; then
+  echo "setup: CHOLMOD unavailable, installing without it (scipy fallback)"
+  .venv/bin/python -m pip install -q -e ".[dask,fast,test]" 2>&1 | grep -v '^WARNING: Location' || true
+fi
+.venv/bin/python -c "import physcomp; print('physcomp', physcomp.__version__, 'installed in .venv')"
