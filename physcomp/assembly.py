@@ -1,0 +1,67 @@
+"""Sparse assembly over the free degrees of freedom with a pattern built once per mesh.
+
+Degrees of freedom are numbered 3 v + r (vertex v, coordinate r).  Fixed (Dirichlet) DOFs are
+eliminated: the pattern holds only free-free couplings, and vectors are gathered to the free
+DOFs.  Building the pattern (a sort of Z * 144 keys) happens once; every refill is one
+``np.bincount`` over the stored positions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def element_dofs(tets: np.ndarray) -> np.ndarray:
+    """Global DOF indices (Z, 12) of each element's (vertex, coordinate) pairs."""
+    return (3 * tets[:, :, None] + np.arange(3)).reshape(len(tets), 12)
+
+
+class FreeDofPattern:
+    """CSR pattern of the free-DOF stiffness matrix and the maps to fill it.
+
+    tets (Z, 4); free (3N,) bool mask of the DOFs that move.
+    """
+
+    def __init__(self, tets: np.ndarray, free: np.ndarray):
+        free = np.asarray(free, dtype=bool)
+        self.n_dofs = len(free)
+        self.free = free
+        self.free_dofs = np.flatnonzero(free)
+        self.n_free = len(self.free_dofs)
+        local = np.full(self.n_dofs, -1, dtype=np.int64)
+        local[self.free_dofs] = np.arange(self.n_free)
+        self.elem_local = local[element_dofs(tets)]                    # (Z, 12), -1 if fixed
+        rows = np.repeat(self.elem_local, 12, axis=1).ravel()
+        cols = np.tile(self.elem_local, (1, 12)).ravel()
+        self._keep = np.flatnonzero((rows >= 0) & (cols >= 0))
+        key = rows[self._keep] * self.n_free + cols[self._keep]
+        uniq, self._slot = np.unique(key, return_inverse=True)
+        self._slot = self._slot.ravel()
+        self.nnz = len(uniq)
+        r, c = np.divmod(uniq, self.n_free)
+        self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(np.int64)
+        self.indices = c.astype(np.int64)
+        vkeep = self.elem_local.ravel() >= 0
+        self._vkeep = np.flatnonzero(vkeep)
+        self._vslot = self.elem_local.ravel()[self._vkeep]
+
+    def matrix(self, Ke: np.ndarray) -> sp.csr_matrix:
+        """The assembled free-DOF matrix (n_free, n_free) of element blocks Ke (Z, 12, 12)."""
+        data = np.bincount(self._slot, weights=Ke.reshape(-1)[self._keep], minlength=self.nnz)
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
+
+    def vector(self, fe: np.ndarray) -> np.ndarray:
+        """Element vectors fe (Z, 4, 3) summed into the free DOFs (n_free,)."""
+        return np.bincount(self._vslot, weights=fe.reshape(-1)[self._vkeep], minlength=self.n_free)
+
+    def scatter(self, u_free: np.ndarray) -> np.ndarray:
+        """A free-DOF vector (n_free,) as a full (N, 3) array with zeros on fixed DOFs."""
+        out = np.zeros(self.n_dofs)
+        out[self.free_dofs] = u_free
+        return out.reshape(-1, 3)
+
+
+def lumped_masses(tets: np.ndarray, W: np.ndarray, rho: float, n_vertices: int) -> np.ndarray:
+    """Vertex masses (N,) [kg]: each tet gives rho W / 4 to each of its vertices."""
+    return np.bincount(tets.ravel(), weights=np.repeat(rho * W / 4.0, 4), minlength=n_vertices)

@@ -1,0 +1,63 @@
+"""Sparse symmetric solves: CHOLMOD (scikit-sparse) when installed, scipy otherwise.
+
+The symbolic analysis (fill-reducing ordering) is done once per sparsity pattern and reused
+for every numeric factorization of the Newton loop and for the adjoint solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+try:  # optional: ~10x faster factorization on large meshes
+    from sksparse import cholmod as _cholmod
+except ImportError:  # pragma: no cover - depends on the installation
+    _cholmod = None
+
+
+def available_backends() -> list[str]:
+    """Backends usable here, best first."""
+    return (["cholmod"] if _cholmod is not None else []) + ["scipy"]
+
+
+def resolve_backend(name: str) -> str:
+    """'auto' -> the best available backend; an explicit name must be available."""
+    if name == "auto":
+        return available_backends()[0]
+    if name not in available_backends():
+        raise ValueError(f"linear solver {name!r} is not available (have: {available_backends()})")
+    return name
+
+
+class SymmetricSolver:
+    """Factorize-and-solve for a fixed pattern; ``factorize`` returns False if not positive definite."""
+
+    def __init__(self, backend: str = "auto"):
+        self.backend = resolve_backend(backend)
+        self._symbolic = None
+        self._lu = None
+
+    def factorize(self, A: sp.spmatrix) -> bool:
+        """Numeric factorization of the symmetric matrix A; False when A is not positive definite."""
+        if self.backend == "cholmod":
+            A = sp.csc_matrix(A)
+            try:
+                if self._symbolic is None:
+                    self._symbolic = _cholmod.analyze(A, mode="supernodal")
+                self._symbolic.cholesky_inplace(A)
+            except _cholmod.CholmodNotPositiveDefiniteError:
+                return False
+            return True
+        try:
+            self._lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                 options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular
+            return False
+        return bool(np.all(self._lu.U.diagonal() > 0))
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """x with A x = b for the last factorized A."""
+        if self.backend == "cholmod":
+            return self._symbolic(b)
+        return self._lu.solve(b)

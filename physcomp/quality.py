@@ -1,0 +1,125 @@
+"""Element quality and connectivity of tet and triangle meshes.
+
+Quality of a tet mesh for FEM: dihedral angles (a tet with a dihedral angle near
+0 or 180 degrees makes the stiffness matrix ill-conditioned) and the aspect
+ratio (circumradius over three times the inradius: 1 for a regular tet).
+Connectivity: cells (tets or triangles) that share a vertex belong to one
+connected component (SPEC section 4, metric 1). Boundary fidelity: a sampled
+symmetric Hausdorff distance between two triangle surfaces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from physcomp.tetmesh import _TET_FACES, signed_volumes
+
+# The 4 faces of a tet pairwise share the 6 edges; the dihedral angle at an edge is
+# pi minus the angle between the outward normals of its two faces.
+_FACE_PAIRS = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+
+
+def _outward_face_normals(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Unit normals (Z, 4, 3) of the four faces of each tet, outward for positive tets."""
+    tri = vertices[tets[:, _TET_FACES]]  # (Z, 4, 3 corners, 3)
+    n = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    return n / np.where(norm > 0, norm, 1.0)
+
+
+def dihedral_angles(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """The six interior dihedral angles (Z, 6) of each tet, in radians.
+
+    vertices (N, 3), tets (Z, 4) positively oriented. A degenerate (flat) tet
+    has angles of 0 or pi.
+    """
+    n = _outward_face_normals(vertices, tets)
+    cos = np.einsum("zpk,zpk->zp", n[:, _FACE_PAIRS[:, 0]], n[:, _FACE_PAIRS[:, 1]])
+    return np.pi - np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def min_dihedral_deg(vertices: np.ndarray, tets: np.ndarray) -> float:
+    """Smallest dihedral angle over the mesh, in degrees (nan for no tets)."""
+    if len(tets) == 0:
+        return float("nan")
+    return float(np.degrees(dihedral_angles(vertices, tets).min()))
+
+
+def aspect_ratios(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Aspect ratio (Z,) of each tet: circumradius / (3 * inradius), 1 for a regular tet.
+
+    Grows without bound as a tet flattens (inf for zero volume).
+    """
+    p = vertices[tets]
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    vol = np.abs(signed_volumes(vertices, tets))
+    num = (np.sum(a * a, 1)[:, None] * np.cross(b, c) + np.sum(b * b, 1)[:, None] * np.cross(c, a)
+           + np.sum(c * c, 1)[:, None] * np.cross(a, b))
+    tri = p[:, _TET_FACES]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0]),
+                                axis=-1).sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        circumradius = np.linalg.norm(num, axis=1) / (12.0 * vol)
+        inradius = 3.0 * vol / area
+        return np.where(vol > 0, circumradius / (3.0 * inradius), np.inf)
+
+
+def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """Connected components of cells (M, k) (triangles or tets) that share a vertex.
+
+    Returns (count, labels (M,) in 0..count-1). Unreferenced vertices form no
+    component. Merge duplicate vertex positions first where that is meant
+    (:func:`physcomp.surface.weld`).
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    if len(cells) == 0:
+        return 0, np.zeros(0, dtype=np.int64)
+    # Linking consecutive corners of each cell connects all its vertices.
+    rows = cells[:, :-1].ravel()
+    cols = cells[:, 1:].ravel()
+    graph = sp.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)),
+                          shape=(n_vertices, n_vertices))
+    _, vertex_label = connected_components(graph, directed=False)
+    count_labels, labels = np.unique(vertex_label[cells[:, 0]], return_inverse=True)
+    return len(count_labels), labels.ravel()
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` points (n, 3) uniformly distributed by area on a triangle surface, plus its vertices.
+
+    Deterministic for a given ``seed``. The vertices of the faces are included so that
+    corners and tips are represented.
+    """
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng(seed)
+    if area.sum() > 0:
+        pick = rng.choice(len(faces), size=n, p=area / area.sum())
+        r = rng.random((n, 2))
+        flip = r.sum(axis=1) > 1
+        r[flip] = 1 - r[flip]
+        t = tri[pick]
+        pts = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
+    else:
+        pts = np.zeros((0, 3))
+    return np.concatenate([pts, vertices[np.unique(faces)]])
+
+
+def hausdorff_distance(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.ndarray,
+                       n_samples: int = 200_000, seed: int = 0) -> float:
+    """Symmetric Hausdorff distance between two triangle surfaces (same units as the input).
+
+    Estimated from ``n_samples`` area-uniform points (plus the vertices) on each
+    surface, each matched to the nearest sample of the other. Matching to samples
+    rather than to the exact surface over-estimates each distance by at most the
+    sample spacing (about sqrt(area / n_samples)), so the estimate errs on the
+    safe side for an acceptance bound of a few sample spacings or more.
+    """
+    pa = sample_surface(va, fa, n_samples, seed)
+    pb = sample_surface(vb, fb, n_samples, seed + 1)
+    d_ab = cKDTree(pb).query(pa, workers=-1)[0].max()
+    d_ba = cKDTree(pa).query(pb, workers=-1)[0].max()
+    return float(max(d_ab, d_ba))

@@ -1,0 +1,233 @@
+"""Static equilibrium under gravity: Newton-Raphson with a line search on the total potential.
+
+Solves f_int(x; R) = f_ext for the free vertices of a tet mesh, where the rest matrices R come
+from the mesh (and an optional plastic Fp, R = Fp Dm) and f_ext = m g on lumped masses.  The
+total potential Pi(x) = sum_e W_e Psi(F_e) - sum_i m_i g . x_i is minimized: each Newton
+direction solves K d = -r with the exact Hessian K (positive definite at almost every iterate,
+which keeps quadratic convergence); where K does not factor as positive definite the
+element Hessians are projected to positive semi-definite for that iteration (SPEC section 3).
+Converged when |r_free| < tol * |f_gravity| (norm over all DOFs).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from physcomp.assembly import FreeDofPattern, lumped_masses
+from physcomp.elements import (ElementRest, deformation_gradient, element_forces, element_hessians,
+                               elastic_energy, project_psd, rest_data, rest_matrices)
+from physcomp.linsolve import SymmetricSolver
+from physcomp.material import Material, lame
+from physcomp.tetmesh import TetMesh
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Newton solver settings."""
+
+    tol: float = 1.0e-6
+    """Converged when the free-DOF residual norm < tol * norm of the gravity force [-]."""
+    max_iter: int = 200
+    """Newton iteration cap."""
+    linear_solver: Literal["auto", "cholmod", "scipy"] = "auto"
+    """Sparse factorization: CHOLMOD when installed ('auto'), else scipy's SuperLU."""
+    armijo: float = 1.0e-4
+    """Sufficient-decrease constant of the backtracking line search [-]."""
+    backtrack: float = 0.5
+    """Step shrink factor per backtracking trial [-]."""
+    min_step: float = 1.0e-8
+    """Smallest line-search step before the iteration is declared stuck [-]."""
+    max_step_ratio: float = 0.25
+    """Largest vertex move of one Newton step, as a fraction of the mesh bounding-box
+    diagonal [-]; longer directions are scaled down first (keeps the first steps of soft,
+    thin shapes from flinging elements through each other)."""
+
+
+@dataclass(frozen=True, eq=False)
+class StaticResult:
+    """Outcome of a static solve."""
+
+    x: np.ndarray
+    """Vertex positions (N, 3) [m] at the last iterate."""
+    converged: bool
+    iterations: int
+    rel_residual: float
+    """Final |r_free| / |f_gravity|."""
+    residual_history: np.ndarray = field(repr=False)
+    """Relative residual before each iteration and at the end (iterations + 1,)."""
+    linear_solver: str = ""
+    projected_iterations: int = 0
+    """Iterations that needed the PSD-projected Hessian."""
+    wall_s: float = 0.0
+    message: str = ""
+
+
+class StaticProblem:
+    """Everything about one mesh + material + attachment that does not change between solves.
+
+    Holds the free-DOF sparse pattern and the symbolic factorization, so repeated solves
+    (Newton iterations, optimization steps, adjoints) reuse them.  ``rest`` may be replaced
+    (plastic Fp, rest-shape refinement) without rebuilding the pattern.
+    """
+
+    def __init__(self, mesh: TetMesh, material: Material, fixed: np.ndarray,
+                 settings: SolverSettings = SolverSettings(), *, gravity=(0.0, 0.0, -9.8),
+                 Fp: np.ndarray | None = None, rest_vertices: np.ndarray | None = None):
+        fixed = np.asarray(fixed, dtype=bool)
+        if fixed.shape != (mesh.n_vertices,):
+            raise ValueError(f"fixed mask must have shape ({mesh.n_vertices},)")
+        self.mesh = mesh
+        self.material = material
+        self.settings = settings
+        self.fixed = fixed
+        self.gravity = np.asarray(gravity, dtype=np.float64)
+        self.mu, self.lam = lame(material)
+        self.pattern = FreeDofPattern(mesh.tets, np.repeat(~fixed, 3))
+        self.solver = SymmetricSolver(settings.linear_solver)
+        self.scale = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) or 1.0
+        self.set_rest(rest_data(rest_matrices(
+            mesh.vertices if rest_vertices is None else rest_vertices, mesh.tets, Fp)))
+
+    def set_rest(self, rest: ElementRest) -> None:
+        """Use new element rest data (masses follow the rest volumes)."""
+        self.rest = rest
+        self.masses = lumped_masses(self.mesh.tets, rest.W, self.material.rho, self.mesh.n_vertices)
+        self.f_ext = self.masses[:, None] * self.gravity                   # (N, 3) [N]
+        self.f_ext_free = self.f_ext.reshape(-1)[self.pattern.free_dofs]
+        self.gravity_norm = float(np.linalg.norm(self.f_ext)) or 1.0
+
+    # -- energy and its derivatives over the free DOFs -------------------------------------
+    def _F(self, x):
+        return deformation_gradient(x[self.mesh.tets], self.rest.G)
+
+    def potential(self, x: np.ndarray, with_gravity: bool = True) -> float:
+        """Total potential Pi(x) [J]."""
+        e = elastic_energy(self._F(x), self.rest, self.mu, self.lam)
+        return e - float(np.sum(self.f_ext * x)) if with_gravity else e
+
+    def residual(self, x: np.ndarray, with_gravity: bool = True) -> np.ndarray:
+        """Free-DOF net force f_int - f_ext (n_free,) [N]."""
+        r = self.pattern.vector(element_forces(self._F(x), self.rest, self.mu, self.lam))
+        return r - self.f_ext_free if with_gravity else r
+
+    def element_hessians(self, x: np.ndarray) -> np.ndarray:
+        return element_hessians(self._F(x), self.rest, self.mu, self.lam)
+
+    def factorize(self, x: np.ndarray, allow_projection: bool = True) -> bool:
+        """Factorize the Newton matrix at x; returns True if the exact Hessian was used.
+
+        Falls back to per-element PSD projection where the exact matrix is not positive
+        definite; raises RuntimeError if even that fails to factor.
+        """
+        Ke = self.element_hessians(x)
+        if self.solver.factorize(self.pattern.matrix(Ke)):
+            return True
+        if not allow_projection:
+            raise RuntimeError("stiffness matrix is not positive definite")
+        Kp = project_psd(Ke)
+        if self.solver.factorize(self.pattern.matrix(Kp)):
+            return False
+        # A floppy part (or a mechanism) leaves the projected matrix singular: regularize.
+        A = self.pattern.matrix(Kp)
+        shift = 1e-8 * float(np.abs(A.diagonal()).max())
+        A = A + shift * _identity(A.shape[0])
+        if not self.solver.factorize(A):
+            raise RuntimeError("stiffness matrix could not be factorized")
+        return False
+
+    # -- the Newton loop --------------------------------------------------------------------
+    def solve(self, x0: np.ndarray | None = None, *, with_gravity: bool = True,
+              tol: float | None = None, max_iter: int | None = None) -> StaticResult:
+        """Static equilibrium starting from x0 (N, 3) (default: the mesh vertices).
+
+        Fixed vertices stay where x0 has them.  ``with_gravity=False`` solves f_int = 0 (the
+        rest shape of a plastic Fp); its tolerance is then relative to the gravity force all
+        the same, so both solves stop at the same force accuracy.
+        """
+        s = self.settings
+        tol = s.tol if tol is None else tol
+        max_iter = s.max_iter if max_iter is None else max_iter
+        t0 = time.perf_counter()
+        x = np.array(self.mesh.vertices if x0 is None else x0, dtype=np.float64, copy=True)
+        free = self.pattern.free_dofs
+        r = self.residual(x, with_gravity)
+        history = [np.linalg.norm(r) / self.gravity_norm]
+        projected = 0
+        message = ""
+        it = 0
+        if not np.all(np.isfinite(r)):
+            return self._result(x, False, 0, history, projected, t0, "non-finite forces at the start")
+        pi = self.potential(x, with_gravity)
+        while history[-1] > tol:
+            if it >= max_iter:
+                message = f"no convergence in {max_iter} iterations"
+                break
+            try:
+                exact = self.factorize(x)
+            except RuntimeError as exc:
+                message = str(exc)
+                break
+            projected += not exact
+            d = -self.solver.solve(r)
+            step = self.pattern.scatter(d)
+            longest = float(np.sqrt((step ** 2).sum(axis=1)).max())
+            alpha = min(1.0, s.max_step_ratio * self.scale / longest) if longest > 0 else 1.0
+            slope = float(r @ d)
+            if slope >= 0:  # not a descent direction (numerically indefinite): steepest descent
+                d, step, slope = -r, self.pattern.scatter(-r), -float(r @ r)
+                alpha = s.max_step_ratio * self.scale / max(np.abs(step).max(), 1e-300)
+            x_new, pi_new = self._line_search(x, step, pi, slope, alpha, with_gravity)
+            it += 1
+            if x_new is None:
+                message = "line search failed to decrease the potential"
+                break
+            x, pi = x_new, pi_new
+            r = self.residual(x, with_gravity)
+            history.append(np.linalg.norm(r) / self.gravity_norm)
+            if not np.isfinite(history[-1]):
+                message = "the solve produced non-finite forces"
+                break
+        converged = history[-1] <= tol and np.isfinite(history[-1])
+        if converged:
+            message = f"converged in {it} iterations"
+        return self._result(x, converged, it, history, projected, t0, message)
+
+    def _line_search(self, x, step, pi, slope, alpha, with_gravity):
+        s = self.settings
+        # Near convergence the potential's change drops below its rounding error; then accept
+        # the (quadratically convergent) full step whenever the decrease predicted is tiny.
+        tiny = abs(slope) < 1e-13 * max(abs(pi), 1e-300) * 1e3
+        while alpha >= s.min_step:
+            x_try = x + alpha * step
+            pi_try = self.potential(x_try, with_gravity)
+            if np.isfinite(pi_try) and (pi_try <= pi + s.armijo * alpha * slope or tiny):
+                return x_try, pi_try
+            alpha *= s.backtrack
+        return None, pi
+
+    def _result(self, x, converged, it, history, projected, t0, message):
+        return StaticResult(x=x, converged=bool(converged), iterations=it,
+                            rel_residual=float(history[-1]), residual_history=np.array(history),
+                            linear_solver=self.solver.backend, projected_iterations=projected,
+                            wall_s=time.perf_counter() - t0, message=message)
+
+
+def _identity(n):
+    import scipy.sparse as sp
+
+    return sp.identity(n, format="csr")
+
+
+def solve_static(mesh: TetMesh, material: Material, fixed: np.ndarray,
+                 settings: SolverSettings = SolverSettings(), *, Fp: np.ndarray | None = None,
+                 x0: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8)) -> StaticResult:
+    """Static equilibrium of ``mesh`` (its vertices are the rest shape, or X_init under Fp).
+
+    fixed (N,) bool; Fp (Z, 3, 3) symmetric positive definite or None; x0 (N, 3) warm start.
+    A non-converged solve returns converged=False with a message; it never raises for it.
+    """
+    return StaticProblem(mesh, material, fixed, settings, gravity=gravity, Fp=Fp).solve(x0)
