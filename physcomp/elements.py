@@ -23,11 +23,18 @@ from physcomp.tetmesh import edge_matrices
 
 @dataclass(frozen=True, eq=False)
 class ElementRest:
-    """Per-element rest data: B = R^-1 (Z, 3, 3), volumes W (Z,) [m^3], gradients G (Z, 4, 3)."""
+    """Per-element rest data, constant while the rest shape is.
+
+    B = R^-1 (Z, 3, 3); volumes W (Z,) [m^3]; shape-function gradients G (Z, 4, 3) [1/m];
+    their Gram matrices GG = G G^T (Z, 4, 4) and cross products g_a x g_b (Z, 16, 3), which
+    the Hessian needs at every Newton iteration.
+    """
 
     B: np.ndarray
     W: np.ndarray
     G: np.ndarray
+    GG: np.ndarray
+    cross: np.ndarray
 
 
 def rest_matrices(vertices: np.ndarray, tets: np.ndarray, Fp: np.ndarray | None = None) -> np.ndarray:
@@ -41,7 +48,9 @@ def rest_data(R: np.ndarray) -> ElementRest:
     B = np.linalg.inv(R)
     W = nh.det3(R) / 6.0
     G = np.concatenate([-B.sum(axis=1, keepdims=True), B], axis=1)
-    return ElementRest(B=B, W=W, G=G)
+    GG = np.einsum("zac,zbc->zab", G, G)
+    cross = np.cross(G[:, :, None, :], G[:, None, :, :]).reshape(len(G), 16, 3)
+    return ElementRest(B=B, W=W, G=G, GG=GG, cross=cross)
 
 
 def deformation_gradient(xe: np.ndarray, G: np.ndarray) -> np.ndarray:
@@ -67,25 +76,23 @@ def element_hessians(F: np.ndarray, rest: ElementRest, mu: float, lam: float) ->
     the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).
     """
     lam_s, alpha = nh.stable_params(mu, lam)
-    G = rest.G
-    Z = len(G)
-    gg = np.einsum("zac,zbc->zab", G, G)                       # (Z, 4, 4)
-    v = np.einsum("zrc,zac->zar", nh.cofactor(F), G)           # dJ/dx_e (Z, 4, 3)
-    u = np.einsum("ztk,zabk->zabt", F, np.cross(G[:, :, None, :], G[:, None, :, :]))
-    cJ = lam_s * (nh.det3(F) - alpha)
-    K = np.zeros((Z, 4, 3, 4, 3))
-    idx = np.arange(3)
-    K[:, :, idx, :, idx] = mu * gg[None]                       # diagonal in (r, s)
-    K += lam_s * v[:, :, :, None, None] * v[:, None, None, :, :]
-    cu = cJ[:, None, None, None] * u                           # (Z, 4, 4, 3)
+    Z = len(F)
+    W = rest.W[:, None, None]
+    v = np.einsum("zrc,zac->zar", nh.cofactor(F), rest.G).reshape(Z, 12)    # dJ/dx_e
+    K = (lam_s * W) * (v[:, :, None] * v[:, None, :])
+    K5 = K.reshape(Z, 4, 3, 4, 3)
+    for r in range(3):
+        K5[:, :, r, :, r] += (mu * W) * rest.GG
+    cu = ((lam_s * rest.W * (nh.det3(F) - alpha))[:, None, None]
+          * (rest.cross @ np.swapaxes(F, 1, 2))).reshape(Z, 4, 4, 3)
     # -[w]_x has entries (r, s): (0,1) = w2, (0,2) = -w1, (1,2) = w0, antisymmetric.
-    K[:, :, 0, :, 1] += cu[..., 2]
-    K[:, :, 1, :, 0] -= cu[..., 2]
-    K[:, :, 0, :, 2] -= cu[..., 1]
-    K[:, :, 2, :, 0] += cu[..., 1]
-    K[:, :, 1, :, 2] += cu[..., 0]
-    K[:, :, 2, :, 1] -= cu[..., 0]
-    return rest.W[:, None, None] * K.reshape(Z, 12, 12)
+    K5[:, :, 0, :, 1] += cu[..., 2]
+    K5[:, :, 1, :, 0] -= cu[..., 2]
+    K5[:, :, 0, :, 2] -= cu[..., 1]
+    K5[:, :, 2, :, 0] += cu[..., 1]
+    K5[:, :, 1, :, 2] += cu[..., 0]
+    K5[:, :, 2, :, 1] -= cu[..., 0]
+    return K
 
 
 def project_psd(K: np.ndarray, floor: float = 0.0) -> np.ndarray:

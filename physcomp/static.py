@@ -41,6 +41,8 @@ class SolverSettings:
     """Step shrink factor per backtracking trial [-]."""
     min_step: float = 1.0e-8
     """Smallest line-search step before the iteration is declared stuck [-]."""
+    max_extend: int = 4
+    """How many times an accepted full step may be doubled while the potential falls."""
     max_step_ratio: float = 0.25
     """Largest vertex move of one Newton step, as a fraction of the mesh bounding-box
     diagonal [-]; longer directions are scaled down first (keeps the first steps of soft,
@@ -197,17 +199,30 @@ class StaticProblem:
         return self._result(x, converged, it, history, projected, t0, message)
 
     def _line_search(self, x, step, pi, slope, alpha, with_gravity):
+        """Backtracking (Armijo) from ``alpha``; a full step that succeeds is then extended by
+        doubling while the potential keeps falling (thin parts swinging through large
+        rotations accept longer steps than the quadratic model predicts)."""
         s = self.settings
         # Near convergence the potential's change drops below its rounding error; then accept
         # the (quadratically convergent) full step whenever the decrease predicted is tiny.
-        tiny = abs(slope) < 1e-13 * max(abs(pi), 1e-300) * 1e3
+        tiny = abs(slope) < 1e-10 * max(abs(pi), 1e-300)
+        full = alpha
         while alpha >= s.min_step:
             x_try = x + alpha * step
             pi_try = self.potential(x_try, with_gravity)
             if np.isfinite(pi_try) and (pi_try <= pi + s.armijo * alpha * slope or tiny):
-                return x_try, pi_try
+                break
             alpha *= s.backtrack
-        return None, pi
+        else:
+            return None, pi
+        if alpha == full and not tiny:
+            for _ in range(s.max_extend):
+                x_ext = x + 2.0 * alpha * step
+                pi_ext = self.potential(x_ext, with_gravity)
+                if not (np.isfinite(pi_ext) and pi_ext < pi_try):
+                    break
+                alpha, x_try, pi_try = 2.0 * alpha, x_ext, pi_ext
+        return x_try, pi_try
 
     def _result(self, x, converged, it, history, projected, t0, message):
         return StaticResult(x=x, converged=bool(converged), iterations=it,

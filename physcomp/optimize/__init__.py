@@ -1,0 +1,13 @@
+"""Rest-shape optimization by implicit differentiation (paper eq. 4-6, appendices B-C).
+
+- :mod:`.parameters`: the symmetric plastic field Fp (6 numbers per tet), its eigenvalue
+  floor and the element-graph Laplacian regularizer.
+- :mod:`.losses`: matching and standing losses of the static shape.
+- :mod:`.adjoint`: the gradient of a loss of x_static with respect to the element rest
+  matrices (one adjoint solve with the equilibrium stiffness), chained to Fp or to the rest
+  vertex positions.
+- :mod:`.optimizers`: gradient descent (the reference's), Adam, and L-BFGS.
+- :mod:`.rest_shape`: the rest shape recovered from Fp and the Gauss-Newton refinement over
+  rest positions that closes the gap left by an incompatible Fp.
+- :mod:`.driver`: :class:`OptimizeSettings` and :func:`optimize_rest_shape`, the whole stage.
+"""

@@ -1,0 +1,72 @@
+"""Implicit differentiation of the static equilibrium (paper appendix C).
+
+At an equilibrium x of f_net(x; R) = f_int(x; R) - f_ext(R) = 0, a loss L(x, m) changes with
+the element rest matrices R as
+
+    dL/dR = -lambda^T d f_net/dR + dL/dm dm/dR,      K lambda = dL/dx,   K = d f_net/dx,
+
+with lambda zero on fixed DOFs.  f_ext = m g depends on R through the lumped masses
+m = rho W / 4 per element vertex (W = det R / 6).  The result (Z, 3, 3) chains to the plastic
+field (R = Fp Dm) or to rest vertex positions (R = edge matrix of X).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from physcomp.elements import deformation_gradient, rest_matrix_gradient, volume_gradient
+from physcomp.static import StaticProblem
+
+
+def adjoint_solve(problem: StaticProblem, x: np.ndarray, dL_dx: np.ndarray) -> np.ndarray:
+    """lambda (N, 3), zero on fixed vertices, with K(x) lambda = dL/dx over the free DOFs.
+
+    Factorizes the exact stiffness at x (a stable equilibrium has it positive definite).
+    """
+    problem.factorize(x, allow_projection=False)
+    lam_free = problem.solver.solve(dL_dx.reshape(-1)[problem.pattern.free_dofs])
+    return problem.pattern.scatter(lam_free)
+
+
+def rest_matrix_sensitivity(problem: StaticProblem, x: np.ndarray, lam: np.ndarray,
+                            dL_dm: np.ndarray | None = None) -> np.ndarray:
+    """dL/dR (Z, 3, 3) from the adjoint lambda (N, 3) and the loss's mass partial dL/dm (N,)."""
+    tets = problem.mesh.tets
+    rest = problem.rest
+    F = deformation_gradient(x[tets], rest.G)
+    grad = -rest_matrix_gradient(F, rest, lam[tets], problem.mu, problem.lam)
+    per_vertex = lam @ problem.gravity                     # lambda . g per vertex
+    if dL_dm is not None:
+        per_vertex = per_vertex + dL_dm
+    weight = problem.material.rho / 4.0 * per_vertex[tets].sum(axis=1)
+    return grad + weight[:, None, None] * volume_gradient(rest)
+
+
+def rest_position_gradient(dL_dR: np.ndarray, tets: np.ndarray, n_vertices: int) -> np.ndarray:
+    """dL/dX (N, 3) of rest positions from dL/dR (Z, 3, 3), with R the edge matrix of X."""
+    cols = np.swapaxes(dL_dR, 1, 2)                          # (Z, 3 edges, 3 coords)
+    per_vertex = np.concatenate([-cols.sum(axis=1, keepdims=True), cols], axis=1)
+    out = np.zeros((n_vertices, 3))
+    np.add.at(out, tets, per_vertex)
+    return out
+
+
+def rest_position_jacobian(problem: StaticProblem, x: np.ndarray) -> np.ndarray:
+    """Element blocks (Z, 12, 12) of d f_net / dX: how each element's net force (rows: vertex a,
+    coordinate r) changes with its rest vertex positions (columns), at positions x."""
+    tets = problem.mesh.tets
+    rest = problem.rest
+    F = deformation_gradient(x[tets], rest.G)
+    Z = len(tets)
+    blocks = np.empty((Z, 12, 12))
+    dW = volume_gradient(rest)
+    g_weight = problem.material.rho / 4.0 * problem.gravity    # d f_ext,r / dW per vertex
+    for k in range(12):
+        unit = np.zeros((Z, 4, 3))
+        unit[:, k // 3, k % 3] = 1.0
+        dR = rest_matrix_gradient(F, rest, unit, problem.mu, problem.lam)
+        dR = dR - g_weight[k % 3] * dW
+        cols = np.swapaxes(dR, 1, 2)
+        blocks[:, k, :] = np.concatenate([-cols.sum(axis=1, keepdims=True), cols], axis=1).reshape(Z, 12)
+    return blocks
+

@@ -1,0 +1,250 @@
+"""FEM core: finite-difference checks of every derivative, patch test, invariances."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from physcomp import neohookean as nh
+from physcomp.elements import (deformation_gradient, element_forces, element_hessians, elastic_energy,
+                               project_psd, rest_data, rest_matrices, rest_matrix_gradient)
+from physcomp.material import Material, lame
+from physcomp.static import SolverSettings, StaticProblem, solve_static
+from physcomp.stress import cauchy_stress, von_mises, von_mises_of
+
+from conftest import box_mesh
+
+MU, LAM = lame(Material(E=1.0e5, nu=0.45))
+RNG = np.random.default_rng(7)
+
+
+def random_F(n, inverted=False):
+    F = np.eye(3) + 0.4 * RNG.standard_normal((n, 3, 3))
+    if inverted:
+        F[:, :, 0] *= -1.0
+    return F
+
+
+def random_spd(n, spread=0.3):
+    A = RNG.standard_normal((n, 3, 3)) * spread
+    S = np.eye(3) + 0.5 * (A + np.swapaxes(A, 1, 2))
+    w, Q = np.linalg.eigh(S)
+    return np.einsum("zij,zj,zkj->zik", Q, np.maximum(w, 0.3), Q)
+
+
+def random_elements(n):
+    """Rest matrices of random well-shaped tets and random current positions."""
+    X = RNG.standard_normal((n, 4, 3)) * 0.1
+    D = np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
+    flip = np.linalg.det(D) < 0
+    X[flip, 1], X[flip, 2] = X[flip, 2].copy(), X[flip, 1].copy()
+    x = X + 0.03 * RNG.standard_normal(X.shape)
+    return X, x
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_piola_is_energy_gradient(inverted):
+    F = random_F(20, inverted)
+    dF = RNG.standard_normal(F.shape)
+    h = 1e-6
+    fd = (nh.energy_density(F + h * dF, MU, LAM) - nh.energy_density(F - h * dF, MU, LAM)) / (2 * h)
+    an = np.einsum("zij,zij->z", nh.first_piola(F, MU, LAM), dF)
+    np.testing.assert_allclose(an, fd, rtol=1e-6, atol=1e-6 * MU)
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_piola_differential_is_piola_derivative(inverted):
+    F = random_F(20, inverted)
+    dF = RNG.standard_normal(F.shape)
+    h = 1e-6
+    fd = (nh.first_piola(F + h * dF, MU, LAM) - nh.first_piola(F - h * dF, MU, LAM)) / (2 * h)
+    np.testing.assert_allclose(nh.piola_differential(F, dF, MU, LAM), fd, rtol=1e-6, atol=1e-5 * MU)
+
+
+def test_rest_state_is_stress_free():
+    F = np.tile(np.eye(3), (3, 1, 1))
+    assert np.allclose(nh.energy_density(F, MU, LAM), 0.0)
+    assert np.allclose(nh.first_piola(F, MU, LAM), 0.0)
+
+
+def _element_energy(X, x, Fp=None):
+    R = np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
+    rest = rest_data(R if Fp is None else Fp @ R)
+    return rest, deformation_gradient(x, rest.G)
+
+
+@pytest.mark.parametrize("plastic", [False, True])
+def test_element_forces_and_hessians_by_finite_differences(plastic):
+    X, x = random_elements(10)
+    Fp = random_spd(10) if plastic else None
+    rest, F = _element_energy(X, x, Fp)
+    forces = element_forces(F, rest, MU, LAM).reshape(10, 12)
+    hess = element_hessians(F, rest, MU, LAM)
+    h = 1e-7
+    for k in range(12):
+        dx = np.zeros((10, 12))
+        dx[:, k] = h
+        xp, xm = x + dx.reshape(10, 4, 3), x - dx.reshape(10, 4, 3)
+        Ep = rest.W * nh.energy_density(deformation_gradient(xp, rest.G), MU, LAM)
+        Em = rest.W * nh.energy_density(deformation_gradient(xm, rest.G), MU, LAM)
+        np.testing.assert_allclose(forces[:, k], (Ep - Em) / (2 * h), rtol=1e-5, atol=1e-9)
+        fp = element_forces(deformation_gradient(xp, rest.G), rest, MU, LAM).reshape(10, 12)
+        fm = element_forces(deformation_gradient(xm, rest.G), rest, MU, LAM).reshape(10, 12)
+        np.testing.assert_allclose(hess[:, :, k], (fp - fm) / (2 * h), rtol=1e-5,
+                                   atol=1e-6 * np.abs(hess).max())
+    assert np.allclose(hess, np.swapaxes(hess, 1, 2))
+
+
+def test_hessian_of_inverted_element():
+    X, _ = random_elements(5)
+    x = X + 0.002 * RNG.standard_normal(X.shape)
+    n = np.cross(x[:, 2] - x[:, 1], x[:, 3] - x[:, 1])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    off = np.einsum("zi,zi->z", x[:, 0] - x[:, 1], n)
+    x[:, 0] -= 2.0 * off[:, None] * n  # mirror vertex 0 through the opposite face's plane
+    rest, F = _element_energy(X, x)
+    assert np.all(nh.det3(F) < 0)
+    hess = element_hessians(F, rest, MU, LAM)
+    h = 1e-7
+    dx = RNG.standard_normal((5, 4, 3))
+    fp = element_forces(deformation_gradient(x + h * dx, rest.G), rest, MU, LAM)
+    fm = element_forces(deformation_gradient(x - h * dx, rest.G), rest, MU, LAM)
+    fd = ((fp - fm) / (2 * h)).reshape(5, 12)
+    np.testing.assert_allclose(np.einsum("zij,zj->zi", hess, dx.reshape(5, 12)), fd, rtol=1e-5,
+                               atol=1e-6 * np.abs(hess).max())
+
+
+def test_psd_projection():
+    X, x = random_elements(30)
+    x *= 1.8
+    rest, F = _element_energy(X, x)
+    K = element_hessians(F, rest, MU, LAM)
+    Kp = project_psd(K)
+    assert np.linalg.eigvalsh(Kp).min() > -1e-9 * np.abs(K).max()
+    w = np.linalg.eigvalsh(K)
+    ok = w.min(axis=1) >= 0
+    np.testing.assert_allclose(Kp[ok], K[ok], atol=1e-9 * np.abs(K).max())
+
+
+def test_rest_matrix_gradient_by_finite_differences():
+    X, x = random_elements(8)
+    Fp = random_spd(8)
+    R = Fp @ np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
+    lam_e = RNG.standard_normal((8, 4, 3))
+
+    def weighted_force(Rm):
+        rest = rest_data(Rm)
+        return np.einsum("zar,zar->z", lam_e, element_forces(deformation_gradient(x, rest.G), rest, MU, LAM))
+
+    rest = rest_data(R)
+    an = rest_matrix_gradient(deformation_gradient(x, rest.G), rest, lam_e, MU, LAM)
+    h = 1e-7 * np.abs(R).max()
+    for i in range(3):
+        for j in range(3):
+            dR = np.zeros_like(R)
+            dR[:, i, j] = h
+            fd = (weighted_force(R + dR) - weighted_force(R - dR)) / (2 * h)
+            np.testing.assert_allclose(an[:, i, j], fd, rtol=1e-5, atol=1e-7 * np.abs(an).max())
+
+
+def test_plastic_scaling_scales_the_rest_shape():
+    """Fp = s I makes s X the stress-free state and scales the volume (and mass) by s^3."""
+    mesh = box_mesh(2, 2, 2)
+    s = 1.3
+    Fp = np.tile(s * np.eye(3), (mesh.n_tets, 1, 1))
+    pb = StaticProblem(mesh, Material(), np.zeros(mesh.n_vertices, bool), Fp=Fp)
+    assert abs(pb.potential(s * mesh.vertices, with_gravity=False)) < 1e-12
+    assert np.abs(pb.residual(s * mesh.vertices, with_gravity=False)).max() < 1e-9
+    np.testing.assert_allclose(pb.rest.W, s ** 3 * mesh.volumes())
+    assert pb.potential(mesh.vertices, with_gravity=False) > 1.0
+
+
+def test_energy_and_forces_rotation_translation_invariant():
+    X, x = random_elements(6)
+    rest, F = _element_energy(X, x)
+    Q, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    y = x @ Q.T + np.array([0.3, -2.0, 5.0])
+    Fy = deformation_gradient(y, rest.G)
+    assert np.isclose(elastic_energy(Fy, rest, MU, LAM), elastic_energy(F, rest, MU, LAM), rtol=1e-10)
+    np.testing.assert_allclose(element_forces(Fy, rest, MU, LAM),
+                               element_forces(F, rest, MU, LAM) @ Q.T, atol=1e-9)
+    # stresses are objective: von Mises is unchanged
+    np.testing.assert_allclose(von_mises_of(cauchy_stress(Fy, MU, LAM)),
+                               von_mises_of(cauchy_stress(F, MU, LAM)), rtol=1e-9)
+
+
+def test_patch_test_affine_deformation_gives_uniform_stress():
+    """Boundary vertices moved affinely, no gravity: the interior follows, stress is uniform."""
+    mesh = box_mesh(3, 3, 3)
+    V = mesh.vertices
+    A = np.array([[1.05, 0.02, 0.0], [0.0, 0.97, 0.03], [0.01, 0.0, 1.02]])
+    target = V @ A.T
+    on_boundary = np.zeros(mesh.n_vertices, bool)
+    on_boundary[np.unique(mesh.boundary_faces())] = True
+    x0 = V.copy()
+    x0[on_boundary] = target[on_boundary]
+    material = Material(E=1e6, nu=0.3)
+    pb = StaticProblem(mesh, material, on_boundary)
+    res = pb.solve(x0, with_gravity=False, tol=1e-12)
+    assert res.converged
+    np.testing.assert_allclose(res.x, target, atol=1e-10)
+    vm = von_mises(mesh, res.x, material)
+    np.testing.assert_allclose(vm, vm[0], rtol=1e-8)
+
+
+def test_rigid_motion_of_the_scene_moves_the_solution():
+    """Translating the mesh translates the equilibrium; rotating mesh and gravity rotates it."""
+    mesh = box_mesh(1, 1, 4, size=(0.2, 0.2, 1.0))
+    material = Material(E=2e5, nu=0.3)
+    fixed = mesh.vertices[:, 2] < 1e-9
+    base = solve_static(mesh, material, fixed)
+    assert base.converged
+    t = np.array([3.0, -1.0, 2.0])
+    moved = solve_static(mesh.with_vertices(mesh.vertices + t), material, fixed)
+    np.testing.assert_allclose(moved.x - t, base.x, atol=1e-9)
+    Q, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    rot = solve_static(mesh.with_vertices(mesh.vertices @ Q.T), material, fixed,
+                       gravity=Q @ np.array([0.0, 0.0, -9.8]))
+    np.testing.assert_allclose(rot.x, base.x @ Q.T, atol=1e-9)
+
+
+def test_linear_solvers_agree():
+    pytest.importorskip("sksparse")
+    mesh = box_mesh(1, 1, 4, size=(0.2, 0.2, 1.0))
+    fixed = mesh.vertices[:, 2] < 1e-9
+    a = solve_static(mesh, Material(E=1e5), fixed, SolverSettings(linear_solver="cholmod"))
+    b = solve_static(mesh, Material(E=1e5), fixed, SolverSettings(linear_solver="scipy"))
+    assert a.linear_solver == "cholmod" and b.linear_solver == "scipy"
+    np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+
+
+def test_column_under_self_weight_matches_bar_theory():
+    """nu = 0 column fixed at its base: top settles by rho g L^2 / (2 E) (small strain)."""
+    L, E, rho = 1.0, 1.0e7, 1000.0
+    mesh = box_mesh(1, 1, 10, size=(0.1, 0.1, L))
+    res = solve_static(mesh, Material(E=E, nu=0.0, rho=rho), mesh.vertices[:, 2] < 1e-9)
+    assert res.converged
+    top = mesh.vertices[:, 2] > L - 1e-9
+    settle = (res.x - mesh.vertices)[top, 2].mean()
+    assert settle == pytest.approx(-rho * 9.8 * L ** 2 / (2 * E), rel=2e-3)
+
+
+def test_cantilever_under_self_weight_converges_to_beam_theory():
+    """Tip deflection q L^4 / (8 E I) of a square beam (L/h = 20); linear tets lock in bending,
+    so the error must shrink with refinement (second order) and be small on the finer mesh."""
+    L, h, E, rho = 1.0, 0.05, 1.0e9, 1000.0
+    w_beam = -rho * 9.8 * h * h * L ** 4 / (8 * E * h ** 4 / 12)
+    errors = []
+    for nx, nh in ((20, 1), (40, 2), (80, 4)):
+        mesh = box_mesh(nx, nh, nh, size=(L, h, h))
+        res = solve_static(mesh, Material(E=E, nu=0.0, rho=rho), mesh.vertices[:, 0] < 1e-9)
+        assert res.converged
+        tip = mesh.vertices[:, 0] > L - 1e-9
+        errors.append(abs((res.x - mesh.vertices)[tip, 2].mean() / w_beam - 1.0))
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[1] / errors[2] > 2.0
+    assert errors[2] < 0.2
