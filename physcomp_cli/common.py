@@ -47,3 +47,23 @@ def not_yet(name: str) -> None:
 
 def eprint(msg: str) -> None:
     print(msg, file=sys.stderr)
+
+
+def material_from_options(name, E, nu, rho):
+    """A Material from ``--material NAME`` and the ``--E/--nu/--rho`` overrides."""
+    from physcomp.material import load_material
+
+    overrides = {k: v for k, v in (("E", E), ("nu", nu), ("rho", rho)) if v is not None}
+    base = load_material(name) if name else load_material(None)
+    return load_material(overrides, base=base) if overrides else base
+
+
+def scene_from_options(fixed, fix_below):
+    """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment)."""
+    from physcomp.scene import Scene
+
+    if fixed is not None:
+        return Scene(fixed_vertices=str(fixed))
+    if fix_below is not None:
+        return Scene(fix_below=fix_below)
+    return Scene()

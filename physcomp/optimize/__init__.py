@@ -11,3 +11,7 @@
   rest positions that closes the gap left by an incompatible Fp.
 - :mod:`.driver`: :class:`OptimizeSettings` and :func:`optimize_rest_shape`, the whole stage.
 """
+
+from physcomp.optimize.driver import OptimizeResult, OptimizeSettings, optimize_rest_shape
+
+__all__ = ["OptimizeResult", "OptimizeSettings", "optimize_rest_shape"]

@@ -74,6 +74,13 @@ class OptimizeSettings:
     """Refinement stops when the stress-free static shape is this close to the target (RMS) [m]."""
     min_volume_ratio: float = 1.0e-3
     """Refinement never shrinks a rest tet below this fraction of its volume [-]."""
+    refine_solve_tol: float = 1.0e-9
+    """Relative residual tolerance of the refinement's static solves (tighter than the
+    solver's, so the equilibrium error stays below the RMS being driven down) [-]."""
+    verify_cold: bool = True
+    """Judge the result by a cold static solve of the final rest shape taken stress-free
+    (started from the rest shape itself, as `physcomp simulate rest.vtu` does) rather than
+    by the warm-started equilibrium of the last iteration."""
 
 
 @dataclass
@@ -226,7 +233,8 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
     if do_refine:
         ref = refine_rest_positions(problem, target, X_fp_rest, x_fp,
                                     max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
-                                    min_volume_ratio=settings.min_volume_ratio)
+                                    min_volume_ratio=settings.min_volume_ratio,
+                                    solve_tol=settings.refine_solve_tol)
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
         refine_message = ref.message
     else:
@@ -235,6 +243,13 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
         X_rest, x_static = X_fp_rest, res.x
         refine_message = "not refined" if res.converged else f"stress-free solve: {res.message}"
     problem.set_rest(rest_data(rest_matrices(X_rest, mesh.tets)))
+    verify = None
+    if settings.verify_cold:
+        verify = problem.solve(X_rest)
+        if not verify.converged:
+            raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
+                                    f"converge ({verify.message})")
+        x_static = verify.x
     margin = objective.stand_margin(x_static) if objective.stand is not None else None
     summary = {
         "stop_reason": stop,
@@ -254,6 +269,8 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
         "fp_rest_stress_free_rms_m": refine_history[0]["rms_m"] if refine_history else rms(x_static, target),
         "min_rest_volume_ratio": float((signed_volumes(X_rest, mesh.tets) / mesh.volumes()).min()),
         "stand_margin_m": margin,
+        "verified_cold": verify is not None,
+        "verify_newton_iterations": verify.iterations if verify is not None else None,
         "wall_s": time.perf_counter() - t0,
     }
     return OptimizeResult(p=p, x_fp=x_fp, X_fp_rest=X_fp_rest, X_rest=X_rest, x_static=x_static,

@@ -54,12 +54,14 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
 
 def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray,
                           x: np.ndarray | None = None, *, max_iter: int = 10, rms_tol: float = 1e-9,
-                          min_volume_ratio: float = 1e-3, max_seconds: float | None = None,
-                          on_iteration=None) -> RefineResult:
+                          min_volume_ratio: float = 1e-3, solve_tol: float = 1e-9,
+                          max_seconds: float | None = None, on_iteration=None) -> RefineResult:
     """Gauss-Newton over the free rest positions so that the stress-free static shape of X
     matches ``target`` (N, 3).  ``problem`` is rebuilt onto X (its pattern and symbolic
     factorization are reused).  Steps that would shrink any rest tet below ``min_volume_ratio``
     of its starting volume, or that do not lower the RMS error, are halved (at most 8 times).
+    The static solves use the tight relative tolerance ``solve_tol`` so that the equilibrium
+    error stays below the RMS being measured.
     """
     t0 = time.perf_counter()
     tets = problem.mesh.tets
@@ -69,7 +71,7 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
 
     def equilibrium(X_try, x_start):
         problem.set_rest(rest_data(rest_matrices(X_try, tets)))
-        return problem.solve(x_start)
+        return problem.solve(x_start, tol=solve_tol)
 
     res = equilibrium(X, target if x is None else x)
     history = []

@@ -1,0 +1,93 @@
+"""The optimize stage: rest shape of one tet mesh, written as rest/static meshes and tables.
+
+OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
+OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
+OUTDIR/rest.stl     the rest shape's boundary surface
+OUTDIR/history.csv  one row per iteration (phase fp or refine): losses, gradient norm,
+                    equilibrium solves, Newton iterations, wall time
+OUTDIR/summary.json settings, final losses, times, converged flags, versions
+summary.json is written last: its presence marks a complete result.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import platform
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from physcomp import __version__
+from physcomp.errors import InputError
+from physcomp.linsolve import available_backends
+from physcomp.material import Material
+from physcomp.mesh_io import read_tetmesh, write_surface, write_vtu
+from physcomp.optimize import OptimizeSettings, optimize_rest_shape
+from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.settings import to_dict
+from physcomp.static import SolverSettings
+from physcomp.stress import von_mises
+from pipelines.store import write_text_atomic
+
+HISTORY_COLUMNS = ["phase", "iteration", "loss", "match", "stand", "reg", "grad_norm", "rms_m",
+                   "max_move_m", "stand_margin_m", "equilibrium_solves", "newton_iterations", "wall_s"]
+
+
+def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:
+    """The iteration history of both phases as one table (missing values left empty)."""
+    rows = [{"phase": "fp", **r} for r in fp_rows] + [{"phase": "refine", **r} for r in refine_rows]
+    frame = pd.DataFrame(rows).reindex(columns=HISTORY_COLUMNS)
+    for col in ("iteration", "equilibrium_solves", "newton_iterations"):
+        frame[col] = frame[col].astype("Int64")
+    return frame
+
+
+def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Material = Material(),
+                  scene: Scene = Scene(), settings: OptimizeSettings = OptimizeSettings(),
+                  solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
+                  progress: Callable[[dict], None] | None = None) -> dict:
+    """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
+    names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary."""
+    outdir = Path(outdir)
+    mesh = read_tetmesh(tet_path)
+    target = None
+    if target_path is not None:
+        tmesh = read_tetmesh(target_path)
+        if tmesh.n_vertices != mesh.n_vertices:
+            raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
+                             f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
+        target = tmesh.vertices
+    fixed = fixed_mask(mesh, scene)
+    require_constrained(fixed, str(tet_path))
+    result = optimize_rest_shape(mesh, material, fixed, settings, solver, target=target,
+                                 gravity=scene.gravity, progress=progress)
+    rest = mesh.with_vertices(result.X_rest)
+    vm = von_mises(rest, result.x_static, material)
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_vtu(outdir / "rest.vtu", rest)
+    write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
+              point_data={"displacement": result.x_static - result.X_rest})
+    write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
+    buf = io.StringIO()
+    history_frame(result.history, result.refine_history).to_csv(buf, index=False)
+    write_text_atomic(outdir / "history.csv", buf.getvalue())
+    summary = {
+        **result.summary,
+        "mean_von_mises_kpa": float(vm.mean() / 1e3),
+        "input": str(tet_path),
+        "target": str(target_path) if target_path else None,
+        "n_vertices": mesh.n_vertices,
+        "n_tets": mesh.n_tets,
+        "n_fixed": int(fixed.sum()),
+        "material": to_dict(material),
+        "scene": to_dict(scene),
+        "optimize": to_dict(settings),
+        "solver": to_dict(solver),
+        "versions": {"physcomp": __version__, "numpy": np.__version__, "python": platform.python_version(),
+                     "linear_solvers": available_backends()},
+    }
+    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=2))
+    return summary

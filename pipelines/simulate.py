@@ -1,0 +1,65 @@
+"""The simulate stage: static equilibrium of one tet mesh under gravity, written as .vtu."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from physcomp import __version__
+from physcomp.errors import NotConvergedError
+from physcomp.material import Material
+from physcomp.mesh_io import read_tetmesh, write_vtu
+from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.settings import to_dict
+from physcomp.static import SolverSettings, StaticResult, solve_static
+from physcomp.stress import von_mises
+from physcomp.tetmesh import TetMesh
+from pipelines.store import write_text_atomic
+
+
+def static_summary(mesh: TetMesh, res: StaticResult, vm: np.ndarray, fixed: np.ndarray) -> dict:
+    """JSON-safe figures of a static solve: iterations, residual, displacement, stress."""
+    disp = np.linalg.norm(res.x - mesh.vertices, axis=1)
+    return {
+        "converged": res.converged,
+        "iterations": res.iterations,
+        "rel_residual": res.rel_residual,
+        "projected_iterations": res.projected_iterations,
+        "linear_solver": res.linear_solver,
+        "message": res.message,
+        "max_displacement_m": float(disp.max()),
+        "mean_displacement_m": float(disp.mean()),
+        "mean_von_mises_kpa": float(vm.mean() / 1e3),
+        "max_von_mises_kpa": float(vm.max() / 1e3),
+        "n_vertices": mesh.n_vertices,
+        "n_tets": mesh.n_tets,
+        "n_fixed": int(fixed.sum()),
+        "wall_s": res.wall_s,
+    }
+
+
+def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Material = Material(),
+                  scene: Scene = Scene(), solver: SolverSettings = SolverSettings()) -> dict:
+    """Solve the static equilibrium of ``tet_path`` (its coordinates as given: no rescaling)
+    and write ``out_vtu`` with ``von_mises`` [Pa] cell data and ``displacement`` [m] point data,
+    plus a sidecar JSON.  A solve that does not converge raises NotConvergedError (exit code 3)
+    and writes nothing.
+    """
+    mesh = read_tetmesh(tet_path)
+    fixed = fixed_mask(mesh, scene)
+    require_constrained(fixed, str(tet_path))
+    res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity)
+    if not res.converged:
+        raise NotConvergedError(f"{tet_path}: static solve did not converge: {res.message} "
+                                f"(relative residual {res.rel_residual:.2e} > tol {solver.tol:g}); "
+                                "the material may be too soft to hold its own weight")
+    vm = von_mises(mesh, res.x, material)
+    summary = static_summary(mesh, res, vm, fixed)
+    summary.update(input=str(tet_path), physcomp_version=__version__,
+                   material=to_dict(material), scene=to_dict(scene), solver=to_dict(solver))
+    write_vtu(out_vtu, mesh.with_vertices(res.x), cell_data={"von_mises": vm},
+              point_data={"displacement": res.x - mesh.vertices})
+    write_text_atomic(Path(out_vtu).with_suffix(".json"), json.dumps(summary, indent=2))
+    return summary
