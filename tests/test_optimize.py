@@ -1,0 +1,183 @@
+"""Rest-shape optimization: implicit gradients against finite differences, and outcomes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from physcomp.elements import rest_data, rest_matrices
+from physcomp.material import Material
+from physcomp.mesh_io import read_tetmesh, write_vtu
+from physcomp.optimize import OptimizeSettings, optimize_rest_shape
+from physcomp.optimize import parameters as fp
+from physcomp.optimize.adjoint import (adjoint_solve, rest_matrix_sensitivity, rest_position_gradient,
+                                       rest_position_jacobian)
+from physcomp.optimize.driver import FpObjective
+from physcomp.optimize.losses import StandTarget, match_loss, stand_loss
+from physcomp.static import SolverSettings, StaticProblem
+from physcomp_cli.app import app
+
+from conftest import box_mesh
+
+RNG = np.random.default_rng(3)
+TIGHT = SolverSettings(tol=1e-13)
+
+
+def soft_beam():
+    mesh = box_mesh(4, 1, 1, size=(0.4, 0.1, 0.1))
+    return mesh, mesh.vertices[:, 0] < 1e-9, Material(E=2e4, nu=0.4)
+
+
+@pytest.mark.parametrize("task", ["match", "stand", "both"])
+def test_fp_gradient_matches_central_differences(task):
+    mesh, fixed, material = soft_beam()
+    settings = OptimizeSettings(task=task, w_reg=1e-3, w_stand=10.0)
+    problem = StaticProblem(mesh, material, fixed, TIGHT)
+    target = mesh.vertices + 0.01 * RNG.standard_normal(mesh.vertices.shape)
+    obj = FpObjective(problem, mesh.vertices, target, settings)
+    obj.stand = StandTarget(c=np.array([0.05, 0.08]), safe_margin=1.0)
+    p = fp.identity_params(mesh.n_tets) + 0.05 * RNG.standard_normal((mesh.n_tets, 6))
+    J, g = obj(p)
+    d = RNG.standard_normal(p.shape)
+    h = 1e-6
+    Jp, _ = obj(p + h * d)
+    Jm, _ = obj(p - h * d)
+    fd = (Jp - Jm) / (2 * h)
+    assert abs(float(np.sum(g * d)) - fd) < 1e-4 * abs(fd)
+
+
+def test_rest_position_gradient_and_jacobian_by_finite_differences():
+    mesh, fixed, material = soft_beam()
+    problem = StaticProblem(mesh, material, fixed, TIGHT)
+    X = mesh.vertices + 0.005 * RNG.standard_normal(mesh.vertices.shape) * ~fixed[:, None]
+    target = mesh.vertices
+
+    def loss(Xr):
+        problem.set_rest(rest_data(rest_matrices(Xr, mesh.tets)))
+        res = problem.solve(mesh.vertices)
+        assert res.converged
+        val, dx, _ = match_loss(res.x, target)
+        return val, dx, res.x
+
+    val, dx, x = loss(X)
+    lam = adjoint_solve(problem, x, dx)
+    g = rest_position_gradient(rest_matrix_sensitivity(problem, x, lam), mesh.tets, mesh.n_vertices)
+    d = RNG.standard_normal(X.shape) * ~fixed[:, None]
+    h = 1e-6
+    fd = (loss(X + h * d)[0] - loss(X - h * d)[0]) / (2 * h)
+    assert abs(float(np.sum(g * d)) - fd) < 1e-4 * abs(fd)
+    # The Jacobian blocks of the net force with respect to rest positions, at fixed x.
+    problem.set_rest(rest_data(rest_matrices(X, mesh.tets)))
+    N = problem.pattern.matrix(rest_position_jacobian(problem, x))
+    dfree = d.reshape(-1)[problem.pattern.free_dofs]
+
+    def net_force(Xr):
+        problem.set_rest(rest_data(rest_matrices(Xr, mesh.tets)))
+        return problem.residual(x)
+
+    fd_force = (net_force(X + h * d) - net_force(X - h * d)) / (2 * h)
+    np.testing.assert_allclose(N @ dfree, fd_force, rtol=1e-5, atol=1e-6 * np.abs(fd_force).max())
+
+
+def test_stand_loss_derivatives():
+    x = RNG.standard_normal((10, 3))
+    m = RNG.uniform(0.5, 2.0, 10)
+    t = StandTarget(c=np.array([0.1, -0.2]), safe_margin=0.0)
+    val, dx, dm = stand_loss(x, m, t)
+    h = 1e-7
+    for i in range(3):
+        e = np.zeros_like(x)
+        e[4, i] = h
+        assert np.isclose(dx[4, i], (stand_loss(x + e, m, t)[0] - stand_loss(x - e, m, t)[0]) / (2 * h),
+                          atol=1e-8)
+    em = np.zeros_like(m)
+    em[2] = h
+    assert np.isclose(dm[2], (stand_loss(x, m + em, t)[0] - stand_loss(x, m - em, t)[0]) / (2 * h), atol=1e-8)
+
+
+def test_eigenvalue_floor_keeps_fp_positive_definite():
+    p = fp.identity_params(50) + 2.0 * RNG.standard_normal((50, 6))
+    q, changed = fp.eigenvalue_floor(p, 1e-5)
+    assert changed > 0
+    assert np.linalg.eigvalsh(fp.to_matrix(q)).min() >= 1e-5 * (1 - 1e-9)
+    np.testing.assert_allclose(fp.to_params(fp.to_matrix(q)), q)
+
+
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam", "gd"])
+def test_optimizers_lower_the_matching_loss(optimizer):
+    mesh, fixed, material = soft_beam()
+    settings = OptimizeSettings(task="match", optimizer=optimizer, max_iter=15, refine=False,
+                                adam_lr=2e-3, gd_step=0.02)
+    res = optimize_rest_shape(mesh, material, fixed, settings)
+    losses = [h["loss"] for h in res.history]
+    assert losses[-1] < 0.8 * losses[0]
+    assert np.linalg.eigvalsh(fp.to_matrix(res.p)).min() >= settings.eig_floor * (1 - 1e-9)
+
+
+def test_soft_cantilever_optimized_to_match_ends_straight():
+    """A horizontal beam that sags 10 cm under its own weight, optimized to match its straight
+    self: its rest shape, simulated stress-free from scratch, ends straight."""
+    mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    material = Material(E=5e5)
+    res = optimize_rest_shape(mesh, material, fixed, OptimizeSettings(task="match", max_iter=20))
+    assert res.summary["initial_rms_m"] > 0.05
+    assert res.summary["verified_cold"]
+    assert res.summary["final_max_m"] < 1e-6
+    assert res.summary["min_rest_volume_ratio"] > 0.5
+    # The rest shape is pre-bent upwards, against gravity.
+    tip = mesh.vertices[:, 0] > 0.5 - 1e-9
+    assert res.X_rest[tip, 2].mean() > mesh.vertices[tip, 2].mean() + 0.05
+
+
+def leaning_column():
+    mesh = box_mesh(2, 2, 8, size=(0.2, 0.2, 1.0))
+    V = mesh.vertices - np.array([0.1, 0.1, 0.0])
+    V[:, 0] += 0.4 * V[:, 2] ** 2
+    return mesh.with_vertices(V)
+
+
+def test_stand_task_makes_a_leaning_column_standable():
+    from physcomp.metrics.standability import stand_margin, support_polygon
+
+    mesh = leaning_column()
+    fixed = mesh.vertices[:, 2] < 1e-9
+    res = optimize_rest_shape(mesh, Material(E=1e8), fixed, OptimizeSettings(task="stand", max_iter=50))
+    margins = [h["stand_margin_m"] for h in res.history]
+    assert margins[0] < 0 < margins[-1]
+    assert margins[-1] > margins[0]
+    masses = StaticProblem(mesh.with_vertices(res.X_rest), Material(E=1e8), fixed).masses
+    com = masses @ res.x_static / masses.sum()
+    assert stand_margin(com[:2], support_polygon(res.x_static, 1e-3)) > 0
+
+
+def test_optimize_command_outputs_and_resimulation(tmp_path):
+    """`physcomp optimize` writes its files; `physcomp simulate rest.vtu` reproduces static.vtu;
+    no rest tet is inverted."""
+    mesh = box_mesh(6, 1, 1, size=(0.3, 0.05, 0.05))
+    src = tmp_path / "beam.vtu"
+    write_vtu(src, mesh)
+    fixed = tmp_path / "fixed.txt"
+    np.savetxt(fixed, np.flatnonzero(mesh.vertices[:, 0] < 1e-9), fmt="%d")
+    out = tmp_path / "opt"
+    runner = CliRunner()
+    r = runner.invoke(app, ["optimize", str(src), "-o", str(out), "--task", "match", "--E", "3e5",
+                            "--fixed", str(fixed), "--max-iter", "10"])
+    assert r.exit_code == 0, r.output
+    for name in ("rest.vtu", "static.vtu", "rest.stl", "history.csv", "summary.json"):
+        assert (out / name).is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["final_rms_m"] < 1e-6 < summary["initial_rms_m"]
+    rest = read_tetmesh(out / "rest.vtu")
+    assert rest.volumes().min() > 0
+    r = runner.invoke(app, ["simulate", str(out / "rest.vtu"), "-o", str(tmp_path / "again.vtu"),
+                            "--E", "3e5", "--fixed", str(fixed)])
+    assert r.exit_code == 0, r.output
+    again = read_tetmesh(tmp_path / "again.vtu").vertices
+    static = read_tetmesh(out / "static.vtu").vertices
+    assert np.abs(again - static).max() < 1e-7
+    header = (out / "history.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["phase", "iteration", "loss"] and "grad_norm" in header and "wall_s" in header
