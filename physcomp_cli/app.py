@@ -34,10 +34,10 @@ def _root(
 
 def _register():
     from physcomp_cli import (evaluate_cmd, optimize_cmd, report_cmd, run_cmd, simulate_cmd,
-                              tetrahedralize_cmd)
+                              tetrahedralize_cmd, tradeoff_cmd)
 
     for module in (tetrahedralize_cmd, simulate_cmd, optimize_cmd, evaluate_cmd, run_cmd,
-                   report_cmd):
+                   report_cmd, tradeoff_cmd):
         module.register(app)
 
 
