@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from physcomp.contact import ground_contact
 from physcomp.errors import ConfigError, InputError
 from physcomp.tetmesh import TetMesh
 
@@ -27,6 +28,13 @@ class Scene:
     """Fix the vertices with z < min z + fix_below [m] (SPEC ground attachment); null: no rule."""
     fixed_vertices: str | None = None
     """Path of a text file of 0-based vertex indices to fix (replaces the fix_below rule)."""
+    contact: bool = False
+    """Penalty ground contact under the rest shape (physcomp.contact); with fix_below null
+    and no fixed_vertices the shape rests on the ground instead of being attached to it."""
+    contact_tol: float = 1.0e-3
+    """Vertices within this height of the lowest point stick to the ground [m]."""
+    contact_stiffness: float = 100.0
+    """Penalty stiffness per vertex, as a multiple of E times the mean edge length [-]."""
 
     def __post_init__(self):
         if len(self.gravity) != 3:
@@ -60,8 +68,22 @@ def fixed_mask(mesh: TetMesh, scene: Scene) -> np.ndarray:
     return mask
 
 
-def require_constrained(mask: np.ndarray, where: str = "scene") -> None:
-    """Refuse a scene with no fixed vertex: a free body under gravity has no equilibrium."""
-    if not np.any(mask):
+def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
+    """Refuse a scene with no fixed vertex and no contact: a free body has no equilibrium."""
+    if not np.any(mask) and not contact:
         raise ConfigError(f"{where}: no vertex is fixed and the scene has no ground contact; "
                           "a free-floating body has no static equilibrium")
+
+
+def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene"):
+    """What the scene declares for this mesh: (fixed (N,) bool, GroundContact or None).
+
+    Only the terms the scene declares are built; an under-constrained scene is refused.
+    """
+    fixed = fixed_mask(mesh, scene)
+    require_constrained(fixed, where, scene.contact)
+    ground = None
+    if scene.contact:
+        ground = ground_contact(mesh.vertices, mesh.tets, E, tol=scene.contact_tol,
+                                stiffness=scene.contact_stiffness)
+    return fixed, ground

@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
 
 from physcomp.assembly import FreeDofPattern, lumped_masses
+from physcomp.contact import GroundContact
 from physcomp.elements import (ElementRest, deformation_gradient, element_forces, element_hessians,
                                elastic_energy, project_psd, rest_data, rest_matrices)
 from physcomp.linsolve import SymmetricSolver
@@ -43,6 +45,14 @@ class SolverSettings:
     """Smallest line-search step before the iteration is declared stuck [-]."""
     max_extend: int = 4
     """How many times an accepted full step may be doubled while the potential falls."""
+    model: Literal["nonlinear", "linear", "auto"] = "nonlinear"
+    """Material model: stable Neo-Hookean by Newton ('nonlinear'); linear elasticity about the
+    rest state, one factorization ('linear'); or 'auto': linear when its largest strain stays
+    below ``linear_strain_limit``, else Newton."""
+    linear_strain_limit: float = 1.0e-3
+    """Largest principal Green strain [-] of the linear solution for 'auto' to keep it; the
+    displacement error of linear elasticity against the nonlinear solve is of the order of
+    the strain (tests/test_extremes.py measures it)."""
     max_step_ratio: float = 0.25
     """Largest vertex move of one Newton step, as a fraction of the mesh bounding-box
     diagonal [-]; longer directions are scaled down first (keeps the first steps of soft,
@@ -66,6 +76,10 @@ class StaticResult:
     """Iterations that needed the PSD-projected Hessian."""
     wall_s: float = 0.0
     message: str = ""
+    model: str = "nonlinear"
+    """The material model the solution comes from: 'nonlinear' or 'linear'."""
+    max_strain: float | None = None
+    """Largest principal Green strain of a linear solution [-] (None for Newton)."""
 
 
 class StaticProblem:
@@ -78,7 +92,8 @@ class StaticProblem:
 
     def __init__(self, mesh: TetMesh, material: Material, fixed: np.ndarray,
                  settings: SolverSettings = SolverSettings(), *, gravity=(0.0, 0.0, -9.8),
-                 Fp: np.ndarray | None = None, rest_vertices: np.ndarray | None = None):
+                 Fp: np.ndarray | None = None, rest_vertices: np.ndarray | None = None,
+                 ground: GroundContact | None = None):
         fixed = np.asarray(fixed, dtype=bool)
         if fixed.shape != (mesh.n_vertices,):
             raise ValueError(f"fixed mask must have shape ({mesh.n_vertices},)")
@@ -87,6 +102,7 @@ class StaticProblem:
         self.settings = settings
         self.fixed = fixed
         self.gravity = np.asarray(gravity, dtype=np.float64)
+        self.ground = ground
         self.mu, self.lam = lame(material)
         self.pattern = FreeDofPattern(mesh.tets, np.repeat(~fixed, 3))
         self.solver = SymmetricSolver(settings.linear_solver)
@@ -107,17 +123,28 @@ class StaticProblem:
         return deformation_gradient(x[self.mesh.tets], self.rest.G)
 
     def potential(self, x: np.ndarray, with_gravity: bool = True) -> float:
-        """Total potential Pi(x) [J]."""
+        """Total potential Pi(x) [J]: elastic, minus gravity's work, plus contact penalty."""
         e = elastic_energy(self._F(x), self.rest, self.mu, self.lam)
+        if self.ground is not None:
+            e += self.ground.energy(x)
         return e - float(np.sum(self.f_ext * x)) if with_gravity else e
 
     def residual(self, x: np.ndarray, with_gravity: bool = True) -> np.ndarray:
-        """Free-DOF net force f_int - f_ext (n_free,) [N]."""
+        """Free-DOF net force f_int - f_ext (n_free,) [N] (contact forces included)."""
         r = self.pattern.vector(element_forces(self._F(x), self.rest, self.mu, self.lam))
+        if self.ground is not None:
+            r += self.ground.gradient(x).reshape(-1)[self.pattern.free_dofs]
         return r - self.f_ext_free if with_gravity else r
 
     def element_hessians(self, x: np.ndarray) -> np.ndarray:
         return element_hessians(self._F(x), self.rest, self.mu, self.lam)
+
+    def stiffness(self, x: np.ndarray, Ke: np.ndarray | None = None):
+        """The free-DOF Newton matrix at x (element blocks Ke, default the exact Hessians)."""
+        A = self.pattern.matrix(self.element_hessians(x) if Ke is None else Ke)
+        if self.ground is not None:
+            A = A + _diagonal(self.ground.hessian_diagonal(x).reshape(-1)[self.pattern.free_dofs])
+        return A
 
     def factorize(self, x: np.ndarray, allow_projection: bool = True) -> bool:
         """Factorize the Newton matrix at x; returns True if the exact Hessian was used.
@@ -126,17 +153,17 @@ class StaticProblem:
         definite; raises RuntimeError if even that fails to factor.
         """
         Ke = self.element_hessians(x)
-        if self.solver.factorize(self.pattern.matrix(Ke)):
+        if self.solver.factorize(self.stiffness(x, Ke)):
             return True
         if not allow_projection:
             raise RuntimeError("stiffness matrix is not positive definite")
         Kp = project_psd(Ke)
-        if self.solver.factorize(self.pattern.matrix(Kp)):
+        A = self.stiffness(x, Kp)
+        if self.solver.factorize(A):
             return False
         # A floppy part (or a mechanism) leaves the projected matrix singular: regularize.
-        A = self.pattern.matrix(Kp)
         shift = 1e-8 * float(np.abs(A.diagonal()).max())
-        A = A + shift * _identity(A.shape[0])
+        A = A + _diagonal(np.full(A.shape[0], shift))
         if not self.solver.factorize(A):
             raise RuntimeError("stiffness matrix could not be factorized")
         return False
@@ -164,6 +191,10 @@ class StaticProblem:
         if not np.all(np.isfinite(r)):
             return self._result(x, False, 0, history, projected, t0, "non-finite forces at the start")
         pi = self.potential(x, with_gravity)
+        if s.model != "nonlinear" and history[-1] > tol:
+            linear = self._linear_solution(x, r, t0, history, with_gravity)
+            if linear is not None:
+                return linear
         while history[-1] > tol:
             if it >= max_iter:
                 message = f"no convergence in {max_iter} iterations"
@@ -224,6 +255,27 @@ class StaticProblem:
                 alpha, x_try, pi_try = 2.0 * alpha, x_ext, pi_ext
         return x_try, pi_try
 
+    def _linear_solution(self, x, r, t0, history, with_gravity):
+        """Linear elasticity about x (one factorization): the full first Newton step.
+
+        Returned for model 'linear', and for 'auto' when its largest strain stays below the
+        limit; None means 'auto' falls back to Newton.
+        """
+        try:
+            self.factorize(x, allow_projection=False)
+        except RuntimeError:
+            return None
+        x_lin = x + self.pattern.scatter(-self.solver.solve(r))
+        strain = max_green_strain(self._F(x_lin))
+        if self.settings.model == "auto" and strain > self.settings.linear_strain_limit:
+            return None
+        res = np.linalg.norm(self.residual(x_lin, with_gravity)) / self.gravity_norm
+        return StaticResult(x=x_lin, converged=True, iterations=1, rel_residual=float(res),
+                            residual_history=np.array(history + [res]),
+                            linear_solver=self.solver.backend, wall_s=time.perf_counter() - t0,
+                            message=f"linear elasticity (largest strain {strain:.1e})",
+                            model="linear", max_strain=strain)
+
     def _result(self, x, converged, it, history, projected, t0, message):
         return StaticResult(x=x, converged=bool(converged), iterations=it,
                             rel_residual=float(history[-1]), residual_history=np.array(history),
@@ -231,18 +283,25 @@ class StaticProblem:
                             wall_s=time.perf_counter() - t0, message=message)
 
 
-def _identity(n):
-    import scipy.sparse as sp
+def _diagonal(d: np.ndarray):
+    return sp.diags(d, format="csr")
 
-    return sp.identity(n, format="csr")
+
+def max_green_strain(F: np.ndarray) -> float:
+    """Largest absolute principal Green strain of deformation gradients F (Z, 3, 3) [-]."""
+    E = 0.5 * (np.swapaxes(F, 1, 2) @ F - np.eye(3))
+    return float(np.abs(np.linalg.eigvalsh(E)).max()) if len(F) else 0.0
 
 
 def solve_static(mesh: TetMesh, material: Material, fixed: np.ndarray,
                  settings: SolverSettings = SolverSettings(), *, Fp: np.ndarray | None = None,
-                 x0: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8)) -> StaticResult:
+                 x0: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8),
+                 ground: GroundContact | None = None) -> StaticResult:
     """Static equilibrium of ``mesh`` (its vertices are the rest shape, or X_init under Fp).
 
-    fixed (N,) bool; Fp (Z, 3, 3) symmetric positive definite or None; x0 (N, 3) warm start.
+    fixed (N,) bool; Fp (Z, 3, 3) symmetric positive definite or None; x0 (N, 3) warm start;
+    ground: penalty ground contact (physcomp.contact) or None.
     A non-converged solve returns converged=False with a message; it never raises for it.
     """
-    return StaticProblem(mesh, material, fixed, settings, gravity=gravity, Fp=Fp).solve(x0)
+    return StaticProblem(mesh, material, fixed, settings, gravity=gravity, Fp=Fp,
+                         ground=ground).solve(x0)

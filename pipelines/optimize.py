@@ -26,7 +26,7 @@ from physcomp.linsolve import available_backends
 from physcomp.material import Material
 from physcomp.mesh_io import read_tetmesh, write_surface, write_vtu
 from physcomp.optimize import OptimizeSettings, optimize_rest_shape
-from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.scene import Scene, build_constraints
 from physcomp.settings import to_dict
 from physcomp.static import SolverSettings
 from physcomp.stress import von_mises
@@ -60,10 +60,9 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
-    fixed = fixed_mask(mesh, scene)
-    require_constrained(fixed, str(tet_path))
+    fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
     result = optimize_rest_shape(mesh, material, fixed, settings, solver, target=target,
-                                 gravity=scene.gravity, progress=progress)
+                                 gravity=scene.gravity, ground=ground, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     outdir.mkdir(parents=True, exist_ok=True)

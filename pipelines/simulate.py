@@ -11,7 +11,7 @@ from physcomp import __version__
 from physcomp.errors import NotConvergedError
 from physcomp.material import Material
 from physcomp.mesh_io import read_tetmesh, write_vtu
-from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.scene import Scene, build_constraints
 from physcomp.settings import to_dict
 from physcomp.static import SolverSettings, StaticResult, solve_static
 from physcomp.stress import von_mises
@@ -48,9 +48,8 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
     and writes nothing.
     """
     mesh = read_tetmesh(tet_path)
-    fixed = fixed_mask(mesh, scene)
-    require_constrained(fixed, str(tet_path))
-    res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity)
+    fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
+    res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
     if not res.converged:
         raise NotConvergedError(f"{tet_path}: static solve did not converge: {res.message} "
                                 f"(relative residual {res.rel_residual:.2e} > tol {solver.tol:g}); "

@@ -18,6 +18,7 @@ from typing import Callable, Literal
 
 import numpy as np
 
+from physcomp.contact import GroundContact
 from physcomp.elements import rest_data, rest_matrices
 from physcomp.errors import NotConvergedError
 from physcomp.material import Material
@@ -176,6 +177,7 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
                         settings: OptimizeSettings = OptimizeSettings(),
                         solver: SolverSettings = SolverSettings(), *,
                         target: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8),
+                        ground: GroundContact | None = None,
                         progress: Callable[[dict], None] | None = None) -> OptimizeResult:
     """Find the rest shape whose static equilibrium matches ``target`` (default: the mesh
     itself, the reconstruction as depicted) and/or stands.  mesh.vertices is X_init.
@@ -183,7 +185,7 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
     t0 = time.perf_counter()
     X_init = mesh.vertices
     target = X_init if target is None else np.asarray(target, dtype=np.float64)
-    problem = StaticProblem(mesh, material, fixed, solver, gravity=gravity)
+    problem = StaticProblem(mesh, material, fixed, solver, gravity=gravity, ground=ground)
     objective = FpObjective(problem, X_init, target, settings)
     Z = mesh.n_tets
     project = lambda q: fp.eigenvalue_floor(q, settings.eig_floor)[0]  # noqa: E731
@@ -227,21 +229,33 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
     problem.set_rest(rest_data(fp.to_matrix(p) @ objective.Dm))
     rest = rest_from_fp(problem, X_init)
     X_fp_rest = rest.x
+    fp_rest_valid = bool(rest.converged and signed_volumes(X_fp_rest, mesh.tets).min() > 0)
     refine_history: list = []
     do_refine = settings.refine and (settings.task == "match"
                                      or (settings.task == "both" and not objective.stand_active))
     if do_refine:
-        ref = refine_rest_positions(problem, target, X_fp_rest, x_fp,
+        # An Fp whose rest shape cannot be solved (or inverts a tet) is dropped: the
+        # refinement then starts from the initial shape itself.
+        start, x_start = (X_fp_rest, x_fp) if fp_rest_valid else (X_init, target)
+        ref = refine_rest_positions(problem, target, start, x_start,
                                     max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
                                     min_volume_ratio=settings.min_volume_ratio,
                                     solve_tol=settings.refine_solve_tol)
+        if not ref.history:
+            raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
         refine_message = ref.message
     else:
+        if not fp_rest_valid:
+            raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
+                                    f"inverting a tet ({rest.message}); lower the step or enable "
+                                    "refinement")
         problem.set_rest(rest_data(rest_matrices(X_fp_rest, mesh.tets)))
         res = problem.solve(x_fp)
+        if not res.converged:
+            raise NotConvergedError(f"stress-free static solve of the rest shape failed: {res.message}")
         X_rest, x_static = X_fp_rest, res.x
-        refine_message = "not refined" if res.converged else f"stress-free solve: {res.message}"
+        refine_message = "not refined"
     problem.set_rest(rest_data(rest_matrices(X_rest, mesh.tets)))
     verify = None
     if settings.verify_cold:
@@ -259,6 +273,7 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
         "failed_solves": objective.failed_solves,
         "fp_seconds": fp_seconds,
         "rest_solve_converged": bool(rest.converged),
+        "fp_rest_valid": fp_rest_valid,
         "fp_equilibrium_rms_m": rms(x_fp, target),
         "fp_equilibrium_max_m": float(np.sqrt(((x_fp - target) ** 2).sum(axis=1)).max()),
         "initial_rms_m": history[0]["rms_m"],

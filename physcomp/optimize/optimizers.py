@@ -28,14 +28,29 @@ class Step:
     evaluations: int
 
 
+def _safeguarded(evaluate: Evaluate, project: Project, p: np.ndarray, step: np.ndarray,
+                 max_halvings: int = 8):
+    """Evaluate P(p + step), halving the step while the objective is not finite (the static
+    solve of a proposed rest shape failed).  Returns (p, J, g, evaluations) or None."""
+    for n in range(1, max_halvings + 1):
+        q = project(p + step)
+        J, g = evaluate(q)
+        if np.isfinite(J):
+            return q, J, g, n
+        step = 0.5 * step
+    return None
+
+
 def gradient_descent(evaluate: Evaluate, project: Project, p: np.ndarray, step: float) -> Iterator[Step]:
     """Plain projected gradient steps p <- P(p - step * g) (the reference code's optimizer)."""
     J, g = evaluate(p)
     n = 1
     while True:
-        p = project(p - step * g)
-        J, g = evaluate(p)
-        n += 1
+        out = _safeguarded(evaluate, project, p, -step * g)
+        if out is None:
+            return
+        p, J, g, k = out
+        n += k
         yield Step(p, J, g, n)
 
 
@@ -52,9 +67,11 @@ def adam(evaluate: Evaluate, project: Project, p: np.ndarray, lr: float,
         m = beta1 * m + (1 - beta1) * g
         v = beta2 * v + (1 - beta2) * g * g
         mhat, vhat = m / (1 - beta1 ** t), v / (1 - beta2 ** t)
-        p = project(p - lr * mhat / (np.sqrt(vhat) + eps))
-        J, g = evaluate(p)
-        n += 1
+        out = _safeguarded(evaluate, project, p, -lr * mhat / (np.sqrt(vhat) + eps))
+        if out is None:
+            return
+        p, J, g, k = out
+        n += k
         yield Step(p, J, g, n)
 
 

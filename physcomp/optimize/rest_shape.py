@@ -121,5 +121,5 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
 
 
 def _apply_stiffness(problem: StaticProblem, x: np.ndarray, v_free: np.ndarray) -> np.ndarray:
-    """K(x) v over the free DOFs (n_free,), assembled from the exact element Hessians."""
-    return problem.pattern.matrix(problem.element_hessians(x)) @ v_free
+    """K(x) v over the free DOFs (n_free,), from the exact Hessian."""
+    return problem.stiffness(x) @ v_free

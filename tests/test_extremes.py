@@ -1,0 +1,190 @@
+"""Numerics at the extremes: each case ends in correct physics or a clear failure, never a
+hang, a NaN or a silent wrong answer.  Also the scene-driven terms (contact, linear model)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from physcomp.errors import ConfigError
+from physcomp.material import Material
+from physcomp.optimize import OptimizeSettings, optimize_rest_shape
+from physcomp.optimize import parameters as fp
+from physcomp.quality import min_dihedral_deg
+from physcomp.scene import Scene, build_constraints
+from physcomp.static import SolverSettings, StaticProblem, solve_static
+from physcomp.tetmesh import TetMesh
+
+from conftest import box_mesh
+
+
+def column(scale=1.0, n=6):
+    return box_mesh(1, 1, n, size=(0.2 * scale, 0.2 * scale, 1.0 * scale))
+
+
+def base(mesh):
+    return mesh.vertices[:, 2] < mesh.vertices[:, 2].min() + 1e-9
+
+
+def assert_clear_outcome(res):
+    assert np.all(np.isfinite(res.x))
+    if res.converged:
+        assert res.rel_residual <= 1e-6
+    else:
+        assert res.message and "converged" not in res.message
+
+
+@pytest.mark.parametrize("E", [1e2, 1e3, 5e3, 5e4, 5e5, 1e7, 1e9, 1e11])
+def test_youngs_modulus_range(E):
+    """A 1 m column: stiff ones converge with the bar-theory settlement; a soft one (E 1e2 Pa
+    cannot carry 1 m of its own weight) either converges to a crushed state or says it did
+    not converge, within the iteration cap."""
+    mesh = column()
+    res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), SolverSettings(max_iter=100))
+    assert_clear_outcome(res)
+    if E >= 1e7:
+        assert res.converged
+        top = mesh.vertices[:, 2] > 1 - 1e-9
+        settle = -(res.x - mesh.vertices)[top, 2].mean()
+        bar = 1000 * 9.8 / (2 * E)
+        assert 0.8 * bar < settle < 1.05 * bar  # lateral constraint at the base stiffens it a bit
+    if E >= 5e3:
+        assert res.converged
+
+
+@pytest.mark.parametrize("nu", [0.0, 0.3, 0.49, 0.499])
+def test_poisson_ratio_range(nu):
+    """Converges up to nu = 0.499; near incompressibility the volume is kept."""
+    mesh = column()
+    res = solve_static(mesh, Material(E=1e5, nu=nu), base(mesh))
+    assert res.converged, res.message
+    from physcomp.elements import deformation_gradient, rest_data, rest_matrices
+    from physcomp.neohookean import det3
+
+    J = det3(deformation_gradient(res.x[mesh.tets], rest_data(rest_matrices(mesh.vertices, mesh.tets)).G))
+    if nu >= 0.49:
+        assert np.abs(J - 1).max() < 0.02
+
+
+def test_tiny_and_huge_scales_agree_in_normalized_units():
+    """u / L depends only on rho g L / E: a 1 mm and a 100 m column give the same shape."""
+    small, large = column(1e-3), column(1e2)
+    rs = solve_static(small, Material(E=5e5 * 1e-3), base(small))
+    rl = solve_static(large, Material(E=5e5 * 1e2), base(large))
+    assert rs.converged and rl.converged
+    np.testing.assert_allclose((rs.x - small.vertices) / 1e-3, (rl.x - large.vertices) / 1e2,
+                               atol=1e-7)
+
+
+def test_sliver_tets():
+    mesh = box_mesh(2, 2, 2)
+    V = mesh.vertices.copy()
+    centre = np.flatnonzero(np.all(np.isclose(V, 0.5), axis=1))[0]
+    V[centre] = [0.5, 0.5, 0.9995]  # the centre nearly on the z = 1 grid plane: slivers
+    mesh = TetMesh.oriented(V, mesh.tets)
+    assert mesh.volumes().min() > 0
+    assert min_dihedral_deg(mesh.vertices, mesh.tets) < 1.0
+    res = solve_static(mesh, Material(E=1e5), base(mesh))
+    assert res.converged, res.message
+
+
+def test_initially_inverted_element_recovers():
+    """A start with an inverted element (det F < 0) converges to the same equilibrium."""
+    mesh = column(n=4)
+    fixed = base(mesh)
+    ref = solve_static(mesh, Material(E=2e5), fixed)
+    x0 = mesh.vertices.copy()
+    free_top = np.flatnonzero(mesh.vertices[:, 2] > 1 - 1e-9)[0]
+    x0[free_top, 2] -= 0.6  # pushes the top vertex through its tets
+    from physcomp.elements import deformation_gradient, rest_data, rest_matrices
+    from physcomp.neohookean import det3
+
+    G = rest_data(rest_matrices(mesh.vertices, mesh.tets)).G
+    assert det3(deformation_gradient(x0[mesh.tets], G)).min() < 0
+    res = solve_static(mesh, Material(E=2e5), fixed, x0=x0)
+    assert res.converged, res.message
+    np.testing.assert_allclose(res.x, ref.x, atol=1e-6)
+
+
+def test_single_tet():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 1.0]])
+    mesh = TetMesh.oriented(V, np.array([[0, 1, 2, 3]]))
+    res = solve_static(mesh, Material(E=1e5), mesh.vertices[:, 2] < 1e-9)
+    assert res.converged
+    assert res.x[3, 2] < 1.0  # the apex sinks
+
+
+def test_float32_coordinates():
+    mesh = column()
+    m32 = TetMesh(mesh.vertices.astype(np.float32), mesh.tets.astype(np.int32))
+    assert m32.vertices.dtype == np.float64 and m32.tets.dtype == np.int64
+    a = solve_static(m32, Material(E=1e5), base(m32))
+    b = solve_static(TetMesh(m32.vertices.astype(np.float64), mesh.tets), Material(E=1e5), base(m32))
+    assert a.converged
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_rest_far_from_target_keeps_elements_valid(refine):
+    """Huge gradient steps on a very soft beam (a rest shape far from the target): the
+    eigenvalue floor keeps det Fp > 0, steps whose equilibrium fails are halved, and the
+    result is a valid rest shape or a clear failure, never an inverted one."""
+    from physcomp.errors import NotConvergedError
+
+    mesh = box_mesh(6, 1, 1, size=(0.6, 0.1, 0.1))
+    settings = OptimizeSettings(task="match", optimizer="gd", gd_step=5.0, max_iter=6, refine=refine)
+    try:
+        res = optimize_rest_shape(mesh, Material(E=3e4), mesh.vertices[:, 0] < 1e-9, settings)
+    except NotConvergedError as exc:
+        assert not refine and "invert" in str(exc)
+        return
+    assert np.linalg.eigvalsh(fp.to_matrix(res.p)).min() >= settings.eig_floor * (1 - 1e-9)
+    assert all(np.isfinite(h["loss"]) for h in res.history)
+    assert np.all(np.isfinite(res.X_rest))
+    assert TetMesh(res.X_rest, mesh.tets).volumes().min() > 0
+    # This beam sags half its length: its outcome is judged, honestly, by a cold re-simulation.
+    assert res.summary["verified_cold"] and np.isfinite(res.summary["final_rms_m"])
+
+
+def test_free_floating_scene_is_refused():
+    mesh = column()
+    with pytest.raises(ConfigError, match="free-floating"):
+        build_constraints(mesh, Scene(fix_below=None), 5e5)
+
+
+def test_ground_contact_scene_stands_without_attachment():
+    """No fixed vertex, penalty ground contact: the column settles onto the ground like the
+    attached one (within the penalty's sink), with the ground force equal to its weight."""
+    mesh = column()
+    material = Material(E=1e7, nu=0.0)
+    fixed, ground = build_constraints(mesh, Scene(fix_below=None, contact=True), material.E)
+    assert not fixed.any() and ground is not None and len(ground.stick) == 4
+    pb = StaticProblem(mesh, material, fixed, ground=ground)
+    res = pb.solve()
+    assert res.converged, res.message
+    push = -ground.gradient(res.x)[:, 2].sum()
+    weight = -pb.f_ext[:, 2].sum()
+    assert push == pytest.approx(weight, rel=1e-6)
+    attached = solve_static(mesh, material, base(mesh))
+    top = mesh.vertices[:, 2] > 1 - 1e-9
+    sink = -(res.x[ground.stick, 2] - mesh.vertices[ground.stick, 2]).mean()
+    assert sink < 1e-3
+    np.testing.assert_allclose(res.x[top, 2] + sink, attached.x[top, 2], atol=2e-5)
+
+
+@pytest.mark.parametrize("E", [1e9, 1e5])
+def test_automatic_linear_model(E):
+    """'auto' keeps the one-factorization linear solution only in the small-strain range; its
+    error against the nonlinear solve is then of the order of the strain limit."""
+    mesh = column()
+    settings = SolverSettings(model="auto", linear_strain_limit=1e-3)
+    res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), settings)
+    nonlinear = solve_static(mesh, Material(E=E, nu=0.3), base(mesh))
+    assert res.converged and nonlinear.converged
+    if E >= 1e9:
+        assert res.model == "linear" and res.max_strain < 1e-3
+        disp = np.abs(nonlinear.x - mesh.vertices).max()
+        assert np.abs(res.x - nonlinear.x).max() < 1e-3 * disp
+    else:
+        assert res.model == "nonlinear"
+        np.testing.assert_allclose(res.x, nonlinear.x, atol=1e-9)
