@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from physcomp.kernels import scatter_blocks
+
 
 def element_dofs(tets: np.ndarray) -> np.ndarray:
     """Global DOF indices (Z, 12) of each element's (vertex, coordinate) pairs."""
@@ -34,11 +36,13 @@ class FreeDofPattern:
         self.elem_local = local[element_dofs(tets)]                    # (Z, 12), -1 if fixed
         rows = np.repeat(self.elem_local, 12, axis=1).ravel()
         cols = np.tile(self.elem_local, (1, 12)).ravel()
-        self._keep = np.flatnonzero((rows >= 0) & (cols >= 0))
-        key = rows[self._keep] * self.n_free + cols[self._keep]
-        uniq, self._slot = np.unique(key, return_inverse=True)
-        self._slot = self._slot.ravel()
+        keep = np.flatnonzero((rows >= 0) & (cols >= 0))
+        key = rows[keep] * self.n_free + cols[keep]
+        uniq, slot = np.unique(key, return_inverse=True)
         self.nnz = len(uniq)
+        self._slots = np.full(len(rows), -1, dtype=np.int64)
+        self._slots[keep] = slot.ravel()
+        self._slots = self._slots.reshape(len(tets), 144)
         r, c = np.divmod(uniq, self.n_free)
         self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(np.int64)
         self.indices = c.astype(np.int64)
@@ -48,7 +52,7 @@ class FreeDofPattern:
 
     def matrix(self, Ke: np.ndarray) -> sp.csr_matrix:
         """The assembled free-DOF matrix (n_free, n_free) of element blocks Ke (Z, 12, 12)."""
-        data = np.bincount(self._slot, weights=Ke.reshape(-1)[self._keep], minlength=self.nnz)
+        data = scatter_blocks(np.ascontiguousarray(Ke), self._slots, self.nnz)
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
 
     def vector(self, fe: np.ndarray) -> np.ndarray:

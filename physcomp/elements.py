@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physcomp import neohookean as nh
+from physcomp.kernels import hessian_blocks
 from physcomp.tetmesh import edge_matrices
 
 
@@ -73,26 +74,13 @@ def element_hessians(F: np.ndarray, rest: ElementRest, mu: float, lam: float) ->
     """Exact element Hessians d^2E/dx_e^2 (Z, 12, 12) [N/m].
 
     Uses the structure of dP/dF = mu I + lam' cof (x) cof + lam' (J - alpha) d^2J/dF^2:
-    the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).
+    the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).  The loop is
+    compiled (physcomp.kernels).
     """
     lam_s, alpha = nh.stable_params(mu, lam)
-    Z = len(F)
-    W = rest.W[:, None, None]
-    v = np.einsum("zrc,zac->zar", nh.cofactor(F), rest.G).reshape(Z, 12)    # dJ/dx_e
-    K = (lam_s * W) * (v[:, :, None] * v[:, None, :])
-    K5 = K.reshape(Z, 4, 3, 4, 3)
-    for r in range(3):
-        K5[:, :, r, :, r] += (mu * W) * rest.GG
-    cu = ((lam_s * rest.W * (nh.det3(F) - alpha))[:, None, None]
-          * (rest.cross @ np.swapaxes(F, 1, 2))).reshape(Z, 4, 4, 3)
-    # -[w]_x has entries (r, s): (0,1) = w2, (0,2) = -w1, (1,2) = w0, antisymmetric.
-    K5[:, :, 0, :, 1] += cu[..., 2]
-    K5[:, :, 1, :, 0] -= cu[..., 2]
-    K5[:, :, 0, :, 2] -= cu[..., 1]
-    K5[:, :, 2, :, 0] += cu[..., 1]
-    K5[:, :, 1, :, 2] += cu[..., 0]
-    K5[:, :, 2, :, 1] -= cu[..., 0]
-    return K
+    out = np.empty((len(F), 12, 12))
+    return hessian_blocks(np.ascontiguousarray(F), rest.G, rest.W, rest.GG, rest.cross,
+                          mu, lam_s, alpha, out)
 
 
 def project_psd(K: np.ndarray, floor: float = 0.0) -> np.ndarray:

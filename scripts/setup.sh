@@ -12,9 +12,9 @@ if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
 fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
-if ! .venv/bin/python -m pip install -q -e ".[cholmod,dask,fast,test]" 2>&1 | grep -v '^WARNING: Location'; then :; fi
+if ! .venv/bin/python -m pip install -q -e ".[cholmod,dask,test]" 2>&1 | grep -v '^WARNING: Location'; then :; fi
 if ! .venv/bin/python -c "import physcomp, sksparse" 2>/dev/null; then
   echo "setup: CHOLMOD unavailable, installing without it (scipy fallback)"
-  .venv/bin/python -m pip install -q -e ".[dask,fast,test]" 2>&1 | grep -v '^WARNING: Location' || true
+  .venv/bin/python -m pip install -q -e ".[dask,test]" 2>&1 | grep -v '^WARNING: Location' || true
 fi
 .venv/bin/python -c "import physcomp; print('physcomp', physcomp.__version__, 'installed in .venv')"
