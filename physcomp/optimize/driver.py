@@ -52,6 +52,12 @@ class OptimizeSettings:
     """L-BFGS history length."""
     first_step: float = 1.0e-2
     """Largest Fp entry change of the first L-BFGS step [-]."""
+    max_step: float = 0.05
+    """Largest Fp entry change of any L-BFGS step [-] (a trust bound: a quasi-Newton step
+    that moves the rest shape far costs a long Newton solve and is usually rejected)."""
+    trial_newton_cap: int = 40
+    """Newton iterations allowed to the static solve of a proposed Fp; a proposal that needs
+    more counts as failed and the step is shortened."""
     w_match: float = 1.0
     """Weight of the matching loss 1/2 ||x - X_target||^2 [1/m^2 scaling of J]."""
     w_stand: float = 1000.0
@@ -127,7 +133,8 @@ class FpObjective:
 
     def solve(self, p: np.ndarray):
         self.problem.set_rest(rest_data(fp.to_matrix(p) @ self.Dm))
-        res = self.problem.solve(self.x)
+        res = self.problem.solve(self.x, max_iter=self.settings.trial_newton_cap
+                                 if self.solves else None)
         self.last = res
         self.solves += 1
         self.newton_iterations += res.iterations
@@ -298,7 +305,8 @@ def _make_optimizer(settings, objective, project, p):
         return OPTIMIZERS[name](objective, project, p, settings.gd_step)
     if name == "adam":
         return OPTIMIZERS[name](objective, project, p, settings.adam_lr)
-    return OPTIMIZERS[name](objective, project, p, settings.first_step, settings.lbfgs_memory)
+    return OPTIMIZERS[name](objective, project, p, settings.first_step, settings.lbfgs_memory,
+                            max_step=settings.max_step)
 
 
 def _update_stand_activity(objective: FpObjective) -> None:

@@ -76,12 +76,14 @@ def adam(evaluate: Evaluate, project: Project, p: np.ndarray, lr: float,
 
 
 def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float,
-          memory: int = 10, armijo: float = 1e-4, max_backtracks: int = 12) -> Iterator[Step]:
+          memory: int = 10, armijo: float = 1e-4, max_backtracks: int = 12,
+          max_step: float = np.inf) -> Iterator[Step]:
     """Projected L-BFGS with a backtracking line search.
 
     The first direction is steepest descent scaled so that its largest entry is ``first_step``;
-    later ones use the two-loop recursion with the usual s.y / y.y initial scaling.  A
-    direction that fails to descend resets the memory.
+    later ones use the two-loop recursion with the usual s.y / y.y initial scaling, and no
+    step changes an entry by more than ``max_step``.  A direction that fails to descend
+    resets the memory.
     """
     J, g = evaluate(p)
     n = 1
@@ -97,6 +99,7 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float
             pairs.clear()
             d, slope = -g, -float(g.ravel() @ g.ravel())
             alpha = first_step / max(float(np.abs(d).max()), 1e-300)
+        alpha = min(alpha, max_step / max(float(np.abs(d).max()), 1e-300))
         for _ in range(max_backtracks):
             p_try = project(p + alpha * d)
             J_try, g_try = evaluate(p_try)
