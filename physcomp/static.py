@@ -80,6 +80,8 @@ class StaticResult:
     """The material model the solution comes from: 'nonlinear' or 'linear'."""
     max_strain: float | None = None
     """Largest principal Green strain of a linear solution [-] (None for Newton)."""
+    timings: dict = field(default_factory=dict)
+    """Seconds spent in 'assembly' (element Hessians and scatter) and 'factorization'."""
 
 
 class StaticProblem:
@@ -107,6 +109,7 @@ class StaticProblem:
         self.pattern = FreeDofPattern(mesh.tets, np.repeat(~fixed, 3))
         self.solver = SymmetricSolver(settings.linear_solver)
         self.scale = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) or 1.0
+        self.timings = {"assembly": 0.0, "factorization": 0.0}
         self.set_rest(rest_data(rest_matrices(
             mesh.vertices if rest_vertices is None else rest_vertices, mesh.tets, Fp)))
 
@@ -152,8 +155,14 @@ class StaticProblem:
         Falls back to per-element PSD projection where the exact matrix is not positive
         definite; raises RuntimeError if even that fails to factor.
         """
+        t0 = time.perf_counter()
         Ke = self.element_hessians(x)
-        if self.solver.factorize(self.stiffness(x, Ke)):
+        A = self.stiffness(x, Ke)
+        t1 = time.perf_counter()
+        ok = self.solver.factorize(A)
+        self.timings["assembly"] += t1 - t0
+        self.timings["factorization"] += time.perf_counter() - t1
+        if ok:
             return True
         if not allow_projection:
             raise RuntimeError("stiffness matrix is not positive definite")
@@ -181,6 +190,7 @@ class StaticProblem:
         tol = s.tol if tol is None else tol
         max_iter = s.max_iter if max_iter is None else max_iter
         t0 = time.perf_counter()
+        self.timings = {"assembly": 0.0, "factorization": 0.0}
         x = np.array(self.mesh.vertices if x0 is None else x0, dtype=np.float64, copy=True)
         free = self.pattern.free_dofs
         r = self.residual(x, with_gravity)
@@ -274,13 +284,14 @@ class StaticProblem:
                             residual_history=np.array(history + [res]),
                             linear_solver=self.solver.backend, wall_s=time.perf_counter() - t0,
                             message=f"linear elasticity (largest strain {strain:.1e})",
-                            model="linear", max_strain=strain)
+                            model="linear", max_strain=strain, timings=dict(self.timings))
 
     def _result(self, x, converged, it, history, projected, t0, message):
         return StaticResult(x=x, converged=bool(converged), iterations=it,
                             rel_residual=float(history[-1]), residual_history=np.array(history),
                             linear_solver=self.solver.backend, projected_iterations=projected,
-                            wall_s=time.perf_counter() - t0, message=message)
+                            wall_s=time.perf_counter() - t0, message=message,
+                            timings=dict(self.timings))
 
 
 def _diagonal(d: np.ndarray):

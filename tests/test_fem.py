@@ -248,3 +248,23 @@ def test_cantilever_under_self_weight_converges_to_beam_theory():
     assert errors[0] > errors[1] > errors[2]
     assert errors[1] / errors[2] > 2.0
     assert errors[2] < 0.2
+
+
+def test_reference_forward_solve(shared_data):
+    """e547 at E 5e5, nu 0.45, rho 1000 with the default attachment (which selects exactly the
+    reference's fixed.txt) reproduces the reference static_eq_debug.veg to 1% of its max
+    displacement (SPEC section 6)."""
+    from physcomp.mesh_io import read_tetmesh
+    from physcomp.scene import Scene, fixed_mask
+
+    folder = shared_data / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
+    mesh = read_tetmesh(folder / "reconstruct_res.veg")
+    reference = read_tetmesh(folder / "static_eq_debug.veg").vertices
+    fixed = fixed_mask(mesh, Scene())
+    np.testing.assert_array_equal(np.flatnonzero(fixed), np.sort(np.loadtxt(folder / "fixed.txt", dtype=int)))
+    res = solve_static(mesh, Material(E=5e5, nu=0.45, rho=1000), fixed)
+    assert res.converged and res.iterations <= 200
+    dist = np.linalg.norm(res.x - reference, axis=1)
+    max_disp = np.linalg.norm(reference - mesh.vertices, axis=1).max()
+    assert dist.max() < 0.01 * max_disp
+    assert np.abs(res.x[fixed] - mesh.vertices[fixed]).max() == 0.0
