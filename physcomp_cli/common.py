@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import sys
+from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
@@ -67,3 +69,15 @@ def scene_from_options(fixed, fix_below):
     if fix_below is not None:
         return Scene(fix_below=fix_below)
     return Scene()
+
+
+# Options shared by the commands that simulate (simulate, optimize, tradeoff).
+MATERIAL_HELP = "Material preset of configs/materials.yaml (default: E 5e5, nu 0.45, rho 1000)."
+MaterialOption = Annotated[Optional[str], typer.Option("--material", help=MATERIAL_HELP)]
+EOption = Annotated[Optional[float], typer.Option("--E", help="Young's modulus [Pa].")]
+NuOption = Annotated[Optional[float], typer.Option("--nu", help="Poisson's ratio [-].")]
+RhoOption = Annotated[Optional[float], typer.Option("--rho", help="Density [kg/m^3].")]
+FixedOption = Annotated[Optional[Path], typer.Option(
+    "--fixed", help="File of 0-based vertex indices to fix (default: z < min z + 5 mm).")]
+FixBelowOption = Annotated[Optional[float], typer.Option(
+    "--fix-below", help="Fix vertices within this height of the lowest point [m].")]

@@ -7,9 +7,9 @@ from typing import Optional
 
 import typer
 
-from physcomp_cli.common import (console, err_console, material_from_options, scene_from_options,
-                                 user_errors)
-from physcomp_cli.simulate_cmd import MATERIAL_HELP
+from physcomp_cli.common import (EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
+                                 RhoOption, console, err_console, material_from_options,
+                                 scene_from_options, user_errors)
 
 
 def register(app: typer.Typer) -> None:
@@ -21,16 +21,14 @@ def register(app: typer.Typer) -> None:
         outdir: Path = typer.Option(..., "-o", "--output", help="Output folder OUTDIR."),
         task: Optional[str] = typer.Option(None, "--task", help="match, stand or both "
                                            "(default: the profile's, both)."),
-        material: Optional[str] = typer.Option(None, "--material", help=MATERIAL_HELP),
-        E: Optional[float] = typer.Option(None, "--E", help="Young's modulus [Pa]."),
-        nu: Optional[float] = typer.Option(None, "--nu", help="Poisson's ratio [-]."),
-        rho: Optional[float] = typer.Option(None, "--rho", help="Density [kg/m^3]."),
+        material: MaterialOption = None,
+        E: EOption = None,
+        nu: NuOption = None,
+        rho: RhoOption = None,
         target: Optional[Path] = typer.Option(None, "--target", help="Target tet mesh with the "
                                               "same vertices (default: TET itself)."),
-        fixed: Optional[Path] = typer.Option(None, "--fixed", help="File of 0-based vertex "
-                                             "indices to fix (default: z < min z + 5 mm)."),
-        fix_below: Optional[float] = typer.Option(None, "--fix-below", help="Fix vertices within "
-                                                  "this height of the lowest point [m]."),
+        fixed: FixedOption = None,
+        fix_below: FixBelowOption = None,
         optimizer: Optional[str] = typer.Option(None, "--optimizer", help="lbfgs, adam or gd."),
         max_iter: Optional[int] = typer.Option(None, "--max-iter", help="Fp iteration budget."),
         max_seconds: Optional[float] = typer.Option(None, "--max-seconds",

@@ -7,10 +7,9 @@ from typing import Optional
 
 import typer
 
-from physcomp_cli.common import (console, err_console, material_from_options, scene_from_options,
-                                 user_errors)
-
-MATERIAL_HELP = "Material preset of configs/materials.yaml (default: E 5e5, nu 0.45, rho 1000)."
+from physcomp_cli.common import (MATERIAL_HELP, EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
+                                 RhoOption, console, err_console, material_from_options,
+                                 scene_from_options, user_errors)
 
 
 def register(app: typer.Typer) -> None:
@@ -20,14 +19,12 @@ def register(app: typer.Typer) -> None:
         tet: Path = typer.Argument(..., metavar="TET", help="Tet mesh (.vtu .msh .mesh .veg), "
                                    "used at its own coordinates (never rescaled)."),
         output: Path = typer.Option(..., "-o", "--output", help="Output STATIC.vtu."),
-        material: Optional[str] = typer.Option(None, "--material", help=MATERIAL_HELP),
-        E: Optional[float] = typer.Option(None, "--E", help="Young's modulus [Pa]."),
-        nu: Optional[float] = typer.Option(None, "--nu", help="Poisson's ratio [-]."),
-        rho: Optional[float] = typer.Option(None, "--rho", help="Density [kg/m^3]."),
-        fixed: Optional[Path] = typer.Option(None, "--fixed", help="File of 0-based vertex "
-                                             "indices to fix (default: z < min z + 5 mm)."),
-        fix_below: Optional[float] = typer.Option(None, "--fix-below", help="Fix vertices within "
-                                                  "this height of the lowest point [m]."),
+        material: MaterialOption = None,
+        E: EOption = None,
+        nu: NuOption = None,
+        rho: RhoOption = None,
+        fixed: FixedOption = None,
+        fix_below: FixBelowOption = None,
         tol: Optional[float] = typer.Option(None, "--tol", help="Residual tolerance relative "
                                             "to the gravity force (default 1e-6)."),
         max_iter: Optional[int] = typer.Option(None, "--max-iter", help="Newton iteration cap "
