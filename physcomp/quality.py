@@ -88,38 +88,71 @@ def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
-    """``n`` points (n, 3) uniformly distributed by area on a triangle surface, plus its vertices.
+    """``n`` points uniformly distributed by area on a triangle surface, plus its vertices.
 
-    Deterministic for a given ``seed``. The vertices of the faces are included so that
-    corners and tips are represented.
+    Returns points (n + K, 3), deterministic for a given ``seed``; the K used
+    vertices are included so that corners and tips count.
     """
     tri = vertices[faces]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     rng = np.random.default_rng(seed)
-    if area.sum() > 0:
-        pick = rng.choice(len(faces), size=n, p=area / area.sum())
-        r = rng.random((n, 2))
-        flip = r.sum(axis=1) > 1
-        r[flip] = 1 - r[flip]
-        t = tri[pick]
-        pts = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
-    else:
-        pts = np.zeros((0, 3))
+    pick = rng.choice(len(faces), size=n, p=area / area.sum()) if area.sum() > 0 else \
+        np.zeros(0, dtype=np.int64)
+    r = rng.random((len(pick), 2))
+    flip = r.sum(axis=1) > 1
+    r[flip] = 1 - r[flip]
+    t = tri[pick]
+    pts = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
     return np.concatenate([pts, vertices[np.unique(faces)]])
 
 
-def hausdorff_distance(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.ndarray,
-                       n_samples: int = 200_000, seed: int = 0) -> float:
-    """Symmetric Hausdorff distance between two triangle surfaces (same units as the input).
+def _distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                          samples: np.ndarray, chunk: int = 20_000) -> np.ndarray:
+    """Exact distance (P,) from points (P, 3) to a triangle surface.
 
-    Estimated from ``n_samples`` area-uniform points (plus the vertices) on each
-    surface, each matched to the nearest sample of the other. Matching to samples
-    rather than to the exact surface over-estimates each distance by at most the
-    sample spacing (about sqrt(area / n_samples)), so the estimate errs on the
-    safe side for an acceptance bound of a few sample spacings or more.
+    The distance to the nearest of the surface's sample points bounds the true one
+    from above, so only faces whose centroid lies within that bound plus the face's
+    circumradius (about its centroid) can be nearest; the exact point-triangle
+    distance is taken over those.
+    """
+    from trimesh.triangles import closest_point
+
+    tri = vertices[faces]
+    centroid = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centroid[:, None], axis=2).max(axis=1)
+    bound = cKDTree(samples).query(points, workers=-1)[0]
+    faces_tree = cKDTree(centroid)
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):
+        p, b = points[s:s + chunk], bound[s:s + chunk]
+        cand = faces_tree.query_ball_point(p, b + radius.max(), workers=-1)
+        owner = np.repeat(np.arange(len(p)), [len(c) for c in cand])
+        face = np.concatenate(cand).astype(np.int64)
+        keep = np.linalg.norm(centroid[face] - p[owner], axis=1) <= b[owner] + radius[face]
+        owner, face = owner[keep], face[keep]
+        d = np.linalg.norm(closest_point(tri[face], p[owner]) - p[owner], axis=1)
+        best = np.full(len(p), np.inf)
+        np.minimum.at(best, owner, d)
+        out[s:s + chunk] = best
+    return out
+
+
+def directed_hausdorff(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.ndarray,
+                       n_samples: int = 100_000, seed: int = 0) -> float:
+    """How far surface A strays from surface B: max over A of the distance to B.
+
+    The maximum, over ``n_samples`` area-uniform points (plus the vertices) of A, of the
+    exact distance to B. It can miss a sharp peak between the points by at most the
+    sample spacing (about sqrt(area / n_samples)).
     """
     pa = sample_surface(va, fa, n_samples, seed)
     pb = sample_surface(vb, fb, n_samples, seed + 1)
-    d_ab = cKDTree(pb).query(pa, workers=-1)[0].max()
-    d_ba = cKDTree(pa).query(pb, workers=-1)[0].max()
-    return float(max(d_ab, d_ba))
+    return float(_distances_to_surface(pa, vb, fb, pb).max())
+
+
+def hausdorff_distance(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.ndarray,
+                       n_samples: int = 100_000, seed: int = 0) -> float:
+    """Symmetric Hausdorff distance between two triangle surfaces (same units as the input);
+    see :func:`directed_hausdorff` for the sampling."""
+    return max(directed_hausdorff(va, fa, vb, fb, n_samples, seed),
+               directed_hausdorff(vb, fb, va, fa, n_samples, seed))

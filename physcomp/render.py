@@ -52,8 +52,8 @@ class Camera:
     """Diffuse intensity in [0, 1]."""
 
 
-#: Candidate (triangle, pixel) pairs rasterized per batch (bounds memory to ~100 MB).
-_BATCH = 1 << 22
+#: Candidate (triangle, pixel) pairs rasterized per batch (bounds the working memory to ~150 MB).
+_BATCH = 1 << 20
 
 
 def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings()) -> Camera:
@@ -68,6 +68,68 @@ def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings
                   diffuse=settings.diffuse)
 
 
+def _rasterize(u: np.ndarray, v: np.ndarray, depth: np.ndarray, size: int) -> np.ndarray:
+    """Nearest triangle per pixel (size * size,) int, -1 where none covers the pixel centre.
+
+    u, v: image coordinates (F, 3) of the triangle corners in pixels (column, row; pixel
+    (i, j) has its centre at (j + 0.5, i + 0.5)); depth: (F, 3), nearer is smaller.  The
+    candidates are the pixels of each triangle's bounding box, generated face by face, so
+    every per-face quantity is spread to them with np.repeat; barycentric coordinates and
+    depth are affine in the pixel position (per-face plane coefficients).
+    """
+    area2 = (u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (u[:, 2] - u[:, 0]) * (v[:, 1] - v[:, 0])
+    ok = np.abs(area2) > 1e-12  # degenerate in the image plane: covers no pixel centre
+    inv = np.where(ok, 1.0 / np.where(ok, area2, 1.0), 0.0)
+    # w_k(pu, pv) = a_k pu + b_k pv + c_k for k = 0, 1 (edge function of the opposite edge).
+    coef = []
+    for i, j in ((1, 2), (2, 0)):
+        coef.append(((v[:, i] - v[:, j]) * inv, (u[:, j] - u[:, i]) * inv,
+                     (u[:, i] * v[:, j] - u[:, j] * v[:, i]) * inv))
+    # depth = d2 + w0 (d0 - d2) + w1 (d1 - d2), affine in (pu, pv) as well.
+    plane_d = [coef[0][k] * (depth[:, 0] - depth[:, 2]) + coef[1][k] * (depth[:, 1] - depth[:, 2])
+               for k in range(3)]
+    plane_d[2] = plane_d[2] + depth[:, 2]
+
+    col0 = np.clip(np.ceil(u.min(axis=1) - 0.5), 0, size).astype(np.int64)
+    col1 = np.clip(np.floor(u.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    row0 = np.clip(np.ceil(v.min(axis=1) - 0.5), 0, size).astype(np.int64)
+    row1 = np.clip(np.floor(v.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    width = np.maximum(col1 - col0 + 1, 0)
+    counts = np.where(ok, width * np.maximum(row1 - row0 + 1, 0), 0)
+    live = np.nonzero(counts)[0]
+
+    zbuf = np.full(size * size, np.inf)
+    face_id = np.full(size * size, -1, dtype=np.int64)
+    ends = np.cumsum(counts[live])
+    starts = np.searchsorted(ends, np.arange(0, ends[-1] if len(ends) else 0, _BATCH), side="right")
+    for lo_i, hi_i in zip(starts, np.append(starts[1:], len(live))):
+        f = live[lo_i:hi_i]
+        if not len(f):
+            continue
+        n = counts[f]
+
+        def spread(q):
+            return np.repeat(q[f], n)
+
+        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        w = spread(width)
+        drow = local // w
+        col = spread(col0) + local - drow * w
+        row = spread(row0) + drow
+        pu, pv = col + 0.5, row + 0.5
+        w0 = spread(coef[0][0]) * pu + spread(coef[0][1]) * pv + spread(coef[0][2])
+        w1 = spread(coef[1][0]) * pu + spread(coef[1][1]) * pv + spread(coef[1][2])
+        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w0 + w1 <= 1.0 + 1e-9)
+        d = (spread(plane_d[0]) * pu + spread(plane_d[1]) * pv + spread(plane_d[2]))[inside]
+        flat = (row * size + col)[inside]
+        face = np.repeat(f, n)[inside]
+        # Keep the nearest: a later batch's nearer candidate overwrites an earlier winner.
+        np.minimum.at(zbuf, flat, d)
+        nearest = d == zbuf[flat]
+        face_id[flat[nearest]] = face[nearest]
+    return face_id
+
+
 def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
     """Render triangles with the camera into a size x size image.
 
@@ -79,49 +141,7 @@ def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
     pix = 2.0 * camera.half_width / size
     u = (p[..., 0] - camera.center[0] + camera.half_width) / pix  # column coordinate (F, 3)
     v = (camera.center[1] + camera.half_width - p[..., 2]) / pix  # row coordinate (F, 3)
-    depth = p[..., 1]
-    area2 = (u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (u[:, 2] - u[:, 0]) * (v[:, 1] - v[:, 0])
-    col0 = np.clip(np.ceil(u.min(axis=1) - 0.5), 0, size).astype(np.int64)
-    col1 = np.clip(np.floor(u.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
-    row0 = np.clip(np.ceil(v.min(axis=1) - 0.5), 0, size).astype(np.int64)
-    row1 = np.clip(np.floor(v.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
-    width = np.maximum(col1 - col0 + 1, 0)
-    counts = width * np.maximum(row1 - row0 + 1, 0)
-    counts[np.abs(area2) < 1e-12] = 0  # degenerate in the image plane: covers no pixel centre
-    live = np.nonzero(counts)[0]
-
-    zbuf = np.full(size * size, np.inf)
-    pix_all, depth_all, face_all = [], [], []
-    ends = np.cumsum(counts[live])
-    starts = np.searchsorted(ends, np.arange(0, ends[-1] if len(ends) else 0, _BATCH), side="right")
-    for lo_i, hi_i in zip(starts, np.append(starts[1:], len(live))):
-        f = live[lo_i:hi_i]
-        if not len(f):
-            continue
-        n = counts[f]
-        face = np.repeat(f, n)
-        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        col = col0[face] + local % width[face]
-        row = row0[face] + local // width[face]
-        pu, pv = col + 0.5, row + 0.5
-        uf, vf = u[face], v[face]
-        # Barycentric coordinates from the edge functions of the two opposite vertices.
-        w0 = ((uf[:, 1] - pu) * (vf[:, 2] - pv) - (uf[:, 2] - pu) * (vf[:, 1] - pv)) / area2[face]
-        w1 = ((uf[:, 2] - pu) * (vf[:, 0] - pv) - (uf[:, 0] - pu) * (vf[:, 2] - pv)) / area2[face]
-        w2 = 1.0 - w0 - w1
-        inside = (w0 >= -1e-9) & (w1 >= -1e-9) & (w2 >= -1e-9)
-        d = np.einsum("ij,ij->i", np.stack([w0, w1, w2], axis=1)[inside], depth[face[inside]])
-        flat = row[inside] * size + col[inside]
-        np.minimum.at(zbuf, flat, d)
-        pix_all.append(flat)
-        depth_all.append(d)
-        face_all.append(face[inside])
-
-    face_id = np.full(size * size, -1, dtype=np.int64)
-    if pix_all:
-        flat, d, face = (np.concatenate(a) for a in (pix_all, depth_all, face_all))
-        nearest = d == zbuf[flat]
-        face_id[flat[nearest]] = face[nearest]
+    face_id = _rasterize(u, v, p[..., 1], size)
     mask = face_id >= 0
 
     normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])

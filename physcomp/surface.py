@@ -10,13 +10,15 @@ these functions make them ready for the mesher and the SPEC section 2 convention
 - :func:`up_rotation` and :func:`normalize` put the shape z-up, longest side
   ``size_m``, x/y centred at 0, min z at 0;
 - :func:`sheet_faces` and :func:`thicken_sheets` give zero-thickness sheets
-  (leaves, petals) a minimum thickness so that they become thin solids;
+  (leaves, petals, cloth) a minimum thickness so that they become thin solids;
 - :func:`flatten_base` clips the bottom of the shape to a flat base.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from physcomp.quality import cell_components
@@ -114,47 +116,54 @@ def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
 
 
 def winding_numbers(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
-                    chunk_bytes: float = 1e8) -> np.ndarray:
+                    chunk: int = 2_000_000) -> np.ndarray:
     """Generalized winding number (P,) of a triangle surface at points (P, 3).
 
     Sum of the signed solid angles of the triangles over 4 pi (Van Oosterom and
     Strackee): 1 inside and 0 outside a closed outward surface, about +-1/2 on
-    either side of an open sheet. Computed in chunks of points of about
-    ``chunk_bytes`` of temporaries.
+    either side of an open sheet. Every term of the formula is expanded in p
+    (e.g. det[A-p, B-p, C-p] = det[A, B, C] - p . (AxB + BxC + CxA)), so that the
+    (P, M) point-face interactions are matrix products; ``chunk`` bounds the number
+    of interactions held at once. Coordinates should be of order 1 (normalized).
     """
-    tri = vertices[faces]  # (M, 3, 3)
-    step = max(1, int(chunk_bytes // (len(faces) * 3 * 3 * 8 * 4)))
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    det = np.einsum("mk,mk->m", a, np.cross(b, c))
+    nsum = np.cross(a, b) + np.cross(b, c) + np.cross(c, a)
+    sq = [np.einsum("mk,mk->m", u, v) for u, v in ((a, a), (b, b), (c, c), (a, b), (a, c), (b, c))]
+    step = max(1, chunk // max(len(faces), 1))
     out = np.empty(len(points))
     for s in range(0, len(points), step):
-        d = tri[None] - points[s:s + step, None, None, :]  # (p, M, 3 corners, 3)
-        length = np.linalg.norm(d, axis=-1)
-        a, b, c = d[:, :, 0], d[:, :, 1], d[:, :, 2]
-        la, lb, lc = length[..., 0], length[..., 1], length[..., 2]
-        num = np.einsum("pmk,pmk->pm", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("pmk,pmk->pm", a, b) * lc
-               + np.einsum("pmk,pmk->pm", a, c) * lb + np.einsum("pmk,pmk->pm", b, c) * la)
-        out[s:s + step] = 2.0 * np.arctan2(num, den).sum(axis=1) / (4.0 * np.pi)
+        p = points[s:s + step]
+        pp = np.einsum("pk,pk->p", p, p)[:, None]
+        pa, pb, pc = p @ a.T, p @ b.T, p @ c.T
+        la = np.sqrt(np.maximum(sq[0] - 2 * pa + pp, 0))
+        lb = np.sqrt(np.maximum(sq[1] - 2 * pb + pp, 0))
+        lc = np.sqrt(np.maximum(sq[2] - 2 * pc + pp, 0))
+        num = det - p @ nsum.T
+        den = (la * lb * lc + (sq[3] - pa - pb + pp) * lc + (sq[4] - pa - pc + pp) * lb
+               + (sq[5] - pb - pc + pp) * la)
+        out[s:s + step] = np.arctan2(num, den).sum(axis=1) / (2.0 * np.pi)
     return out
 
 
 def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
-                threshold: float = 0.75, max_samples: int = 512, seed: int = 0) -> np.ndarray:
-    """Mask (M,) of faces that belong to zero-thickness sheets enclosing no volume.
+                threshold: float = 0.75, max_samples: int = 128, seed: int = 0) -> np.ndarray:
+    """Mask (M,) of faces of zero-thickness sheets: open surfaces enclosing no volume.
 
-    A face of a closed surface has winding number about 1 on one side and 0 on the
-    other; a face of an open sheet about 1/2 on both (the mesher, which keeps
-    space of winding number above 1/2, would drop it). Up to ``max_samples`` faces
-    (a seeded random subset) are probed at distance ``probe`` (vertex units) on both
-    sides along their normal: a sample is a sheet where both |w| are below
-    ``threshold``. Every face takes the verdict of the nearest sampled face
-    centroid. A closed surface (every edge used by two faces) has no sheets.
+    The test uses the generalized winding number w, as the mesher does (it keeps
+    space where w > 1/2). A face of a solid has |w| about 1 just behind it and 0 just
+    in front; a face of an open sheet about 1/2 on both sides (0 for a sheet stored
+    twice with opposite windings), so the mesher would drop it. Up to
+    ``max_samples`` faces (a seeded random subset of those with positive area) are
+    probed at distance ``probe`` (vertex units) on both sides along their normal; a
+    sample is a sheet where both |w| are below ``threshold``. Every face takes the
+    verdict of the nearest sampled face centroid. Thin but closed parts are solids
+    here: their thickness is left to the mesher's envelope.
     """
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
     area = face_areas(vertices, faces)
-    if np.all(counts != 1):
-        return np.zeros(len(faces), dtype=bool)
     good = np.flatnonzero(area > 0)
+    if len(good) == 0:
+        return np.zeros(len(faces), dtype=bool)
     rng = np.random.default_rng(seed)
     sample = good if len(good) <= max_samples else rng.choice(good, max_samples, replace=False)
     t = vertices[faces[sample]]
@@ -162,10 +171,39 @@ def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     centroid = t.mean(axis=1)
     w = winding_numbers(np.concatenate([centroid + probe * normal, centroid - probe * normal]),
-                        vertices, faces)
-    is_sheet = np.maximum(np.abs(w[:len(sample)]), np.abs(w[len(sample):])) < threshold
+                        vertices, faces).reshape(2, -1)
+    sheet = np.abs(w).max(axis=0) < threshold
     nearest = cKDTree(centroid).query(vertices[faces].mean(axis=1))[1]
-    return is_sheet[nearest]
+    return sheet[nearest]
+
+
+def consistent_winding(faces: np.ndarray) -> np.ndarray:
+    """Faces (M, 3) with some flipped so that neighbours across manifold edges agree.
+
+    Two faces sharing an edge agree when they traverse it in opposite directions.
+    On the double cover (each face once as is and once flipped, linked where the
+    choices agree) every orientable patch splits into two components, one per
+    global orientation; each face keeps the choice of the lower-labelled one.
+    """
+    m = len(faces)
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    owner = np.repeat(np.arange(m), 3)
+    _, inverse, counts = np.unique(np.sort(directed, axis=1), axis=0, return_inverse=True,
+                                   return_counts=True)
+    inverse = inverse.ravel()
+    manifold = counts[inverse] == 2
+    order = np.argsort(inverse[manifold], kind="stable")
+    f, d = owner[manifold][order].reshape(-1, 2), directed[manifold][order].reshape(-1, 2, 2)
+    agree = d[:, 0, 0] != d[:, 1, 0]  # opposite traversal: same orientation
+    flip = (~agree).astype(np.int64)
+    rows = np.concatenate([f[:, 0], f[:, 0] + m])
+    cols = np.concatenate([f[:, 1] + m * flip, f[:, 1] + m * (1 - flip)])
+    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(2 * m, 2 * m))
+    labels = connected_components(graph, directed=False)[1]
+    flipped = labels[m:] < labels[:m]
+    out = faces.copy()
+    out[flipped] = out[flipped][:, ::-1]
+    return out
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -184,17 +222,14 @@ def thicken_sheets(vertices: np.ndarray, faces: np.ndarray, sheet: np.ndarray,
     """Replace the sheet faces (mask (M,)) by a closed thin solid of the given thickness.
 
     The sheet is offset by +-thickness/2 along its vertex normals (computed over the
-    sheet faces, winding made consistent first), the lower copy reversed, and the
+    sheet faces, duplicates dropped and winding made consistent first), the lower copy reversed, and the
     two copies stitched along the sheet's boundary edges. The other faces are kept.
     Returns (V, F) without unreferenced vertices; the solid may self-intersect
     where the sheet is curved more tightly than the thickness (the mesher copes).
     """
-    import trimesh
-
-    rest = faces[~sheet]
-    sheet_mesh = trimesh.Trimesh(vertices, faces[sheet], process=False)
-    trimesh.repair.fix_winding(sheet_mesh)
-    sf = np.asarray(sheet_mesh.faces, dtype=np.int64)
+    rest, sf = faces[~sheet], faces[sheet]
+    # Duplicate faces (a two-sided sheet stored twice) would cancel the normals.
+    sf = consistent_winding(sf[np.sort(np.unique(np.sort(sf, axis=1), axis=0, return_index=True)[1])])
     offset = 0.5 * thickness * vertex_normals(vertices, sf)
     n = len(vertices)
     top, bottom = vertices + offset, vertices - offset

@@ -1,14 +1,104 @@
-"""`physcomp tradeoff`."""
+"""`physcomp tradeoff MESH... -o OUT`: speed versus accuracy over a grid of settings."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import List, Optional
+
 import typer
 
-from physcomp_cli.common import not_yet
+from physcomp_cli.common import (console, err_console, material_from_options, scene_from_options,
+                                 user_errors)
+from physcomp_cli.simulate_cmd import MATERIAL_HELP
+
+#: Columns of the printed table: (tradeoff.csv column, header, number format).
+SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
+         ("ours_shape_err_m", "shape m", ".2e"), ("ours_stress_rel_err", "stress rel", ".2e"),
+         ("ours_image_l1_err", "image L1", ".2e"), ("ours_stand_agree", "stand", "d"),
+         ("opt_rms_m", "opt RMS m", ".2e"))
+
+
+def _items(text: str, convert, option: str) -> tuple:
+    from physcomp.errors import ConfigError
+
+    try:
+        return tuple(convert(v.strip()) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(f"{option}: expected a comma-separated list, got {text!r}") from None
+
+
+def format_table(frame) -> str:
+    """The tradeoff table as plain text: one line per (mesh, setting), the ours-variant errors."""
+    import pandas as pd
+
+    def cell(value, fmt):
+        if value is None or (not isinstance(value, str) and pd.isna(value)):
+            return "-"
+        return format(int(value) if fmt == "d" else float(value), fmt)
+
+    rows = []
+    for _, row in frame.iterrows():
+        status = "" if row["status"] == "ok" else f" FAILED: {row['error']}"
+        rows.append([row["mesh"], row["label"] + status, *(cell(row[c], f) for c, _, f in SHOWN),
+                     "yes" if row["pareto"] else "no"])
+    table = pd.DataFrame(rows, columns=["mesh", "setting", *(h for _, h, _ in SHOWN), "Pareto"])
+    return ("errors of the ours variant against the reference (tradeoff.csv has all columns)\n"
+            + table.to_string(index=False))
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("tradeoff", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-    def tradeoff():
-        """Not yet available."""
-        not_yet("tradeoff")
+    @app.command("tradeoff")
+    @user_errors
+    def tradeoff(
+        meshes: List[Path] = typer.Argument(..., metavar="MESH...", help="Surfaces (tetrahedralized "
+                                            "and normalized per resolution) or tet meshes (used "
+                                            "as given, at their own scale)."),
+        output: Path = typer.Option(..., "-o", "--output", help="Output folder OUT."),
+        knobs: str = typer.Option("resolution,tol,iterations", "--knobs",
+                                  help="Knobs varied one at a time around --base-profile."),
+        profiles: str = typer.Option("fast,paper,accurate", "--profiles",
+                                     help="Profiles run as grid points."),
+        resolutions: str = typer.Option("fast,paper,fine", "--resolutions",
+                                        help="Values of the resolution knob, coarse to fine."),
+        tols: str = typer.Option("1e-4,1e-6,1e-8", "--tols", help="Values of the tol knob."),
+        iterations: str = typer.Option("5,20,100", "--iterations",
+                                       help="Values of the iterations knob (Fp budget)."),
+        base_profile: str = typer.Option("paper", "--base-profile",
+                                         help="Profile each knob varies around."),
+        reference_profile: str = typer.Option("accurate", "--reference-profile",
+                                              help="Profile the reference starts from (every "
+                                              "knob then at its finest value)."),
+        task: str = typer.Option("match", "--task", help="Optimization task: match, stand, both."),
+        sets: List[str] = typer.Option([], "--set", help="Override a setting at every grid point "
+                                       "(applied before the knob): section.field=value, e.g. "
+                                       "optimize.max_seconds=60; repeatable."),
+        material: Optional[str] = typer.Option(None, "--material", help=MATERIAL_HELP),
+        E: Optional[float] = typer.Option(None, "--E", help="Young's modulus [Pa]."),
+        nu: Optional[float] = typer.Option(None, "--nu", help="Poisson's ratio [-]."),
+        rho: Optional[float] = typer.Option(None, "--rho", help="Density [kg/m^3]."),
+        fixed: Optional[Path] = typer.Option(None, "--fixed", help="File of 0-based vertex "
+                                             "indices to fix, for every mesh (default: "
+                                             "z < min z + 5 mm)."),
+        fix_below: Optional[float] = typer.Option(None, "--fix-below", help="Fix vertices within "
+                                                  "this height of the lowest point [m]."),
+    ):
+        """Run the stages over a grid of settings; write OUT/tradeoff.csv and OUT/tradeoff.png.
+
+        The finest setting is the reference; every other setting gets its wall time and the
+        error of each metric against it (docs/tradeoff.md defines the columns)."""
+        from physcomp_cli.run_cmd import parse_sets
+        from pipelines.tradeoff import TradeoffSettings, profile_placement, run_tradeoff
+
+        settings = TradeoffSettings(
+            base_profile=base_profile, reference_profile=reference_profile,
+            profiles=_items(profiles, str, "--profiles"), knobs=_items(knobs, str, "--knobs"),
+            resolutions=_items(resolutions, str, "--resolutions"),
+            tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
+            task=task, overrides=parse_sets(sets))
+        frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
+                             scene=scene_from_options(fixed, fix_below), settings=settings,
+                             progress=lambda msg: err_console.print(f"running {msg}", markup=False))
+        console.print(format_table(frame), markup=False, soft_wrap=True)
+        for line in profile_placement(frame):
+            console.print(line, markup=False, soft_wrap=True)
+        console.print(f"wrote {output / 'tradeoff.csv'} and {output / 'tradeoff.png'}", markup=False)

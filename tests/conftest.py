@@ -35,7 +35,7 @@ def box_mesh(nx: int = 2, ny: int = 2, nz: int = 2, size=(1.0, 1.0, 1.0)) -> Tet
             for k in range(nz):
                 c = [vid(i + a, j + b, k + d) for a in (0, 1) for b in (0, 1) for d in (0, 1)]
                 # Kuhn split of the cube along its main diagonal c[0]-c[7].
-                for p in ([1, 3], [1, 5], [2, 3], [2, 6], [4, 5], [4, 6]):
+                for p in ((1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2)):
                     path = [c[0], c[p[0]], c[p[0] | p[1]], c[7]]
                     cube.append(path)
     return TetMesh.oriented(grid, np.array(cube))

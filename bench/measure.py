@@ -1,0 +1,123 @@
+"""What the benchmarks share: child-process measurement, box meshes, the e547 example, timed solves.
+
+Every measurement runs in a fresh (spawned) Python process, so its peak memory is its own
+(its jobs call :func:`warm_up` first, so one-time start-up costs stay out of the timings):
+``peak_rss_mb`` is that process's resource.getrusage ru_maxrss (the whole process, the
+interpreter and imported libraries included: about 150-250 MB of it is the baseline), or the
+largest of its own children's (the fTetWild process of tetrahedralize) where that is higher.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from physcomp.material import Material
+from physcomp.tetmesh import TetMesh
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+E547 = SHARED / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
+MESHES = SHARED / "meshes"
+#: The e547 example's material (SPEC section 6) and the default material of 1 m shapes.
+E547_MATERIAL = Material(E=5e5, nu=0.45, rho=1000)
+
+#: Kuhn split of a cube into 6 tets along its diagonal corner 0 -> corner 7 (corner bits x y z).
+_KUHN = np.array([[0, a, a | b, 7] for a, b in ((1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2))])
+
+
+def measure(func, *args, **kwargs) -> dict:
+    """Run ``func(*args, **kwargs)`` (returning a dict) in a fresh spawned process.
+
+    Returns that dict plus ``wall_s`` (of the call) and ``peak_rss_mb`` (the child's peak).
+    """
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(_child, func, args, kwargs).result()
+
+
+def _child(func, args, kwargs) -> dict:
+    t0 = time.perf_counter()
+    out = dict(func(*args, **kwargs))
+    out["wall_s"] = time.perf_counter() - t0
+    out["peak_rss_mb"] = max(resource.getrusage(who).ru_maxrss for who in
+                             (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024.0
+    return out
+
+
+def box_mesh(n: int, size: float = 1.0) -> TetMesh:
+    """A cube [0, size]^3 [m] of n^3 sub-cubes, 6 tets each (6 n^3 tets, (n+1)^3 vertices)."""
+    xs = np.linspace(0.0, size, n + 1)
+    vertices = np.stack(np.meshgrid(xs, xs, xs, indexing="ij"), axis=-1).reshape(-1, 3)
+    i, j, k = np.meshgrid(*(np.arange(n),) * 3, indexing="ij")
+    base = ((i * (n + 1) + j) * (n + 1) + k).ravel()                       # (C,)
+    bits = np.arange(8)
+    corner = ((bits >> 2) & 1) * (n + 1) ** 2 + ((bits >> 1) & 1) * (n + 1) + (bits & 1)
+    tets = base[:, None, None] + corner[_KUHN][None]                       # (C, 6, 4)
+    return TetMesh.oriented(vertices, tets.reshape(-1, 4))
+
+
+def box_n_for_tets(n_tets: int) -> int:
+    """The box subdivision whose 6 n^3 tets come nearest ``n_tets``."""
+    return max(1, int(round((n_tets / 6.0) ** (1.0 / 3.0))))
+
+
+def e547_fixed(n_vertices: int) -> np.ndarray:
+    """The e547 example's attachment: fixed.txt (0-based indices) as an (N,) bool mask."""
+    mask = np.zeros(n_vertices, dtype=bool)
+    mask[np.loadtxt(E547 / "fixed.txt", dtype=np.int64, ndmin=1)] = True
+    return mask
+
+
+def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, solver=None) -> dict:
+    """One cold static solve under gravity, its wall time split into parts [s].
+
+    setup (sparse pattern, masses), assembly (element Hessians and the sparse fill),
+    factorization (numeric, and the symbolic analysis on the first), the rest (forces,
+    energies, line search, triangular solves); plus Newton iterations and convergence.
+    """
+    from physcomp.static import SolverSettings, StaticProblem
+
+    t0 = time.perf_counter()
+    problem = StaticProblem(mesh, material, fixed, solver or SolverSettings())
+    setup = time.perf_counter() - t0
+    spent = {"assembly": 0.0, "factorization": 0.0}
+
+    def timed(part, func):
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return func(*args, **kwargs)
+            finally:
+                spent[part] += time.perf_counter() - t
+        return wrapper
+
+    # Instance-level wrappers: the solver code itself is unchanged.
+    problem.element_hessians = timed("assembly", problem.element_hessians)
+    problem.pattern.matrix = timed("assembly", problem.pattern.matrix)
+    problem.solver.factorize = timed("factorization", problem.solver.factorize)
+    res = problem.solve()
+    return {"setup_s": setup, "assembly_s": spent["assembly"],
+            "factorization_s": spent["factorization"],
+            "rest_s": res.wall_s - spent["assembly"] - spent["factorization"],
+            "solve_s": res.wall_s, "newton_iterations": res.iterations,
+            "converged": res.converged, "rel_residual": res.rel_residual,
+            "linear_solver": res.linear_solver, "n_tets": mesh.n_tets,
+            "n_vertices": mesh.n_vertices, "x": res.x}
+
+
+def warm_up() -> None:
+    """Solve a 48-tet box once, so that one-time costs (numba's compiled kernels are loaded
+    from its cache on first use) stay out of the timings that follow in this process."""
+    from physcomp.scene import Scene, fixed_mask
+
+    mesh = box_mesh(2)
+    timed_forward_solve(mesh, E547_MATERIAL, fixed_mask(mesh, Scene()))
+
+
+def fit_exponent(n: np.ndarray, t: np.ndarray) -> float:
+    """Slope of the least-squares line of log t against log n (cost ~ n^slope)."""
+    return float(np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(t, float)), 1)[0])

@@ -1,0 +1,211 @@
+"""Reading and writing surface and tetrahedral meshes.
+
+Surfaces (.obj .ply .stl .off .glb .gltf) are read with trimesh, scenes flattened
+into one mesh, and welded (vertices at identical positions merged: loaders split
+them at UV and normal seams). Tet meshes: .vtu .msh .mesh through meshio and Vega
+.veg with its own reader/writer (SPEC section 2; 1-based indices). Every reader
+raises :class:`~physcomp.errors.InputError` naming the file on a missing,
+unreadable, empty or non-finite mesh; every writer writes a temporary file in the
+target folder and renames it, so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from physcomp.errors import InputError
+from physcomp.surface import weld
+from physcomp.tetmesh import TetMesh
+
+SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+TET_SUFFIXES = (".vtu", ".msh", ".mesh", ".veg")
+#: meshio format names of the tet formats it handles (read, write).
+_MESHIO_FORMATS = {".vtu": ("vtu", "vtu"), ".msh": ("gmsh", "gmsh22"), ".mesh": ("medit", "medit")}
+
+
+def mesh_kind(path: str | Path) -> str:
+    """``"surface"`` or ``"tets"`` from the file suffix; InputError for anything else."""
+    suffix = Path(path).suffix.lower()
+    if suffix in SURFACE_SUFFIXES:
+        return "surface"
+    if suffix in TET_SUFFIXES:
+        return "tets"
+    known = " ".join(SURFACE_SUFFIXES + TET_SUFFIXES)
+    raise InputError(path, f"unknown mesh format {suffix or '(no suffix)'!r} (known: {known})")
+
+
+def _existing(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "no such file")
+    return path
+
+
+def _check_finite(path: Path, vertices: np.ndarray) -> None:
+    if not np.all(np.isfinite(vertices)):
+        raise InputError(path, "vertex coordinates are not all finite (NaN or inf)")
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path):
+    """Yield a temporary path beside ``path`` (same suffix); rename it to ``path`` on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) float64 and triangles (M, 3) int64 of a surface file, welded.
+
+    Scenes are flattened with their transforms; polygons are triangulated by the
+    loader; nothing else is repaired (no faces are dropped).
+    """
+    import trimesh
+
+    path = _existing(path)
+    if mesh_kind(path) != "surface":
+        raise InputError(path, "not a surface mesh format")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types on corrupt files
+        raise InputError(path, f"cannot read as a mesh ({type(exc).__name__}: {exc})") from None
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    if len(faces) == 0:
+        raise InputError(path, "no triangles could be read (empty or not a mesh)")
+    _check_finite(path, vertices)
+    return weld(vertices, faces)
+
+
+def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """Write a triangle surface as .obj or .stl (by suffix)."""
+    import trimesh
+
+    path = Path(path)
+    if path.suffix.lower() not in (".obj", ".stl"):
+        raise InputError(path, "surfaces are written as .obj or .stl")
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    with atomic_output(path) as tmp:
+        mesh.export(tmp)
+
+
+def read_veg(path: str | Path) -> tuple[TetMesh, dict | None]:
+    """A Vega .veg tet mesh and its material ({density, E, nu} or None).
+
+    Vertex order is kept exactly (1-based ids in the file, 0-based here), so index
+    lists such as fixed.txt stay valid; tets are flipped where negatively oriented.
+    """
+    path = _existing(path)
+    lines = [ln.strip() for ln in path.read_text().splitlines()]
+    lines = [ln for ln in lines if ln and not ln.startswith("#")]
+    upper = [ln.upper() for ln in lines]
+
+    def block(keyword: str, width: int, skip: int) -> np.ndarray:
+        if keyword not in upper:
+            raise InputError(path, f"no {keyword} section")
+        start = upper.index(keyword) + skip
+        try:
+            count = int(lines[start].split()[0])
+            rows = np.array(" ".join(lines[start + 1:start + 1 + count]).split(), dtype=np.float64)
+            rows = rows.reshape(count, width + 1)
+        except (IndexError, ValueError):
+            raise InputError(path, f"malformed {keyword} section") from None
+        return rows[:, 1:]
+
+    vertices = block("*VERTICES", 3, 1)
+    tets = block("*ELEMENTS", 4, 2).astype(np.int64) - 1
+    if len(tets) == 0:
+        raise InputError(path, "the file holds no tets")
+    if tets.min() < 0 or tets.max() >= len(vertices):
+        raise InputError(path, "tet vertex ids out of range")
+    _check_finite(path, vertices)
+    material = None
+    for ln in lines:
+        if ln.upper().startswith("ENU,"):
+            rho, young, nu = (float(x) for x in ln.split(",")[1:4])
+            material = {"density": rho, "E": young, "nu": nu}
+    return TetMesh.oriented(vertices, tets), material
+
+
+def write_veg(path: str | Path, mesh: TetMesh, material: dict | None = None) -> None:
+    """Write a Vega .veg file (1-based ids; 17 significant digits, so it reads back exactly)."""
+    n, z = mesh.n_vertices, mesh.n_tets
+    with atomic_output(path) as tmp, open(tmp, "w") as out:
+        out.write(f"# Vega mesh file.\n# {n} vertices, {z} elements\n\n*VERTICES\n{n} 3 0 0\n")
+        np.savetxt(out, np.column_stack([np.arange(1, n + 1), mesh.vertices]),
+                   fmt=["%d", "%.17g", "%.17g", "%.17g"])
+        out.write(f"\n*ELEMENTS\nTET\n{z} 4 0\n")
+        np.savetxt(out, np.column_stack([np.arange(1, z + 1), mesh.tets + 1]), fmt="%d")
+        if material is not None:
+            out.write(f"\n*MATERIAL defaultMaterial\nENU, {material['density']:.17g}, "
+                      f"{material['E']:.17g}, {material['nu']:.17g}\n\n"
+                      "*REGION\nallElements, defaultMaterial\n")
+
+
+def read_tetmesh(path: str | Path) -> TetMesh:
+    """A positively oriented TetMesh from .vtu, .msh, .mesh or .veg; vertex order kept.
+
+    Only the tetra cells are used (the triangles of a .mesh or .msh are ignored).
+    """
+    path = _existing(path)
+    if mesh_kind(path) != "tets":
+        raise InputError(path, "not a tet mesh format")
+    if path.suffix.lower() == ".veg":
+        return read_veg(path)[0]
+    import meshio
+
+    try:
+        # The format's own reader: meshio.read prints and calls sys.exit on a bad file.
+        reader = getattr(meshio, _MESHIO_FORMATS[path.suffix.lower()][0]).read
+        m = reader(str(path))
+    except Exception as exc:  # meshio raises ReadError, ValueError, ... on bad files
+        raise InputError(path, f"cannot read as a tet mesh ({type(exc).__name__}: {exc})") from None
+    blocks = [c.data for c in m.cells if c.type == "tetra"]
+    if not blocks or sum(len(b) for b in blocks) == 0:
+        raise InputError(path, "the file holds no tets")
+    vertices = np.asarray(m.points, dtype=np.float64)[:, :3]
+    _check_finite(path, vertices)
+    return TetMesh.oriented(vertices, np.concatenate(blocks))
+
+
+def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None,
+                  point_data: dict | None = None) -> None:
+    """Write a tet mesh as .vtu, .msh (gmsh 2.2), .mesh (MEDIT) or .veg by suffix.
+
+    cell_data maps names to arrays (Z, ...) and point_data to arrays (N, ...);
+    .veg and .mesh hold no data.
+    """
+    import meshio
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".veg":
+        return write_veg(path, mesh)
+    if suffix not in _MESHIO_FORMATS:
+        raise InputError(path, f"tet meshes are written as {', '.join(_MESHIO_FORMATS)} or .veg")
+    out = meshio.Mesh(mesh.vertices, [("tetra", mesh.tets)],
+                      cell_data={k: [np.asarray(v)] for k, v in (cell_data or {}).items()},
+                      point_data={k: np.asarray(v) for k, v in (point_data or {}).items()})
+    with atomic_output(path) as tmp:
+        meshio.write(tmp, out, file_format=_MESHIO_FORMATS[suffix][1])
+
+
+def write_vtu(path: str | Path, mesh: TetMesh, cell_data: dict | None = None,
+              point_data: dict | None = None) -> None:
+    """Write a .vtu tet mesh with optional cell data (Z, ...) (e.g. ``von_mises`` [Pa]) and
+    point data (N, ...)."""
+    if Path(path).suffix.lower() != ".vtu":
+        raise InputError(path, "expected a .vtu file name")
+    write_tetmesh(path, mesh, cell_data, point_data)

@@ -1,0 +1,52 @@
+"""Settings of the evaluate stage (SPEC section 4): one frozen dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from physcomp.metrics.fracture import fracture_thresholds
+from physcomp.render import CameraSettings
+
+
+@dataclass(frozen=True)
+class EvaluateSettings:
+    """How the five metrics are computed; every field is recorded with the results."""
+
+    contact_tol_m: float = 1e-3
+    """Vertices within this height of min z are ground contacts (support polygon) [m]."""
+    fracture_min_kpa: float = 0.0
+    """First stress threshold of the fracture curve [kPa]."""
+    fracture_max_kpa: float = 20.0
+    """Last stress threshold of the fracture curve [kPa]."""
+    fracture_points: int = 101
+    """Number of evenly spaced fracture thresholds."""
+    image_size: int = 512
+    """Side of the square rendered and target images [pixels]."""
+    background_tol: float = 0.04
+    """Target pictures without alpha: background = pixels connected to the border whose channels
+    all lie within this of the border's median colour (values in [0, 1])."""
+    ground_tol_m: float = 1e-3
+    """A static shape whose lowest point lies more than this below the rest shape's lowest
+    point (the ground) hangs through the ground from its attachment (no contact is modelled):
+    its row fails instead of reporting metrics of an impossible shape [m]."""
+    warm_start_ours: bool = True
+    """Start the ``ours`` static solve from the target geometry (its intended equilibrium;
+    fixed vertices at their rest positions) when it has the baseline's connectivity, instead
+    of from its rest shape.  Same equilibrium to the solver tolerance, far fewer Newton
+    iterations (e547: 15 instead of 56, results 2e-11 m apart)."""
+    camera: CameraSettings = field(default_factory=CameraSettings)
+    """Camera framing and shading (physcomp.render)."""
+
+    def __post_init__(self):
+        if self.fracture_points < 2 or not self.fracture_max_kpa > self.fracture_min_kpa:
+            raise ValueError("fracture thresholds need >= 2 points and max > min")
+        if self.image_size < 8:
+            raise ValueError("image_size must be at least 8 pixels")
+        if self.contact_tol_m < 0 or self.ground_tol_m < 0:
+            raise ValueError("contact_tol_m and ground_tol_m must be >= 0")
+
+    def thresholds_kpa(self) -> np.ndarray:
+        """The fracture threshold grid (fracture_points,) [kPa]."""
+        return fracture_thresholds(self.fracture_min_kpa, self.fracture_max_kpa, self.fracture_points)

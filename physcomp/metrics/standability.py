@@ -1,0 +1,106 @@
+"""Standability: does the simulated shape, as a rigid body on flat ground, stay upright?
+
+SPEC section 4, metric 3.  The shape rests on the plane z = min z.  Its support
+polygon is the convex hull, in xy, of the vertices within ``tol`` of min z; it
+stands when the ground projection of its centre of mass lies inside that polygon.
+The margin is the signed distance of the projection to the polygon boundary,
+positive inside [m].  A single contact vertex (a point) or collinear contacts (a
+segment) have no interior: the margin is minus the distance to the point or
+segment, so such a shape never counts as standable.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from physcomp.tetmesh import signed_volumes
+
+#: Relative size (of the contact patch) below which contacts count as collinear.
+_COLLINEAR_RTOL = 1e-9
+
+
+def support_polygon(x: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """Support polygon of a shape resting on z = min z.
+
+    x: vertices (N, 3) [m]; tol: contact tolerance [m].  Returns the convex hull
+    of the contact vertices' xy coordinates as (K, 2) [m]: counter-clockwise hull
+    vertices for K >= 3, the two end points of a segment (K = 2) when the contacts
+    are collinear, or one point (K = 1) when they coincide.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    pts = np.unique(x[x[:, 2] <= x[:, 2].min() + tol, :2], axis=0)
+    if len(pts) == 1:
+        return pts
+    centred = pts - pts.mean(axis=0)
+    _, sing, vt = np.linalg.svd(centred, full_matrices=False)
+    if len(pts) >= 3 and sing[1] > _COLLINEAR_RTOL * sing[0]:
+        try:
+            hull = ConvexHull(pts)
+            return pts[hull.vertices]  # scipy orders 2-D hull vertices counter-clockwise
+        except QhullError:
+            pass
+    # Collinear: the segment between the extreme points along the principal direction.
+    t = centred @ vt[0]
+    return pts[[np.argmin(t), np.argmax(t)]]
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (K,) from point p (2,) to segments a[k]-b[k] (K, 2)."""
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(length2 > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(length2 > 0, length2, 1), 0)
+    closest = a + np.clip(t, 0.0, 1.0)[:, None] * ab
+    return np.linalg.norm(p - closest, axis=1)
+
+
+def stand_margin(com_xy: np.ndarray, polygon: np.ndarray) -> float:
+    """Signed distance [m] of com_xy (2,) to the boundary of polygon (K, 2), + inside.
+
+    polygon is the output of :func:`support_polygon` (counter-clockwise for K >= 3).
+    For a point or segment (K <= 2) the result is minus the distance to it.
+    """
+    p = np.asarray(com_xy, dtype=np.float64)[:2]
+    poly = np.asarray(polygon, dtype=np.float64)
+    if len(poly) == 1:
+        return -float(np.linalg.norm(p - poly[0]))
+    a, b = (poly[:1], poly[1:]) if len(poly) == 2 else (poly, np.roll(poly, -1, axis=0))
+    dist = float(_point_segment_distance(p, a, b).min())
+    if len(poly) == 2:
+        return -dist
+    edge, rel = b - a, p - a
+    inside = np.all(edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0] > 0)
+    return dist if inside else -dist
+
+
+def tet_masses(rest_vertices: np.ndarray, tets: np.ndarray, rho: float) -> np.ndarray:
+    """Per-tet masses (Z,) [kg] = rho * rest volume; mass is conserved by deformation."""
+    return rho * np.abs(signed_volumes(rest_vertices, tets))
+
+
+def center_of_mass(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """Centre of mass (3,) [m] of a deformed tet mesh.
+
+    x: current vertices (N, 3) [m]; tets: (Z, 4); masses: per-tet masses (Z,) [kg],
+    taken from the REST volumes times rho (:func:`tet_masses`), since mass is
+    conserved.  Each tet's mass sits at its current centroid (exact for a tet of
+    uniform density deformed affinely): sum_e m_e c_e / sum_e m_e.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    masses = np.asarray(masses, dtype=np.float64)
+    centroids = x[tets].mean(axis=1)
+    return masses @ centroids / masses.sum()
+
+
+def standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, tol: float = 1e-3) -> dict:
+    """The standability metric of a static shape.
+
+    Returns ``standable`` (bool), ``stand_margin_m`` (float, m), ``com`` (3,) [m]
+    and ``support_polygon`` (K, 2) [m]; arguments as in :func:`center_of_mass`
+    and :func:`support_polygon`.
+    """
+    com = center_of_mass(x, tets, masses)
+    polygon = support_polygon(x, tol)
+    margin = stand_margin(com[:2], polygon)
+    return {"standable": bool(margin > 0), "stand_margin_m": margin, "com": com,
+            "support_polygon": polygon}

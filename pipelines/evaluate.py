@@ -1,0 +1,286 @@
+"""The evaluate stage: simulate each shape's variants under gravity and compute the five metrics.
+
+Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the rest shape;
+``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Both
+are solved to static equilibrium with the scene's attachment (default: the ground rule), and
+measured against the same target: the manifest's picture when given, else a render of the
+baseline rest geometry ("the baseline output as depicted"), with the camera framing the
+target geometry's bounding box (physcomp.render).
+
+:func:`evaluate_shape` works on meshes in memory, :func:`evaluate_entry` on a manifest entry's
+files; both return a :class:`ShapeEvaluation` (the metrics.csv rows plus the arrays and
+attributes of metrics.h5, see pipelines.tables).  A variant that fails (unreadable file,
+non-converged solve, ...) becomes a ``failed`` row with a one-line error; it never stops the
+batch.  A whole manifest runs through pipelines.run (``physcomp evaluate``, ``physcomp run``),
+whose evaluate stage calls :func:`evaluate_entry`; pipelines.tables writes the files.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from physcomp import __version__
+from physcomp.errors import PhyscompError
+from physcomp.material import Material
+from physcomp.mesh_io import mesh_kind, read_surface, read_tetmesh
+from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
+                              load_target_image, standability, tet_masses, von_mises_stats)
+from physcomp.render import Camera, frame_camera, render
+from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.settings import replace, to_dict
+from physcomp.static import SolverSettings, solve_static
+from physcomp.stress import von_mises
+from physcomp.surface import count_components
+from physcomp.tetmesh import TetMesh
+from pipelines.tables import METRIC_COLUMNS
+
+BASELINE = "baseline"
+OURS = "ours"
+
+
+@dataclass(eq=False)
+class VariantEvaluation:
+    """One (shape, variant): its metrics.csv row, further scalars and per-shape arrays."""
+
+    row: dict
+    """Values of pipelines.tables.METRIC_COLUMNS (None where unknown, e.g. for a failure)."""
+    extra: dict = field(default_factory=dict)
+    """Further scalars: volume-weighted mean and max von Mises [kPa], centre of mass [m],
+    solver iterations and residual, and the wall time of each step [s]."""
+    arrays: dict = field(default_factory=dict)
+    """von_mises_pa (Z,), fracture_rate (T,), fracture_thresholds_kpa (T,), image (H, W, 3)
+    in [0, 1], mask (H, W), static_vertices (N, 3) [m], support_polygon (K, 2) [m]."""
+
+
+@dataclass(eq=False)
+class ShapeEvaluation:
+    """All variants of one shape and the target image they were compared with."""
+
+    shape_id: str
+    method: str
+    variants: list[VariantEvaluation]
+    target_image: np.ndarray | None
+    """(H, W, 3) in [0, 1], or None when the target could not be prepared."""
+    settings: dict
+    """Everything that determined the numbers (see :func:`recorded_settings`)."""
+
+
+def software_versions() -> dict:
+    """Versions of physcomp and the libraries the numbers depend on."""
+    import h5py
+    import scipy
+
+    return {"physcomp": __version__, "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__, "h5py": h5py.__version__}
+
+
+def recorded_settings(material: Material, scene: Scene, solver: SolverSettings,
+                      settings: EvaluateSettings, **more) -> dict:
+    """The JSON-safe settings stored with every result (``more``: e.g. size_m, up, paths)."""
+    return {"material": to_dict(material), "scene": to_dict(scene), "solver": to_dict(solver),
+            "evaluate": to_dict(settings), "versions": software_versions(),
+            **{k: (str(v) if isinstance(v, Path) else v) for k, v in more.items()}}
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, PhyscompError) else f"{type(exc).__name__}: {text}"
+
+
+def _base_row(shape_id: str, method: str, variant: str, material: Material,
+              n_components: int | None, mesh: TetMesh | None) -> dict:
+    row = dict.fromkeys(METRIC_COLUMNS)
+    row.update(shape_id=shape_id, method=method, variant=variant, status="failed", error="",
+               n_components=n_components, E=material.E, nu=material.nu, rho=material.rho)
+    if mesh is not None:
+        row.update(n_vertices=mesh.n_vertices, n_tets=mesh.n_tets)
+    return row
+
+
+def failed_variant(shape_id: str, method: str, variant: str, material: Material, error: str, *,
+                   n_components: int | None = None, mesh: TetMesh | None = None,
+                   wall_s: float = 0.0, converged: bool | None = None) -> VariantEvaluation:
+    """A ``failed`` row with a one-line error; metric columns stay empty."""
+    row = _base_row(shape_id, method, variant, material, n_components, mesh)
+    row.update(error=error, wall_s=wall_s, converged=converged)
+    return VariantEvaluation(row=row)
+
+
+def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
+                     target_image: np.ndarray, camera: Camera, material: Material,
+                     scene: Scene,
+                     solver: SolverSettings, settings: EvaluateSettings,
+                     n_components: int | None,
+                     initial_guess: np.ndarray | None = None) -> VariantEvaluation:
+    """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
+
+    target_image (H, W, 3) in [0, 1] with H = W = settings.image_size; camera from
+    physcomp.render.frame_camera of the target geometry; initial_guess: (N, 3) [m]
+    starting point of the free vertices (default: the rest shape; fixed vertices always
+    stay at rest).  A non-converged solve gives a failed row carrying the solver's message;
+    other errors propagate.
+    """
+    start = time.perf_counter()
+    timings = {}
+
+    def lap(name: str, t0: float) -> float:
+        now = time.perf_counter()
+        timings[f"{name}_s"] = now - t0
+        return now
+
+    t = start
+    fixed = fixed_mask(rest, scene)
+    require_constrained(fixed, f"{shape_id}/{variant}")
+    x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
+    result = solve_static(rest, material, fixed, solver, x0=x0, gravity=scene.gravity)
+    t = lap("solve", t)
+    if not result.converged:
+        return failed_variant(shape_id, method, variant, material,
+                              f"static solve did not converge: {result.message}",
+                              n_components=n_components, mesh=rest,
+                              wall_s=time.perf_counter() - start, converged=False)
+    x = result.x
+    sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
+    if sink > settings.ground_tol_m:
+        return failed_variant(shape_id, method, variant, material,
+                              f"the static shape sinks {sink:.3g} m below the ground through its "
+                              f"attachment (too soft to carry itself at E = {material.E:g} Pa "
+                              "and this size; no ground contact is modelled)",
+                              n_components=n_components, mesh=rest,
+                              wall_s=time.perf_counter() - start, converged=True)
+    vm = von_mises(rest, x, material)
+    stats = von_mises_stats(vm, rest.volumes())
+    t = lap("stress", t)
+    stand = standability(x, rest.tets, tet_masses(rest.vertices, rest.tets, material.rho),
+                         settings.contact_tol_m)
+    t = lap("standability", t)
+    rgb, mask = render(x, rest.boundary_faces(), camera, settings.image_size)
+    l1 = image_l1(rgb, target_image)
+    t = lap("image", t)
+    thresholds = settings.thresholds_kpa()
+    curve = fracture_curve(vm, thresholds)
+    auc = fracture_auc(curve, thresholds)
+    lap("fracture", t)
+
+    metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
+               "stand_margin_m": stand["stand_margin_m"], "image_l1": l1, "fracture_auc": auc}
+    bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
+    if bad:
+        return failed_variant(shape_id, method, variant, material,
+                              f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)",
+                              n_components=n_components, mesh=rest,
+                              wall_s=time.perf_counter() - start, converged=True)
+    row = _base_row(shape_id, method, variant, material, n_components, rest)
+    row.update(metrics, status="ok", converged=True, wall_s=time.perf_counter() - start)
+    extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
+             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
+             "iterations": result.iterations, "rel_residual": result.rel_residual,
+             "linear_solver": result.linear_solver, "warm_started": x0 is not None,
+             "max_displacement_m": float(np.linalg.norm(x - rest.vertices, axis=1).max()),
+             **timings}
+    arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
+              "image": rgb, "mask": mask, "static_vertices": x,
+              "support_polygon": stand["support_polygon"]}
+    return VariantEvaluation(row=row, extra=extra, arrays=arrays)
+
+
+def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None):
+    """The camera framing the target geometry and the target image (H, W, 3) in [0, 1].
+
+    The image is the picture at image_path (framed like the geometry, see
+    physcomp.metrics.image.load_target_image) or, without one, a render of the target mesh.
+    """
+    camera = frame_camera(target_mesh.vertices, settings.camera)
+    if image_path is not None:
+        image = load_target_image(image_path, settings.image_size, settings.camera.margin,
+                                  settings.background_tol)
+    else:
+        image, _ = render(target_mesh.vertices, target_mesh.boundary_faces(), camera,
+                          settings.image_size)
+    return camera, image
+
+
+def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
+                   n_components: int | None = None, image_path: Path | None = None,
+                   material: Material = Material(), scene: Scene = Scene(),
+                   solver: SolverSettings = SolverSettings(),
+                   settings: EvaluateSettings = EvaluateSettings(),
+                   recorded: dict | None = None) -> ShapeEvaluation:
+    """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
+
+    baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
+    n_components: connected components of the raw output (SPEC metric 1), shared by both
+    rows.  ``recorded``: extra settings stored with the results (size_m, paths, ...).
+    """
+    settings_record = recorded_settings(material, scene, solver, settings, **(recorded or {}))
+    variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
+    try:
+        camera, target = target_view(baseline, settings, image_path)
+    except Exception as exc:  # a bad target fails the shape's rows, not the batch
+        error = f"target image: {_one_line(exc)}"
+        return ShapeEvaluation(shape_id, method, [
+            failed_variant(shape_id, method, v, material, error, n_components=n_components, mesh=m)
+            for v, m in variants], None, settings_record)
+    out = []
+    for variant, mesh in variants:
+        start = time.perf_counter()
+        warm = (variant == OURS and settings.warm_start_ours
+                and np.array_equal(mesh.tets, baseline.tets))
+        try:
+            out.append(evaluate_variant(shape_id, method, variant, mesh, target_image=target,
+                                        camera=camera, material=material, scene=scene,
+                                        solver=solver, settings=settings,
+                                        n_components=n_components,
+                                        initial_guess=baseline.vertices if warm else None))
+        except Exception as exc:
+            out.append(failed_variant(shape_id, method, variant, material, _one_line(exc),
+                                      n_components=n_components, mesh=mesh,
+                                      wall_s=time.perf_counter() - start))
+    return ShapeEvaluation(shape_id, method, out, target, settings_record)
+
+
+def raw_component_count(path: Path) -> int:
+    """Connected components (SPEC metric 1) of a raw output file: surface or tet boundary."""
+    if mesh_kind(path) == "tets":
+        mesh = read_tetmesh(path)
+        return count_components(mesh.vertices, mesh.boundary_faces())
+    return count_components(*read_surface(path))
+
+
+def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
+                   n_components: int | None = None, scene: Scene = Scene(),
+                   solver: SolverSettings = SolverSettings(),
+                   settings: EvaluateSettings = EvaluateSettings(),
+                   recorded: dict | None = None) -> ShapeEvaluation:
+    """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
+
+    tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
+    optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
+    stage's count of the raw output's components, or None to count them from entry.path.
+    ``scene`` is the run's scene before the entry's overrides.
+    """
+    material = entry.material
+    recorded = {"entry": {"path": str(entry.path), "image": str(entry.image or ""),
+                          "up": entry.up, "size_m": entry.size_m},
+                "tet_path": str(tet_path), "rest_path": str(rest_path or ""), **(recorded or {})}
+    variants = [BASELINE] + ([OURS] if rest_path is not None else [])
+    try:
+        scene = replace(scene, dict(entry.scene), f"{entry.id}: scene")
+        if n_components is None:
+            n_components = raw_component_count(Path(entry.path))
+        baseline = read_tetmesh(tet_path)
+        ours = read_tetmesh(rest_path) if rest_path is not None else None
+    except Exception as exc:
+        error = _one_line(exc)
+        return ShapeEvaluation(entry.id, entry.method, [
+            failed_variant(entry.id, entry.method, v, material, error, n_components=n_components)
+            for v in variants], None, recorded_settings(material, scene, solver, settings, **recorded))
+    return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
+                          image_path=entry.image, material=material, scene=scene, solver=solver,
+                          settings=settings, recorded=recorded)
+

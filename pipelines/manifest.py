@@ -1,0 +1,258 @@
+"""The data manifest: which baseline outputs to process, and with what material and task.
+
+A manifest is a YAML file (paths relative to it)::
+
+    defaults:                  # all optional
+      material: {E: 5.0e5, nu: 0.45, rho: 1000}   # or a preset name (configs/materials.yaml)
+      size_m: 1.0              # longest side after normalization [m]
+      profile: paper           # fast | paper | accurate (configs/profiles.yaml)
+      task: both               # match | stand | both
+      up: z                    # up axis of the outputs: x y z -x -y -z
+      scene: {fix_below: 5.0e-3}                  # overrides of physcomp.scene.Scene
+      camera: {margin: 0.1}                       # overrides of physcomp.render.CameraSettings
+    entries:
+      - id: bunny_triposr      # unique; letters, digits, . _ -; used in file names
+        method: TripoSR        # the baseline that produced the output
+        path: meshes/bunny.obj # surface or tet mesh
+        image: images/bunny.png   # optional target picture
+        up: y                  # optional up axis (default from defaults, else z)
+        rotation: [0, 0, 90]   # optional Euler angles [deg] about x, y, z, applied after `up`
+        material: {E: 5.0e4}   # optional override of fields of the default material
+        task: match            # optional override
+        size_m: 0.025          # optional override
+        scene: {fixed_vertices: fixed.txt}        # optional override (paths relative)
+
+:func:`load_manifest` validates everything it can without reading the meshes and
+raises one :class:`~physcomp.errors.ConfigError` listing every problem, each
+naming the manifest file and the entry.  A missing or unreadable mesh is not a
+manifest error: that entry fails alone when it runs.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from physcomp.errors import ConfigError, PhyscompError
+from physcomp.material import Material, load_material
+from physcomp.render import CameraSettings
+from physcomp.scene import Scene
+from physcomp.settings import from_mapping, load_yaml, merge
+
+TASKS = ("match", "stand", "both")
+UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
+_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+_TOP_KEYS = ("defaults", "entries", "description")
+_DEFAULT_KEYS = ("material", "size_m", "profile", "task", "up", "scene", "camera")
+_ENTRY_KEYS = ("id", "method", "path", "image", "up", "rotation", "material", "task", "size_m",
+               "scene")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One baseline output to process, with its resolved per-entry settings."""
+
+    id: str
+    """Unique name, used in file names and the tables' ``shape_id``."""
+    method: str
+    """The reconstruction method that produced the output (the tables group by it)."""
+    path: Path
+    """Absolute path of the surface or tet mesh."""
+    index: int = 0
+    """Position in the manifest (0-based); shards deal entries by it."""
+    image: Path | None = None
+    """Absolute path of the target picture, or None (render the target geometry)."""
+    up: str = "z"
+    """Up axis of the file: one of x y z -x -y -z."""
+    rotation: tuple[float, ...] | None = None
+    """Euler angles [deg] about x, y, z applied after the up axis, or None."""
+    material: Material = field(default_factory=Material)
+    """Material of the shape (defaults merged with the entry's override)."""
+    task: str = "both"
+    """Optimization task: match | stand | both."""
+    size_m: float | None = None
+    """Longest side after normalization [m]; None: the run's ``size_m``."""
+    scene: Mapping[str, Any] = field(default_factory=dict)
+    """Overrides of the run's Scene (``fixed_vertices`` made absolute)."""
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A validated manifest."""
+
+    path: Path
+    """Absolute path of the manifest file."""
+    entries: tuple[Entry, ...]
+    """The entries in manifest order."""
+    profile: str | None = None
+    """The profile named in ``defaults`` (the command line may override it)."""
+    settings_overrides: Mapping[str, Any] = field(default_factory=dict)
+    """Run-level settings from ``defaults`` (size_m, evaluate.camera), as PipelineSettings overrides."""
+
+
+def load_manifest(path: str | Path) -> Manifest:
+    """Read and validate a manifest; one ConfigError listing all problems."""
+    path = Path(path).resolve()
+    data = load_yaml(path)
+    problems = _Problems(path)
+    for key in sorted(set(data) - set(_TOP_KEYS)):
+        problems.add(None, f"unknown top-level key {key!r} (known: {', '.join(_TOP_KEYS)})")
+    defaults = data.get("defaults") or {}
+    if not isinstance(defaults, Mapping):
+        problems.add(None, "defaults: expected a mapping")
+        defaults = {}
+    base = _defaults(defaults, path, problems)
+    raw_entries = data.get("entries")
+    if not isinstance(raw_entries, list) or not raw_entries:
+        problems.add(None, "entries: expected a non-empty list of entries")
+        raw_entries = []
+    entries, seen = [], {}
+    for index, raw in enumerate(raw_entries):
+        entry = _entry(index, raw, base, path, problems)
+        if entry is None:
+            continue
+        if entry.id in seen:
+            problems.add(_label(index, entry.id), f"duplicate id (also entry #{seen[entry.id]})")
+            continue
+        seen[entry.id] = index
+        entries.append(entry)
+    problems.raise_if_any()
+    overrides = {}
+    if "size_m" in defaults:
+        overrides["size_m"] = base["size_m"]
+    if "camera" in defaults:
+        overrides["evaluate"] = {"camera": dict(defaults["camera"])}
+    return Manifest(path=path, entries=tuple(entries), profile=defaults.get("profile"),
+                    settings_overrides=overrides)
+
+
+class _Problems:
+    """Collects the problems of one manifest file; raises them together."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.items: list[str] = []
+
+    def add(self, where: str | None, problem: str) -> None:
+        self.items.append(f"{where}: {problem}" if where else problem)
+
+    def check(self, where: str | None, func, *args):
+        """``func(*args)``; a PhyscompError becomes a problem and the result None."""
+        try:
+            return func(*args)
+        except PhyscompError as exc:
+            self.add(where, str(exc))
+            return None
+
+    def raise_if_any(self) -> None:
+        if len(self.items) == 1:
+            raise ConfigError(f"{self.path}: {self.items[0]}")
+        if self.items:
+            lines = "\n".join(f"  - {item}" for item in self.items)
+            raise ConfigError(f"{self.path}: {len(self.items)} problems:\n{lines}")
+
+
+def _label(index: int, entry_id: Any = None) -> str:
+    return f"entry #{index}" + (f" ({entry_id})" if isinstance(entry_id, str) else "")
+
+
+def _defaults(raw: Mapping, path: Path, problems: _Problems) -> dict:
+    """The entry defaults from the ``defaults`` section, each validated."""
+    where = "defaults"
+    for key in sorted(set(raw) - set(_DEFAULT_KEYS)):
+        problems.add(where, f"unknown key {key!r} (known: {', '.join(_DEFAULT_KEYS)})")
+    base = {"material": Material(), "task": "both", "up": "z", "size_m": None, "scene": {}}
+    if "material" in raw:
+        base["material"] = problems.check(where, load_material, raw["material"]) or Material()
+    for key, check in (("task", _task), ("up", _up), ("size_m", _size)):
+        if key in raw:
+            base[key] = problems.check(where, check, raw[key], key)
+    if "scene" in raw:
+        base["scene"] = problems.check(where, _scene, raw["scene"], path.parent) or {}
+    if "camera" in raw:
+        problems.check(where, _section, CameraSettings, raw["camera"], "camera")
+    if "profile" in raw:
+        from pipelines.config import profile_names
+
+        if raw["profile"] not in profile_names():
+            problems.add(where, f"profile {raw['profile']!r} is not one of "
+                                f"{', '.join(profile_names())}")
+    return base
+
+
+def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) -> Entry | None:
+    if not isinstance(raw, Mapping):
+        problems.add(_label(index), "expected a mapping with id, method and path")
+        return None
+    where = _label(index, raw.get("id"))
+    before = len(problems.items)
+    for key in sorted(set(raw) - set(_ENTRY_KEYS)):
+        problems.add(where, f"unknown key {key!r} (known: {', '.join(_ENTRY_KEYS)})")
+    for key in ("id", "method", "path"):
+        if not isinstance(raw.get(key), str) or not raw[key].strip():
+            problems.add(where, f"{key}: required, a non-empty string")
+    if isinstance(raw.get("id"), str) and raw["id"] and not _ID.fullmatch(raw["id"]):
+        problems.add(where, "id: use only letters, digits, '.', '_' and '-' "
+                            "(it names files), starting with a letter or digit")
+    image = raw.get("image")
+    if image is not None and not isinstance(image, str):
+        problems.add(where, "image: expected a path (string)")
+    material = base["material"]
+    if "material" in raw:
+        material = problems.check(where, load_material, raw["material"], base["material"])
+    values = {k: base[k] for k in ("task", "up", "size_m")}
+    for key, check in (("task", _task), ("up", _up), ("size_m", _size)):
+        if key in raw:
+            values[key] = problems.check(where, check, raw[key], key)
+    rotation = problems.check(where, _rotation, raw["rotation"]) if "rotation" in raw else None
+    scene = base["scene"]
+    if "scene" in raw:
+        scene = merge(scene, problems.check(where, _scene, raw["scene"], path.parent) or {})
+    if len(problems.items) > before:
+        return None
+    return Entry(id=raw["id"], method=raw["method"], path=(path.parent / raw["path"]).resolve(),
+                 index=index, image=(path.parent / image).resolve() if image else None,
+                 up=values["up"], rotation=rotation, material=material, task=values["task"],
+                 size_m=values["size_m"], scene=scene)
+
+
+def _task(value: Any, key: str) -> str:
+    if value not in TASKS:
+        raise ConfigError(f"{key}: {value!r} is not one of {', '.join(TASKS)}")
+    return value
+
+
+def _up(value: Any, key: str) -> str:
+    if value not in UP_AXES:
+        raise ConfigError(f"{key}: {value!r} is not one of {', '.join(UP_AXES)}")
+    return value
+
+
+def _size(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ConfigError(f"{key}: expected a positive number [m], got {value!r}")
+    return float(value)
+
+
+def _rotation(value: Any) -> tuple[float, ...]:
+    if (not isinstance(value, (list, tuple)) or len(value) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+        raise ConfigError(f"rotation: expected 3 Euler angles in degrees [x, y, z], got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _section(cls: type, value: Any, key: str):
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{key}: expected a mapping")
+    return from_mapping(cls, value, key)
+
+
+def _scene(value: Any, folder: Path) -> dict:
+    """Scene overrides, validated against Scene; ``fixed_vertices`` made absolute."""
+    _section(Scene, value, "scene")
+    value = dict(value)
+    if value.get("fixed_vertices") is not None:
+        value["fixed_vertices"] = str((folder / value["fixed_vertices"]).resolve())
+    return value

@@ -1,0 +1,207 @@
+"""The results store of a run folder: one folder and one status record per entry and stage.
+
+Layout under the run folder ``OUT``::
+
+    OUT/entries/<entry id>/<stage>/        files the stage wrote (mesh, history, tables)
+    OUT/entries/<entry id>/<stage>.json    its status record (see :class:`StageRecord`)
+
+A stage writes into a temporary folder beside its final one; :meth:`Store.commit`
+moves the folder into place with ``os.replace`` and then writes the record
+(itself through a temporary file and ``os.replace``).  The record is the commit
+point: a run killed at any moment leaves either a complete, recorded result or
+none, never a half-written file that a later run would trust.
+
+A record's ``key`` is the SHA-256 of everything that determines the result (the
+content of the input files and the settings that affect the stage, see
+:func:`cache_key`); a re-run skips a stage whose record is ``ok`` with the same
+key.  Its ``digest`` hashes the files the stage wrote, so that a downstream key
+changes whenever an upstream result is recomputed with different content (the
+mesher is not deterministic).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+OK = "ok"
+FAILED = "failed"
+
+_CHUNK = 1 << 20
+
+
+def file_digest(path: str | Path) -> str:
+    """SHA-256 hex digest of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(_CHUNK), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def folder_digest(folder: str | Path) -> str:
+    """SHA-256 over the relative names and contents of every file under ``folder``."""
+    folder = Path(folder)
+    h = hashlib.sha256()
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        h.update(path.relative_to(folder).as_posix().encode())
+        h.update(file_digest(path).encode())
+    return h.hexdigest()
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serializable: {type(obj).__name__}")
+
+
+def to_json(data: Any) -> str:
+    """Deterministic JSON (sorted keys); numpy values and paths are converted."""
+    return json.dumps(data, sort_keys=True, indent=1, default=_json_default)
+
+
+def cache_key(payload: Any) -> str:
+    """SHA-256 of the canonical JSON of ``payload`` (file digests, settings, stage name)."""
+    return hashlib.sha256(to_json(payload).encode()).hexdigest()
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass(frozen=True)
+class StageRecord:
+    """What one stage did for one entry (stored as ``<stage>.json``)."""
+
+    entry_id: str
+    stage: str
+    status: str                      # OK or FAILED
+    key: str                         # cache key of the inputs and settings
+    digest: str = ""                 # hash of the stage's output files ("" when failed)
+    result: dict = field(default_factory=dict)   # the stage function's JSON-safe summary
+    error: str = ""                  # one-line error ("" when ok)
+    traceback: str = ""              # traceback of an unexpected error (not a PhyscompError)
+    wall_s: float = 0.0              # wall time of the stage [s]
+    finished_at: float = 0.0         # UNIX time the record was written [s]
+    inputs: dict = field(default_factory=dict)    # what the key was computed from
+
+    @property
+    def ok(self) -> bool:
+        return self.status == OK
+
+
+class Store:
+    """The results store rooted at a run folder (see the module docstring for the layout)."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    def entry_dir(self, entry_id: str) -> Path:
+        return self.root / "entries" / entry_id
+
+    def stage_dir(self, entry_id: str, stage: str) -> Path:
+        return self.entry_dir(entry_id) / stage
+
+    def record_path(self, entry_id: str, stage: str) -> Path:
+        return self.entry_dir(entry_id) / f"{stage}.json"
+
+    def load(self, entry_id: str, stage: str) -> StageRecord | None:
+        """The record of a stage, or None when it has none (never ran, or interrupted)."""
+        return _read_record(self.record_path(entry_id, stage))
+
+    def records(self) -> Iterator[StageRecord]:
+        """Every record in the store, sorted by entry id and then stage name."""
+        for path in sorted(self.root.glob("entries/*/*.json")):
+            record = _read_record(path)
+            if record is not None:
+                yield record
+
+    @contextlib.contextmanager
+    def workdir(self, entry_id: str, stage: str) -> Iterator[Path]:
+        """A fresh temporary folder beside the stage's final folder, removed afterwards.
+
+        Commit it with :meth:`commit` inside the ``with`` block.  Leftovers of a
+        killed run (an entry is only ever run by one process at a time) are removed.
+        """
+        parent = self.entry_dir(entry_id)
+        parent.mkdir(parents=True, exist_ok=True)
+        for stale in (*parent.glob(f".{stage}.*.tmp"), *parent.glob(f".{stage}.*.old")):
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{stage}.", suffix=".tmp"))
+        try:
+            yield tmp
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def commit(self, record: StageRecord, workdir: Path) -> StageRecord:
+        """Move ``workdir`` into the stage folder and write its record (both atomic).
+
+        The old record is removed first, so that at no moment a record points at
+        files it did not describe.
+        """
+        final = self.stage_dir(record.entry_id, record.stage)
+        self._drop_record(record)
+        if final.exists():
+            trash = final.with_name(f".{final.name}.{os.getpid()}.old")
+            os.replace(final, trash)
+            os.replace(workdir, final)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(workdir, final)
+        record = dataclasses.replace(record, digest=folder_digest(final))
+        return self._write(record)
+
+    def fail(self, record: StageRecord) -> StageRecord:
+        """Record a failed stage; its old outputs are removed."""
+        self._drop_record(record)
+        shutil.rmtree(self.stage_dir(record.entry_id, record.stage), ignore_errors=True)
+        return self._write(record)
+
+    def _drop_record(self, record: StageRecord) -> None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.record_path(record.entry_id, record.stage))
+
+    def _write(self, record: StageRecord) -> StageRecord:
+        record = dataclasses.replace(record, finished_at=time.time())
+        write_text_atomic(self.record_path(record.entry_id, record.stage),
+                          to_json(dataclasses.asdict(record)))
+        return record
+
+
+def _read_record(path: Path) -> StageRecord | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    names = {f.name for f in dataclasses.fields(StageRecord)}
+    if not isinstance(data, dict) or not {"entry_id", "stage", "status", "key"} <= set(data):
+        return None
+    return StageRecord(**{k: v for k, v in data.items() if k in names})

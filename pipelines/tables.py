@@ -1,0 +1,378 @@
+"""The evaluate stage's files: metrics.h5, metrics.csv, the Table-1 summaries and the plots.
+
+Everything here is a function of a :class:`MetricsData` (the metrics rows as a DataFrame plus
+the per-shape arrays), which comes either from fresh evaluations (:func:`from_evaluations`)
+or from metrics.h5 files read back (:func:`read_metrics_h5`, merged over shards with
+:func:`merge`), so ``physcomp evaluate`` and ``physcomp report`` write identical outputs
+through :func:`write_outputs`.  Every file is written to a temporary name beside its final
+one and moved into place with ``os.replace``.
+
+metrics.h5 layout (``format = "physcomp-metrics"``, ``format_version = 1``)::
+
+    /<shape_id>/                 attrs: method, settings (JSON of everything that was used)
+    /<shape_id>/target_image     (H, W, 3) uint8, the image both variants are compared with
+    /<shape_id>/<variant>/       attrs: every metrics.csv column that has a value, plus
+                                 vw_mean/max von Mises [kPa], com_m, iterations, rel_residual,
+                                 max_displacement_m, per-step times *_s
+        von_mises_pa (Z,) [Pa], fracture_rate (T,), fracture_thresholds_kpa (T,) [kPa],
+        image (H, W, 3) uint8, mask (H, W) bool, static_vertices (N, 3) [m],
+        support_polygon (K, 2) [m]       (datasets only for variants with status ok)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from physcomp.mesh_io import atomic_output
+from pipelines.store import write_text_atomic
+
+#: The metrics.csv columns of SPEC section 5, in order.
+METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
+                  "mean_von_mises_kpa", "standable", "stand_margin_m", "image_l1", "fracture_auc",
+                  "n_vertices", "n_tets", "E", "nu", "rho", "converged", "wall_s")
+
+#: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
+SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
+                   "fracture_auc")
+
+#: Table-1 columns of summary.md / summary.tex: (header, metric, number format).
+TABLE_COLUMNS = (("#CC ↓", "n_components", "{:.2f}"),
+                 ("Mean stress (kPa) ↓", "mean_von_mises_kpa", "{:.3f}"),
+                 ("Standable (%) ↑", "standable_pct", "{:.1f}"),
+                 ("Img. loss ↓", "image_l1", "{:.4f}"),
+                 ("Fracture AUC (kPa) ↓", "fracture_auc", "{:.3f}"))
+
+VARIANT_ORDER = ("baseline", "ours")
+H5_FORMAT = "physcomp-metrics"
+H5_VERSION = 1
+
+
+@dataclass(eq=False)
+class MetricsData:
+    """Metrics rows and per-shape arrays: what every output file is made from."""
+
+    frame: pd.DataFrame
+    """One row per (shape, variant), columns METRIC_COLUMNS (None where empty)."""
+    arrays: dict = field(default_factory=dict)
+    """(shape_id, variant) -> {name: array} (see the module docstring)."""
+    extra: dict = field(default_factory=dict)
+    """(shape_id, variant) -> further scalars (vw-mean/max stress, timings, ...)."""
+    targets: dict = field(default_factory=dict)
+    """shape_id -> target image (H, W, 3) in [0, 1]."""
+    settings: dict = field(default_factory=dict)
+    """shape_id -> the JSON-safe settings its numbers were computed with."""
+
+
+def metrics_frame(rows: list[dict]) -> pd.DataFrame:
+    """Rows as a DataFrame with exactly METRIC_COLUMNS, Python values kept (object dtype)."""
+    return pd.DataFrame([{c: row.get(c) for c in METRIC_COLUMNS} for row in rows],
+                        columns=list(METRIC_COLUMNS), dtype=object)
+
+
+def from_evaluations(evaluations) -> MetricsData:
+    """MetricsData of pipelines.evaluate.ShapeEvaluation objects."""
+    rows, data = [], MetricsData(frame=metrics_frame([]))
+    for shape in evaluations:
+        data.settings[shape.shape_id] = shape.settings
+        if shape.target_image is not None:
+            data.targets[shape.shape_id] = shape.target_image
+        for v in shape.variants:
+            rows.append(v.row)
+            key = (shape.shape_id, v.row["variant"])
+            data.arrays[key] = v.arrays
+            data.extra[key] = v.extra
+    data.frame = metrics_frame(rows)
+    return data
+
+
+def merge(parts: list[MetricsData]) -> MetricsData:
+    """One MetricsData of several (shards); a shape id present twice is an error."""
+    seen: set[str] = set()
+    out = MetricsData(frame=metrics_frame([]))
+    frames = []
+    for part in parts:
+        ids = set(part.frame["shape_id"])
+        dup = seen & ids
+        if dup:
+            raise ValueError(f"shape ids evaluated twice: {', '.join(sorted(dup))}")
+        seen |= ids
+        frames.append(part.frame)
+        for name in ("arrays", "extra", "targets", "settings"):
+            getattr(out, name).update(getattr(part, name))
+    if frames:
+        out.frame = pd.concat(frames, ignore_index=True)
+    return out
+
+
+# --- metrics.h5 ---------------------------------------------------------------------------------
+
+def _to_uint8(image: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def _attr_value(value):
+    """An HDF5 attribute value back as a plain Python value."""
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
+    """Write ``data`` to an HDF5 file (layout in the module docstring)."""
+    import h5py
+
+    from physcomp import __version__
+
+    with atomic_output(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
+        f.attrs.update(format=H5_FORMAT, format_version=H5_VERSION, physcomp_version=__version__)
+        for row in data.frame.to_dict("records"):
+            sid, variant = row["shape_id"], row["variant"]
+            shape = f[sid] if sid in f else f.create_group(sid, track_order=True)
+            shape.attrs["method"] = row["method"]
+            shape.attrs["settings"] = json.dumps(data.settings.get(sid, {}), sort_keys=True)
+            if sid in data.targets and "target_image" not in shape:
+                shape.create_dataset("target_image", data=_to_uint8(data.targets[sid]),
+                                     compression="gzip")
+            group = shape.create_group(variant)
+            scalars = {**{k: v for k, v in row.items() if v is not None},
+                       **data.extra.get((sid, variant), {})}
+            for key, value in scalars.items():
+                group.attrs[key] = value
+            for name, array in data.arrays.get((sid, variant), {}).items():
+                array = _to_uint8(array) if name == "image" else np.asarray(array)
+                group.create_dataset(name, data=array,
+                                     compression="gzip" if array.size > 64 else None)
+
+
+def read_metrics_h5(path: str | Path) -> MetricsData:
+    """Read a metrics.h5 file back (images as float in [0, 1])."""
+    import h5py
+
+    from physcomp.errors import InputError
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(path, f"cannot read HDF5 file ({exc})") from None
+    rows, data = [], MetricsData(frame=metrics_frame([]))
+    with f:
+        if f.attrs.get("format") != H5_FORMAT:
+            raise InputError(path, f"not a physcomp metrics file (format attribute != {H5_FORMAT})")
+        for sid, shape in f.items():
+            data.settings[sid] = json.loads(shape.attrs["settings"])
+            if "target_image" in shape:
+                data.targets[sid] = shape["target_image"][()] / 255.0
+            for variant, group in shape.items():
+                if not isinstance(group, h5py.Group):
+                    continue
+                attrs = {k: _attr_value(v) for k, v in group.attrs.items()}
+                rows.append({c: attrs.get(c) for c in METRIC_COLUMNS})
+                data.extra[(sid, variant)] = {k: v for k, v in attrs.items()
+                                              if k not in METRIC_COLUMNS}
+                data.arrays[(sid, variant)] = {
+                    name: ds[()] / 255.0 if name == "image" else ds[()] for name, ds in group.items()}
+    data.frame = metrics_frame(rows)
+    return data
+
+
+# --- CSV and the Table-1 summaries ----------------------------------------------------------------
+
+def _write_csv(path: Path, frame: pd.DataFrame) -> None:
+    write_text_atomic(path, frame.to_csv(index=False, na_rep=""))
+
+
+def summarize(frame: pd.DataFrame) -> pd.DataFrame:
+    """summary.csv: one row per (method, variant): counts, mean and std of each metric.
+
+    Statistics over the ``ok`` rows; std is the population std (ddof = 0, so one shape
+    gives 0); ``standable_pct`` is the percentage of ok rows that stand.  Methods keep their
+    first-appearance order, baseline before ours.  Groups with no ok row have empty metrics.
+    """
+    out = []
+    methods = list(dict.fromkeys(frame["method"]))
+    for method in methods:
+        for variant in VARIANT_ORDER:
+            group = frame[(frame["method"] == method) & (frame["variant"] == variant)]
+            if group.empty:
+                continue
+            ok = group[group["status"] == "ok"]
+            row = {"method": method, "variant": variant, "n_ok": len(ok),
+                   "n_failed": len(group) - len(ok)}
+            for metric in SUMMARY_METRICS:
+                values = ok[metric].astype(float).to_numpy()
+                row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
+                row[f"{metric}_std"] = float(values.std()) if len(values) else None
+            row["standable_pct"] = (100.0 * float(ok["standable"].astype(bool).mean())
+                                    if len(ok) else None)
+            out.append(row)
+    columns = (["method", "variant", "n_ok", "n_failed"]
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + ["standable_pct"])
+    return pd.DataFrame(out, columns=columns, dtype=object)
+
+
+def _cell(row: dict, metric: str, fmt: str, pm: str) -> str:
+    if metric == "standable_pct":
+        value = row["standable_pct"]
+        return "" if value is None else fmt.format(value)
+    mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
+    return "" if mean is None else f"{fmt.format(mean)}{pm}{fmt.format(std)}"
+
+
+def summary_markdown(summary: pd.DataFrame) -> str:
+    """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
+    header = ["Method", "Variant", *(h for h, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    previous = None
+    for row in summary.to_dict("records"):
+        cells = [row["method"] if row["method"] != previous else "", row["variant"],
+                 *(_cell(row, m, fmt, " ± ") for _, m, fmt in TABLE_COLUMNS),
+                 f"{row['n_ok']}/{row['n_failed']}"]
+        previous = row["method"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#",
+        "$": r"\$", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}"}
+
+
+def _tex_escape(text: str) -> str:
+    return "".join(_TEX.get(ch, ch) for ch in str(text))
+
+
+def summary_latex(summary: pd.DataFrame) -> str:
+    """The paper's Table 1 as a LaTeX (booktabs) tabular."""
+    heads = [r"\#CC $\downarrow$", r"Mean stress (kPa) $\downarrow$", r"Standable (\%) $\uparrow$",
+             r"Img. loss $\downarrow$", r"Fracture AUC (kPa) $\downarrow$"]
+    lines = [r"\begin{tabular}{ll" + "c" * len(heads) + "}", r"\toprule",
+             " & ".join(["Method", "Variant", *heads]) + r" \\", r"\midrule"]
+    previous = None
+    for row in summary.to_dict("records"):
+        if previous is not None and row["method"] != previous:
+            lines.append(r"\midrule")
+        cells = [_tex_escape(row["method"]) if row["method"] != previous else "",
+                 _tex_escape(row["variant"]),
+                 *(_cell(row, m, fmt, r" $\pm$ ") for _, m, fmt in TABLE_COLUMNS)]
+        previous = row["method"]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+# --- fracture curves (Figure 3) and pictures ----------------------------------------------------
+
+def fracture_curves_frame(data: MetricsData) -> pd.DataFrame:
+    """fracture_curves.csv: per method, variant and threshold, the mean fracture rate over
+    the ok shapes (long format: method, variant, threshold_kpa, fracture_rate, n_shapes)."""
+    out = []
+    ok = data.frame[data.frame["status"] == "ok"]
+    for (method, variant), group in ok.groupby(["method", "variant"], sort=False):
+        arrays = [data.arrays[(sid, variant)] for sid in group["shape_id"]]
+        thresholds = arrays[0]["fracture_thresholds_kpa"]
+        if any(not np.array_equal(a["fracture_thresholds_kpa"], thresholds) for a in arrays):
+            raise ValueError(f"{method}/{variant}: shapes were evaluated on different thresholds")
+        mean = np.mean([a["fracture_rate"] for a in arrays], axis=0)
+        out += [{"method": method, "variant": variant, "threshold_kpa": float(t),
+                 "fracture_rate": float(r), "n_shapes": len(arrays)} for t, r in zip(thresholds, mean)]
+    return pd.DataFrame(out, columns=["method", "variant", "threshold_kpa", "fracture_rate",
+                                      "n_shapes"])
+
+
+def plot_fracture_curves(curves: pd.DataFrame, path: str | Path) -> None:
+    """fracture_curves.png: one panel per method, baseline and ours (the paper's Figure 3)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(curves["method"])) or ["(no ok shapes)"]
+    fig, axes = plt.subplots(1, len(methods), figsize=(3.2 * len(methods), 3.0), squeeze=False,
+                             sharey=True)
+    styles = {"baseline": dict(color="tab:gray", ls="--"), "ours": dict(color="tab:blue", ls="-")}
+    for ax, method in zip(axes[0], methods):
+        for variant in VARIANT_ORDER:
+            c = curves[(curves["method"] == method) & (curves["variant"] == variant)]
+            if len(c):
+                ax.plot(c["threshold_kpa"], c["fracture_rate"], label=variant, **styles[variant])
+        ax.set_title(method)
+        ax.set_xlabel("stress threshold (kPa)")
+        ax.set_ylim(0, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("fracture rate")
+    axes[0][0].legend()
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+
+
+def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None,
+                      variants: dict) -> None:
+    """A PNG of the target image and each variant's static image, titled with its image L1.
+
+    variants: variant -> (image (H, W, 3) or None, title suffix).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [("target", target)] + [(f"{v} static{suffix}", img) for v, (img, suffix)
+                                     in variants.items()]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.5), squeeze=False)
+    for ax, (title, image) in zip(axes[0], panels):
+        if image is not None:
+            ax.imshow(np.clip(image, 0, 1), interpolation="nearest")
+        else:
+            ax.text(0.5, 0.5, "not available", ha="center", va="center", transform=ax.transAxes)
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+    fig.suptitle(shape_id, fontsize=10)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+
+
+def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) -> dict:
+    """Write every evaluate output into out_dir; returns {name: path} of what was written.
+
+    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png and
+    images/<shape_id>.png (target | baseline static | ours static).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {}
+    if h5:
+        write_metrics_h5(out / "metrics.h5", data)
+        written["metrics.h5"] = out / "metrics.h5"
+    _write_csv(out / "metrics.csv", data.frame)
+    summary = summarize(data.frame)
+    _write_csv(out / "summary.csv", summary)
+    write_text_atomic(out / "summary.md", summary_markdown(summary))
+    write_text_atomic(out / "summary.tex", summary_latex(summary))
+    curves = fracture_curves_frame(data)
+    _write_csv(out / "fracture_curves.csv", curves)
+    plot_fracture_curves(curves, out / "fracture_curves.png")
+    written.update({n: out / n for n in ("metrics.csv", "summary.csv", "summary.md", "summary.tex",
+                                         "fracture_curves.csv", "fracture_curves.png")})
+    for sid in dict.fromkeys(data.frame["shape_id"]):
+        rows = data.frame[data.frame["shape_id"] == sid].set_index("variant")
+        panels = {}
+        for variant in rows.index:
+            row = rows.loc[variant]
+            image = data.arrays.get((sid, variant), {}).get("image")
+            suffix = f" (L1 {row['image_l1']:.4f})" if row["status"] == "ok" else " (failed)"
+            panels[variant] = (image, suffix)
+        plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
+        written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
+    return written

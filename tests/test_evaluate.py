@@ -1,0 +1,255 @@
+"""The evaluate stage end to end on small meshes, its files, and the e547 reference example."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import E547, box_mesh
+from physcomp.material import Material
+from physcomp.metrics import EvaluateSettings
+from physcomp.scene import Scene
+from physcomp.static import SolverSettings
+from pipelines.evaluate import evaluate_shape
+from pipelines.tables import METRIC_COLUMNS, from_evaluations, read_metrics_h5, write_outputs
+
+#: Small images keep these tests fast; the metric definitions do not depend on the size.
+SMALL = EvaluateSettings(image_size=96)
+#: At E = 1e12 the two terms of the stable Neo-Hookean P (mu F and lam' (J - alpha) dJ/dF, each
+#: ~E) cancel to round-off ~E * 1e-16, which puts the relative residual floor near 2e-6 on these
+#: small meshes, above the default tol 1e-6; 1e-5 is still far below the effects tested.
+STIFF_SOLVER = SolverSettings(tol=1e-5)
+
+
+def column(width=0.2, height=1.0, n=6):
+    """A width x width x height column of 6-tet cubes, 2 x 2 x n cells."""
+    return box_mesh(2, 2, n, size=(width, width, height))
+
+
+def test_very_stiff_shape_matches_its_target_image():
+    mesh = column()
+    shape = evaluate_shape("col", "M", mesh, ours=mesh, n_components=1,
+                           material=Material(E=1e12), settings=SMALL, solver=STIFF_SOLVER)
+    for v in shape.variants:
+        assert v.row["status"] == "ok", v.row["error"]
+        assert v.row["image_l1"] < 1e-3
+        assert v.row["standable"] and v.row["stand_margin_m"] == pytest.approx(0.1, rel=1e-6)
+
+
+def test_small_strain_stresses_do_not_depend_on_E():
+    """An L-shaped bracket (bending, not only compression) under its own weight."""
+    mesh = box_mesh(4, 1, 4, size=(0.8, 0.2, 0.8))
+    keep = ~((mesh.vertices[mesh.tets].mean(axis=1)[:, 0] > 0.2)
+             & (mesh.vertices[mesh.tets].mean(axis=1)[:, 2] < 0.6))
+    used, tets = np.unique(mesh.tets[keep], return_inverse=True)
+    from physcomp.tetmesh import TetMesh
+
+    bracket = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
+    vm = {}
+    for E in (1e9, 1e12):
+        shape = evaluate_shape("b", "M", bracket, material=Material(E=E), settings=SMALL,
+                               solver=STIFF_SOLVER)
+        row = shape.variants[0]
+        assert row.row["status"] == "ok", row.row["error"]
+        vm[E] = row.arrays["von_mises_pa"]
+    assert vm[1e9].max() > 100.0  # it carries real stress (rho g h ~ 8 kPa)
+    np.testing.assert_allclose(vm[1e9], vm[1e12], rtol=1e-3, atol=1e-3 * vm[1e12].max())
+    assert vm[1e9].mean() == pytest.approx(vm[1e12].mean(), rel=1e-3)
+
+
+def test_fracture_curve_of_a_simulated_shape():
+    shape = evaluate_shape("col", "M", column(), material=Material(E=1e6), settings=SMALL)
+    arrays = shape.variants[0].arrays
+    curve = arrays["fracture_rate"]
+    assert np.all(arrays["von_mises_pa"] > 0)
+    assert curve[0] == 1.0 and np.all(np.diff(curve) <= 0)
+    assert shape.variants[0].row["fracture_auc"] == pytest.approx(
+        np.trapezoid(curve, arrays["fracture_thresholds_kpa"]))
+
+
+def test_warm_started_ours_reaches_the_same_equilibrium():
+    base = column(n=4)
+    pre = base.with_vertices(base.vertices * [1.0, 1.0, 1.05])  # a pre-stretched rest shape
+    x = {}
+    for warm in (False, True):
+        settings = EvaluateSettings(image_size=32, warm_start_ours=warm)
+        shape = evaluate_shape("c", "M", base, ours=pre, material=Material(E=2e4), settings=settings)
+        ours = shape.variants[1]
+        assert ours.row["status"] == "ok" and ours.extra["warm_started"] == warm
+        x[warm] = ours.arrays["static_vertices"]
+    assert np.abs(x[True] - pre.vertices).max() > 0.01  # it sags visibly
+    np.testing.assert_allclose(x[True], x[False], atol=1e-7)
+
+
+def test_non_converged_solve_is_a_failed_row_with_the_message():
+    shape = evaluate_shape("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
+                           solver=SolverSettings(max_iter=1))
+    row = shape.variants[0].row
+    assert row["status"] == "failed" and row["converged"] is False
+    assert row["error"].startswith("static solve did not converge")
+    assert "\n" not in row["error"]
+
+
+def test_unconstrained_scene_fails_clearly():
+    shape = evaluate_shape("free", "M", column(), scene=Scene(fix_below=None), settings=SMALL)
+    row = shape.variants[0].row
+    assert row["status"] == "failed" and "no vertex is fixed" in row["error"]
+
+
+@pytest.fixture(scope="module")
+def two_shapes():
+    """An ok shape (baseline and ours) and a failed one."""
+    ok = evaluate_shape("col", "A", column(), ours=column(height=0.8), n_components=3,
+                        material=Material(E=1e7), settings=SMALL, recorded={"size_m": 1.0})
+    bad = evaluate_shape("bad", "B", column(), scene=Scene(fix_below=None), n_components=1,
+                         settings=SMALL)
+    return from_evaluations([ok, bad])
+
+
+def test_hdf5_round_trip(tmp_path, two_shapes):
+    """Everything comes back, in the order written (not alphabetical: 'bad' follows 'col')."""
+    data = two_shapes
+    write_outputs(tmp_path, data)
+    back = read_metrics_h5(tmp_path / "metrics.h5")
+    pd.testing.assert_frame_equal(back.frame, data.frame)
+    assert back.arrays.keys() == data.arrays.keys()
+    for key, arrays in data.arrays.items():
+        assert back.arrays[key].keys() == arrays.keys()
+        for name, array in arrays.items():
+            atol = 0.5 / 255 if name == "image" else 0.0
+            np.testing.assert_allclose(back.arrays[key][name], array, atol=atol, err_msg=name)
+    assert back.settings == data.settings
+    assert back.settings["col"]["material"]["E"] == 1e7
+    assert back.settings["col"]["size_m"] == 1.0 and "numpy" in back.settings["col"]["versions"]
+    assert back.extra[("col", "ours")]["iterations"] == data.extra[("col", "ours")]["iterations"]
+    np.testing.assert_allclose(back.targets["col"], data.targets["col"], atol=0.5 / 255)
+
+
+def test_csv_columns_and_no_nan(tmp_path, two_shapes):
+    write_outputs(tmp_path, two_shapes)
+    text = (tmp_path / "metrics.csv").read_text()
+    assert "nan" not in text.lower()
+    metrics = pd.read_csv(tmp_path / "metrics.csv", keep_default_na=False, dtype=str)
+    assert tuple(metrics.columns) == METRIC_COLUMNS
+    assert list(metrics["variant"]) == ["baseline", "ours", "baseline"]
+    failed = metrics[metrics["status"] == "failed"].iloc[0]
+    assert failed["error"] and failed["mean_von_mises_kpa"] == "" and failed["image_l1"] == ""
+    assert failed["E"] != "" and failed["n_tets"] != ""
+    summary = pd.read_csv(tmp_path / "summary.csv", keep_default_na=False, dtype=str)
+    assert list(zip(summary["method"], summary["variant"])) == [("A", "baseline"), ("A", "ours"),
+                                                                 ("B", "baseline")]
+    assert summary.loc[0, "n_components_mean"] == "3.0" and summary.loc[0, "standable_pct"] == "100.0"
+    assert summary.loc[2, "n_failed"] == "1" and summary.loc[2, "image_l1_mean"] == ""
+    assert "nan" not in (tmp_path / "summary.csv").read_text().lower()
+    md = (tmp_path / "summary.md").read_text()
+    assert "| A | baseline |" in md and "Standable (%)" in md
+    assert r"\begin{tabular}" in (tmp_path / "summary.tex").read_text()
+    curves = pd.read_csv(tmp_path / "fracture_curves.csv")
+    assert len(curves) == 2 * 101 and set(curves["variant"]) == {"baseline", "ours"}
+    for name in ("fracture_curves.png", "images/col.png", "images/bad.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+# --- the reference example (real data) -------------------------------------------------------------
+
+def _e547(shared_data, name):
+    from physcomp.mesh_io import read_tetmesh
+
+    return read_tetmesh(E547 / f"{name}.veg")
+
+
+def test_e547_reference_images_rank_opt_above_static(shared_data):
+    """Image L1 against the target (reconstruct_res as depicted): opt.veg beats static_eq_debug."""
+    from physcomp.metrics import image_l1
+    from physcomp.render import frame_camera, render
+
+    target = _e547(shared_data, "reconstruct_res")
+    faces = target.boundary_faces()
+    camera = frame_camera(target.vertices)
+    size = EvaluateSettings().image_size
+    image, _ = render(target.vertices, faces, camera, size)
+    l1 = {name: image_l1(render(_e547(shared_data, name).vertices, faces, camera, size)[0], image)
+          for name in ("opt", "static_eq_debug")}
+    assert l1["opt"] < 0.25 * l1["static_eq_debug"]
+
+
+@pytest.mark.slow
+def test_e547_baseline_reproduces_the_reference_forward_solve(shared_data):
+    base = _e547(shared_data, "reconstruct_res")
+    shape = evaluate_shape("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000))
+    v = shape.variants[0]
+    assert v.row["status"] == "ok", v.row["error"]
+    reference = _e547(shared_data, "static_eq_debug").vertices
+    err = np.linalg.norm(v.arrays["static_vertices"] - reference, axis=1).max()
+    assert err < 5e-3 * np.linalg.norm(reference - base.vertices, axis=1).max()
+    fixed = np.loadtxt(E547 / "fixed.txt", dtype=int)
+    assert np.array_equal(np.nonzero(base.vertices[:, 2] < base.vertices[:, 2].min() + 5e-3)[0],
+                          np.sort(fixed))
+
+
+# --- the command line ------------------------------------------------------------------------------
+
+def test_cli_evaluate_writes_every_file_and_reports_failures(tmp_path):
+    from typer.testing import CliRunner
+
+    from physcomp.mesh_io import write_vtu
+    from physcomp_cli.app import app
+
+    write_vtu(tmp_path / "col.vtu", column())
+    (tmp_path / "manifest.yaml").write_text(
+        "defaults:\n  material: {E: 1.0e+7}\n  camera: {margin: 0.2}\n"
+        "entries:\n"
+        "  - {id: col, method: A, path: col.vtu}\n"
+        "  - {id: gone, method: B, path: missing.obj}\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["evaluate", str(tmp_path / "manifest.yaml"), "-o", str(out)])
+    assert result.exit_code == 1, result.output  # an entry failed; the others are written
+    assert "gone" in result.output
+    for name in ("metrics.csv", "metrics.h5", "summary.csv", "summary.md", "summary.tex",
+                 "fracture_curves.csv", "fracture_curves.png", "images/col.png"):
+        assert (out / name).is_file(), name
+    metrics = pd.read_csv(out / "metrics.csv", keep_default_na=False, dtype=str)
+    assert tuple(metrics.columns) == METRIC_COLUMNS
+    ok = metrics[metrics["shape_id"] == "col"]
+    assert list(ok["variant"]) == ["baseline"] and ok["status"].iloc[0] == "ok"
+    assert float(ok["E"].iloc[0]) == 1e7
+    gone = metrics[metrics["shape_id"] == "gone"]
+    assert set(gone["status"]) == {"failed"} and all("missing.obj" in e for e in gone["error"])
+    settings = read_metrics_h5(out / "metrics.h5").settings["col"]
+    assert settings["evaluate"]["camera"]["margin"] == 0.2
+    # Re-evaluating the run folder reuses its manifest and its current results.
+    (out / "metrics.csv").unlink()
+    again = CliRunner().invoke(app, ["evaluate", str(out)])
+    assert again.exit_code == 1 and (out / "metrics.csv").is_file()
+    assert "entry col: tetrahedralize cached; optimize not run; evaluate cached" in \
+        (out / "run.log").read_text()
+
+
+def test_cli_evaluate_bad_manifest_is_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from physcomp_cli.app import app
+
+    (tmp_path / "manifest.yaml").write_text("entries: 3\n")
+    result = CliRunner().invoke(app, ["evaluate", str(tmp_path / "manifest.yaml"), "-o",
+                                      str(tmp_path / "out")])
+    assert result.exit_code == 1
+    assert "manifest.yaml" in result.output and "Traceback" not in result.output
+
+
+def test_shape_sinking_through_the_ground_is_a_failed_row():
+    """A soft arm cantilevered from a small foot droops below the ground: no metrics for it."""
+    from physcomp.tetmesh import TetMesh
+
+    mesh = box_mesh(10, 1, 2, size=(1.0, 0.1, 0.1))
+    centroids = mesh.vertices[mesh.tets].mean(axis=1)
+    keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
+    used, tets = np.unique(mesh.tets[keep], return_inverse=True)
+    arm = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
+    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4), settings=SMALL)
+    row = soft.variants[0].row
+    assert row["status"] == "failed" and row["converged"] is True
+    assert "below the ground" in row["error"] and row["image_l1"] is None
+    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8), settings=SMALL)
+    assert stiff.variants[0].row["status"] == "ok"

@@ -1,0 +1,100 @@
+"""Run settings: profiles, resolution profiles, overrides; the real stage adapters on one shape."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from physcomp.errors import ConfigError
+from physcomp.tetrahedralize import load_profile
+from pipelines.config import PipelineSettings, load_settings, profile_names
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_profiles_resolve_sections_and_record_their_name():
+    assert profile_names() == ["fast", "paper", "accurate"]
+    paper = load_settings()
+    assert paper.profile == "paper"
+    assert paper.tetrahedralize == load_profile("paper")
+    assert load_settings("fast").tetrahedralize == load_profile("fast")
+    accurate = load_settings("accurate")
+    assert accurate.tetrahedralize == load_profile("fine") and accurate.solver.tol == 1e-8
+    # Overrides win over the profile; nested sections merge field by field.
+    s = load_settings("accurate", {"size_m": 0.5, "solver": {"max_iter": 50},
+                                   "tetrahedralize": {"epsilon": 0.004}})
+    assert (s.size_m, s.solver.max_iter, s.solver.tol) == (0.5, 50, 1e-8)
+    assert s.tetrahedralize.epsilon == 0.004
+    assert s.tetrahedralize.edge_length_fac == load_profile("fine").edge_length_fac
+    assert load_settings("paper", {"resolution": "fast"}).tetrahedralize == load_profile("fast")
+    assert PipelineSettings().size_m == 1.0
+
+
+@pytest.mark.parametrize("profile, overrides, match", [
+    ("turbo", None, "profile 'turbo' is not one of fast, paper, accurate"),
+    ("fast", {"solver": {"tol": "small"}}, r"solver\.tol: expected a number"),
+    ("fast", {"solvr": {}}, r"unknown setting\(s\) solvr"),
+    ("fast", {"size_m": -1.0}, "size_m must be positive"),
+])
+def test_bad_settings_are_config_errors(profile, overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        load_settings(profile, overrides)
+
+
+def test_rotation_is_applied_after_the_up_axis(tmp_path):
+    from physcomp.mesh_io import read_surface, write_surface
+    from physcomp.surface import up_rotation
+    from pipelines.manifest import Entry
+    from pipelines.run import _rotated_input
+
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]], dtype=float)
+    faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    write_surface(tmp_path / "t.obj", vertices, faces)
+    entry = Entry("t", "M", tmp_path / "t.obj", up="y", rotation=(0.0, 0.0, 90.0))
+    out = _rotated_input(entry, tmp_path)
+    rotated, _ = read_surface(out)
+    # What the tetrahedralize stage then does (up y -> z) must give turn(z, 90) @ up(y).
+    turn = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    expected = vertices @ (turn @ up_rotation("y")).T
+    got = rotated @ up_rotation("y").T
+    assert np.allclose(np.sort(got, axis=0), np.sort(expected, axis=0), atol=1e-6)
+
+
+@pytest.mark.slow
+def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
+    """All three real stages through `physcomp run`: the figure topples, ours stands."""
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from physcomp_cli.app import app
+
+    manifest = tmp_path / "m.yaml"
+    data = REPO / "pipelines" / "data"
+    manifest.write_text(
+        "defaults: {profile: fast, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\nentries:\n"
+        f"  - {{id: figure, method: TripoSR, path: {data / 'meshes/leaning_figure_triposr.obj'},"
+        f" image: {data / 'images/leaning_figure_triposr.png'}}}\n")
+    result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
+    assert set(table["status"]) == {"ok"}
+    assert not table.loc["baseline", "standable"] and table.loc["ours", "standable"]
+    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
+    assert again.exit_code == 0, again.output
+    for stage in ("tetrahedralize", "optimize", "evaluate"):
+        assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed
+
+
+def test_set_options_become_nested_overrides():
+    from physcomp_cli.run_cmd import parse_sets
+
+    got = parse_sets(["solver.tol=1e-8", "solver.max_iter=50", "optimize.refine=false",
+                      "size_m=0.5", "solver.linear_solver=scipy"])
+    assert got == {"solver": {"tol": 1e-8, "max_iter": 50, "linear_solver": "scipy"},
+                   "optimize": {"refine": False}, "size_m": 0.5}
+    assert load_settings("fast", got).solver.tol == 1e-8
+    with pytest.raises(ConfigError, match="--set 'oops'"):
+        parse_sets(["oops"])

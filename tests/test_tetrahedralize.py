@@ -1,0 +1,208 @@
+"""The tetrahedralize stage: fTetWild on constructed surfaces, pass-through, CLI and errors."""
+
+import json
+import re
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import ConvexHull
+from typer.testing import CliRunner
+
+from conftest import box_mesh
+from physcomp import mesh_io, surface
+from physcomp.errors import ConfigError, InputError, MeshingError
+from physcomp.quality import cell_components
+from physcomp.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_ftetwild,
+                                     tetrahedralize_surface)
+from physcomp_cli.app import app
+from pipelines.tetrahedralize import tetrahedralize_file
+
+FAST = load_profile("fast")
+TOL = 1e-9
+
+
+def assert_normalized(mesh, size=1.0):
+    extent = np.ptp(mesh.vertices, axis=0)
+    assert abs(extent.max() - size) < TOL
+    assert abs(mesh.vertices[:, 2].min()) < TOL
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    np.testing.assert_allclose((lo + hi)[:2], 0.0, atol=TOL)
+    assert np.all(mesh.volumes() > 0)
+
+
+def sphere_with_hole():
+    s = trimesh.creation.icosphere(3)
+    keep = np.asarray(s.triangles_center)[:, 2] < 0.8  # a hole of radius 0.6 at the top
+    return np.asarray(s.vertices), np.asarray(s.faces)[keep]
+
+
+def test_profiles_load_and_validate():
+    for name in PROFILES:
+        assert isinstance(load_profile(name), TetrahedralizeSettings)
+    assert load_profile("paper") == TetrahedralizeSettings()  # the defaults are the paper profile
+    with pytest.raises(ConfigError, match="unknown resolution profile"):
+        load_profile("ultra")
+    with pytest.raises(ConfigError, match="unknown setting"):
+        load_profile("fast", {"envelope": 1})
+    assert load_profile("fast", {"time_limit_s": 5.0}).time_limit_s == 5.0
+
+
+def test_open_sphere_is_capped():
+    v, f = sphere_with_hole()
+    mesh, info = tetrahedralize_surface(v, f, FAST)
+    assert_normalized(mesh)
+    assert info["num_threads"] >= 1
+    assert info["n_sheet_faces"] < 0.02 * len(f)  # at most the rim of the hole is sheet-like
+    # a unit-diameter ball: 4/3 pi 0.5^3 = 0.524 m^3, the polyhedron a little less
+    assert mesh.volumes().sum() == pytest.approx(0.52, rel=0.05)
+
+
+def test_two_pieces_kept_or_largest():
+    a = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    b = trimesh.creation.icosphere(2, radius=0.3)
+    v = np.concatenate([a.vertices, np.asarray(b.vertices) + [3.0, 0, 0]])
+    f = np.concatenate([a.faces, np.asarray(b.faces) + len(a.vertices)])
+    both, _ = tetrahedralize_surface(v, f, FAST, keep_all_components=True)
+    assert cell_components(both.tets, both.n_vertices)[0] == 2
+    assert_normalized(both)
+    one, _ = tetrahedralize_surface(v, f, FAST)
+    assert cell_components(one.tets, one.n_vertices)[0] == 1
+    assert one.volumes().sum() == pytest.approx(1.0, rel=1e-3)  # the cube, already 1 m
+
+
+def test_zero_thickness_sheet_becomes_a_thin_solid():
+    x, y = np.meshgrid(np.linspace(0, 1, 9), np.linspace(0, 1, 9), indexing="ij")
+    v = np.column_stack([x.ravel(), y.ravel(), 0.2 * x.ravel() ** 2])  # a bent leaf
+    idx = np.arange(81).reshape(9, 9)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    f = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    mesh, info = tetrahedralize_surface(v, f, FAST)
+    assert info["n_sheet_faces"] == len(f)
+    assert_normalized(mesh)
+    area = trimesh.Trimesh(v, f).area / np.ptp(v, axis=0).max() ** 2
+    volume = mesh.volumes().sum()
+    assert 0.5 * area * FAST.min_thickness < volume < 2 * area * FAST.min_thickness
+    v[:, 2] = 0.0  # flat and not thickened, fTetWild keeps nothing: an error, not a silent drop
+    with pytest.raises(MeshingError, match="no tets"):
+        tetrahedralize_surface(v, f, load_profile("fast", {"min_thickness": 0.0}))
+
+
+def test_time_limit_fails_the_input_only():
+    v, f = sphere_with_hole()
+    with pytest.raises(MeshingError, match="time limit"):
+        run_ftetwild(v, f, load_profile("fast", {"time_limit_s": 0.05}), 1)
+
+
+def test_flatten_base_gives_a_flat_bottom():
+    s = trimesh.creation.icosphere(3)
+    mesh, _ = tetrahedralize_surface(np.asarray(s.vertices), np.asarray(s.faces), FAST,
+                                     flatten_base=0.15)
+    assert_normalized(mesh)
+    # a unit sphere cut 0.15 above its bottom: a flat disc of radius sqrt(0.15 (1 - 0.15)); the
+    # bottom vertices (within the envelope of z = 0) span it
+    base = mesh.vertices[mesh.vertices[:, 2] < FAST.epsilon * np.sqrt(3)]
+    r = np.sqrt(0.15 * 0.85)
+    assert ConvexHull(base[:, :2]).volume == pytest.approx(np.pi * r**2, rel=0.05)
+    assert np.linalg.norm(base[:, :2], axis=1).max() == pytest.approx(r, rel=0.05)
+
+
+def test_tet_mesh_is_passed_through_with_its_vertex_order(tmp_path):
+    box = box_mesh(2, 1, 1, size=(2.0, 1.0, 1.0))
+    moved = box.with_vertices(box.vertices * 0.01 + [5.0, 5.0, 5.0])
+    mesh_io.write_veg(tmp_path / "in.veg", moved)
+    rec = tetrahedralize_file(tmp_path / "in.veg", tmp_path / "out.vtu", FAST)
+    out = mesh_io.read_tetmesh(tmp_path / "out.vtu")
+    assert rec["mesher"]["remeshed"] is False
+    np.testing.assert_array_equal(out.tets, box.tets)
+    expected = box.vertices / 2.0 - [0.5, 0.25, 0.0]
+    np.testing.assert_allclose(out.vertices, expected, atol=1e-12)
+    assert_normalized(out)
+
+
+def test_stage_writes_vtu_and_sidecar(tmp_path):
+    v, f = sphere_with_hole()
+    src = tmp_path / "open.obj"
+    mesh_io.write_surface(src, v * 3.0, f[:, ::-1])  # inside-out and 3 units wide: no matter
+    rec = tetrahedralize_file(src, tmp_path / "o.vtu", FAST, up="y", size_m=0.5)
+    side = json.loads((tmp_path / "o.json").read_text())
+    assert side == json.loads(json.dumps(rec))
+    assert side["n_components"] == 1 and len(side["input_sha256"]) == 64
+    assert side["settings"]["epsilon"] == FAST.epsilon and side["options"]["up"] == "y"
+    out = mesh_io.read_tetmesh(tmp_path / "o.vtu")
+    assert (out.n_vertices, out.n_tets) == (side["n_vertices"], side["n_tets"])
+    assert_normalized(out, size=0.5)
+    assert side["min_dihedral_deg"] > 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.json", "o.vtu", "open.obj"]
+
+
+# -- errors through the function and the CLI ---------------------------------------------------
+
+def bad_inputs(tmp_path):
+    (tmp_path / "empty.obj").write_text("# no faces\n")
+    (tmp_path / "nan.obj").write_text("v 0 0 0\nv 1 0 inf\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "shape.xyz").write_text("0 0 0\n")
+    (tmp_path / "garbage.stl").write_bytes(b"\x00\x01garbage")
+    # all vertices on one line: fTetWild crashes (SIGSEGV) on it; that fails this input only
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\n")
+    return {
+        "missing.obj": (InputError, "no such file"),
+        "empty.obj": (InputError, "no triangles"),
+        "nan.obj": (InputError, "not all finite"),
+        "shape.xyz": (InputError, "unknown mesh format"),
+        "garbage.stl": (InputError, "no triangles"),
+        "flat.obj": (MeshingError, "crashed|no tets"),
+    }
+
+
+def test_errors_through_the_function(tmp_path):
+    for name, (kind, text) in bad_inputs(tmp_path).items():
+        with pytest.raises(kind, match=text) as err:
+            tetrahedralize_file(tmp_path / name, tmp_path / "o.vtu", FAST)
+        assert str(err.value).startswith(str(tmp_path / name))
+        assert not (tmp_path / "o.vtu").exists()
+
+
+def test_errors_through_the_cli(tmp_path):
+    runner = CliRunner()
+    for name, (_, text) in bad_inputs(tmp_path).items():
+        result = runner.invoke(app, ["tetrahedralize", str(tmp_path / name), "-o",
+                                     str(tmp_path / "o.vtu"), "--resolution", "fast"])
+        assert result.exit_code == 1, name
+        lines = result.output.strip().splitlines()
+        assert len(lines) == 1 and name in lines[0], result.output
+        assert re.search(text, lines[0]), result.output
+        assert "Traceback" not in result.output
+    result = runner.invoke(app, ["--debug", "tetrahedralize", str(tmp_path / "missing.obj"),
+                                 "-o", str(tmp_path / "o.vtu")])
+    assert isinstance(result.exception, InputError)
+    result = runner.invoke(app, ["tetrahedralize", str(tmp_path / "empty.obj"), "-o",
+                                 str(tmp_path / "o.vtu"), "--up", "w"])
+    assert result.exit_code == 1 and "unknown axis" in result.output
+
+
+def test_cli_success(tmp_path):
+    v, f = sphere_with_hole()
+    mesh_io.write_surface(tmp_path / "s.stl", v, f)
+    result = CliRunner().invoke(app, ["tetrahedralize", str(tmp_path / "s.stl"), "-o",
+                                      str(tmp_path / "s.vtu"), "-r", "fast"])
+    assert result.exit_code == 0, result.output
+    side = json.loads((tmp_path / "s.json").read_text())
+    assert f"{side['n_tets']} tets" in result.output
+
+
+# -- real meshes (bounded: small ones at the fast profile) ---------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["spot.obj", "BeanFlower_open_white.obj", "octopus-low.mesh"])
+def test_real_meshes_fast_profile(shared_data, tmp_path, name):
+    rec = tetrahedralize_file(shared_data / "meshes" / name, tmp_path / "o.vtu", FAST)
+    out = mesh_io.read_tetmesh(tmp_path / "o.vtu")
+    assert_normalized(out)
+    assert rec["min_dihedral_deg"] > (0.5 if name.endswith(".mesh") else 5.0)  # .mesh: its own
+    expected = {"spot.obj": 1, "BeanFlower_open_white.obj": 8, "octopus-low.mesh": 1}[name]
+    assert rec["n_components"] == expected
+    if name == "octopus-low.mesh":  # passed through: same vertices (order kept) and tets
+        src = mesh_io.read_tetmesh(shared_data / "meshes" / name)
+        np.testing.assert_array_equal(out.tets, src.tets)
+        np.testing.assert_allclose(out.vertices, surface.normalize(src.vertices), atol=1e-12)
