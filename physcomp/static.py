@@ -42,7 +42,8 @@ class SolverSettings:
     backtrack: float = 0.5
     """Step shrink factor per backtracking trial [-]."""
     min_step: float = 1.0e-8
-    """Smallest line-search step before the iteration is declared stuck [-]."""
+    """Smallest line-search step, relative to the first trial step, before the iteration is
+    declared stuck [-]."""
     max_extend: int = 4
     """How many times an accepted full step may be doubled while the potential falls."""
     model: Literal["nonlinear", "linear", "auto"] = "nonlinear"
@@ -248,7 +249,7 @@ class StaticProblem:
         # the (quadratically convergent) full step whenever the decrease predicted is tiny.
         tiny = abs(slope) < 1e-10 * max(abs(pi), 1e-300)
         full = alpha
-        while alpha >= s.min_step:
+        while alpha >= full * s.min_step:
             x_try = x + alpha * step
             pi_try = self.potential(x_try, with_gravity)
             if np.isfinite(pi_try) and (pi_try <= pi + s.armijo * alpha * slope or tiny):

@@ -31,7 +31,7 @@ from physcomp.mesh_io import mesh_kind, read_surface, read_tetmesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               load_target_image, standability, tet_masses, von_mises_stats)
 from physcomp.render import Camera, frame_camera, render
-from physcomp.scene import Scene, fixed_mask, require_constrained
+from physcomp.scene import Scene, build_constraints
 from physcomp.settings import replace, to_dict
 from physcomp.static import SolverSettings, solve_static
 from physcomp.stress import von_mises
@@ -134,10 +134,9 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
         return now
 
     t = start
-    fixed = fixed_mask(rest, scene)
-    require_constrained(fixed, f"{shape_id}/{variant}")
+    fixed, ground = build_constraints(rest, scene, material.E, f"{shape_id}/{variant}")
     x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
-    result = solve_static(rest, material, fixed, solver, x0=x0, gravity=scene.gravity)
+    result = solve_static(rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
     t = lap("solve", t)
     if not result.converged:
         return failed_variant(shape_id, method, variant, material,
@@ -148,9 +147,10 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
     if sink > settings.ground_tol_m:
         return failed_variant(shape_id, method, variant, material,
-                              f"the static shape sinks {sink:.3g} m below the ground through its "
-                              f"attachment (too soft to carry itself at E = {material.E:g} Pa "
-                              "and this size; no ground contact is modelled)",
+                              f"the static shape sinks {sink:.3g} m below the ground, hanging "
+                              f"from its {int(fixed.sum())} fixed vertices (the scene models no "
+                              f"ground contact: set scene.contact): too soft at E = {material.E:g} "
+                              "Pa for its size, or too small an attachment",
                               n_components=n_components, mesh=rest,
                               wall_s=time.perf_counter() - start, converged=True)
     vm = von_mises(rest, x, material)
