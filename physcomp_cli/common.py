@@ -60,15 +60,16 @@ def material_from_options(name, E, nu, rho):
     return load_material(overrides, base=base) if overrides else base
 
 
-def scene_from_options(fixed, fix_below):
-    """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment)."""
+def scene_from_options(fixed, fix_below, contact=False):
+    """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment),
+    with penalty ground contact when ``--contact``."""
     from physcomp.scene import Scene
 
     if fixed is not None:
-        return Scene(fixed_vertices=str(fixed))
+        return Scene(fixed_vertices=str(fixed), contact=contact)
     if fix_below is not None:
-        return Scene(fix_below=fix_below)
-    return Scene()
+        return Scene(fix_below=fix_below, contact=contact)
+    return Scene(contact=contact)
 
 
 # Options shared by the commands that simulate (simulate, optimize, tradeoff).
@@ -81,3 +82,6 @@ FixedOption = Annotated[Optional[Path], typer.Option(
     "--fixed", help="File of 0-based vertex indices to fix (default: z < min z + 5 mm).")]
 FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help="Fix vertices within this height of the lowest point [m].")]
+ContactOption = Annotated[bool, typer.Option(
+    "--contact/--no-contact", help="Penalty ground contact under the shape: parts cannot sink "
+    "through the floor (docs/physics.md).")]

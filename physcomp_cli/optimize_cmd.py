@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from physcomp_cli.common import (EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
+from physcomp_cli.common import (ContactOption, EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
                                  RhoOption, console, err_console, material_from_options,
                                  scene_from_options, user_errors)
 
@@ -29,6 +29,7 @@ def register(app: typer.Typer) -> None:
                                               "same vertices (default: TET itself)."),
         fixed: FixedOption = None,
         fix_below: FixBelowOption = None,
+        contact: ContactOption = False,
         optimizer: Optional[str] = typer.Option(None, "--optimizer", help="lbfgs, adam or gd."),
         max_iter: Optional[int] = typer.Option(None, "--max-iter", help="Fp iteration budget."),
         max_seconds: Optional[float] = typer.Option(None, "--max-seconds",
@@ -58,7 +59,7 @@ def register(app: typer.Typer) -> None:
                               f"{row['wall_s']:.1f} s", markup=False)
 
         s = optimize_file(tet, outdir, material=material_from_options(material, E, nu, rho),
-                          scene=scene_from_options(fixed, fix_below), settings=opt,
+                          scene=scene_from_options(fixed, fix_below, contact), settings=opt,
                           solver=settings.solver, target_path=target, progress=show)
         margin = s.get("stand_margin_m")
         console.print(

@@ -7,9 +7,10 @@ from typing import Optional
 
 import typer
 
-from physcomp_cli.common import (MATERIAL_HELP, EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
-                                 RhoOption, console, err_console, material_from_options,
-                                 scene_from_options, user_errors)
+from physcomp_cli.common import (MATERIAL_HELP, ContactOption, EOption,  # noqa: F401 (re-export)
+                                 FixBelowOption, FixedOption, MaterialOption, NuOption, RhoOption,
+                                 console, err_console, material_from_options, scene_from_options,
+                                 user_errors)
 
 
 def register(app: typer.Typer) -> None:
@@ -25,6 +26,7 @@ def register(app: typer.Typer) -> None:
         rho: RhoOption = None,
         fixed: FixedOption = None,
         fix_below: FixBelowOption = None,
+        contact: ContactOption = False,
         tol: Optional[float] = typer.Option(None, "--tol", help="Residual tolerance relative "
                                             "to the gravity force (default 1e-6)."),
         max_iter: Optional[int] = typer.Option(None, "--max-iter", help="Newton iteration cap "
@@ -44,8 +46,8 @@ def register(app: typer.Typer) -> None:
                                                               ("linear_solver", linear_solver))
                                             if v is not None}, "simulate")
         with err_console.status(f"solving the static equilibrium of {tet}"):
-            s = simulate_file(tet, output, material=mat, scene=scene_from_options(fixed, fix_below),
-                              solver=solver)
+            s = simulate_file(tet, output, material=mat,
+                              scene=scene_from_options(fixed, fix_below, contact), solver=solver)
         console.print(
             f"{output}: converged in {s['iterations']} Newton iterations, relative residual "
             f"{s['rel_residual']:.2e}, max displacement {s['max_displacement_m']:.4g} m, "

@@ -13,7 +13,7 @@ from physcomp_cli.simulate_cmd import MATERIAL_HELP
 
 #: Columns of the printed table: (tradeoff.csv column, header, number format).
 SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
-         ("ours_shape_err_m", "shape m", ".2e"), ("ours_stress_rel_err", "stress rel", ".2e"),
+         ("baseline_shape_err_m", "base shape m", ".2e"), ("ours_shape_err_m", "shape m", ".2e"), ("ours_stress_rel_err", "stress rel", ".2e"),
          ("ours_image_l1_err", "image L1", ".2e"), ("ours_stand_agree", "stand", "d"),
          ("opt_rms_m", "opt RMS m", ".2e"))
 
@@ -28,7 +28,8 @@ def _items(text: str, convert, option: str) -> tuple:
 
 
 def format_table(frame) -> str:
-    """The tradeoff table as plain text: one line per (mesh, setting), the ours-variant errors."""
+    """The tradeoff table as plain text: one line per (mesh, setting), its errors against the
+    reference (the baseline's static shape, then the ours variant's metrics)."""
     import pandas as pd
 
     def cell(value, fmt):
@@ -42,7 +43,8 @@ def format_table(frame) -> str:
         rows.append([row["mesh"], row["label"] + status, *(cell(row[c], f) for c, _, f in SHOWN),
                      "yes" if row["pareto"] else "no"])
     table = pd.DataFrame(rows, columns=["mesh", "setting", *(h for _, h, _ in SHOWN), "Pareto"])
-    return ("errors of the ours variant against the reference (tradeoff.csv has all columns)\n"
+    return ("errors against the reference: 'base shape' of the baseline, the others of the ours "
+            "variant (tradeoff.csv has all columns)\n"
             + table.to_string(index=False))
 
 
