@@ -50,7 +50,7 @@ class OptimizeSettings:
     """Adam learning rate [Fp units per step]."""
     lbfgs_memory: int = 10
     """L-BFGS history length."""
-    first_step: float = 1.0e-2
+    first_step: float = 3.0e-2
     """Largest Fp entry change of the first L-BFGS step [-]."""
     max_step: float = 0.05
     """Largest Fp entry change of any L-BFGS step [-] (a trust bound: a quasi-Newton step
