@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -48,15 +49,16 @@ class TetrahedralizeSettings:
     coarsen: bool = False
     """Let fTetWild coarsen the result as far as quality allows."""
     min_thickness: float = 0.005
-    """Thickness given to zero-thickness sheets, relative to the longest bounding-box side of
-    the prepared surface (-); 0 disables thickening."""
+    """Thickness given to zero-thickness sheets and to closed pieces of smaller mean thickness
+    (2 volume / area), relative to the longest bounding-box side of the prepared surface (-);
+    0 disables both."""
     sheet_samples: int = 128
     """Faces probed (seeded random subset) to find sheets."""
     sheet_probe: float = 1e-4
     """Probe distance from a face for the sheet test, relative to the longest side (-)."""
     num_threads: int = 0
     """Mesher threads; 0 takes the allocation (SLURM_CPUS_PER_TASK, else the CPU affinity)."""
-    time_limit_s: float = 900.0
+    time_limit_s: float = 1800.0
     """Wall-clock limit of one mesher run [s]; past it the input fails with MeshingError."""
 
     def __post_init__(self):
@@ -123,7 +125,7 @@ def run_ftetwild(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedrali
         try:
             proc = subprocess.run([sys.executable, "-m", "physcomp.tetrahedralize", str(src),
                                    str(dst), json.dumps(kwargs)], capture_output=True, text=True,
-                                  timeout=settings.time_limit_s, env=env)
+                                  timeout=settings.time_limit_s, env=env, cwd=tmp)  # fTetWild writes scratch files to its cwd
         except subprocess.TimeoutExpired:
             raise MeshingError(f"fTetWild passed its time limit of {settings.time_limit_s:g} s") \
                 from None
@@ -140,16 +142,19 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
                     up: str = "z", normalize: bool = True, size_m: float = 1.0,
                     keep_all_components: bool = False,
                     flatten_base: float | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
-    """The surface fTetWild gets: pieces kept, z up, normalized, base flattened, sheets thickened.
+    """The surface fTetWild gets: pieces kept and turned outward, z up, normalized, base
+    flattened, thin pieces inflated, sheets thickened.
 
     vertices (N, 3) welded, faces (M, 3). ``flatten_base`` is a depth in metres of
     the normalized shape (of the input's units with normalize=False). Returns
-    (V, F, info) with info: n_faces_kept, n_sheet_faces, sheet_thickness_m (absolute).
+    (V, F, info) with info: n_faces_kept, n_sheet_faces, n_inflated_faces (of closed
+    pieces thinner than the minimum thickness), min_thickness_m (absolute).
     """
     if not keep_all_components:
         vertices, faces = surface.largest_component(vertices, faces)
     else:
         vertices, faces = surface.remove_unreferenced(vertices, faces)
+    faces = surface.orient_outward(vertices, faces)
     vertices = vertices @ surface.up_rotation(up).T
     vertices = surface.normalize(vertices, size_m) if normalize else vertices
     if flatten_base is not None:
@@ -158,14 +163,15 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
     if not length > 0:
         raise ValueError("the shape has zero extent")
     thickness = settings.min_thickness * length
-    sheet = np.zeros(len(faces), dtype=bool)
+    sheet = inflated = np.zeros(len(faces), dtype=bool)
     if thickness > 0:
+        vertices, inflated = surface.inflate_thin_components(vertices, faces, thickness)
         # The winding-number test wants coordinates of order 1.
         sheet = surface.sheet_faces((vertices - vertices.mean(axis=0)) / length, faces,
                                     probe=settings.sheet_probe,
                                     max_samples=settings.sheet_samples)
     info = {"n_faces_kept": int(len(faces)), "n_sheet_faces": int(sheet.sum()),
-            "sheet_thickness_m": thickness}
+            "n_inflated_faces": int(inflated.sum()), "min_thickness_m": thickness}
     if sheet.any():
         vertices, faces = surface.thicken_sheets(vertices, faces, sheet, thickness)
     return vertices, faces, info
@@ -197,7 +203,7 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
 
     Returns (mesh, info): info holds what :func:`prepare_surface` did, the thread
-    count and the timings [s] of preparation and meshing.
+    count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
     """
     t0 = time.perf_counter()
     v, f, info = prepare_surface(vertices, faces, settings, up=up, normalize=normalize,
@@ -205,10 +211,14 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                                  flatten_base=flatten_base)
     t1 = time.perf_counter()
     threads = settings.num_threads or allocated_threads()
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     tv, tt = run_ftetwild(v, f, settings, threads)
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t2 = time.perf_counter()
     mesh = finish_tetmesh(tv, tt, normalize=normalize, size_m=size_m)
-    info.update(num_threads=threads, prepare_s=t1 - t0, mesher_s=t2 - t1)
+    # CPU time of the mesher process: a measure of its cost that a busy machine does not inflate
+    cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
+    info.update(num_threads=threads, prepare_s=t1 - t0, mesher_s=t2 - t1, mesher_cpu_s=cpu)
     return mesh, info
 
 

@@ -31,6 +31,7 @@ from physcomp.mesh_io import mesh_kind, read_surface, read_tetmesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               load_target_image, standability, tet_masses, von_mises_stats)
 from physcomp.render import Camera, frame_camera, render
+from physcomp.quality import cell_components
 from physcomp.scene import Scene, build_constraints
 from physcomp.settings import replace, to_dict
 from physcomp.static import SolverSettings, solve_static
@@ -231,15 +232,18 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
         start = time.perf_counter()
         warm = (variant == OURS and settings.warm_start_ours
                 and np.array_equal(mesh.tets, baseline.tets))
+        # #CC: the raw output's count for the baseline; for ours, the pieces of the optimized
+        # rest shape itself (the tetrahedralize stage kept the largest component).
+        count = cell_components(mesh.tets, mesh.n_vertices)[0] if variant == OURS else n_components
         try:
             out.append(evaluate_variant(shape_id, method, variant, mesh, target_image=target,
                                         camera=camera, material=material, scene=scene,
                                         solver=solver, settings=settings,
-                                        n_components=n_components,
+                                        n_components=count,
                                         initial_guess=baseline.vertices if warm else None))
         except Exception as exc:
             out.append(failed_variant(shape_id, method, variant, material, _one_line(exc),
-                                      n_components=n_components, mesh=mesh,
+                                      n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
     return ShapeEvaluation(shape_id, method, out, target, settings_record)
 

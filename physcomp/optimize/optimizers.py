@@ -82,24 +82,21 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float
 
     The first direction is steepest descent scaled so that its largest entry is ``first_step``;
     later ones use the two-loop recursion with the usual s.y / y.y initial scaling, and no
-    step changes an entry by more than ``max_step``.  A direction that fails to descend
-    resets the memory.
+    step changes an entry by more than ``max_step``.  A direction that fails to descend, or
+    whose line search fails, resets the memory; the generator ends when even a steepest-
+    descent step finds no decrease.
     """
     J, g = evaluate(p)
     n = 1
     pairs: deque[tuple[np.ndarray, np.ndarray, float]] = deque(maxlen=memory)
     while True:
         d = _two_loop(g, pairs)
-        if pairs:
-            alpha = 1.0
-        else:
-            alpha = first_step / max(float(np.abs(d).max()), 1e-300)
         slope = float(g.ravel() @ d.ravel())
-        if slope >= 0:
+        if not pairs or slope >= 0:
             pairs.clear()
-            d, slope = -g, -float(g.ravel() @ g.ravel())
-            alpha = first_step / max(float(np.abs(d).max()), 1e-300)
-        alpha = min(alpha, max_step / max(float(np.abs(d).max()), 1e-300))
+            d = -g
+        scale = max(float(np.abs(d).max()), 1e-300)
+        alpha = min(1.0 if pairs else first_step / scale, max_step / scale)
         for _ in range(max_backtracks):
             p_try = project(p + alpha * d)
             J_try, g_try = evaluate(p_try)
@@ -108,7 +105,10 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float
                 break
             alpha *= 0.5
         else:
-            return
+            if not pairs:
+                return
+            pairs.clear()  # the quasi-Newton model misled the search: restart from steepest descent
+            continue
         s, y = (p_try - p).ravel(), (g_try - g).ravel()
         sy = float(s @ y)
         if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
