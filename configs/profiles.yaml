@@ -1,18 +1,36 @@
 # Speed/accuracy profiles of `physcomp run --profile NAME` (pipelines.config.load_settings).
 # Each profile overrides fields of the sections of pipelines.config.PipelineSettings; a field
-# not named keeps its documented default (the dataclass defaults, which are the paper's
-# settings).  `resolution` names a mesh-resolution profile of configs/tetrahedralize.yaml,
-# the starting point of the `tetrahedralize` section.  Measured trade: docs/pipeline.md.
+# not named keeps its documented default (the dataclass defaults).  `resolution` names a
+# mesh-resolution profile of configs/tetrahedralize.yaml, the starting point of the
+# `tetrahedralize` section.  Iteration caps rather than wall-time budgets keep results
+# independent of the machine's speed.  Measured trade: docs/tradeoff.md.
+#
+# All profiles model ground contact (physcomp.contact): normalized raw outputs often touch
+# the ground at a few vertices only, and without contact their thin parts would hang through
+# the floor from that attachment.  Contact terms cost nothing where nothing touches.
 profiles:
-  fast:        # a first look, the embedded default data, CI: coarse meshes, fewer iterations
+  fast:        # a first look, the embedded default data, CI: coarse meshes, few iterations
     resolution: fast
+    scene: {contact: true}
+    solver:
+      tol: 1.0e-5
     optimize:
-      max_iter: 40          # Fp iterations (paper: 100)
-      max_seconds: 60.0     # wall-time budget of the Fp stage [s] (paper: 600)
-      refine_max_iter: 5    # rest-position refinement iterations (paper: 10)
-  paper:       # the paper's settings (SPEC defaults)
+      max_iter: 10          # Fp iterations
+      refine_max_iter: 5    # Gauss-Newton refinement steps
+      verify_cold: false    # the evaluate stage re-simulates the rest shape anyway
+    evaluate:
+      image_size: 256
+  paper:       # the paper's tolerances and image size; L-BFGS instead of 1000 gradient steps
     resolution: paper
+    scene: {contact: true}
+    optimize:
+      max_iter: 30
   accurate:    # finer meshes and tighter tolerances, for checking that results converged
     resolution: fine
+    scene: {contact: true}
     solver:
       tol: 1.0e-8
+    optimize:
+      max_iter: 100
+      refine_max_iter: 15
+      refine_rms_tol: 1.0e-10
