@@ -77,6 +77,9 @@ class Stage:
     """Stages that must have succeeded; otherwise this one is blocked."""
     uses: tuple[str, ...] = ()
     """Stages whose results are used when they succeeded (their outcome is part of the key)."""
+    key_ignores: tuple[str, ...] = ()
+    """``section.field`` settings left out of the key: they change how a result is computed
+    (threads, time limits), not what it is."""
 
 
 @dataclass(frozen=True)
@@ -126,10 +129,14 @@ def _describe(value: Any, key: str = "") -> Any:
 def stage_inputs(stage: Stage, entry: Entry, settings: Any,
                  upstream: Mapping[str, StageRecord]) -> dict:
     """Everything that determines the stage's result; its hash is the cache key."""
+    sections = {s: to_dict(getattr(settings, s)) for s in stage.sections}
+    for dotted in stage.key_ignores:
+        section, _, name = dotted.partition(".")
+        sections[section] = {k: v for k, v in sections[section].items() if k != name}
     return {
         "stage": stage.name,
         "entry": {f: _describe(getattr(entry, f), f) for f in stage.entry_fields},
-        "settings": {s: to_dict(getattr(settings, s)) for s in stage.sections},
+        "settings": sections,
         "upstream": {name: (rec.digest if rec.ok else f"failed: {rec.error}")
                      for name, rec in sorted(upstream.items())},
     }
@@ -370,7 +377,8 @@ def _evaluate(call: StageCall) -> dict:
 
 STAGES: tuple[Stage, ...] = (
     Stage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
-          entry_fields=("path", "up", "rotation", "size_m")),
+          entry_fields=("path", "up", "rotation", "size_m"),
+          key_ignores=("tetrahedralize.num_threads", "tetrahedralize.time_limit_s")),
     Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
           entry_fields=("material", "task", "scene"), needs=("tetrahedralize",)),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),

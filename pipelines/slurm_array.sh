@@ -10,8 +10,13 @@
 # manifest order) and takes its CPU count from SLURM_CPUS_PER_TASK.  All tasks may share one
 # run folder on a shared file system: each entry has its own files, each shard its own log
 # (OUT/run-shard-I-of-N.log) and record (OUT/run-shard-I-of-N.json); no two tasks write the
-# same file.  Resubmitting the same array (or single indices, e.g. --array=3,7) skips the
-# finished stages and retries only what failed or was interrupted.
+# same file.  Resubmitting the whole array skips the finished stages (those tasks end in
+# seconds) and retries only what failed or was interrupted.  To resubmit single tasks, give
+# the array's full size, since SLURM_ARRAY_TASK_COUNT is then the number resubmitted:
+#
+#   sbatch --array=3,7 --export=ALL,SHARDS=16 pipelines/slurm_array.sh data_manifest.yaml results
+#
+# (Arrays with a step, --array=0-15:2, are not supported: indices must be consecutive.)
 #
 #SBATCH --job-name=physcomp
 #SBATCH --cpus-per-task=4
@@ -25,5 +30,8 @@ OUT=${2:?usage: sbatch --array=0-N pipelines/slurm_array.sh MANIFEST OUT [physco
 shift 2
 # The environment with physcomp installed (scripts/setup.sh makes .venv in the repository).
 PHYSCOMP=${PHYSCOMP:-physcomp}
+if [ -n "${SHARDS:-}" ]; then
+  set -- --shard "$SLURM_ARRAY_TASK_ID/$SHARDS" "$@"
+fi
 # One entry at a time per task, with all the task's CPUs (use --jobs K for K entries at once).
 exec "$PHYSCOMP" run "$MANIFEST" -o "$OUT" "$@"

@@ -287,28 +287,47 @@ def fracture_curves_frame(data: MetricsData) -> pd.DataFrame:
                                       "n_shapes"])
 
 
-def plot_fracture_curves(curves: pd.DataFrame, path: str | Path) -> None:
-    """fracture_curves.png: one panel per method, baseline and ours (the paper's Figure 3)."""
+def plot_fracture_curves(curves: pd.DataFrame, path: str | Path,
+                         methods: list[str] | None = None) -> None:
+    """fracture_curves.png: one panel per method, baseline and ours (the paper's Figure 3).
+
+    methods: the panels in order (default: those in ``curves``); a method without an ok
+    shape gets an empty panel saying so.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    methods = list(dict.fromkeys(curves["method"])) or ["(no ok shapes)"]
-    fig, axes = plt.subplots(1, len(methods), figsize=(3.2 * len(methods), 3.0), squeeze=False,
+    methods = methods or list(dict.fromkeys(curves["method"])) or ["(no ok shapes)"]
+    ncols = min(len(methods), 3)
+    nrows = -(-len(methods) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols, 3.0 * nrows), squeeze=False,
                              sharey=True)
     styles = {"baseline": dict(color="tab:gray", ls="--"), "ours": dict(color="tab:blue", ls="-")}
-    for ax, method in zip(axes[0], methods):
+    span = ((curves["threshold_kpa"].min(), curves["threshold_kpa"].max()) if len(curves)
+            else (0.0, 1.0))
+    for ax in axes.ravel()[len(methods):]:
+        ax.axis("off")
+    for ax, method in zip(axes.ravel(), methods):
         for variant in VARIANT_ORDER:
             c = curves[(curves["method"] == method) & (curves["variant"] == variant)]
             if len(c):
                 ax.plot(c["threshold_kpa"], c["fracture_rate"], label=variant, **styles[variant])
+        if not ax.lines:
+            ax.text(0.5, 0.5, "no evaluated shape", ha="center", va="center",
+                    transform=ax.transAxes)
         ax.set_title(method)
         ax.set_xlabel("stress threshold (kPa)")
+        ax.set_xlim(*span)
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("fracture rate")
-    axes[0][0].legend()
+    for row in axes:
+        row[0].set_ylabel("fracture rate")
+    for ax in axes.ravel():
+        if ax.lines:
+            ax.legend()
+            break
     fig.tight_layout()
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
@@ -319,21 +338,26 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
                       variants: dict) -> None:
     """A PNG of the target image and each variant's static image, titled with its image L1.
 
-    variants: variant -> (image (H, W, 3) or None, title suffix).
+    variants: variant -> (image (H, W, 3) or None, title suffix or, without an image, the
+    error to show in its place).
     """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [("target", target)] + [(f"{v} static{suffix}", img) for v, (img, suffix)
-                                     in variants.items()]
+    panels = [("target", target, "not available")] + [
+        (f"{v} static" + (text if img is not None else " (failed)"), img, text)
+        for v, (img, text) in variants.items()]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.5), squeeze=False)
-    for ax, (title, image) in zip(axes[0], panels):
+    for ax, (title, image, text) in zip(axes[0], panels):
         if image is not None:
             ax.imshow(np.clip(image, 0, 1), interpolation="nearest")
         else:
-            ax.text(0.5, 0.5, "not available", ha="center", va="center", transform=ax.transAxes)
+            ax.text(0.5, 0.5, textwrap.fill(text or "not available", 34), ha="center",
+                    va="center", fontsize=7, transform=ax.transAxes)
         ax.set_title(title, fontsize=9)
         ax.axis("off")
     fig.suptitle(shape_id, fontsize=10)
@@ -362,7 +386,8 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
     write_text_atomic(out / "summary.tex", summary_latex(summary))
     curves = fracture_curves_frame(data)
     _write_csv(out / "fracture_curves.csv", curves)
-    plot_fracture_curves(curves, out / "fracture_curves.png")
+    plot_fracture_curves(curves, out / "fracture_curves.png",
+                         methods=list(dict.fromkeys(data.frame["method"])))
     written.update({n: out / n for n in ("metrics.csv", "summary.csv", "summary.md", "summary.tex",
                                          "fracture_curves.csv", "fracture_curves.png")})
     for sid in dict.fromkeys(data.frame["shape_id"]):
@@ -371,8 +396,9 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
         for variant in rows.index:
             row = rows.loc[variant]
             image = data.arrays.get((sid, variant), {}).get("image")
-            suffix = f" (L1 {row['image_l1']:.4f})" if row["status"] == "ok" else " (failed)"
-            panels[variant] = (image, suffix)
+            ok = row["status"] == "ok"
+            panels[variant] = (image if ok else None,
+                               f" (L1 {row['image_l1']:.4f})" if ok else row["error"])
         plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
         written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
     return written

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,8 @@ class StandinSettings:
     """What optimize adds."""
     delay_s: float = 0.0
     """Sleep per stage [s]."""
+    limits: dict = field(default_factory=lambda: {"threads": 1})
+    """How, not what, tetrahedralize computes (left out of its cache key)."""
 
 
 def _read(path: Path) -> np.ndarray:
@@ -95,7 +97,8 @@ def evaluate(call: StageCall) -> dict:
 
 
 STAGES = (
-    Stage("tetrahedralize", tetrahedralize, sections=("scale",), entry_fields=("path",)),
+    Stage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
+          key_ignores=("limits.threads",)),
     Stage("optimize", optimize, sections=("offset",), entry_fields=("material",),
           needs=("tetrahedralize",)),
     Stage("evaluate", evaluate, entry_fields=("id", "method", "material"),

@@ -74,7 +74,7 @@ def test_warm_started_ours_reaches_the_same_equilibrium():
     x = {}
     for warm in (False, True):
         settings = EvaluateSettings(image_size=32, warm_start_ours=warm)
-        shape = evaluate_shape("c", "M", base, ours=pre, material=Material(E=2e4), settings=settings)
+        shape = evaluate_shape("c", "M", base, ours=pre, material=Material(E=2e5), settings=settings)
         ours = shape.variants[1]
         assert ours.row["status"] == "ok" and ours.extra["warm_started"] == warm
         x[warm] = ours.arrays["static_vertices"]

@@ -43,7 +43,7 @@ def test_run_records_every_stage_and_writes_the_report(tmp_path):
     records = list(store.records())
     assert len(records) == 4 * 3 and all(r.ok and len(r.key) == 64 for r in records)
     rec = store.load("s1", "tetrahedralize")
-    assert rec.inputs["settings"] == {"scale": 2.0}
+    assert rec.inputs["settings"] == {"scale": 2.0, "limits": {}}
     assert rec.inputs["entry"]["path"]["sha256"]            # the input file enters by content
     assert (store.stage_dir("s1", "tetrahedralize") / "mesh.txt").is_file()
     # Nothing temporary is left behind.
@@ -74,6 +74,9 @@ def test_rerun_skips_finished_work_and_recomputes_what_changed(tmp_path):
     np.savetxt(tmp_path / "data" / "shape1.txt", [7.0, 8.0])
     changed = statuses(run(manifest, out, StandinSettings(scale=3.0)))
     assert changed == {"s0": (CACHED,) * 3, "s1": (RAN,) * 3, "s2": (CACHED,) * 3}
+    # Settings of how, not what, a stage computes (threads, time limits) keep the cache.
+    assert set(statuses(run(manifest, out, StandinSettings(scale=3.0, limits={"threads": 8})))
+               .values()) == {(CACHED, CACHED, CACHED)}
     # --force recomputes everything with the same keys.
     forced = run(manifest, out, StandinSettings(scale=3.0), force=True)
     assert set(statuses(forced).values()) == {(RAN, RAN, RAN)}
@@ -254,7 +257,7 @@ def test_cli_run_and_report_exit_codes_and_outputs(tmp_path, monkeypatch):
     assert result.exit_code == 1, result.output          # one entry failed
     assert "1 of 4 entries failed: s3" in result.output
     assert "| A | baseline |" in result.output             # the summary table is printed
-    assert Store(out).load("s0", "tetrahedralize").inputs["settings"] == {"scale": 3}
+    assert Store(out).load("s0", "tetrahedralize").inputs["settings"]["scale"] == 3
     for i in range(2):
         shard = runner.invoke(app, ["run", str(manifest), "-o", str(tmp_path / "sh"),
                                     "--shard", f"{i}/2", "--set", "scale=3"])
