@@ -10,7 +10,8 @@ largest-component input surface; '-' where that surface is open), the sampled
 Hausdorff distance between the output boundary and that input surface as a
 percentage of the output's bounding-box diagonal (symmetric, and the input-to-output
 part alone: the symmetric one also counts the caps fTetWild puts over holes), and the
-wall time of the stage.
+wall time of the stage and the CPU time of the mesher process (wall time on a shared
+machine grows with its load; CPU time much less).
 Acceptance per mesh: no tet of zero or negative volume, longest side 1 and min z 0
 within 1e-9, Hausdorff below 1% of the diagonal. Exit code 1 when a mesh fails.
 """
@@ -34,6 +35,16 @@ from pipelines.tetrahedralize import tetrahedralize_file
 MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
 TOL = 1e-9
 MAX_HAUSDORFF = 0.01  # of the bbox diagonal
+
+
+COLUMNS = [  # (title, key of the bench_one row, format)
+    ("file", "file", "s"), ("raw components", "components", "d"), ("vertices", "vertices", "d"),
+    ("tets", "tets", "d"), ("min dihedral (deg)", "min_dihedral", ".1f"),
+    ("volume kept", "volume_kept", ".3f"), ("Hausdorff/diag (%)", "hausdorff_pct", ".3f"),
+    ("input->output (%)", "in_to_out_pct", ".3f"), ("wall s", "wall_s", ".1f"),
+    ("mesher CPU s", "cpu_s", ".1f"), ("sheet faces", "sheet_faces", "d"),
+    ("inflated faces", "inflated_faces", "d"), ("acceptance", "acceptance", "s"),
+]
 
 
 def reference_surface(path: Path, keep_all: bool = False) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -74,7 +85,9 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False) -> di
         "tets": mesh.n_tets, "min_dihedral": rec["min_dihedral_deg"],
         "volume_kept": rec["volume_m3"] / ref_volume if closed else None,
         "hausdorff_pct": 100 * hd, "in_to_out_pct": 100 * in_to_out, "wall_s": wall,
+        "cpu_s": rec["timings_s"].get("mesher_cpu", 0.0),
         "sheet_faces": rec["mesher"].get("n_sheet_faces", 0),
+        "inflated_faces": rec["mesher"].get("n_inflated_faces", 0),
         "failed": [k for k, ok in checks.items() if not ok],
     }
 
@@ -100,10 +113,8 @@ def main(argv=None) -> int:
     if args.only:
         paths = [p for p in paths if p.name in args.only]
     print(f"profile {args.resolution}: {settings}")
-    header = (f"| {'file':<28} | comps | vertices |   tets | min dihedral (deg) | volume kept "
-              f"| Hausdorff/diag (%) | input->output (%) | wall s | sheet faces | acceptance |")
-    print(header)
-    print("|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
+    print("| " + " | ".join(title for title, _, _ in COLUMNS) + " |")
+    print("|" + "|".join("---:" if i else "---" for i in range(len(COLUMNS))) + "|")
     failures = 0
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = args.keep or Path(tmp)
@@ -112,15 +123,12 @@ def main(argv=None) -> int:
                 r = bench_one(path, settings, out_dir, args.keep_all_components)
             except PhyscompError as exc:
                 failures += 1
-                print(f"| {path.name:<28} | failed: {exc}", flush=True)
+                print(f"| {path.name} | failed: {exc} |", flush=True)
                 continue
             failures += bool(r["failed"])
-            kept = "-" if r["volume_kept"] is None else f"{r['volume_kept']:.3f}"
-            verdict = "ok" if not r["failed"] else "FAIL: " + ", ".join(r["failed"])
-            print(f"| {r['file']:<28} | {r['components']:>5} | {r['vertices']:>8} | "
-                  f"{r['tets']:>6} | {r['min_dihedral']:>18.1f} | {kept:>11} | "
-                  f"{r['hausdorff_pct']:>18.3f} | {r['in_to_out_pct']:>17.3f} | {r['wall_s']:>6.1f} | {r['sheet_faces']:>11} | "
-                  f"{verdict} |", flush=True)
+            r["acceptance"] = "ok" if not r["failed"] else "FAIL: " + ", ".join(r["failed"])
+            cells = ("-" if r[key] is None else format(r[key], fmt) for _, key, fmt in COLUMNS)
+            print("| " + " | ".join(cells) + " |", flush=True)
     print(f"{len(paths) - failures} of {len(paths)} meshes pass")
     return 1 if failures else 0
 

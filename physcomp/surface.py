@@ -6,11 +6,13 @@ these functions make them ready for the mesher and the SPEC section 2 convention
 
 - :func:`weld` merges vertices with identical positions (seam splits);
 - :func:`count_components` counts pieces (faces sharing a vertex after welding);
-- :func:`largest_component` keeps the piece of largest area;
+- :func:`largest_component` keeps the piece of largest area, :func:`orient_outward`
+  turns inside-out pieces right side out;
 - :func:`up_rotation` and :func:`normalize` put the shape z-up, longest side
   ``size_m``, x/y centred at 0, min z at 0;
 - :func:`sheet_faces` and :func:`thicken_sheets` give zero-thickness sheets
-  (leaves, petals, cloth) a minimum thickness so that they become thin solids;
+  (leaves, petals, cloth) a minimum thickness so that they become thin solids, and
+  :func:`inflate_thin_components` does the same for closed pieces thinner than it;
 - :func:`flatten_base` clips the bottom of the shape to a flat base.
 """
 
@@ -175,6 +177,57 @@ def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
     sheet = np.abs(w).max(axis=0) < threshold
     nearest = cKDTree(centroid).query(vertices[faces].mean(axis=1))[1]
     return sheet[nearest]
+
+
+def _component_volumes(vertices: np.ndarray, faces: np.ndarray):
+    """(labels (M,), signed volume (C,), area (C,)) of the components (faces sharing a vertex).
+
+    The volume is the divergence-theorem sum of cones from the component's area
+    centroid: exact for a closed piece, and for an open one the volume "seen" from its
+    own centre, not from wherever the origin happens to be.
+    """
+    n, labels = cell_components(faces, len(vertices))
+    t = vertices[faces]
+    area = face_areas(vertices, faces)
+    total = np.bincount(labels, weights=area, minlength=n)
+    centre = np.stack([np.bincount(labels, weights=area * t[:, :, k].mean(axis=1), minlength=n)
+                       for k in range(3)], axis=1) / np.where(total > 0, total, 1.0)[:, None]
+    t = t - centre[labels][:, None, :]
+    signed = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
+    return labels, np.bincount(labels, weights=signed, minlength=n), total
+
+
+def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Faces (M, 3) with every inside-out component (negative enclosed volume) reversed.
+
+    The mesher keeps space of winding number above 1/2; inside an inside-out piece it
+    is -1, so the piece would vanish.
+    """
+    labels, volume, _ = _component_volumes(vertices, faces)
+    out = faces.copy()
+    flip = volume[labels] < 0
+    out[flip] = out[flip][:, ::-1]
+    return out
+
+
+def inflate_thin_components(vertices: np.ndarray, faces: np.ndarray,
+                            thickness: float) -> tuple[np.ndarray, np.ndarray]:
+    """Inflate closed components whose mean thickness is below ``thickness`` (vertex units).
+
+    A component's mean thickness is 2 |volume| / area (exact for a thin slab). Its
+    vertices move outward along the vertex normals (outward by the sign of the
+    volume) by half the missing thickness, so the surface stays closed and the part
+    reaches about ``thickness``. Components of zero volume (sheets) are left to
+    :func:`thicken_sheets`. Returns (vertices (N, 3), mask (M,) of inflated faces).
+    """
+    labels, volume, area = _component_volumes(vertices, faces)
+    mean = np.divide(2.0 * np.abs(volume), area, out=np.full(len(area), np.inf), where=area > 0)
+    grow = np.where((volume != 0) & (mean < thickness), 0.5 * (thickness - mean), 0.0)
+    grow *= np.sign(volume)
+    shift = np.zeros(len(vertices))
+    shift[faces.ravel()] = np.repeat(grow[labels], 3)
+    inflated = grow[labels] != 0
+    return vertices + shift[:, None] * vertex_normals(vertices, faces), inflated
 
 
 def consistent_winding(faces: np.ndarray) -> np.ndarray:

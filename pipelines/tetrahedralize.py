@@ -83,8 +83,8 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     except MeshingError as exc:
         raise MeshingError(f"{path}: {exc}") from None
 
-    timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s")
-                                  if k in info}}
+    timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
+                                                                 "mesher_cpu_s") if k in info}}
     volumes = mesh.volumes()
     record = {
         "input": str(path),

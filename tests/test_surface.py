@@ -160,3 +160,23 @@ def test_thicken_sheet_makes_a_closed_solid_of_the_thickness():
     assert volume == pytest.approx(0.02, rel=1e-9)  # area 1 x thickness, outward oriented
     w = surface.winding_numbers(np.array([[0.5, 0.5, 0.0], [0.5, 0.5, 0.02]]), tv, tf)
     np.testing.assert_allclose(w, [1.0, 0.0], atol=1e-9)
+
+
+def test_thin_closed_components_are_inflated_to_the_thickness():
+    slab = trimesh.creation.box(extents=(1.0, 1.0, 0.002))
+    v, f = join((np.asarray(slab.vertices), np.asarray(slab.faces)), cube((3.0, 0, 0)))
+    out, inflated = surface.inflate_thin_components(v, f, 0.01)
+    np.testing.assert_array_equal(inflated, np.arange(len(f)) < 12)
+    np.testing.assert_array_equal(out[8:], v[8:])  # the cube is thick enough: untouched
+    assert np.ptp(out[:8, 2]) == pytest.approx(0.01, rel=2e-3)  # corner normals are nearly z
+    # inside out: inflated all the same (outward is decided by the volume's sign)
+    out2, _ = surface.inflate_thin_components(v, f[:, ::-1], 0.01)
+    np.testing.assert_allclose(out2, out)
+
+
+def test_inside_out_components_are_reversed():
+    a, b = cube(), cube((3.0, 0, 0))
+    v, f = join(a, (b[0], b[1][:, ::-1]))
+    out = surface.orient_outward(v, f)
+    np.testing.assert_array_equal(out[:12], f[:12])
+    np.testing.assert_array_equal(out[12:], b[1] + 8)
