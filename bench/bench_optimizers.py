@@ -48,7 +48,8 @@ def main() -> int:
                                  max_seconds=args.budget, refine=False, verify_cold=False),
         "lbfgs": OptimizeSettings(task="match", optimizer="lbfgs", max_iter=100000,
                                   max_seconds=args.budget, refine=False, verify_cold=False),
-        "lbfgs 10 + refine (default)": OptimizeSettings(task="match", max_iter=10),
+        "lbfgs 3 + refine": OptimizeSettings(task="match", max_iter=3),
+        "gauss-newton only (fast profile)": OptimizeSettings(task="match", max_iter=0),
     }
     rows, table = [], []
     for name, settings in runs.items():

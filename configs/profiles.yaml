@@ -15,8 +15,8 @@ profiles:
     solver:
       tol: 1.0e-5
     optimize:
-      max_iter: 10          # Fp iterations
-      refine_max_iter: 5    # Gauss-Newton refinement steps
+      max_iter: 0           # no Fp stage: Gauss-Newton over the rest positions directly
+      refine_max_iter: 8    # Gauss-Newton steps (e547: 6 to 2e-9 m RMS)
       verify_cold: false    # the evaluate stage re-simulates the rest shape anyway
     evaluate:
       image_size: 256

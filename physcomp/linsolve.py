@@ -6,9 +6,12 @@ for every numeric factorization of the Newton loop and for the adjoint solves.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from threadpoolctl import threadpool_limits
 
 try:  # optional: ~10x faster factorization on large meshes
     from sksparse import cholmod as _cholmod
@@ -61,3 +64,14 @@ class SymmetricSolver:
         if self.backend == "cholmod":
             return self._symbolic(b)
         return self._lu.solve(b)
+
+
+def blas_threads(n: int | None):
+    """Context capping the BLAS threads (None: no cap).
+
+    Measured on the e547 Newton loop (12k DOFs, 2 cores): with 2 OpenBLAS threads each
+    CHOLMOD factorization took 99 ms (median) against 32 ms with 1, because the threads are
+    woken for every one of the many small factorizations.  The cap is set once around a whole
+    loop: switching it per call costs more than it saves.
+    """
+    return contextlib.nullcontext() if n is None else threadpool_limits(limits=n, user_api="blas")

@@ -22,7 +22,7 @@ from physcomp.assembly import FreeDofPattern, lumped_masses
 from physcomp.contact import GroundContact
 from physcomp.elements import (ElementRest, deformation_gradient, element_forces, element_hessians,
                                elastic_energy, project_psd, rest_data, rest_matrices)
-from physcomp.linsolve import SymmetricSolver
+from physcomp.linsolve import SymmetricSolver, blas_threads
 from physcomp.material import Material, lame
 from physcomp.tetmesh import TetMesh
 
@@ -37,6 +37,9 @@ class SolverSettings:
     """Newton iteration cap."""
     linear_solver: Literal["auto", "cholmod", "scipy"] = "auto"
     """Sparse factorization: CHOLMOD when installed ('auto'), else scipy's SuperLU."""
+    blas_threads: int | None = 1
+    """BLAS threads during a Newton solve; 1 is fastest for the many small factorizations of
+    a Newton loop on few cores (physcomp.linsolve.blas_threads); null: no cap."""
     armijo: float = 1.0e-4
     """Sufficient-decrease constant of the backtracking line search [-]."""
     backtrack: float = 0.5
@@ -187,6 +190,10 @@ class StaticProblem:
         rest shape of a plastic Fp); its tolerance is then relative to the gravity force all
         the same, so both solves stop at the same force accuracy.
         """
+        with blas_threads(self.settings.blas_threads):
+            return self._newton(x0, with_gravity, tol, max_iter)
+
+    def _newton(self, x0, with_gravity, tol, max_iter) -> StaticResult:
         s = self.settings
         tol = s.tol if tol is None else tol
         max_iter = s.max_iter if max_iter is None else max_iter

@@ -21,6 +21,7 @@ import numpy as np
 from physcomp.contact import GroundContact
 from physcomp.elements import rest_data, rest_matrices
 from physcomp.errors import NotConvergedError
+from physcomp.linsolve import blas_threads
 from physcomp.material import Material
 from physcomp.metrics.standability import stand_margin, support_polygon
 from physcomp.optimize import losses
@@ -189,6 +190,11 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
     """Find the rest shape whose static equilibrium matches ``target`` (default: the mesh
     itself, the reconstruction as depicted) and/or stands.  mesh.vertices is X_init.
     """
+    with blas_threads(solver.blas_threads):
+        return _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, progress)
+
+
+def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, progress):
     t0 = time.perf_counter()
     X_init = mesh.vertices
     target = X_init if target is None else np.asarray(target, dtype=np.float64)
