@@ -2,7 +2,7 @@
 
     python bench/bench_memory.py [--tets 200000] [--limit-gb 8]
 
-Solves the static equilibrium of a 1 m box of about 200k tets (E 5e5, nu 0.45, rho 1000, base
+Solves the static equilibrium of a 1 m box of at least 200k tets (215,622) (E 5e5, nu 0.45, rho 1000, base
 fixed) in a fresh child process and prints its peak resident memory (ru_maxrss, the whole
 process), wall time, Newton iterations and the time split.  Exit code 1 when the peak is over
 the limit (memory is a hard target; wall time is only printed).

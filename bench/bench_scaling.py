@@ -29,7 +29,7 @@ QUICK_SIZES = (1_000, 3_000, 10_000, 30_000)
 
 
 def job_size(target_tets: int) -> dict:
-    """Forward solve and one optimization iteration of the box nearest target_tets."""
+    """Forward solve and one optimization iteration of the smallest box of >= target_tets."""
     from physcomp.optimize import OptimizeSettings
     from physcomp.optimize import parameters as fp
     from physcomp.optimize.driver import FpObjective

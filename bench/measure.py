@@ -61,8 +61,9 @@ def box_mesh(n: int, size: float = 1.0) -> TetMesh:
 
 
 def box_n_for_tets(n_tets: int) -> int:
-    """The box subdivision whose 6 n^3 tets come nearest ``n_tets``."""
-    return max(1, int(round((n_tets / 6.0) ** (1.0 / 3.0))))
+    """The smallest box subdivision n with at least ``n_tets`` tets (6 n^3)."""
+    n = max(1, int(np.floor((n_tets / 6.0) ** (1.0 / 3.0))))
+    return n if 6 * n ** 3 >= n_tets else n + 1
 
 
 def e547_fixed(n_vertices: int) -> np.ndarray:

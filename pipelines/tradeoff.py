@@ -348,7 +348,9 @@ def pareto_front(frame: pd.DataFrame) -> np.ndarray:
 def run_tradeoff(paths, outdir: str | Path, *, material: Material = Material(),
                  scene: Scene = Scene(), settings: TradeoffSettings = TradeoffSettings(),
                  progress: Callable[[str], None] | None = None) -> pd.DataFrame:
-    """Run every mesh of ``paths``, write OUT/tradeoff.csv and OUT/tradeoff.png; return the table."""
+    """Run every mesh of ``paths``; write OUT/tradeoff.csv, OUT/tradeoff.png and
+    OUT/tradeoff.json (the grid, material, scene and each row's resolved settings); return
+    the table.  Work files (meshes, optimize outputs) go to OUT/work/<mesh>/."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     ids = _unique_ids([Path(p) for p in paths])
@@ -357,6 +359,11 @@ def run_tradeoff(paths, outdir: str | Path, *, material: Material = Material(),
                        for p, i in zip(paths, ids)], ignore_index=True)
     frame.to_csv(outdir / "tradeoff.csv", index=False)
     plot_tradeoff(frame, outdir / "tradeoff.png")
+    record = {"tradeoff": to_dict(settings), "material": to_dict(material), "scene": to_dict(scene),
+              "settings": {i: {", ".join(p.labels): to_dict(p.settings)
+                               for p in build_grid(settings, mesh_kind(Path(path)) == "tets")}
+                           for path, i in zip(paths, ids)}}
+    (outdir / "tradeoff.json").write_text(json.dumps(record, indent=1) + "\n")
     return frame
 
 
@@ -382,7 +389,7 @@ def profile_placement(frame: pd.DataFrame) -> list[str]:
             where = "on the Pareto front" if row["pareto"] else "off the Pareto front (dominated)"
             speed = ""
             if accurate is not None and accurate["status"] == "ok" and name != "accurate":
-                speed = f", {accurate['total_s'] / row['total_s']:.1f}x faster than accurate"
+                speed = f", speedup over accurate {accurate['total_s'] / row['total_s']:.1f}x"
             lines.append(f"{mesh}: profile {name} ({row['label']}) is {where}: "
                          f"{row['total_s']:.1f} s{speed}")
     return lines

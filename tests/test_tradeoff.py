@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -94,6 +96,9 @@ def test_tradeoff_writes_the_documented_csv_and_plot(tiny_run):
     csv = pd.read_csv(out / "tradeoff.csv")
     assert list(csv.columns) == COLUMNS
     assert (out / "tradeoff.png").stat().st_size > 10_000
+    record = json.loads((out / "tradeoff.json").read_text())
+    assert set(record["settings"]["block"]) == set(csv["label"])        # every row's settings
+    assert record["settings"]["block"][csv["label"][0]]["solver"]["tol"] == 1e-8
     assert (csv["status"] == "ok").all()
     ref = csv[csv["reference"]]
     assert len(ref) == 1 and ref["label"].iloc[0].startswith("reference")
@@ -114,7 +119,7 @@ def test_tradeoff_writes_the_documented_csv_and_plot(tiny_run):
     assert (csv["opt_rms_m"] < 1e-4).all() and sag < 1e-3
     assert csv["pareto"].any()
     lines = profile_placement(frame)
-    assert any(line.startswith("block: profile fast") and "faster than accurate" in line
+    assert any(line.startswith("block: profile fast") and "speedup over accurate" in line
                for line in lines)
 
 
