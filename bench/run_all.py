@@ -14,7 +14,8 @@ Each measurement runs in a fresh child process (bench/measure.py): ``wall s`` is
   tetrahedralized mesh (1 m, E 5e5, the default ground attachment);
 - optimize: the e547 rest shape (task match, the profile's optimizer and budget; 3 Fp
   iterations with --quick): RMS / max distance of the stress-free static shape of the rest
-  shape from the target, the Fp-equilibrium RMS, iterations, equilibrium solves;
+  shape from the target (always by a cold solve of the rest shape, verify_cold), the
+  Fp-equilibrium RMS, iterations, equilibrium solves;
 - evaluate: the five metrics of e547 (baseline and the reference's opt_rest.veg as ours);
 - scaling: bench/bench_scaling.py (forward solve and one optimization iteration, 1k-100k tets,
   with the fitted exponents; up to 30k tets with --quick).
@@ -87,7 +88,9 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
     from pipelines.config import load_settings
 
     s = load_settings(profile)
-    settings = replace(s.optimize, {"task": "match", **({"max_iter": max_iter} if max_iter else {})})
+    # verify_cold: the figure is always an independent cold solve of the rest shape.
+    settings = replace(s.optimize, {"task": "match", "verify_cold": True,
+                                    **({"max_iter": max_iter} if max_iter else {})})
     mesh = read_tetmesh(E547 / "reconstruct_res.veg")
     res = optimize_rest_shape(mesh, E547_MATERIAL, e547_fixed(mesh.n_vertices), settings, s.solver)
     m = res.summary

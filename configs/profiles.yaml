@@ -15,8 +15,9 @@ profiles:
     solver:
       tol: 1.0e-5
     optimize:
-      max_iter: 0           # no Fp stage: Gauss-Newton over the rest positions directly
-      refine_max_iter: 8    # Gauss-Newton steps (e547: 6 to 2e-9 m RMS)
+      max_iter: 10          # Fp iterations (the standing task needs them; matching alone is
+                            # served by the refinement: `--max-iter 0`)
+      refine_max_iter: 8    # Gauss-Newton steps over the rest positions (e547: 6 to 2e-9 m RMS)
       verify_cold: false    # the evaluate stage re-simulates the rest shape anyway
     evaluate:
       image_size: 256

@@ -46,13 +46,19 @@ class FreeDofPattern:
         r, c = np.divmod(uniq, self.n_free)
         self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(np.int64)
         self.indices = c.astype(np.int64)
+        # data index of each diagonal entry (every free DOF has one, from its own element)
+        self._diag = np.searchsorted(uniq, np.arange(self.n_free) * (self.n_free + 1))
         vkeep = self.elem_local.ravel() >= 0
         self._vkeep = np.flatnonzero(vkeep)
         self._vslot = self.elem_local.ravel()[self._vkeep]
 
-    def matrix(self, Ke: np.ndarray) -> sp.csr_matrix:
-        """The assembled free-DOF matrix (n_free, n_free) of element blocks Ke (Z, 12, 12)."""
+    def matrix(self, Ke: np.ndarray, diagonal: np.ndarray | None = None) -> sp.csr_matrix:
+        """The assembled free-DOF matrix (n_free, n_free) of element blocks Ke (Z, 12, 12),
+        plus ``diagonal`` (n_free,) if given.  The sparsity pattern is always the same (zeros
+        are kept), as the symbolic factorization requires."""
         data = scatter_blocks(np.ascontiguousarray(Ke), self._slots, self.nnz)
+        if diagonal is not None:
+            data[self._diag] += diagonal
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
 
     def vector(self, fe: np.ndarray) -> np.ndarray:

@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-import scipy.sparse as sp
 
 from physcomp.assembly import FreeDofPattern, lumped_masses
 from physcomp.contact import GroundContact
@@ -146,12 +145,13 @@ class StaticProblem:
     def element_hessians(self, x: np.ndarray) -> np.ndarray:
         return element_hessians(self._F(x), self.rest, self.mu, self.lam)
 
-    def stiffness(self, x: np.ndarray, Ke: np.ndarray | None = None):
-        """The free-DOF Newton matrix at x (element blocks Ke, default the exact Hessians)."""
-        A = self.pattern.matrix(self.element_hessians(x) if Ke is None else Ke)
+    def stiffness(self, x: np.ndarray, Ke: np.ndarray | None = None, shift: float = 0.0):
+        """The free-DOF Newton matrix at x (element blocks Ke, default the exact Hessians),
+        with the contact terms and an optional diagonal ``shift`` [N/m]."""
+        d = np.full(self.pattern.n_free, shift)
         if self.ground is not None:
-            A = A + _diagonal(self.ground.hessian_diagonal(x).reshape(-1)[self.pattern.free_dofs])
-        return A
+            d += self.ground.hessian_diagonal(x).reshape(-1)[self.pattern.free_dofs]
+        return self.pattern.matrix(self.element_hessians(x) if Ke is None else Ke, d)
 
     def factorize(self, x: np.ndarray, allow_projection: bool = True) -> bool:
         """Factorize the Newton matrix at x; returns True if the exact Hessian was used.
@@ -175,8 +175,7 @@ class StaticProblem:
         if self.solver.factorize(A):
             return False
         # A floppy part (or a mechanism) leaves the projected matrix singular: regularize.
-        shift = 1e-8 * float(np.abs(A.diagonal()).max())
-        A = A + _diagonal(np.full(A.shape[0], shift))
+        A = self.stiffness(x, Kp, shift=1e-8 * float(np.abs(A.diagonal()).max()))
         if not self.solver.factorize(A):
             raise RuntimeError("stiffness matrix could not be factorized")
         return False
@@ -300,10 +299,6 @@ class StaticProblem:
                             linear_solver=self.solver.backend, projected_iterations=projected,
                             wall_s=time.perf_counter() - t0, message=message,
                             timings=dict(self.timings))
-
-
-def _diagonal(d: np.ndarray):
-    return sp.diags(d, format="csr")
 
 
 def max_green_strain(F: np.ndarray) -> float:

@@ -244,6 +244,7 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     X_fp_rest = rest.x
     fp_rest_valid = bool(rest.converged and signed_volumes(X_fp_rest, mesh.tets).min() > 0)
     refine_history: list = []
+    _update_stand_activity(objective)
     do_refine = settings.refine and (settings.task == "match"
                                      or (settings.task == "both" and not objective.stand_active))
     if do_refine:
