@@ -106,7 +106,7 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 
     return np.concatenate([pts, vertices[np.unique(faces)]])
 
 
-def _distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+def distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
                           samples: np.ndarray, chunk: int = 20_000) -> np.ndarray:
     """Exact distance (P,) from points (P, 3) to a triangle surface.
 
@@ -147,7 +147,7 @@ def directed_hausdorff(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.nd
     """
     pa = sample_surface(va, fa, n_samples, seed)
     pb = sample_surface(vb, fb, n_samples, seed + 1)
-    return float(_distances_to_surface(pa, vb, fb, pb).max())
+    return float(distances_to_surface(pa, vb, fb, pb).max())
 
 
 def hausdorff_distance(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np.ndarray,

@@ -50,7 +50,7 @@ import pandas as pd
 from physcomp.errors import ConfigError, InputError, PhyscompError
 from physcomp.material import Material
 from physcomp.mesh_io import mesh_kind, read_tetmesh
-from physcomp.quality import _distances_to_surface, sample_surface
+from physcomp.quality import distances_to_surface, sample_surface
 from physcomp.scene import Scene
 from physcomp.settings import merge, replace, to_dict
 from physcomp.tetrahedralize import PROFILES, load_profile
@@ -205,8 +205,8 @@ def mean_surface_distance(va: np.ndarray, fa: np.ndarray, vb: np.ndarray, fb: np
     """
     pa = sample_surface(va, fa, n_samples, seed)
     pb = sample_surface(vb, fb, n_samples, seed + 1)
-    return 0.5 * float(_distances_to_surface(pa, vb, fb, pb).mean()
-                       + _distances_to_surface(pb, va, fa, pa).mean())
+    return 0.5 * float(distances_to_surface(pa, vb, fb, pb).mean()
+                       + distances_to_surface(pb, va, fa, pa).mean())
 
 
 def _slug(text: str) -> str:
