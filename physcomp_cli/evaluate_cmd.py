@@ -8,9 +8,8 @@ from typing import List, Optional
 
 import typer
 
-from physcomp_cli.common import console, err_console, user_errors
-from physcomp_cli.report_cmd import describe_written
-from physcomp_cli.run_cmd import StageProgress, parse_sets
+from physcomp_cli.common import user_errors
+from physcomp_cli.run_cmd import StageProgress, parse_sets, print_outcome
 
 
 def run_manifest_path(folder: Path) -> Path:
@@ -75,14 +74,4 @@ def register(app: typer.Typer) -> None:
                            len(the_shard.select(loaded.entries))) as progress:
             summary = run_manifest(loaded, out, settings, selected=stages, shard=the_shard,
                                    jobs=jobs, force=force, progress=progress)
-        if summary.report:
-            console.print((out / "summary.md").read_text(), markup=False)
-            console.print(f"wrote {describe_written(summary.report)} into {out}", markup=False)
-        elif the_shard.count > 1:
-            console.print(f"shard {the_shard.index}/{the_shard.count} done; after all shards: "
-                          f"physcomp report {out} ...", markup=False)
-        if summary.failed:
-            err_console.print(f"{len(summary.failed)} of {len(summary.outcomes)} entries failed: "
-                              f"{', '.join(summary.failed)} (details in {summary.log_path})",
-                              markup=False, soft_wrap=True)
-            raise typer.Exit(1)
+        print_outcome(summary, out, the_shard)

@@ -123,15 +123,20 @@ def register(app: typer.Typer) -> None:
             summary = run_manifest(loaded, out, settings, selected=selected, shard=the_shard,
                                    jobs=jobs, backend=backend, scheduler=scheduler, force=force,
                                    progress=progress)
-        if summary.report:
-            console.print((out / "summary.md").read_text(), markup=False, soft_wrap=True)
-            console.print(f"wrote {describe_written(summary.report)} into {out}", markup=False,
-                          soft_wrap=True)
-        elif the_shard.count > 1:
-            console.print(f"shard {the_shard.index}/{the_shard.count} done; after all shards: "
-                          f"physcomp report {out} ...", markup=False)
-        if summary.failed:
-            err_console.print(f"{len(summary.failed)} of {len(summary.outcomes)} entries failed: "
-                              f"{', '.join(summary.failed)} (details in {summary.log_path})",
-                              markup=False, soft_wrap=True)
-            raise typer.Exit(1)
+        print_outcome(summary, out, the_shard)
+
+
+def print_outcome(summary, out, the_shard) -> None:
+    """The table (or the shard's next step) and the failures of a run; exit 1 if any failed."""
+    if summary.report:
+        console.print((out / "summary.md").read_text(), markup=False, soft_wrap=True)
+        console.print(f"wrote {describe_written(summary.report)} into {out}", markup=False,
+                      soft_wrap=True)
+    elif the_shard.count > 1:
+        console.print(f"shard {the_shard.index}/{the_shard.count} done; after all shards: "
+                      f"physcomp report {out} ...", markup=False)
+    if summary.failed:
+        err_console.print(f"{len(summary.failed)} of {len(summary.outcomes)} entries failed: "
+                          f"{', '.join(summary.failed)} (details in {summary.log_path})",
+                          markup=False, soft_wrap=True)
+        raise typer.Exit(1)
