@@ -14,6 +14,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,  # plain tracebacks for cluster logs
     add_completion=False,
+    rich_markup_mode=None,  # help texts hold units in brackets, e.g. [Pa]: not markup
 )
 
 

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from physcomp_cli.common import (MATERIAL_HELP, ContactOption, EOption,  # noqa: F401 (re-export)
+from physcomp_cli.common import (ContactOption, EOption,
                                  FixBelowOption, FixedOption, MaterialOption, NuOption, RhoOption,
                                  console, err_console, material_from_options, scene_from_options,
                                  user_errors)

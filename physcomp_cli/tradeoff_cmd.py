@@ -7,9 +7,9 @@ from typing import List, Optional
 
 import typer
 
-from physcomp_cli.common import (console, err_console, material_from_options, scene_from_options,
+from physcomp_cli.common import (EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
+                                 RhoOption, console, err_console, material_from_options, scene_from_options,
                                  user_errors)
-from physcomp_cli.simulate_cmd import MATERIAL_HELP
 
 #: Columns of the printed table: (tradeoff.csv column, header, number format).
 SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
@@ -74,15 +74,12 @@ def register(app: typer.Typer) -> None:
         sets: List[str] = typer.Option([], "--set", help="Override a setting at every grid point "
                                        "(applied before the knob): section.field=value, e.g. "
                                        "optimize.max_seconds=60; repeatable."),
-        material: Optional[str] = typer.Option(None, "--material", help=MATERIAL_HELP),
-        E: Optional[float] = typer.Option(None, "--E", help="Young's modulus [Pa]."),
-        nu: Optional[float] = typer.Option(None, "--nu", help="Poisson's ratio [-]."),
-        rho: Optional[float] = typer.Option(None, "--rho", help="Density [kg/m^3]."),
-        fixed: Optional[Path] = typer.Option(None, "--fixed", help="File of 0-based vertex "
-                                             "indices to fix, for every mesh (default: "
-                                             "z < min z + 5 mm)."),
-        fix_below: Optional[float] = typer.Option(None, "--fix-below", help="Fix vertices within "
-                                                  "this height of the lowest point [m]."),
+        material: MaterialOption = None,
+        E: EOption = None,
+        nu: NuOption = None,
+        rho: RhoOption = None,
+        fixed: FixedOption = None,
+        fix_below: FixBelowOption = None,
     ):
         """Run the stages over a grid of settings; write OUT/tradeoff.csv and OUT/tradeoff.png.
 
