@@ -1,9 +1,11 @@
-"""Compiled (numba) loops for the two hottest operations of the Newton iteration.
+"""Compiled (numba) loops for the hot operations of the Newton iteration.
 
-The element Hessian and the scatter of element blocks into the sparse matrix run once per
-Newton iteration over every element; as plain loops compiled by numba they take a few
-milliseconds for 15k tets, against tens of milliseconds as chains of numpy temporaries.
-The formulas are those of :func:`physcomp.elements.element_hessians`.
+The element Hessians, their scatter into the sparse matrix, the elastic energy (line search)
+and the element forces (residual) run over every element at every iteration; as plain loops
+compiled by numba they take a few milliseconds for 15k tets, against tens of milliseconds as
+chains of numpy temporaries.  They are the compiled form of the formulas of
+:mod:`physcomp.neohookean` and :mod:`physcomp.elements`, which stay the readable reference
+(tests/test_fem.py checks that both agree).
 """
 
 from __future__ import annotations
@@ -83,3 +85,61 @@ def scatter_blocks(blocks, slots, nnz):
                 if k >= 0:
                     data[k] += b[i, j]
     return data
+
+
+@numba.njit(cache=True)
+def _gradient(x, t, g):
+    """F = sum_a x[t_a] (x) g_a (3, 3) of one element."""
+    F = np.zeros((3, 3))
+    for a in range(4):
+        v = t[a]
+        for r in range(3):
+            for c in range(3):
+                F[r, c] += x[v, r] * g[a, c]
+    return F
+
+
+@numba.njit(cache=True)
+def elastic_energy(x, tets, G, W, mu, lam_s, alpha):
+    """sum_e W_e Psi(F_e) [J] of positions x (N, 3), in one pass (no F array)."""
+    total = 0.0
+    shift = (1.0 - alpha) ** 2
+    for z in range(tets.shape[0]):
+        f = _gradient(x, tets[z], G[z])
+        J = (f[0, 0] * (f[1, 1] * f[2, 2] - f[2, 1] * f[1, 2])
+             - f[0, 1] * (f[1, 0] * f[2, 2] - f[2, 0] * f[1, 2])
+             + f[0, 2] * (f[1, 0] * f[2, 1] - f[2, 0] * f[1, 1]))
+        ic = 0.0
+        for r in range(3):
+            for c in range(3):
+                ic += f[r, c] * f[r, c]
+        total += W[z] * (0.5 * mu * (ic - 3.0) + 0.5 * lam_s * ((J - alpha) ** 2 - shift))
+    return total
+
+
+@numba.njit(cache=True)
+def element_forces(x, tets, G, W, mu, lam_s, alpha, out):
+    """Fill out (Z, 4, 3) with W P G^T, P = mu F + lam_s (J - alpha) cof F [N]."""
+    for z in range(tets.shape[0]):
+        f = _gradient(x, tets[z], G[z])
+        cof = np.empty((3, 3))
+        cof[0, 0] = f[1, 1] * f[2, 2] - f[2, 1] * f[1, 2]
+        cof[1, 0] = f[2, 1] * f[0, 2] - f[0, 1] * f[2, 2]
+        cof[2, 0] = f[0, 1] * f[1, 2] - f[1, 1] * f[0, 2]
+        cof[0, 1] = f[1, 2] * f[2, 0] - f[2, 2] * f[1, 0]
+        cof[1, 1] = f[2, 2] * f[0, 0] - f[0, 2] * f[2, 0]
+        cof[2, 1] = f[0, 2] * f[1, 0] - f[1, 2] * f[0, 0]
+        cof[0, 2] = f[1, 0] * f[2, 1] - f[2, 0] * f[1, 1]
+        cof[1, 2] = f[2, 0] * f[0, 1] - f[0, 0] * f[2, 1]
+        cof[2, 2] = f[0, 0] * f[1, 1] - f[1, 0] * f[0, 1]
+        J = f[0, 0] * cof[0, 0] + f[1, 0] * cof[1, 0] + f[2, 0] * cof[2, 0]
+        s = lam_s * (J - alpha)
+        g = G[z]
+        w = W[z]
+        for a in range(4):
+            for r in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += (mu * f[r, c] + s * cof[r, c]) * g[a, c]
+                out[z, a, r] = w * acc
+    return out

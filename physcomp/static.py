@@ -17,12 +17,14 @@ from typing import Literal
 
 import numpy as np
 
+from physcomp import kernels
 from physcomp.assembly import FreeDofPattern, lumped_masses
 from physcomp.contact import GroundContact
-from physcomp.elements import (ElementRest, deformation_gradient, element_forces, element_hessians,
-                               elastic_energy, project_psd, rest_data, rest_matrices)
+from physcomp.elements import (ElementRest, deformation_gradient, element_hessians, project_psd,
+                               rest_data, rest_matrices)
 from physcomp.linsolve import SymmetricSolver, blas_threads
 from physcomp.material import Material, lame
+from physcomp.neohookean import stable_params
 from physcomp.tetmesh import TetMesh
 
 
@@ -109,6 +111,7 @@ class StaticProblem:
         self.gravity = np.asarray(gravity, dtype=np.float64)
         self.ground = ground
         self.mu, self.lam = lame(material)
+        self.lam_s, self.alpha = stable_params(self.mu, self.lam)
         self.pattern = FreeDofPattern(mesh.tets, np.repeat(~fixed, 3))
         self.solver = SymmetricSolver(settings.linear_solver)
         self.scale = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) or 1.0
@@ -130,14 +133,17 @@ class StaticProblem:
 
     def potential(self, x: np.ndarray, with_gravity: bool = True) -> float:
         """Total potential Pi(x) [J]: elastic, minus gravity's work, plus contact penalty."""
-        e = elastic_energy(self._F(x), self.rest, self.mu, self.lam)
+        e = kernels.elastic_energy(x, self.mesh.tets, self.rest.G, self.rest.W, self.mu,
+                                   self.lam_s, self.alpha)
         if self.ground is not None:
             e += self.ground.energy(x)
         return e - float(np.sum(self.f_ext * x)) if with_gravity else e
 
     def residual(self, x: np.ndarray, with_gravity: bool = True) -> np.ndarray:
         """Free-DOF net force f_int - f_ext (n_free,) [N] (contact forces included)."""
-        r = self.pattern.vector(element_forces(self._F(x), self.rest, self.mu, self.lam))
+        fe = kernels.element_forces(x, self.mesh.tets, self.rest.G, self.rest.W, self.mu,
+                                    self.lam_s, self.alpha, np.empty((self.mesh.n_tets, 4, 3)))
+        r = self.pattern.vector(fe)
         if self.ground is not None:
             r += self.ground.gradient(x).reshape(-1)[self.pattern.free_dofs]
         return r - self.f_ext_free if with_gravity else r

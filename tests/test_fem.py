@@ -268,3 +268,20 @@ def test_reference_forward_solve(shared_data):
     max_disp = np.linalg.norm(reference - mesh.vertices, axis=1).max()
     assert dist.max() < 0.01 * max_disp
     assert np.abs(res.x[fixed] - mesh.vertices[fixed]).max() == 0.0
+
+
+def test_compiled_energy_and_forces_match_the_formulas():
+    """physcomp.kernels (the Newton loop's compiled form) agrees with physcomp.neohookean."""
+    from physcomp import kernels
+    from physcomp.neohookean import stable_params
+
+    mesh = box_mesh(2, 2, 2)
+    x = mesh.vertices + 0.1 * RNG.standard_normal(mesh.vertices.shape)
+    rest = rest_data(rest_matrices(mesh.vertices, mesh.tets, random_spd(mesh.n_tets)))
+    F = deformation_gradient(x[mesh.tets], rest.G)
+    lam_s, alpha = stable_params(MU, LAM)
+    e = kernels.elastic_energy(x, mesh.tets, rest.G, rest.W, MU, lam_s, alpha)
+    assert e == pytest.approx(elastic_energy(F, rest, MU, LAM), rel=1e-12)
+    f = kernels.element_forces(x, mesh.tets, rest.G, rest.W, MU, lam_s, alpha,
+                               np.empty((mesh.n_tets, 4, 3)))
+    np.testing.assert_allclose(f, element_forces(F, rest, MU, LAM), rtol=1e-11, atol=1e-12)
