@@ -205,7 +205,6 @@ class StaticProblem:
         t0 = time.perf_counter()
         self.timings = {"assembly": 0.0, "factorization": 0.0}
         x = np.array(self.mesh.vertices if x0 is None else x0, dtype=np.float64, copy=True)
-        free = self.pattern.free_dofs
         r = self.residual(x, with_gravity)
         history = [np.linalg.norm(r) / self.gravity_norm]
         projected = 0

@@ -239,8 +239,8 @@ def test_cantilever_under_self_weight_converges_to_beam_theory():
     L, h, E, rho = 1.0, 0.05, 1.0e9, 1000.0
     w_beam = -rho * 9.8 * h * h * L ** 4 / (8 * E * h ** 4 / 12)
     errors = []
-    for nx, nh in ((20, 1), (40, 2), (80, 4)):
-        mesh = box_mesh(nx, nh, nh, size=(L, h, h))
+    for nx, ny in ((20, 1), (40, 2), (80, 4)):
+        mesh = box_mesh(nx, ny, ny, size=(L, h, h))
         res = solve_static(mesh, Material(E=E, nu=0.0, rho=rho), mesh.vertices[:, 0] < 1e-9)
         assert res.converged
         tip = mesh.vertices[:, 0] > L - 1e-9
