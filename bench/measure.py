@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.material import Material
+from physcomp import tetmesh
 from physcomp.tetmesh import TetMesh
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -27,7 +28,6 @@ MESHES = SHARED / "meshes"
 E547_MATERIAL = Material(E=5e5, nu=0.45, rho=1000)
 
 #: Kuhn split of a cube into 6 tets along its diagonal corner 0 -> corner 7 (corner bits x y z).
-_KUHN = np.array([[0, a, a | b, 7] for a, b in ((1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2))])
 
 
 def measure(func, *args, **kwargs) -> dict:
@@ -50,14 +50,7 @@ def _child(func, args, kwargs) -> dict:
 
 def box_mesh(n: int, size: float = 1.0) -> TetMesh:
     """A cube [0, size]^3 [m] of n^3 sub-cubes, 6 tets each (6 n^3 tets, (n+1)^3 vertices)."""
-    xs = np.linspace(0.0, size, n + 1)
-    vertices = np.stack(np.meshgrid(xs, xs, xs, indexing="ij"), axis=-1).reshape(-1, 3)
-    i, j, k = np.meshgrid(*(np.arange(n),) * 3, indexing="ij")
-    base = ((i * (n + 1) + j) * (n + 1) + k).ravel()                       # (C,)
-    bits = np.arange(8)
-    corner = ((bits >> 2) & 1) * (n + 1) ** 2 + ((bits >> 1) & 1) * (n + 1) + (bits & 1)
-    tets = base[:, None, None] + corner[_KUHN][None]                       # (C, 6, 4)
-    return TetMesh.oriented(vertices, tets.reshape(-1, 4))
+    return tetmesh.box_mesh(n, n, n, (size, size, size))
 
 
 def box_n_for_tets(n_tets: int) -> int:

@@ -53,6 +53,26 @@ def face_adjacency(tets: np.ndarray) -> np.ndarray:
     return np.sort(pairs, axis=1)
 
 
+# The Kuhn split of a cube into 6 tets along its main diagonal, as corner numbers
+# (bit 2: x, bit 1: y, bit 0: z).
+_KUHN = np.array([[0, a, a | b, 7] for a, b in ((1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2))])
+
+
+def box_mesh(nx: int = 2, ny: int = 2, nz: int = 2, size=(1.0, 1.0, 1.0)) -> "TetMesh":
+    """A box [0, sx] x [0, sy] x [0, sz] [m] of nx*ny*nz cubes, 6 tets each (Kuhn split).
+
+    Vertices (nx+1)(ny+1)(nz+1), numbered (i (ny+1) + j) (nz+1) + k; tets cube by cube.
+    """
+    xs = [np.linspace(0.0, s, n + 1) for s, n in zip(size, (nx, ny, nz))]
+    vertices = np.stack(np.meshgrid(*xs, indexing="ij"), axis=-1).reshape(-1, 3)
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    base = ((i * (ny + 1) + j) * (nz + 1) + k).ravel()
+    bits = np.arange(8)
+    corner = ((bits >> 2) & 1) * (ny + 1) * (nz + 1) + ((bits >> 1) & 1) * (nz + 1) + (bits & 1)
+    tets = base[:, None, None] + corner[_KUHN][None]
+    return TetMesh.oriented(vertices, tets.reshape(-1, 4))
+
+
 @dataclass(frozen=True, eq=False)
 class TetMesh:
     """Vertices (N, 3) float64 [m] and positively oriented tets (Z, 4) int64."""
