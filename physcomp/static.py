@@ -154,9 +154,11 @@ class StaticProblem:
     def stiffness(self, x: np.ndarray, Ke: np.ndarray | None = None, shift: float = 0.0):
         """The free-DOF Newton matrix at x (element blocks Ke, default the exact Hessians),
         with the contact terms and an optional diagonal ``shift`` [N/m]."""
-        d = np.full(self.pattern.n_free, shift)
-        if self.ground is not None:
-            d += self.ground.hessian_diagonal(x).reshape(-1)[self.pattern.free_dofs]
+        d = None
+        if self.ground is not None or shift:
+            d = np.full(self.pattern.n_free, shift)
+            if self.ground is not None:
+                d += self.ground.hessian_diagonal(x).reshape(-1)[self.pattern.free_dofs]
         return self.pattern.matrix(self.element_hessians(x) if Ke is None else Ke, d)
 
     def factorize(self, x: np.ndarray, allow_projection: bool = True) -> bool:
