@@ -93,7 +93,7 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
             it -= 1
             break
         rhs = (target - x).reshape(-1)[free]
-        K_rhs = -_apply_stiffness(problem, x, rhs)
+        K_rhs = -(problem.stiffness(x) @ rhs)
         N = problem.pattern.matrix(rest_position_jacobian(problem, x)).tocsc()
         dX = problem.pattern.scatter(spla.splu(N).solve(K_rhs))
         alpha = 1.0
@@ -119,7 +119,3 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
             message = "converged"
     return RefineResult(X, x, err <= rms_tol, it, history, message)
 
-
-def _apply_stiffness(problem: StaticProblem, x: np.ndarray, v_free: np.ndarray) -> np.ndarray:
-    """K(x) v over the free DOFs (n_free,), from the exact Hessian."""
-    return problem.stiffness(x) @ v_free
