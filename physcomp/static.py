@@ -7,6 +7,13 @@ direction solves K d = -r with the exact Hessian K (positive definite at almost 
 which keeps quadratic convergence); where K does not factor as positive definite the
 element Hessians are projected to positive semi-definite for that iteration (SPEC section 3).
 Converged when |r_free| < tol * |f_gravity| (norm over all DOFs).
+
+Globalization is a watchdog (nonmonotone) line search: full Newton steps are taken even when
+the potential rises, as long as it falls below that of the last monotone point within
+``watchdog`` steps; otherwise the solve returns to that point and takes one backtracking
+step.  Thin parts that swing through large rotations need it: the full step moves them along
+the tangent and stretches them (the potential jumps up), the next step pulls them back onto
+the arc.  On the e547 example this halves the Newton iterations (57 monotone, 22 watchdog).
 """
 
 from __future__ import annotations
@@ -50,6 +57,10 @@ class SolverSettings:
     declared stuck [-]."""
     max_extend: int = 4
     """How many times an accepted full step may be doubled while the potential falls."""
+    watchdog: int = 2
+    """Full Newton steps allowed in a row without the potential falling below that of the
+    last monotone point before the solve returns there for a backtracking step; 0 is a
+    plain monotone line search."""
     model: Literal["nonlinear", "linear", "auto"] = "nonlinear"
     """Material model: stable Neo-Hookean by Newton ('nonlinear'); linear elasticity about the
     rest state, one factorization ('linear'); or 'auto': linear when its largest strain stays
@@ -219,26 +230,42 @@ class StaticProblem:
             linear = self._linear_solution(x, r, t0, history, with_gravity)
             if linear is not None:
                 return linear
+        base = None      # the last monotone point (x, pi, r, direction) under watchdog steps
+        relaxed = 0      # watchdog steps taken since it
         while history[-1] > tol:
             if it >= max_iter:
                 message = f"no convergence in {max_iter} iterations"
                 break
             try:
-                exact = self.factorize(x)
+                projected += not self.factorize(x)
             except RuntimeError as exc:
                 message = str(exc)
                 break
-            projected += not exact
-            d = -self.solver.solve(r)
-            step = self.pattern.scatter(d)
-            longest = float(np.sqrt((step ** 2).sum(axis=1)).max())
-            alpha = min(1.0, s.max_step_ratio * self.scale / longest) if longest > 0 else 1.0
-            slope = float(r @ d)
-            if slope >= 0:  # not a descent direction (numerically indefinite): steepest descent
-                d, step, slope = -r, self.pattern.scatter(-r), -float(r @ r)
-                alpha = s.max_step_ratio * self.scale / max(np.abs(step).max(), 1e-300)
-            x_new, pi_new = self._line_search(x, step, pi, slope, alpha, with_gravity)
+            direction = self._direction(r)
+            step, alpha, slope = direction
             it += 1
+            x_new = None
+            if s.watchdog > 0:
+                x_try = x + alpha * step
+                pi_try = self.potential(x_try, with_gravity)
+                finite = bool(np.isfinite(pi_try))
+                if base is None and finite and pi_try <= pi + s.armijo * alpha * slope:
+                    # an ordinary full step (extended as the monotone search does)
+                    x_new, pi_new = self._line_search(x, step, pi, slope, alpha, with_gravity,
+                                                      pi_first=pi_try)
+                elif base is not None and finite and pi_try < base[1]:
+                    x_new, pi_new, base = x_try, pi_try, None      # the watchdog steps paid off
+                elif finite and relaxed < s.watchdog:
+                    if base is None:
+                        base, relaxed = (x, pi, r, direction), 0
+                    x_new, pi_new, relaxed = x_try, pi_try, relaxed + 1
+                elif base is not None:
+                    # They did not: back to the monotone point for a backtracking step there.
+                    (x, pi, r, (step, alpha, slope)), base = base, None
+                if base is None:
+                    relaxed = 0
+            if x_new is None:
+                x_new, pi_new = self._line_search(x, step, pi, slope, alpha, with_gravity)
             if x_new is None:
                 message = "line search failed to decrease the potential"
                 break
@@ -253,10 +280,25 @@ class StaticProblem:
             message = f"converged in {it} iterations"
         return self._result(x, converged, it, history, projected, t0, message)
 
-    def _line_search(self, x, step, pi, slope, alpha, with_gravity):
+    def _direction(self, r):
+        """Newton step (N, 3) from the current factorization, its first trial length (capped
+        at ``max_step_ratio`` of the size) and the slope r . d; steepest descent where the
+        direction is not one of descent (numerically indefinite)."""
+        s = self.settings
+        d = -self.solver.solve(r)
+        slope = float(r @ d)
+        if slope >= 0:
+            d, slope = -r, -float(r @ r)
+        step = self.pattern.scatter(d)
+        longest = float(np.sqrt((step ** 2).sum(axis=1)).max())
+        alpha = min(1.0, s.max_step_ratio * self.scale / longest) if longest > 0 else 1.0
+        return step, alpha, slope
+
+    def _line_search(self, x, step, pi, slope, alpha, with_gravity, pi_first=None):
         """Backtracking (Armijo) from ``alpha``; a full step that succeeds is then extended by
         doubling while the potential keeps falling (thin parts swinging through large
-        rotations accept longer steps than the quadratic model predicts)."""
+        rotations accept longer steps than the quadratic model predicts).  ``pi_first``: the
+        potential at the first trial, when already known."""
         s = self.settings
         # Near convergence the potential's change drops below its rounding error; then accept
         # the (quadratically convergent) full step whenever the decrease predicted is tiny.
@@ -264,7 +306,8 @@ class StaticProblem:
         full = alpha
         while alpha >= full * s.min_step:
             x_try = x + alpha * step
-            pi_try = self.potential(x_try, with_gravity)
+            pi_try = self.potential(x_try, with_gravity) if pi_first is None else pi_first
+            pi_first = None
             if np.isfinite(pi_try) and (pi_try <= pi + s.armijo * alpha * slope or tiny):
                 break
             alpha *= s.backtrack

@@ -3,8 +3,9 @@
 OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
 OUTDIR/rest.stl     the rest shape's boundary surface
-OUTDIR/history.csv  one row per iteration (phase fp or refine): losses, gradient norm,
-                    equilibrium solves, Newton iterations, wall time
+OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
+                    losses, gradient norm, RMS from the target (gap_m: the inverse-statics
+                    estimate of it), equilibrium solves, Newton iterations, wall time
 OUTDIR/summary.json settings, final losses, times, converged flags, versions
 summary.json is written last: its presence marks a complete result.
 """
@@ -32,8 +33,9 @@ from physcomp.static import SolverSettings
 from physcomp.stress import von_mises
 from pipelines.store import write_text_atomic
 
-HISTORY_COLUMNS = ["phase", "iteration", "loss", "match", "stand", "reg", "grad_norm", "rms_m",
-                   "max_move_m", "stand_margin_m", "equilibrium_solves", "newton_iterations", "wall_s"]
+HISTORY_COLUMNS = ["phase", "method", "iteration", "loss", "match", "stand", "reg", "grad_norm",
+                   "rms_m", "gap_m", "max_move_m", "stand_margin_m", "equilibrium_solves",
+                   "newton_iterations", "wall_s"]
 
 
 def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:

@@ -270,6 +270,23 @@ def test_reference_forward_solve(shared_data):
     assert np.abs(res.x[fixed] - mesh.vertices[fixed]).max() == 0.0
 
 
+@pytest.mark.parametrize("E", [2e4, 1e6])
+def test_watchdog_and_monotone_line_search_find_the_same_equilibrium(E):
+    """A soft cantilever that swings down through a large rotation (the tip drops 0.5-1 m on
+    a 0.8 m beam): the watchdog search reaches the monotone search's equilibrium, in about as
+    many iterations here (23 against 20 at E 2e4, 17 against 23 at 1e6) and in fewer on thin
+    plant parts (e547: 22 against 57, bench/bench_convergence.py)."""
+    mesh = box_mesh(16, 2, 2, size=(0.8, 0.04, 0.04))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    runs = [solve_static(mesh, Material(E=E, nu=0.45), fixed, SolverSettings(tol=1e-10, watchdog=w))
+            for w in (0, 2)]
+    assert all(r.converged for r in runs)
+    tip = mesh.vertices[:, 0] > 0.8 - 1e-9
+    assert -(runs[0].x - mesh.vertices)[tip, 2].mean() > 0.5
+    assert np.abs(runs[0].x - runs[1].x).max() < 1e-9
+    assert runs[1].iterations <= runs[0].iterations + 5
+
+
 def test_compiled_energy_and_forces_match_the_formulas():
     """physcomp.kernels (the Newton loop's compiled form) agrees with physcomp.neohookean."""
     from physcomp import kernels

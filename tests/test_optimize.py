@@ -133,6 +133,46 @@ def test_soft_cantilever_optimized_to_match_ends_straight():
     assert res.X_rest[tip, 2].mean() > mesh.vertices[tip, 2].mean() + 0.05
 
 
+def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
+    """Both refinements of the sagging cantilever reach a rest shape whose stress-free
+    equilibrium is the straight target; inverse statics with one forward solve in all."""
+    from physcomp.optimize.rest_shape import inverse_rest_positions, refine_rest_positions
+
+    mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    T = mesh.vertices
+    problem = StaticProblem(mesh, Material(E=5e5), fixed)
+    inv = inverse_rest_positions(problem, T, T, rms_tol=1e-10)
+    assert inv.converged and inv.iterations <= 8
+    assert np.sqrt(((inv.x - T) ** 2).sum(axis=1)).max() < 1e-9
+    gaps = [h["gap_m"] for h in inv.history]
+    assert all(b < a for a, b in zip(gaps, gaps[1:])) and gaps[0] > 1e-2
+    problem = StaticProblem(mesh, Material(E=5e5), fixed)
+    gn = refine_rest_positions(problem, T, T, rms_tol=1e-10, max_iter=20)
+    assert gn.converged
+    assert np.abs(inv.X - gn.X).max() < 1e-8
+    # Its rest shape, solved forward from scratch, lands on the target.
+    cold = StaticProblem(mesh.with_vertices(inv.X), Material(E=5e5), fixed).solve()
+    assert cold.converged and np.abs(cold.x - T).max() < 1e-6
+
+
+def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypatch):
+    """An inverse-statics run that does not converge hands over to Gauss-Newton, whose rows
+    follow in the history."""
+    from physcomp.optimize import driver
+
+    mesh = box_mesh(6, 1, 1, size=(0.3, 0.05, 0.05))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    real = driver.inverse_rest_positions
+    monkeypatch.setattr(driver, "inverse_rest_positions",
+                        lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+    res = optimize_rest_shape(mesh, Material(E=5e5), fixed,
+                              OptimizeSettings(task="match", max_iter=0, refine_rms_tol=1e-10))
+    methods = [h["method"] for h in res.refine_history]
+    assert methods[0] == "inverse" and methods[-1] == "gauss-newton"
+    assert res.summary["final_max_m"] < 1e-6
+
+
 def leaning_column():
     mesh = box_mesh(2, 2, 8, size=(0.2, 0.2, 1.0))
     V = mesh.vertices - np.array([0.1, 0.1, 0.0])
@@ -180,4 +220,4 @@ def test_optimize_command_outputs_and_resimulation(tmp_path):
     static = read_tetmesh(out / "static.vtu").vertices
     assert np.abs(again - static).max() < 1e-7
     header = (out / "history.csv").read_text().splitlines()[0].split(",")
-    assert header[:3] == ["phase", "iteration", "loss"] and "grad_norm" in header and "wall_s" in header
+    assert header[:4] == ["phase", "method", "iteration", "loss"] and "grad_norm" in header and "wall_s" in header

@@ -28,7 +28,8 @@ from physcomp.optimize import losses
 from physcomp.optimize import parameters as fp
 from physcomp.optimize.adjoint import adjoint_solve, rest_matrix_sensitivity
 from physcomp.optimize.optimizers import OPTIMIZERS
-from physcomp.optimize.rest_shape import refine_rest_positions, rest_from_fp, rms
+from physcomp.optimize.rest_shape import (inverse_rest_positions, refine_rest_positions,
+                                          rest_from_fp, rms)
 from physcomp.static import SolverSettings, StaticProblem
 from physcomp.tetmesh import TetMesh, edge_matrices, signed_volumes
 
@@ -76,8 +77,12 @@ class OptimizeSettings:
     """Ground-contact tolerance defining the support polygon [m] (SPEC metric 3)."""
     refine: bool = True
     """Refine the rest positions after the Fp stage (match task, or both once standing)."""
+    refine_method: Literal["inverse", "gauss-newton"] = "inverse"
+    """Refinement: Newton on the rest positions with the target as the equilibrium (inverse
+    statics; Gauss-Newton takes over from its result when it does not converge), or only
+    Gauss-Newton steps through forward solves (physcomp.optimize.rest_shape)."""
     refine_max_iter: int = 10
-    """Gauss-Newton refinement iteration budget."""
+    """Refinement iteration budget (of each method)."""
     refine_rms_tol: float = 1.0e-9
     """Refinement stops when the stress-free static shape is this close to the target (RMS) [m]."""
     min_volume_ratio: float = 1.0e-3
@@ -243,6 +248,11 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     rest = rest_from_fp(problem, X_init)
     X_fp_rest = rest.x
     fp_rest_valid = bool(rest.converged and signed_volumes(X_fp_rest, mesh.tets).min() > 0)
+    x_fp_rest_static = None      # the Fp rest shape taken stress-free, under gravity
+    if fp_rest_valid:
+        problem.set_rest(rest_data(rest_matrices(X_fp_rest, mesh.tets)))
+        free = problem.solve(x_fp)
+        x_fp_rest_static = free.x if free.converged else None
     refine_history: list = []
     _update_stand_activity(objective)
     do_refine = settings.refine and (settings.task == "match"
@@ -250,25 +260,19 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     if do_refine:
         # An Fp whose rest shape cannot be solved (or inverts a tet) is dropped: the
         # refinement then starts from the initial shape itself.
-        start, x_start = (X_fp_rest, x_fp) if fp_rest_valid else (X_init, target)
-        ref = refine_rest_positions(problem, target, start, x_start,
-                                    max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
-                                    min_volume_ratio=settings.min_volume_ratio,
-                                    solve_tol=settings.refine_solve_tol)
+        start, x_start = ((X_fp_rest, x_fp_rest_static) if x_fp_rest_static is not None
+                          else (X_init, target))
+        ref = _refine(problem, target, start, x_start, settings)
         if not ref.history:
             raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
         refine_message = ref.message
     else:
-        if not fp_rest_valid:
+        if x_fp_rest_static is None:
             raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
-                                    f"inverting a tet ({rest.message}); lower the step or enable "
-                                    "refinement")
-        problem.set_rest(rest_data(rest_matrices(X_fp_rest, mesh.tets)))
-        res = problem.solve(x_fp)
-        if not res.converged:
-            raise NotConvergedError(f"stress-free static solve of the rest shape failed: {res.message}")
-        X_rest, x_static = X_fp_rest, res.x
+                                    f"inverting a tet, or not taken stress-free ({rest.message}); "
+                                    "lower the step or enable refinement")
+        X_rest, x_static = X_fp_rest, x_fp_rest_static
         refine_message = "not refined"
     problem.set_rest(rest_data(rest_matrices(X_rest, mesh.tets)))
     verify = None
@@ -292,10 +296,10 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
         "fp_equilibrium_max_m": float(np.sqrt(((x_fp - target) ** 2).sum(axis=1)).max()),
         "initial_rms_m": history[0]["rms_m"],
         "refine": refine_message,
-        "refine_iterations": max(len(refine_history) - 1, 0),
+        "refine_iterations": sum(h["iteration"] > 0 for h in refine_history),
         "final_rms_m": rms(x_static, target),
         "final_max_m": float(np.sqrt(((x_static - target) ** 2).sum(axis=1)).max()),
-        "fp_rest_stress_free_rms_m": refine_history[0]["rms_m"] if refine_history else rms(x_static, target),
+        "fp_rest_stress_free_rms_m": rms(x_fp_rest_static, target) if x_fp_rest_static is not None else None,
         "min_rest_volume_ratio": float((signed_volumes(X_rest, mesh.tets) / mesh.volumes()).min()),
         "stand_margin_m": margin,
         "verified_cold": verify is not None,
@@ -304,6 +308,27 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     }
     return OptimizeResult(p=p, x_fp=x_fp, X_fp_rest=X_fp_rest, X_rest=X_rest, x_static=x_static,
                           history=history, refine_history=refine_history, summary=summary)
+
+
+def _refine(problem, target, X, x, settings):
+    """Refine the rest positions from X (static shape x): inverse statics, then Gauss-Newton
+    from its end where it did not converge; the history rows carry their method."""
+    kw = dict(max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
+              min_volume_ratio=settings.min_volume_ratio, solve_tol=settings.refine_solve_tol)
+    rows = []
+    if settings.refine_method == "inverse":
+        inv = inverse_rest_positions(problem, target, X, **kw)
+        rows = [{"method": "inverse", **h} for h in inv.history]
+        if inv.converged:
+            inv.history = rows
+            return inv
+        if inv.history and np.isfinite(inv.history[-1]["rms_m"]):
+            X, x = inv.X, inv.x
+    gn = refine_rest_positions(problem, target, X, x, **kw)
+    gn.history = rows + [{"method": "gauss-newton", **h} for h in gn.history]
+    if rows:
+        gn.message = f"inverse statics: {inv.message}; gauss-newton: {gn.message}"
+    return gn
 
 
 def _make_optimizer(settings, objective, project, p):

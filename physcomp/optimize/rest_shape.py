@@ -2,13 +2,19 @@
 
 An optimized Fp need not be compatible (the deformation gradient of any shape), so the rest
 shape X solved from f_int(X; Fp) = 0 holds residual stress, and X taken stress-free (what is
-fabricated) sags to a slightly different static shape.  The refinement closes that gap by
-optimizing the rest positions themselves, where compatibility holds by construction, with
-Gauss-Newton steps through the linearized equilibrium:
+fabricated) sags to a slightly different static shape.  The refinement closes that gap over
+the rest positions themselves, where compatibility holds by construction.  With
+K = d f_net/dx and N = d f_net/dX:
 
-    x(X + dX) ~ x(X) - K^-1 N dX,   K = d f_net/dx,  N = d f_net/dX,
-
-so the step that lands the static shape on the target T solves  N dX = -K (T - x).
+* inverse statics (:func:`inverse_rest_positions`): Newton on X for f_net(T; X) = 0, the
+  target T itself an equilibrium, each step N dX = -f_net(T; X).  No forward solve until the
+  end, and quadratic convergence (e547: 5 steps).  Its progress is measured by the gap
+  |K^-1 f_net(T; X)|, the move a forward Newton step would make from T, because the force
+  residual itself jumps by orders of magnitude on the way (e547: 0.9, 630, 32, 0.06 times
+  gravity while the gap falls 9.6e-4, 9.8e-5, 3.4e-6, 8e-9 m).
+* Gauss-Newton through the forward solve (:func:`refine_rest_positions`), the fallback:
+  x(X + dX) ~ x(X) - K^-1 N dX, so the step that lands the static shape on T solves
+  N dX = -K (T - x); every step re-solves the equilibrium.
 """
 
 from __future__ import annotations
@@ -50,6 +56,78 @@ class RefineResult:
 def rms(a: np.ndarray, b: np.ndarray) -> float:
     """Root mean square vertex distance [m] of (N, 3) arrays."""
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
+def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray, *,
+                           max_iter: int = 20, rms_tol: float = 1e-9, min_volume_ratio: float = 1e-3,
+                           solve_tol: float = 1e-9, max_seconds: float | None = None,
+                           on_iteration=None) -> RefineResult:
+    """Rest positions (N, 3) whose stress-free equilibrium is ``target`` (N, 3), by Newton on
+    f_net(T; X) = 0 from X.  A step is halved (at most 8 times) until it shrinks no rest tet
+    below ``min_volume_ratio`` of its starting volume and lowers the gap (RMS of
+    K^-1 f_net [m]).  When the gap is below ``rms_tol`` the equilibrium is solved from T
+    (tolerance ``solve_tol``): the result's ``x`` and the last row's ``rms_m`` are that
+    stable static shape, which a forward solve confirms rather than assumes.
+    """
+    t0 = time.perf_counter()
+    tets = problem.mesh.tets
+    v_start = signed_volumes(X, tets)
+    X = X.copy()
+
+    def gap(X_try):
+        """(RMS of the forward Newton move from T [m], f_net(T; X_try) free) or None."""
+        problem.set_rest(rest_data(rest_matrices(X_try, tets)))
+        r = problem.residual(target)
+        if not np.all(np.isfinite(r)):
+            return None
+        try:
+            problem.factorize(target)
+        except RuntimeError:
+            return None
+        move = problem.pattern.scatter(problem.solver.solve(r))
+        return rms(move, 0.0), r
+
+    start = gap(X)
+    if start is None:
+        return RefineResult(X, target.copy(), False, 0, [], "the target has no finite forces")
+    g, r = start
+    history = [{"iteration": 0, "gap_m": g, "wall_s": time.perf_counter() - t0}]
+    message = "iteration budget reached"
+    it = 0
+    for it in range(1, max_iter + 1):
+        if g <= rms_tol:
+            it -= 1
+            break
+        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+            message = "time budget reached"
+            it -= 1
+            break
+        N = problem.pattern.matrix(rest_position_jacobian(problem, target)).tocsc()
+        dX = problem.pattern.scatter(-spla.splu(N).solve(r))
+        alpha = 1.0
+        for _ in range(8):
+            X_try = X + alpha * dX
+            if np.all(signed_volumes(X_try, tets) > min_volume_ratio * v_start):
+                trial = gap(X_try)
+                if trial is not None and trial[0] < g:
+                    break
+            alpha *= 0.5
+        else:
+            message = "no inverse step lowered the gap"
+            it -= 1
+            break
+        X, (g, r) = X_try, trial
+        history.append({"iteration": it, "gap_m": g, "step": alpha, "wall_s": time.perf_counter() - t0})
+        if on_iteration is not None:
+            on_iteration(history[-1])
+    problem.set_rest(rest_data(rest_matrices(X, tets)))
+    res = problem.solve(target, tol=solve_tol)
+    err = rms(res.x, target) if res.converged else float("inf")
+    history[-1].update(rms_m=err, newton_iterations=res.iterations)
+    if g <= rms_tol:
+        message = "converged" if res.converged else f"static solve failed: {res.message}"
+    converged = res.converged and err <= rms_tol
+    return RefineResult(X, res.x, converged, it, history, message)
 
 
 def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray,
