@@ -1,10 +1,12 @@
 """Benchmark of the evaluate stage on the e547 reference example (14,102 tets), printed per metric.
 
-    python bench/bench_evaluate.py [--baseline PATH] [--ours PATH] [--repeat 2]
+    python bench/bench_evaluate.py [--baseline PATH] [--ours PATH|reference] [--repeat 2]
 
-Evaluates a baseline (default: reconstruct_res.veg) and an ``ours`` rest shape (default: the
-reference's optimized opt_rest.veg as a stand-in; or a run's optimize/rest.vtu with that run's
-tetrahedralize/mesh.vtu as the baseline) with E 5e5, nu 0.45, rho 1000, the default ground
+Evaluates a baseline (default: reconstruct_res.veg) and an ``ours`` rest shape (default:
+physcomp's own optimized rest shape, computed first and not timed: task match, the default
+optimize settings, fixed.txt; ``reference``: the reference's opt_rest.veg; or a run's
+optimize/rest.vtu with that run's tetrahedralize/mesh.vtu as the baseline) with E 5e5,
+nu 0.45, rho 1000, the default ground
 attachment (the same 672 vertices as fixed.txt) and every metric at 512 x 512, at the example's
 own size (2.5 cm; not normalized).  Prints the wall time of each step, then the reference
 checks: the baseline's displacement field against that of the reference forward solve
@@ -22,6 +24,7 @@ import numpy as np
 
 from physcomp.material import Material
 from physcomp.mesh_io import read_tetmesh
+from physcomp.optimize import OptimizeSettings, optimize_rest_shape
 from physcomp.metrics import EvaluateSettings, image_l1
 from physcomp.render import frame_camera, render
 from pipelines.evaluate import evaluate_shape
@@ -36,18 +39,30 @@ def main():
     parser.add_argument("--data", type=Path, default=E547, help="the e547 example folder")
     parser.add_argument("--baseline", type=Path, default=None,
                         help="baseline rest shape (default: reconstruct_res.veg)")
-    parser.add_argument("--ours", type=Path, default=None,
-                        help="ours rest shape (default: opt_rest.veg)")
+    parser.add_argument("--ours", default=None,
+                        help="ours rest shape: a path, or 'reference' for opt_rest.veg "
+                             "(default: optimized here first, untimed)")
     parser.add_argument("--repeat", type=int, default=2, help="evaluations to time")
     args = parser.parse_args()
     if not args.data.is_dir():
         raise SystemExit(f"e547 example not found at {args.data}")
     base = read_tetmesh(args.baseline or args.data / "reconstruct_res.veg")
-    ours = read_tetmesh(args.ours or args.data / "opt_rest.veg")
     material = Material(E=5e5, nu=0.45, rho=1000)
+    if args.ours == "reference":
+        ours = read_tetmesh(args.data / "opt_rest.veg")
+    elif args.ours:
+        ours = read_tetmesh(args.ours)
+    else:
+        fixed = np.zeros(base.n_vertices, dtype=bool)
+        fixed[np.loadtxt(args.data / "fixed.txt", dtype=int)] = True
+        t0 = time.perf_counter()
+        opt = optimize_rest_shape(base, material, fixed, OptimizeSettings(task="match"))
+        ours = base.with_vertices(opt.X_rest)
+        print(f"ours: optimized here in {time.perf_counter() - t0:.1f} s (not timed below), "
+              f"stress-free static {opt.summary['final_rms_m']:.2e} m RMS from the target")
     settings = EvaluateSettings()
     print(f"e547: {base.n_vertices} vertices, {base.n_tets} tets, images "
-          f"{settings.image_size}x{settings.image_size}, ours = {args.ours or 'opt_rest.veg'}")
+          f"{settings.image_size}x{settings.image_size}, ours = {args.ours or 'optimized here'}")
 
     for run in range(args.repeat):
         t0 = time.perf_counter()
