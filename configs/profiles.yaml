@@ -17,7 +17,8 @@ profiles:
     optimize:
       max_iter: 10          # Fp iterations (the standing task needs them; matching alone is
                             # served by the refinement: `--max-iter 0`)
-      refine_max_iter: 8    # Gauss-Newton steps over the rest positions (e547: 6 to 2e-9 m RMS)
+      refine_max_iter: 8    # inverse-statics steps over the rest positions (e547: 4 to a
+                            # 2e-13 m gap), then as many Gauss-Newton steps if it fails
       verify_cold: false    # the evaluate stage re-simulates the rest shape anyway
     evaluate:
       image_size: 256
