@@ -216,6 +216,18 @@ def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error
             base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start), tmp)
 
 
+def dispatch_order(entries: Sequence) -> list:
+    """Entries largest input file first: the longest tasks start first, so parallel workers
+    do not end waiting on one long entry dispatched last (longest-processing-time order,
+    with the input size standing in for the cost)."""
+    def size(entry) -> int:
+        try:
+            return Path(entry.path).stat().st_size
+        except OSError:
+            return 0
+    return sorted(entries, key=size, reverse=True)
+
+
 def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
                  stages: Sequence[Stage] | None = None, selected: Sequence[str] | None = None,
                  shard: Shard = Shard(), jobs: int = 1, backend: Backend = "loky",
@@ -252,7 +264,7 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
         task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
                                  selected=frozenset(selected) if selected else None, force=force)
         outcomes = []
-        for outcome in map_unordered(task, entries, backend=backend, jobs=jobs,
+        for outcome in map_unordered(task, dispatch_order(entries), backend=backend, jobs=jobs,
                                      scheduler=scheduler):
             _log_outcome(outcome)
             outcomes.append(outcome)

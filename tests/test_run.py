@@ -267,3 +267,17 @@ def test_cli_run_and_report_exit_codes_and_outputs(tmp_path, monkeypatch):
     assert (tmp_path / "rep" / "summary.csv").read_text() == (out / "summary.csv").read_text()
     bad = runner.invoke(app, ["run", str(manifest), "-o", str(out), "--shard", "2/2"])
     assert bad.exit_code == 1 and "shard 2/2" in bad.output
+
+
+def test_dispatch_order_starts_the_largest_inputs_first(tmp_path):
+    from types import SimpleNamespace
+
+    from pipelines.run import dispatch_order
+
+    entries = []
+    for name, size in (("small", 10), ("large", 1000), ("medium", 100)):
+        path = tmp_path / f"{name}.obj"
+        path.write_bytes(b"v" * size)
+        entries.append(SimpleNamespace(id=name, path=path))
+    entries.append(SimpleNamespace(id="missing", path=tmp_path / "missing.obj"))
+    assert [e.id for e in dispatch_order(entries)] == ["large", "medium", "small", "missing"]
