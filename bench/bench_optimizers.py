@@ -1,9 +1,11 @@
 """Optimizer comparison on the reference matching example (issue 4): loss versus wall time.
 
 Runs the Fp stage with each optimizer (gd = the reference's plain gradient steps, adam,
-lbfgs) under the same wall-time budget, then physcomp's default (L-BFGS followed by the
-Gauss-Newton rest refinement), and prints a table; writes bench/out/optimizers.csv and
-bench/out/optimizers.png (loss and RMS of the static shape versus time).
+lbfgs) under the same wall-time budget, then L-BFGS followed by the rest refinement, and the
+refinement alone (inverse statics, and Gauss-Newton through forward solves), each verified
+by a cold stress-free solve of its rest shape; prints a table and writes
+bench/out/optimizers.csv and bench/out/optimizers.png (loss and RMS of the static shape
+versus time).  The "refinement only" row is the issue-4 target (under 20 s on 2 cores).
 
     python bench/bench_optimizers.py [--budget 60]
 
@@ -49,7 +51,9 @@ def main() -> int:
         "lbfgs": OptimizeSettings(task="match", optimizer="lbfgs", max_iter=100000,
                                   max_seconds=args.budget, refine=False, verify_cold=False),
         "lbfgs 3 + refine": OptimizeSettings(task="match", max_iter=3),
-        "gauss-newton only (fast profile)": OptimizeSettings(task="match", max_iter=0),
+        "refinement only (inverse statics)": OptimizeSettings(task="match", max_iter=0),
+        "refinement only (gauss-newton)": OptimizeSettings(task="match", max_iter=0,
+                                                           refine_method="gauss-newton"),
     }
     rows, table = [], []
     for name, settings in runs.items():
@@ -61,8 +65,9 @@ def main() -> int:
                          "rms_m": h["rms_m"]})
         offset = res.summary["fp_seconds"]
         for h in res.refine_history:
+            err = h.get("rms_m", h.get("gap_m"))   # inverse statics: the gap estimate of it
             rows.append({"optimizer": name, "phase": "refine", "wall_s": offset + h["wall_s"],
-                         "loss": 0.5 * len(mesh.vertices) * h["rms_m"] ** 2, "rms_m": h["rms_m"]})
+                         "loss": 0.5 * len(mesh.vertices) * err ** 2, "rms_m": err})
         s = res.summary
         table.append({"optimizer": name, "fp_iterations": s["fp_iterations"],
                       "equilibrium_solves": s["equilibrium_solves"],
@@ -88,7 +93,7 @@ def _plot(frame: pd.DataFrame, path: Path) -> None:
     for name, g in frame.groupby("optimizer", sort=False):
         ax.plot(g["wall_s"], g["rms_m"], marker=".", label=name)
     ax.set_xlabel("wall time [s]")
-    ax.set_ylabel("RMS of the static shape to the target [m]")
+    ax.set_ylabel("RMS of the static shape to the target [m]\n(inverse statics: its gap estimate)")
     ax.set_yscale("log")
     ax.set_title("e547 matching: optimizer comparison")
     ax.legend()
