@@ -14,10 +14,14 @@ the potential rises, as long as it falls below that of the last monotone point w
 step.  Thin parts that swing through large rotations need it: the full step moves them along
 the tangent and stretches them (the potential jumps up), the next step pulls them back onto
 the arc.  On the e547 example this halves the Newton iterations (57 monotone, 22 watchdog).
+A solve that took watchdog steps checks that it ended on a stable equilibrium (the exact
+matrix factors as positive definite); one that ended on a saddle is solved again with the
+monotone search.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -209,9 +213,20 @@ class StaticProblem:
         the same, so both solves stop at the same force accuracy.
         """
         with blas_threads(self.settings.blas_threads):
-            return self._newton(x0, with_gravity, tol, max_iter)
+            res = self._newton(x0, with_gravity, tol, max_iter, self.settings.watchdog)
+            if res.converged or not res.message.startswith("unstable"):
+                return res
+            # Watchdog steps can end on a saddle of the potential (an equilibrium that
+            # does not hold): solve again with the monotone search, which descends to a
+            # minimum.
+            again = self._newton(x0, with_gravity, tol, max_iter, 0)
+            return dataclasses.replace(
+                again, iterations=res.iterations + again.iterations,
+                wall_s=res.wall_s + again.wall_s,
+                message=f"{again.message} (monotone search: the watchdog run ended on an "
+                        "unstable equilibrium)")
 
-    def _newton(self, x0, with_gravity, tol, max_iter) -> StaticResult:
+    def _newton(self, x0, with_gravity, tol, max_iter, watchdog) -> StaticResult:
         s = self.settings
         tol = s.tol if tol is None else tol
         max_iter = s.max_iter if max_iter is None else max_iter
@@ -232,6 +247,7 @@ class StaticProblem:
                 return linear
         base = None      # the last monotone point (x, pi, r, direction) under watchdog steps
         relaxed = 0      # watchdog steps taken since it
+        nonmonotone = False  # whether any watchdog step was taken
         while history[-1] > tol:
             if it >= max_iter:
                 message = f"no convergence in {max_iter} iterations"
@@ -245,7 +261,7 @@ class StaticProblem:
             step, alpha, slope = direction
             it += 1
             x_new = None
-            if s.watchdog > 0:
+            if watchdog > 0:
                 x_try = x + alpha * step
                 pi_try = self.potential(x_try, with_gravity)
                 finite = bool(np.isfinite(pi_try))
@@ -255,10 +271,11 @@ class StaticProblem:
                                                       pi_first=pi_try)
                 elif base is not None and finite and pi_try < base[1]:
                     x_new, pi_new, base = x_try, pi_try, None      # the watchdog steps paid off
-                elif finite and relaxed < s.watchdog:
+                elif finite and relaxed < watchdog:
                     if base is None:
                         base, relaxed = (x, pi, r, direction), 0
                     x_new, pi_new, relaxed = x_try, pi_try, relaxed + 1
+                    nonmonotone = True
                 elif base is not None:
                     # They did not: back to the monotone point for a backtracking step there.
                     (x, pi, r, (step, alpha, slope)), base = base, None
@@ -276,9 +293,19 @@ class StaticProblem:
                 message = "the solve produced non-finite forces"
                 break
         converged = history[-1] <= tol and np.isfinite(history[-1])
-        if converged:
+        if converged and nonmonotone and not self._stable(x):
+            converged, message = False, "unstable equilibrium (saddle of the potential)"
+        elif converged:
             message = f"converged in {it} iterations"
         return self._result(x, converged, it, history, projected, t0, message)
+
+    def _stable(self, x) -> bool:
+        """Whether the exact Newton matrix at x is positive definite (a stable equilibrium)."""
+        try:
+            self.factorize(x, allow_projection=False)
+        except RuntimeError:
+            return False
+        return True
 
     def _direction(self, r):
         """Newton step (N, 3) from the current factorization, its first trial length (capped

@@ -287,6 +287,22 @@ def test_watchdog_and_monotone_line_search_find_the_same_equilibrium(E):
     assert runs[1].iterations <= runs[0].iterations + 5
 
 
+def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monkeypatch):
+    """When the equilibrium reached with watchdog steps is not stable (here: the stability
+    test made to fail once), the monotone search solves again and says so."""
+    mesh = box_mesh(16, 2, 2, size=(0.8, 0.04, 0.04))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    problem = StaticProblem(mesh, Material(E=1e6, nu=0.45), fixed)
+    calls = []
+    real = problem._stable
+    monkeypatch.setattr(problem, "_stable", lambda x: bool(calls.append(1)) and real(x))
+    res = problem.solve()
+    assert calls and res.converged and "unstable equilibrium" in res.message
+    monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed, SolverSettings(watchdog=0))
+    assert np.abs(res.x - monotone.x).max() < 1e-9
+    assert res.iterations > monotone.iterations
+
+
 def test_compiled_energy_and_forces_match_the_formulas():
     """physcomp.kernels (the Newton loop's compiled form) agrees with physcomp.neohookean."""
     from physcomp import kernels
