@@ -173,6 +173,23 @@ def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypa
     assert res.summary["final_max_m"] < 1e-6
 
 
+def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
+    """A trial Fp whose equilibrium is not stable (the adjoint's stiffness does not factor)
+    counts as a failed evaluation (J = inf), so the optimizer shortens its step."""
+    from physcomp.optimize import driver
+
+    mesh, fixed, material = soft_beam()
+    problem = StaticProblem(mesh, material, fixed)
+    objective = FpObjective(problem, mesh.vertices, mesh.vertices, OptimizeSettings(task="match"))
+
+    def unstable(*args, **kwargs):
+        raise RuntimeError("stiffness matrix is not positive definite")
+
+    monkeypatch.setattr(driver, "adjoint_solve", unstable)
+    J, g = objective(fp.identity_params(mesh.n_tets))
+    assert J == np.inf and not np.any(g) and objective.failed_solves == 1
+
+
 def leaning_column():
     mesh = box_mesh(2, 2, 8, size=(0.2, 0.2, 1.0))
     V = mesh.vertices - np.array([0.1, 0.1, 0.0])

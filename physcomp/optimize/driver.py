@@ -173,7 +173,11 @@ class FpObjective:
         terms["reg"] = reg
         J = (s.w_match * terms.get("match", 0.0) + s.w_reg * reg
              + (s.w_stand * terms["stand"] if self.stand_active and "stand" in terms else 0.0))
-        lam = adjoint_solve(self.problem, x, dx)
+        try:
+            lam = adjoint_solve(self.problem, x, dx)
+        except RuntimeError:  # an unstable equilibrium (K not positive definite): reject this Fp
+            self.failed_solves += 1
+            return np.inf, np.zeros_like(p)
         dR = rest_matrix_sensitivity(self.problem, x, lam, dm if np.any(dm) else None)
         g = fp.matrix_gradient_to_params(dR @ self.DmT) + s.w_reg * reg_grad
         self.terms = terms
@@ -214,6 +218,9 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     stop = "iteration budget reached"
     J0, g0 = objective(p)
     if not np.isfinite(J0):
+        if objective.last.converged:
+            raise NotConvergedError("the static equilibrium of the initial shape is not stable "
+                                    "(its stiffness matrix is not positive definite)")
         raise NotConvergedError(f"the initial static solve did not converge ({objective.last.message}); "
                                 "the material may be too soft to hold the shape's own weight")
     x_prev = objective.x.copy()
