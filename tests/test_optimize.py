@@ -190,6 +190,22 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
     assert J == np.inf and not np.any(g) and objective.failed_solves == 1
 
 
+def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
+    """Task both: when the refined (exactly matching) static shape would not stand but the Fp
+    stage's does, the Fp stage's rest shape is kept, and the summary says why."""
+    from physcomp.optimize.driver import FpObjective as Objective
+
+    mesh, fixed, material = soft_beam()
+    target = mesh.vertices
+    # Stand-in margins: the target itself "does not stand", any sagged shape does.
+    monkeypatch.setattr(Objective, "stand_margin",
+                        lambda self, x: -1.0 if np.abs(x - target).max() < 1e-6 else 1.0)
+    res = optimize_rest_shape(mesh, material, fixed, OptimizeSettings(task="both", max_iter=2))
+    assert res.summary["refine"].startswith("refinement dropped")
+    np.testing.assert_array_equal(res.X_rest, res.X_fp_rest)
+    assert res.summary["stand_margin_m"] == 1.0
+
+
 def leaning_column():
     mesh = box_mesh(2, 2, 8, size=(0.2, 0.2, 1.0))
     V = mesh.vertices - np.array([0.1, 0.1, 0.0])

@@ -274,6 +274,13 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
             raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
         refine_message = ref.message
+        if (settings.task == "both" and x_fp_rest_static is not None
+                and objective.stand_margin(ref.x) <= 0 < objective.stand_margin(x_fp_rest_static)):
+            # Matching the target exactly would topple what the Fp stage made stand (the
+            # target itself does not stand): standing comes first.
+            X_rest, x_static = X_fp_rest, x_fp_rest_static
+            refine_message = (f"refinement dropped: {ref.message}, but its static shape does not "
+                              f"stand (margin {objective.stand_margin(ref.x):.3g} m)")
     else:
         if x_fp_rest_static is None:
             raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
