@@ -206,6 +206,26 @@ def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
     assert res.summary["stand_margin_m"] == 1.0
 
 
+def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
+    """Where the target is out of reach, a refinement ending farther from it than the Fp
+    stage's stress-free shape is not used."""
+    from physcomp.optimize import driver
+    from physcomp.optimize.rest_shape import RefineResult
+
+    mesh, fixed, material = soft_beam()
+
+    def worse(problem, target, X, x=None, **kwargs):
+        return RefineResult(X + 0.01, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
+                            "no refinement step lowered the error")
+
+    monkeypatch.setattr(driver, "refine_rest_positions", worse)
+    res = optimize_rest_shape(mesh, material, fixed,
+                              OptimizeSettings(task="match", max_iter=2, refine_method="gauss-newton"))
+    assert "did not get closer" in res.summary["refine"]
+    np.testing.assert_array_equal(res.X_rest, res.X_fp_rest)
+    assert res.summary["final_rms_m"] < 1.0
+
+
 def leaning_column():
     mesh = box_mesh(2, 2, 8, size=(0.2, 0.2, 1.0))
     V = mesh.vertices - np.array([0.1, 0.1, 0.0])

@@ -274,7 +274,11 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
             raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
         refine_message = ref.message
-        if (settings.task == "both" and x_fp_rest_static is not None
+        if x_fp_rest_static is not None and rms(ref.x, target) > rms(x_fp_rest_static, target):
+            # The target is out of reach (e.g. too soft a material): keep the closer shape.
+            X_rest, x_static = X_fp_rest, x_fp_rest_static
+            refine_message = f"refinement dropped: {ref.message}, and it did not get closer"
+        elif (settings.task == "both" and x_fp_rest_static is not None
                 and objective.stand_margin(ref.x) <= 0 < objective.stand_margin(x_fp_rest_static)):
             # Matching the target exactly would topple what the Fp stage made stand (the
             # target itself does not stand): standing comes first.
@@ -336,8 +340,8 @@ def _refine(problem, target, X, x, settings):
         if inv.converged:
             inv.history = rows
             return inv
-        if inv.history and np.isfinite(inv.history[-1]["rms_m"]):
-            X, x = inv.X, inv.x
+        if inv.history and inv.history[-1]["rms_m"] < rms(x, target):
+            X, x = inv.X, inv.x        # Gauss-Newton goes on from it only if it got closer
     gn = refine_rest_positions(problem, target, X, x, **kw)
     gn.history = rows + [{"method": "gauss-newton", **h} for h in gn.history]
     if rows:

@@ -124,9 +124,12 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
     res = problem.solve(target, tol=solve_tol)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
-    if g <= rms_tol:
-        message = "converged" if res.converged else f"static solve failed: {res.message}"
     converged = res.converged and err <= rms_tol
+    if g <= rms_tol:
+        message = ("converged" if converged else
+                   f"the target is an equilibrium, but not a stable one: the static solve from "
+                   f"it ends {err:.3g} m RMS away" if res.converged else
+                   f"static solve failed: {res.message}")
     return RefineResult(X, res.x, converged, it, history, message)
 
 
