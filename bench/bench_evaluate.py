@@ -3,8 +3,8 @@
     python bench/bench_evaluate.py [--baseline PATH] [--ours PATH|reference] [--repeat 2]
 
 Evaluates a baseline (default: reconstruct_res.veg) and an ``ours`` rest shape (default:
-physcomp's own optimized rest shape, computed first and not timed: task match, the default
-optimize settings, fixed.txt; ``reference``: the reference's opt_rest.veg; or a run's
+physcomp's own optimized rest shape, computed first and not timed: task match, the
+refinement alone (max_iter 0), fixed.txt; ``reference``: the reference's opt_rest.veg; or a run's
 optimize/rest.vtu with that run's tetrahedralize/mesh.vtu as the baseline) with E 5e5,
 nu 0.45, rho 1000, the default ground
 attachment (the same 672 vertices as fixed.txt) and every metric at 512 x 512, at the example's
@@ -27,6 +27,7 @@ from physcomp.mesh_io import read_tetmesh
 from physcomp.optimize import OptimizeSettings, optimize_rest_shape
 from physcomp.metrics import EvaluateSettings, image_l1
 from physcomp.render import frame_camera, render
+from physcomp.scene import read_vertex_list
 from pipelines.evaluate import evaluate_shape
 
 E547 = (Path(__file__).resolve().parents[2] / "shared" / "data" / "physcomp_examples"
@@ -54,9 +55,9 @@ def main():
         ours = read_tetmesh(args.ours)
     else:
         fixed = np.zeros(base.n_vertices, dtype=bool)
-        fixed[np.loadtxt(args.data / "fixed.txt", dtype=int)] = True
+        fixed[read_vertex_list(args.data / "fixed.txt", base.n_vertices)] = True
         t0 = time.perf_counter()
-        opt = optimize_rest_shape(base, material, fixed, OptimizeSettings(task="match"))
+        opt = optimize_rest_shape(base, material, fixed, OptimizeSettings(task="match", max_iter=0))
         ours = base.with_vertices(opt.X_rest)
         print(f"ours: optimized here in {time.perf_counter() - t0:.1f} s (not timed below), "
               f"stress-free static {opt.summary['final_rms_m']:.2e} m RMS from the target")

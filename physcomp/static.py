@@ -213,20 +213,22 @@ class StaticProblem:
         the same, so both solves stop at the same force accuracy.
         """
         with blas_threads(self.settings.blas_threads):
-            res = self._newton(x0, with_gravity, tol, max_iter, self.settings.watchdog)
-            if res.converged or not res.message.startswith("unstable"):
+            res, unstable = self._newton(x0, with_gravity, tol, max_iter, self.settings.watchdog)
+            if not unstable:
                 return res
             # Watchdog steps can end on a saddle of the potential (an equilibrium that
             # does not hold): solve again with the monotone search, which descends to a
             # minimum.
-            again = self._newton(x0, with_gravity, tol, max_iter, 0)
+            again, _ = self._newton(x0, with_gravity, tol, max_iter, 0)
             return dataclasses.replace(
                 again, iterations=res.iterations + again.iterations,
                 wall_s=res.wall_s + again.wall_s,
                 message=f"{again.message} (monotone search: the watchdog run ended on an "
                         "unstable equilibrium)")
 
-    def _newton(self, x0, with_gravity, tol, max_iter, watchdog) -> StaticResult:
+    def _newton(self, x0, with_gravity, tol, max_iter, watchdog) -> tuple[StaticResult, bool]:
+        """The Newton loop; returns the result and whether it ended on an unstable
+        equilibrium (only tested after watchdog steps)."""
         s = self.settings
         tol = s.tol if tol is None else tol
         max_iter = s.max_iter if max_iter is None else max_iter
@@ -239,12 +241,13 @@ class StaticProblem:
         message = ""
         it = 0
         if not np.all(np.isfinite(r)):
-            return self._result(x, False, 0, history, projected, t0, "non-finite forces at the start")
+            return self._result(x, False, 0, history, projected, t0,
+                                "non-finite forces at the start"), False
         pi = self.potential(x, with_gravity)
         if s.model != "nonlinear" and history[-1] > tol:
             linear = self._linear_solution(x, r, t0, history, with_gravity)
             if linear is not None:
-                return linear
+                return linear, False
         base = None      # the last monotone point (x, pi, r, direction) under watchdog steps
         relaxed = 0      # watchdog steps taken since it
         nonmonotone = False  # whether any watchdog step was taken
@@ -293,11 +296,12 @@ class StaticProblem:
                 message = "the solve produced non-finite forces"
                 break
         converged = history[-1] <= tol and np.isfinite(history[-1])
-        if converged and nonmonotone and not self._stable(x):
+        unstable = converged and nonmonotone and not self._stable(x)
+        if unstable:
             converged, message = False, "unstable equilibrium (saddle of the potential)"
         elif converged:
             message = f"converged in {it} iterations"
-        return self._result(x, converged, it, history, projected, t0, message)
+        return self._result(x, converged, it, history, projected, t0, message), unstable
 
     def _stable(self, x) -> bool:
         """Whether the exact Newton matrix at x is positive definite (a stable equilibrium)."""

@@ -278,13 +278,14 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
             # The target is out of reach (e.g. too soft a material): keep the closer shape.
             X_rest, x_static = X_fp_rest, x_fp_rest_static
             refine_message = f"refinement dropped: {ref.message}, and it did not get closer"
-        elif (settings.task == "both" and x_fp_rest_static is not None
-                and objective.stand_margin(ref.x) <= 0 < objective.stand_margin(x_fp_rest_static)):
-            # Matching the target exactly would topple what the Fp stage made stand (the
-            # target itself does not stand): standing comes first.
-            X_rest, x_static = X_fp_rest, x_fp_rest_static
-            refine_message = (f"refinement dropped: {ref.message}, but its static shape does not "
-                              f"stand (margin {objective.stand_margin(ref.x):.3g} m)")
+        elif settings.task == "both" and x_fp_rest_static is not None:
+            refined_margin = objective.stand_margin(ref.x)
+            if refined_margin <= 0 < objective.stand_margin(x_fp_rest_static):
+                # Matching the target exactly would topple what the Fp stage made stand (the
+                # target itself does not stand): standing comes first.
+                X_rest, x_static = X_fp_rest, x_fp_rest_static
+                refine_message = (f"refinement dropped: {ref.message}, but its static shape "
+                                  f"does not stand (margin {refined_margin:.3g} m)")
     else:
         if x_fp_rest_static is None:
             raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "

@@ -58,6 +58,28 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
+def _rest_step(problem: StaticProblem, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """dX (N, 3) solving N dX = rhs (free DOFs), N = d f_net/dX at positions x (sparse LU:
+    N is not symmetric)."""
+    N = problem.pattern.matrix(rest_position_jacobian(problem, x)).tocsc()
+    return problem.pattern.scatter(spla.splu(N).solve(rhs))
+
+
+def _halved_step(X, dX, tets, v_start, min_volume_ratio, trial):
+    """The first of X + dX, X + dX/2, ... (8 tries) that shrinks no rest tet below
+    ``min_volume_ratio`` of ``v_start`` and that ``trial(X_try, alpha)`` accepts (returns
+    something other than None): (alpha, X_try, that result), or None."""
+    alpha = 1.0
+    for _ in range(8):
+        X_try = X + alpha * dX
+        if np.all(signed_volumes(X_try, tets) > min_volume_ratio * v_start):
+            out = trial(X_try, alpha)
+            if out is not None:
+                return alpha, X_try, out
+        alpha *= 0.5
+    return None
+
+
 def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray, *,
                            max_iter: int = 20, rms_tol: float = 1e-9, min_volume_ratio: float = 1e-3,
                            solve_tol: float = 1e-9, max_seconds: float | None = None,
@@ -102,21 +124,18 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
             message = "time budget reached"
             it -= 1
             break
-        N = problem.pattern.matrix(rest_position_jacobian(problem, target)).tocsc()
-        dX = problem.pattern.scatter(-spla.splu(N).solve(r))
-        alpha = 1.0
-        for _ in range(8):
-            X_try = X + alpha * dX
-            if np.all(signed_volumes(X_try, tets) > min_volume_ratio * v_start):
-                trial = gap(X_try)
-                if trial is not None and trial[0] < g:
-                    break
-            alpha *= 0.5
-        else:
+        dX = _rest_step(problem, target, -r)
+
+        def lower_gap(X_try, alpha):
+            trial = gap(X_try)
+            return trial if trial is not None and trial[0] < g else None
+
+        step = _halved_step(X, dX, tets, v_start, min_volume_ratio, lower_gap)
+        if step is None:
             message = "no inverse step lowered the gap"
             it -= 1
             break
-        X, (g, r) = X_try, trial
+        alpha, X, (g, r) = step
         history.append({"iteration": it, "gap_m": g, "step": alpha, "wall_s": time.perf_counter() - t0})
         if on_iteration is not None:
             on_iteration(history[-1])
@@ -174,23 +193,20 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
             it -= 1
             break
         rhs = (target - x).reshape(-1)[free]
-        K_rhs = -(problem.stiffness(x) @ rhs)
-        N = problem.pattern.matrix(rest_position_jacobian(problem, x)).tocsc()
-        dX = problem.pattern.scatter(spla.splu(N).solve(K_rhs))
-        alpha = 1.0
-        for _ in range(8):
-            X_try = X + alpha * dX
-            if np.all(signed_volumes(X_try, tets) > min_volume_ratio * v_start):
-                res_try = equilibrium(X_try, x + alpha * (target - x))
-                if res_try.converged and rms(res_try.x, target) < err:
-                    break
-            alpha *= 0.5
-        else:
+        dX = _rest_step(problem, x, -(problem.stiffness(x) @ rhs))
+
+        def lower_error(X_try, alpha):
+            res_try = equilibrium(X_try, x + alpha * (target - x))
+            return res_try if res_try.converged and rms(res_try.x, target) < err else None
+
+        step = _halved_step(X, dX, tets, v_start, min_volume_ratio, lower_error)
+        if step is None:
             problem.set_rest(rest_data(rest_matrices(X, tets)))
             message = "no refinement step lowered the error"
             it -= 1
             break
-        X, x, err = X_try, res_try.x, rms(res_try.x, target)
+        alpha, X, res_try = step
+        x, err = res_try.x, rms(res_try.x, target)
         history.append({"iteration": it, "rms_m": err, "step": alpha,
                         "newton_iterations": res_try.iterations, "wall_s": time.perf_counter() - t0})
         if on_iteration is not None:
