@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp.material import Material
-from physcomp.mesh_io import read_tetmesh
-from physcomp.optimize import OptimizeSettings, optimize_rest_shape
+from physcomp.fem.material import Material
+from physcomp.mesh.io import read_tetmesh
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.metrics import EvaluateSettings, image_l1
-from physcomp.render import frame_camera, render
-from physcomp.scene import read_vertex_list
+from physcomp.metrics.render import frame_camera, render
+from physcomp.fem.scene import read_vertex_list
 from pipelines.evaluate import evaluate_shape
 
 E547 = (Path(__file__).resolve().parents[2] / "shared" / "data" / "physcomp_examples"

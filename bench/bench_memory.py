@@ -20,7 +20,7 @@ from measure import (E547_MATERIAL, box_mesh, box_n_for_tets, measure,  # noqa: 
 
 
 def job_solve(target_tets: int) -> dict:
-    from physcomp.scene import Scene, fixed_mask
+    from physcomp.fem.scene import Scene, fixed_mask
 
     warm_up()
     mesh = box_mesh(box_n_for_tets(target_tets))

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from physcomp.material import Material
-from physcomp.mesh_io import read_tetmesh
-from physcomp.optimize import OptimizeSettings, optimize_rest_shape
-from physcomp.scene import read_vertex_list
+from physcomp.fem.material import Material
+from physcomp.mesh.io import read_tetmesh
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.fem.scene import read_vertex_list
 
 ROOT = Path(__file__).resolve().parents[1]
 E547 = ROOT.parent / "shared" / "data" / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp.mesh_io import read_tetmesh
+from physcomp.mesh.io import read_tetmesh
 from physcomp.metrics import standability, tet_masses
 from physcomp.metrics.rigid import rigid_drop
 from pipelines.tables import read_metrics_h5

@@ -30,11 +30,11 @@ QUICK_SIZES = (1_000, 3_000, 10_000, 30_000)
 
 def job_size(target_tets: int) -> dict:
     """Forward solve and one optimization iteration of the smallest box of >= target_tets."""
-    from physcomp.optimize import OptimizeSettings
-    from physcomp.optimize import parameters as fp
-    from physcomp.optimize.driver import FpObjective
-    from physcomp.scene import Scene, fixed_mask
-    from physcomp.static import StaticProblem
+    from physcomp.inverse import OptimizeSettings
+    from physcomp.inverse import parameters as fp
+    from physcomp.inverse.driver import FpObjective
+    from physcomp.fem.scene import Scene, fixed_mask
+    from physcomp.fem.static import StaticProblem
 
     warm_up()
     mesh = box_mesh(box_n_for_tets(target_tets))

@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp import mesh_io, surface
+from physcomp.mesh import io as mesh_io
+from physcomp.mesh import surface
 from physcomp.errors import PhyscompError
-from physcomp.quality import directed_hausdorff
-from physcomp.tetrahedralize import load_profile
+from physcomp.mesh.quality import directed_hausdorff
+from physcomp.mesh.tetrahedralize import load_profile
 from pipelines.tetrahedralize import tetrahedralize_file
 
 MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp.material import Material
-from physcomp import tetmesh
-from physcomp.tetmesh import TetMesh
+from physcomp.fem.material import Material
+from physcomp.mesh import tetmesh
+from physcomp.mesh.tetmesh import TetMesh
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 E547 = SHARED / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
@@ -73,7 +73,7 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
     factorization (numeric, and the symbolic analysis on the first), the rest (forces,
     energies, line search, triangular solves); plus Newton iterations and convergence.
     """
-    from physcomp.static import SolverSettings, StaticProblem
+    from physcomp.fem.static import SolverSettings, StaticProblem
 
     t0 = time.perf_counter()
     problem = StaticProblem(mesh, material, fixed, solver or SolverSettings())
@@ -106,7 +106,7 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
 def warm_up() -> None:
     """Solve a 48-tet box once, so that one-time costs (numba's compiled kernels are loaded
     from its cache on first use) stay out of the timings that follow in this process."""
-    from physcomp.scene import Scene, fixed_mask
+    from physcomp.fem.scene import Scene, fixed_mask
 
     mesh = box_mesh(2)
     timed_forward_solve(mesh, E547_MATERIAL, fixed_mask(mesh, Scene()))

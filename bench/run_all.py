@@ -41,7 +41,7 @@ STAGES = ("tetrahedralize", "simulate", "optimize", "evaluate", "scaling")
 
 
 def job_tetrahedralize(path: str, resolution: str, out: str) -> dict:
-    from physcomp.tetrahedralize import load_profile
+    from physcomp.mesh.tetrahedralize import load_profile
     from pipelines.tetrahedralize import tetrahedralize_file
 
     rec = tetrahedralize_file(path, out, load_profile(resolution))
@@ -58,7 +58,7 @@ def _split(r: dict) -> str:
 
 def job_simulate_e547() -> dict:
     warm_up()
-    from physcomp.mesh_io import read_tetmesh
+    from physcomp.mesh.io import read_tetmesh
 
     mesh = read_tetmesh(E547 / "reconstruct_res.veg")
     r = timed_forward_solve(mesh, E547_MATERIAL, e547_fixed(mesh.n_vertices))
@@ -71,8 +71,8 @@ def job_simulate_e547() -> dict:
 
 def job_simulate_mesh(tet_path: str) -> dict:
     warm_up()
-    from physcomp.mesh_io import read_tetmesh
-    from physcomp.scene import Scene, fixed_mask
+    from physcomp.mesh.io import read_tetmesh
+    from physcomp.fem.scene import Scene, fixed_mask
 
     mesh = read_tetmesh(tet_path)
     r = timed_forward_solve(mesh, E547_MATERIAL, fixed_mask(mesh, Scene()))
@@ -82,8 +82,8 @@ def job_simulate_mesh(tet_path: str) -> dict:
 
 def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
     warm_up()
-    from physcomp.mesh_io import read_tetmesh
-    from physcomp.optimize import optimize_rest_shape
+    from physcomp.mesh.io import read_tetmesh
+    from physcomp.inverse import optimize_rest_shape
     from physcomp.settings import replace
     from pipelines.config import load_settings
 
@@ -105,7 +105,7 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
 
 def job_evaluate_e547() -> dict:
     warm_up()
-    from physcomp.mesh_io import read_tetmesh
+    from physcomp.mesh.io import read_tetmesh
     from pipelines.evaluate import evaluate_shape
 
     base = read_tetmesh(E547 / "reconstruct_res.veg")

@@ -5,7 +5,7 @@
 # `tetrahedralize` section.  Iteration caps rather than wall-time budgets keep results
 # independent of the machine's speed.  Measured trade: docs/tradeoff.md.
 #
-# All profiles model ground contact (physcomp.contact): normalized raw outputs often touch
+# All profiles model ground contact (physcomp.fem.contact): normalized raw outputs often touch
 # the ground at a few vertices only, and without contact their thin parts would hang through
 # the floor from that attachment.  Contact terms cost nothing where nothing touches.
 profiles:

@@ -1,5 +1,5 @@
 # Resolution profiles of `physcomp tetrahedralize --resolution NAME` (fields of
-# physcomp.tetrahedralize.TetrahedralizeSettings; unset fields keep their defaults,
+# physcomp.mesh.tetrahedralize.TetrahedralizeSettings; unset fields keep their defaults,
 # which are the `paper` profile).
 #
 # edge_length_fac and epsilon are RELATIVE to the diagonal of the bounding box of the

@@ -53,7 +53,7 @@ def eprint(msg: str) -> None:
 
 def material_from_options(name, E, nu, rho):
     """A Material from ``--material NAME`` and the ``--E/--nu/--rho`` overrides."""
-    from physcomp.material import load_material
+    from physcomp.fem.material import load_material
 
     overrides = {k: v for k, v in (("E", E), ("nu", nu), ("rho", rho)) if v is not None}
     base = load_material(name) if name else load_material(None)
@@ -63,7 +63,7 @@ def material_from_options(name, E, nu, rho):
 def scene_from_options(fixed, fix_below, contact=False):
     """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment),
     with penalty ground contact when ``--contact``."""
-    from physcomp.scene import Scene
+    from physcomp.fem.scene import Scene
 
     if fixed is not None:
         return Scene(fixed_vertices=str(fixed), contact=contact)

@@ -38,7 +38,7 @@ def register(app: typer.Typer) -> None:
 
         Exits with code 3 when Newton does not converge (too soft a material, say)."""
         from physcomp.settings import replace
-        from physcomp.static import SolverSettings
+        from physcomp.fem.static import SolverSettings
         from pipelines.simulate import simulate_file
 
         mat = material_from_options(material, E, nu, rho)

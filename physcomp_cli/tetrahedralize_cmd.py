@@ -37,8 +37,8 @@ def register(app: typer.Typer) -> None:
     ):
         """Tetrahedralize a reconstruction (or pass a tet mesh through), normalized per SPEC 2."""
         from physcomp.errors import InputError
-        from physcomp.surface import UP_ROTATIONS
-        from physcomp.tetrahedralize import load_profile
+        from physcomp.mesh.surface import UP_ROTATIONS
+        from physcomp.mesh.tetrahedralize import load_profile
         from pipelines.tetrahedralize import tetrahedralize_file
 
         if up not in UP_ROTATIONS:

@@ -15,11 +15,11 @@ from typing import Any, Mapping
 
 from physcomp.errors import ConfigError
 from physcomp.metrics.settings import EvaluateSettings
-from physcomp.optimize import OptimizeSettings
-from physcomp.scene import Scene
+from physcomp.inverse import OptimizeSettings
+from physcomp.fem.scene import Scene
 from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
-from physcomp.static import SolverSettings
-from physcomp.tetrahedralize import TetrahedralizeSettings, load_profile
+from physcomp.fem.static import SolverSettings
+from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
 
 #: The profile used when neither the command line nor the manifest names one.
 DEFAULT_PROFILE = "paper"
@@ -34,11 +34,11 @@ class PipelineSettings:
     size_m: float = 1.0
     """Longest side of a shape after normalization [m] (SPEC section 2); entries may override."""
     tetrahedralize: TetrahedralizeSettings = field(default_factory=TetrahedralizeSettings)
-    """Mesh repair and fTetWild settings (physcomp.tetrahedralize)."""
+    """Mesh repair and fTetWild settings (physcomp.mesh.tetrahedralize)."""
     solver: SolverSettings = field(default_factory=SolverSettings)
-    """Newton static solver (physcomp.static), used by optimize and evaluate."""
+    """Newton static solver (physcomp.fem.static), used by optimize and evaluate."""
     optimize: OptimizeSettings = field(default_factory=OptimizeSettings)
-    """Rest-shape optimization (physcomp.optimize)."""
+    """Rest-shape optimization (physcomp.inverse)."""
     evaluate: EvaluateSettings = field(default_factory=EvaluateSettings)
     """Metric settings and camera (physcomp.metrics)."""
     scene: Scene = field(default_factory=Scene)

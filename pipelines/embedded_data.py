@@ -20,7 +20,7 @@ with fTetWild (pytetwild) and keeping the boundary, so that every shape except t
 is one connected component, as a reconstruction's output is.  fTetWild is not deterministic:
 regenerating gives equivalent but not byte-identical files.  The target pictures (what the
 reconstruction method was given) are renders of the intended shape, without fragments, with
-physcomp.render on a white background.
+physcomp.metrics.render on a white background.
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def merge_primitives(parts: list):
     import pytetwild
     import trimesh
 
-    from physcomp.tetmesh import boundary_faces, orient_positive
+    from physcomp.mesh.tetmesh import boundary_faces, orient_positive
 
     soup = trimesh.util.concatenate(parts)
     vertices, tets = pytetwild.tetrahedralize(soup.vertices, soup.faces.astype(np.int32),
@@ -139,7 +139,7 @@ def merge_primitives(parts: list):
 
 def target_picture(mesh) -> np.ndarray:
     """A (IMAGE_SIZE, IMAGE_SIZE, 3) uint8 render of the intended shape (z-up)."""
-    from physcomp.render import frame_camera, render
+    from physcomp.metrics.render import frame_camera, render
 
     rgb, _ = render(mesh.vertices, mesh.faces, frame_camera(mesh.vertices), IMAGE_SIZE)
     return np.round(rgb * 255).astype(np.uint8)
@@ -151,7 +151,7 @@ def generate(data: Path = DATA, manifest: Path = REPO / "data_manifest.yaml") ->
     import trimesh
     from PIL import Image
 
-    from physcomp.surface import UP_ROTATIONS
+    from physcomp.mesh.surface import UP_ROTATIONS
 
     (data / "meshes").mkdir(parents=True, exist_ok=True)
     (data / "images").mkdir(parents=True, exist_ok=True)

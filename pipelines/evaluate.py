@@ -5,7 +5,7 @@ Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the 
 are solved to static equilibrium with the scene's attachment (default: the ground rule), and
 measured against the same target: the manifest's picture when given, else a render of the
 baseline rest geometry ("the baseline output as depicted"), with the camera framing the
-target geometry's bounding box (physcomp.render).
+target geometry's bounding box (physcomp.metrics.render).
 
 :func:`evaluate_shape` works on meshes in memory, :func:`evaluate_entry` on a manifest entry's
 files; both return a :class:`ShapeEvaluation` (the metrics.csv rows plus the arrays and
@@ -26,18 +26,18 @@ import numpy as np
 
 from physcomp import __version__
 from physcomp.errors import PhyscompError
-from physcomp.material import Material
-from physcomp.mesh_io import mesh_kind, read_surface, read_tetmesh
+from physcomp.fem.material import Material
+from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               load_target_image, standability, tet_masses, von_mises_stats)
-from physcomp.render import Camera, frame_camera, render
-from physcomp.quality import cell_components
-from physcomp.scene import Scene, build_constraints
+from physcomp.metrics.render import Camera, frame_camera, render
+from physcomp.mesh.quality import cell_components
+from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import replace, to_dict
-from physcomp.static import SolverSettings, solve_static
-from physcomp.stress import von_mises
-from physcomp.surface import count_components
-from physcomp.tetmesh import TetMesh
+from physcomp.fem.static import SolverSettings, solve_static
+from physcomp.fem.stress import von_mises
+from physcomp.mesh.surface import count_components
+from physcomp.mesh.tetmesh import TetMesh
 from pipelines.tables import METRIC_COLUMNS
 
 BASELINE = "baseline"
@@ -121,7 +121,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
 
     target_image (H, W, 3) in [0, 1] with H = W = settings.image_size; camera from
-    physcomp.render.frame_camera of the target geometry; initial_guess: (N, 3) [m]
+    physcomp.metrics.render.frame_camera of the target geometry; initial_guess: (N, 3) [m]
     starting point of the free vertices (default: the rest shape; fixed vertices always
     stay at rest).  A non-converged solve gives a failed row carrying the solver's message;
     other errors propagate.

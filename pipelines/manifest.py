@@ -8,8 +8,8 @@ A manifest is a YAML file (paths relative to it)::
       profile: paper           # fast | paper | accurate (configs/profiles.yaml)
       task: both               # match | stand | both
       up: z                    # up axis of the outputs: x y z -x -y -z
-      scene: {fix_below: 5.0e-3}                  # overrides of physcomp.scene.Scene
-      camera: {margin: 0.1}                       # overrides of physcomp.render.CameraSettings
+      scene: {fix_below: 5.0e-3}                  # overrides of physcomp.fem.scene.Scene
+      camera: {margin: 0.1}                       # overrides of physcomp.metrics.render.CameraSettings
     entries:
       - id: bunny_triposr      # unique; letters, digits, . _ -; used in file names
         method: TripoSR        # the baseline that produced the output
@@ -36,9 +36,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from physcomp.errors import ConfigError, PhyscompError
-from physcomp.material import Material, load_material
-from physcomp.render import CameraSettings
-from physcomp.scene import Scene
+from physcomp.fem.material import Material, load_material
+from physcomp.metrics.render import CameraSettings
+from physcomp.fem.scene import Scene
 from physcomp.settings import from_mapping, load_yaml, merge
 
 TASKS = ("match", "stand", "both")

@@ -23,14 +23,14 @@ import pandas as pd
 
 from physcomp import __version__
 from physcomp.errors import InputError
-from physcomp.linsolve import available_backends
-from physcomp.material import Material
-from physcomp.mesh_io import read_tetmesh, write_surface, write_vtu
-from physcomp.optimize import OptimizeSettings, optimize_rest_shape
-from physcomp.scene import Scene, build_constraints
+from physcomp.fem.linsolve import available_backends
+from physcomp.fem.material import Material
+from physcomp.mesh.io import read_tetmesh, write_surface, write_vtu
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import to_dict
-from physcomp.static import SolverSettings
-from physcomp.stress import von_mises
+from physcomp.fem.static import SolverSettings
+from physcomp.fem.stress import von_mises
 from pipelines.store import write_text_atomic
 
 HISTORY_COLUMNS = ["phase", "method", "iteration", "loss", "match", "stand", "reg", "grad_norm",

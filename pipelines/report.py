@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Sequence
 
 from physcomp.errors import ConfigError, InputError
-from physcomp.material import Material
+from physcomp.fem.material import Material
 from pipelines.store import Store, StageRecord, to_json, write_text_atomic
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
 

@@ -324,9 +324,9 @@ def _rotated_input(entry: Entry, folder: Path) -> Path:
     """A copy of the entry's mesh turned by ``entry.rotation``, applied after its up axis."""
     from scipy.spatial.transform import Rotation
 
-    from physcomp import mesh_io
-    from physcomp.surface import up_rotation
-    from physcomp.tetmesh import TetMesh
+    from physcomp.mesh import io as mesh_io
+    from physcomp.mesh.surface import up_rotation
+    from physcomp.mesh.tetmesh import TetMesh
 
     up = up_rotation(entry.up)
     turn = Rotation.from_euler("xyz", entry.rotation, degrees=True).as_matrix()

@@ -9,13 +9,13 @@ import numpy as np
 
 from physcomp import __version__
 from physcomp.errors import NotConvergedError
-from physcomp.material import Material
-from physcomp.mesh_io import read_tetmesh, write_vtu
-from physcomp.scene import Scene, build_constraints
+from physcomp.fem.material import Material
+from physcomp.mesh.io import read_tetmesh, write_vtu
+from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import to_dict
-from physcomp.static import SolverSettings, StaticResult, solve_static
-from physcomp.stress import von_mises
-from physcomp.tetmesh import TetMesh
+from physcomp.fem.static import SolverSettings, StaticResult, solve_static
+from physcomp.fem.stress import von_mises
+from physcomp.mesh.tetmesh import TetMesh
 from pipelines.store import write_text_atomic
 
 

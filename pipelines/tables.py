@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from physcomp.mesh_io import atomic_output
+from physcomp.mesh.io import atomic_output
 from pipelines.store import write_text_atomic
 
 #: The metrics.csv columns of SPEC section 5, in order.

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 
 import physcomp
-from physcomp import mesh_io
+from physcomp.mesh import io as mesh_io
 from physcomp.errors import InputError, MeshingError
-from physcomp.quality import cell_components, min_dihedral_deg
+from physcomp.mesh.quality import cell_components, min_dihedral_deg
 from physcomp.settings import to_dict
-from physcomp.surface import count_components
-from physcomp.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
-                                     tetrahedralize_surface)
+from physcomp.mesh.surface import count_components
+from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
+                                          tetrahedralize_surface)
 
 
 def sha256(path: str | Path) -> str:

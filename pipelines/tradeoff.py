@@ -48,12 +48,12 @@ import numpy as np
 import pandas as pd
 
 from physcomp.errors import ConfigError, InputError, PhyscompError
-from physcomp.material import Material
-from physcomp.mesh_io import mesh_kind, read_tetmesh
-from physcomp.quality import distances_to_surface, sample_surface
-from physcomp.scene import Scene
+from physcomp.fem.material import Material
+from physcomp.mesh.io import mesh_kind, read_tetmesh
+from physcomp.mesh.quality import distances_to_surface, sample_surface
+from physcomp.fem.scene import Scene
 from physcomp.settings import merge, replace, to_dict
-from physcomp.tetrahedralize import PROFILES, load_profile
+from physcomp.mesh.tetrahedralize import PROFILES, load_profile
 from pipelines.config import PipelineSettings, load_settings
 from pipelines.evaluate import BASELINE, OURS, evaluate_shape
 from pipelines.optimize import optimize_file

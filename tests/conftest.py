@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from physcomp.tetmesh import box_mesh  # noqa: F401 (the tests' canonical mesh)
+from physcomp.mesh.tetmesh import box_mesh  # noqa: F401 (the tests' canonical mesh)
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 E547 = SHARED_DATA / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"

@@ -7,10 +7,10 @@ import pandas as pd
 import pytest
 
 from conftest import E547, box_mesh
-from physcomp.material import Material
+from physcomp.fem.material import Material
 from physcomp.metrics import EvaluateSettings
-from physcomp.scene import Scene
-from physcomp.static import SolverSettings
+from physcomp.fem.scene import Scene
+from physcomp.fem.static import SolverSettings
 from pipelines.evaluate import evaluate_shape
 from pipelines.tables import METRIC_COLUMNS, from_evaluations, read_metrics_h5, write_outputs
 
@@ -43,7 +43,7 @@ def test_small_strain_stresses_do_not_depend_on_E():
     keep = ~((mesh.vertices[mesh.tets].mean(axis=1)[:, 0] > 0.2)
              & (mesh.vertices[mesh.tets].mean(axis=1)[:, 2] < 0.6))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
-    from physcomp.tetmesh import TetMesh
+    from physcomp.mesh.tetmesh import TetMesh
 
     bracket = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
     vm = {}
@@ -154,7 +154,7 @@ def test_csv_columns_and_no_nan(tmp_path, two_shapes):
 # --- the reference example (real data) -------------------------------------------------------------
 
 def _e547(shared_data, name):
-    from physcomp.mesh_io import read_tetmesh
+    from physcomp.mesh.io import read_tetmesh
 
     return read_tetmesh(E547 / f"{name}.veg")
 
@@ -162,7 +162,7 @@ def _e547(shared_data, name):
 def test_e547_reference_images_rank_opt_above_static(shared_data):
     """Image L1 against the target (reconstruct_res as depicted): opt.veg beats static_eq_debug."""
     from physcomp.metrics import image_l1
-    from physcomp.render import frame_camera, render
+    from physcomp.metrics.render import frame_camera, render
 
     target = _e547(shared_data, "reconstruct_res")
     faces = target.boundary_faces()
@@ -193,7 +193,7 @@ def test_e547_baseline_reproduces_the_reference_forward_solve(shared_data):
 def test_cli_evaluate_writes_every_file_and_reports_failures(tmp_path):
     from typer.testing import CliRunner
 
-    from physcomp.mesh_io import write_vtu
+    from physcomp.mesh.io import write_vtu
     from physcomp_cli.app import app
 
     write_vtu(tmp_path / "col.vtu", column())
@@ -240,7 +240,7 @@ def test_cli_evaluate_bad_manifest_is_one_line(tmp_path):
 
 def test_shape_sinking_through_the_ground_is_a_failed_row():
     """A soft arm cantilevered from a small foot droops below the ground: no metrics for it."""
-    from physcomp.tetmesh import TetMesh
+    from physcomp.mesh.tetmesh import TetMesh
 
     mesh = box_mesh(10, 1, 2, size=(1.0, 0.1, 0.1))
     centroids = mesh.vertices[mesh.tets].mean(axis=1)

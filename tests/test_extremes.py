@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from physcomp.errors import ConfigError
-from physcomp.material import Material
-from physcomp.optimize import OptimizeSettings, optimize_rest_shape
-from physcomp.optimize import parameters as fp
-from physcomp.quality import min_dihedral_deg
-from physcomp.scene import Scene, build_constraints
-from physcomp.static import SolverSettings, StaticProblem, solve_static
-from physcomp.tetmesh import TetMesh
+from physcomp.fem.material import Material
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse import parameters as fp
+from physcomp.mesh.quality import min_dihedral_deg
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings, StaticProblem, solve_static
+from physcomp.mesh.tetmesh import TetMesh
 
 from conftest import box_mesh
 
@@ -58,8 +58,8 @@ def test_poisson_ratio_range(nu):
     mesh = column()
     res = solve_static(mesh, Material(E=1e5, nu=nu), base(mesh))
     assert res.converged, res.message
-    from physcomp.elements import deformation_gradient, rest_data, rest_matrices
-    from physcomp.neohookean import det3
+    from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
+    from physcomp.fem.neohookean import det3
 
     J = det3(deformation_gradient(res.x[mesh.tets], rest_data(rest_matrices(mesh.vertices, mesh.tets)).G))
     if nu >= 0.49:
@@ -96,8 +96,8 @@ def test_initially_inverted_element_recovers():
     x0 = mesh.vertices.copy()
     free_top = np.flatnonzero(mesh.vertices[:, 2] > 1 - 1e-9)[0]
     x0[free_top, 2] -= 0.6  # pushes the top vertex through its tets
-    from physcomp.elements import deformation_gradient, rest_data, rest_matrices
-    from physcomp.neohookean import det3
+    from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
+    from physcomp.fem.neohookean import det3
 
     G = rest_data(rest_matrices(mesh.vertices, mesh.tets)).G
     assert det3(deformation_gradient(x0[mesh.tets], G)).min() < 0

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from physcomp import neohookean as nh
-from physcomp.elements import (deformation_gradient, element_forces, element_hessians, elastic_energy,
-                               project_psd, rest_data, rest_matrices, rest_matrix_gradient)
-from physcomp.material import Material, lame
-from physcomp.static import SolverSettings, StaticProblem, solve_static
-from physcomp.stress import cauchy_stress, von_mises, von_mises_of
+from physcomp.fem import neohookean as nh
+from physcomp.fem.elements import (deformation_gradient, element_forces, element_hessians, elastic_energy,
+                                   project_psd, rest_data, rest_matrices, rest_matrix_gradient)
+from physcomp.fem.material import Material, lame
+from physcomp.fem.static import SolverSettings, StaticProblem, solve_static
+from physcomp.fem.stress import cauchy_stress, von_mises, von_mises_of
 
 from conftest import box_mesh
 
@@ -254,8 +254,8 @@ def test_reference_forward_solve(shared_data):
     """e547 at E 5e5, nu 0.45, rho 1000 with the default attachment (which selects exactly the
     reference's fixed.txt) reproduces the reference static_eq_debug.veg to 1% of its max
     displacement (SPEC section 6)."""
-    from physcomp.mesh_io import read_tetmesh
-    from physcomp.scene import Scene, fixed_mask
+    from physcomp.mesh.io import read_tetmesh
+    from physcomp.fem.scene import Scene, fixed_mask
 
     folder = shared_data / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
     mesh = read_tetmesh(folder / "reconstruct_res.veg")
@@ -304,9 +304,9 @@ def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monke
 
 
 def test_compiled_energy_and_forces_match_the_formulas():
-    """physcomp.kernels (the Newton loop's compiled form) agrees with physcomp.neohookean."""
-    from physcomp import kernels
-    from physcomp.neohookean import stable_params
+    """physcomp.fem.kernels (the Newton loop's compiled form) agrees with physcomp.fem.neohookean."""
+    from physcomp.fem import kernels
+    from physcomp.fem.neohookean import stable_params
 
     mesh = box_mesh(2, 2, 2)
     x = mesh.vertices + 0.1 * RNG.standard_normal(mesh.vertices.shape)

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from physcomp.errors import ConfigError
-from physcomp.material import Material
+from physcomp.fem.material import Material
 from pipelines.manifest import load_manifest
 
 

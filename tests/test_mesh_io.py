@@ -5,9 +5,9 @@ import pytest
 import trimesh
 
 from conftest import box_mesh
-from physcomp import mesh_io
+from physcomp.mesh import io as mesh_io
 from physcomp.errors import InputError
-from physcomp.tetmesh import TetMesh
+from physcomp.mesh.tetmesh import TetMesh
 
 
 @pytest.mark.parametrize("suffix", [".vtu", ".msh", ".mesh", ".veg"])

@@ -11,10 +11,10 @@ from physcomp.metrics import (EvaluateSettings, center_of_mass, fracture_auc, fr
                               von_mises_stats)
 
 
-# --- 1. connected components (physcomp.surface.count_components, reused) -------------------------
+# --- 1. connected components (physcomp.mesh.surface.count_components, reused) -------------------------
 
 def test_component_counts_of_constructed_meshes():
-    from physcomp.surface import count_components
+    from physcomp.mesh.surface import count_components
 
     tri = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
     V = np.concatenate([tri, tri + [5.0, 0, 0]])
@@ -133,7 +133,7 @@ def test_image_l1():
 
 def test_unicorn_reference_standability(shared_data):
     """The data README's check: the flattened input tips, the optimized rest and static stand."""
-    from physcomp.mesh_io import read_tetmesh
+    from physcomp.mesh.io import read_tetmesh
 
     folder = shared_data / "physcomp_examples" / "unicorn"
     result = {}

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from physcomp.elements import rest_data, rest_matrices
-from physcomp.material import Material
-from physcomp.mesh_io import read_tetmesh, write_vtu
-from physcomp.optimize import OptimizeSettings, optimize_rest_shape
-from physcomp.optimize import parameters as fp
-from physcomp.optimize.adjoint import (adjoint_solve, rest_matrix_sensitivity, rest_position_gradient,
-                                       rest_position_jacobian)
-from physcomp.optimize.driver import FpObjective
-from physcomp.optimize.losses import StandTarget, match_loss, stand_loss
-from physcomp.static import SolverSettings, StaticProblem
+from physcomp.fem.elements import rest_data, rest_matrices
+from physcomp.fem.material import Material
+from physcomp.mesh.io import read_tetmesh, write_vtu
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse import parameters as fp
+from physcomp.inverse.adjoint import (adjoint_solve, rest_matrix_sensitivity, rest_position_gradient,
+                                      rest_position_jacobian)
+from physcomp.inverse.driver import FpObjective
+from physcomp.inverse.losses import StandTarget, match_loss, stand_loss
+from physcomp.fem.static import SolverSettings, StaticProblem
 from physcomp_cli.app import app
 
 from conftest import box_mesh
@@ -136,7 +136,7 @@ def test_soft_cantilever_optimized_to_match_ends_straight():
 def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
     """Both refinements of the sagging cantilever reach a rest shape whose stress-free
     equilibrium is the straight target; inverse statics with one forward solve in all."""
-    from physcomp.optimize.rest_shape import inverse_rest_positions, refine_rest_positions
+    from physcomp.inverse.rest_shape import inverse_rest_positions, refine_rest_positions
 
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
@@ -159,7 +159,7 @@ def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
 def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypatch):
     """An inverse-statics run that does not converge hands over to Gauss-Newton, whose rows
     follow in the history."""
-    from physcomp.optimize import driver
+    from physcomp.inverse import driver
 
     mesh = box_mesh(6, 1, 1, size=(0.3, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
@@ -176,7 +176,7 @@ def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypa
 def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
     """A trial Fp whose equilibrium is not stable (the adjoint's stiffness does not factor)
     counts as a failed evaluation (J = inf), so the optimizer shortens its step."""
-    from physcomp.optimize import driver
+    from physcomp.inverse import driver
 
     mesh, fixed, material = soft_beam()
     problem = StaticProblem(mesh, material, fixed)
@@ -193,7 +193,7 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
 def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
     """Task both: when the refined (exactly matching) static shape would not stand but the Fp
     stage's does, the Fp stage's rest shape is kept, and the summary says why."""
-    from physcomp.optimize.driver import FpObjective as Objective
+    from physcomp.inverse.driver import FpObjective as Objective
 
     mesh, fixed, material = soft_beam()
     target = mesh.vertices
@@ -209,8 +209,8 @@ def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
 def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
     """Where the target is out of reach, a refinement ending farther from it than the Fp
     stage's stress-free shape is not used."""
-    from physcomp.optimize import driver
-    from physcomp.optimize.rest_shape import RefineResult
+    from physcomp.inverse import driver
+    from physcomp.inverse.rest_shape import RefineResult
 
     mesh, fixed, material = soft_beam()
 

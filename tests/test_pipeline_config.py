@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from physcomp.errors import ConfigError
-from physcomp.tetrahedralize import load_profile
+from physcomp.mesh.tetrahedralize import load_profile
 from pipelines.config import PipelineSettings, load_settings, profile_names
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,8 +44,8 @@ def test_bad_settings_are_config_errors(profile, overrides, match):
 
 
 def test_rotation_is_applied_after_the_up_axis(tmp_path):
-    from physcomp.mesh_io import read_surface, write_surface
-    from physcomp.surface import up_rotation
+    from physcomp.mesh.io import read_surface, write_surface
+    from physcomp.mesh.surface import up_rotation
     from pipelines.manifest import Entry
     from pipelines.run import _rotated_input
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from conftest import box_mesh
-from physcomp.quality import (aspect_ratios, cell_components, dihedral_angles, hausdorff_distance,
-                              min_dihedral_deg)
-from physcomp.tetmesh import TetMesh
+from physcomp.mesh.quality import (aspect_ratios, cell_components, dihedral_angles, hausdorff_distance,
+                                   min_dihedral_deg)
+from physcomp.mesh.tetmesh import TetMesh
 
 REGULAR = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
 CORNER = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])

@@ -7,7 +7,7 @@ import pytest
 
 from conftest import box_mesh
 from physcomp.metrics import load_target_image
-from physcomp.render import Camera, CameraSettings, frame_camera, render
+from physcomp.metrics.render import Camera, CameraSettings, frame_camera, render
 
 
 def quad(x0, x1, z0, z1, y=0.0):

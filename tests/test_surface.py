@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from physcomp import surface
-from physcomp.quality import cell_components
+from physcomp.mesh import surface
+from physcomp.mesh.quality import cell_components
 
 
 def cube(offset=(0.0, 0.0, 0.0), size=1.0):

@@ -10,11 +10,12 @@ from scipy.spatial import ConvexHull
 from typer.testing import CliRunner
 
 from conftest import box_mesh
-from physcomp import mesh_io, surface
+from physcomp.mesh import io as mesh_io
+from physcomp.mesh import surface
 from physcomp.errors import ConfigError, InputError, MeshingError
-from physcomp.quality import cell_components
-from physcomp.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_ftetwild,
-                                     tetrahedralize_surface)
+from physcomp.mesh.quality import cell_components
+from physcomp.mesh.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_ftetwild,
+                                          tetrahedralize_surface)
 from physcomp_cli.app import app
 from pipelines.tetrahedralize import tetrahedralize_file
 

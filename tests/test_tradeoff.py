@@ -10,8 +10,8 @@ import pytest
 from conftest import box_mesh
 
 from physcomp.errors import ConfigError
-from physcomp.material import Material
-from physcomp.mesh_io import write_vtu
+from physcomp.fem.material import Material
+from physcomp.mesh.io import write_vtu
 from pipelines.tradeoff import (COLUMNS, PARETO_COLUMNS, VARIANT_ERRORS, TradeoffSettings,
                                 build_grid, mean_surface_distance, pareto_front,
                                 profile_placement, run_tradeoff)

@@ -42,7 +42,7 @@ def foreground_mask(rgba: np.ndarray, background_tol: float) -> np.ndarray:
 
 
 def load_target_image(path: str | Path, size: int, margin: float, background_tol: float) -> np.ndarray:
-    """A target picture (PNG/JPG) framed like :func:`physcomp.render.frame_camera` frames a shape.
+    """A target picture (PNG/JPG) framed like :func:`physcomp.metrics.render.frame_camera` frames a shape.
 
     The picture's background becomes white (:func:`foreground_mask`), and it is
     cropped to the square centred on its foreground's bounding box whose side is

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from physcomp.metrics.fracture import fracture_thresholds
-from physcomp.render import CameraSettings
+from physcomp.metrics.render import CameraSettings
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class EvaluateSettings:
     of from its rest shape.  Same equilibrium to the solver tolerance, far fewer Newton
     iterations (e547: 15 instead of 56, results 2e-11 m apart)."""
     camera: CameraSettings = field(default_factory=CameraSettings)
-    """Camera framing and shading (physcomp.render)."""
+    """Camera framing and shading (physcomp.metrics.render)."""
 
     def __post_init__(self):
         if self.fracture_points < 2 or not self.fracture_max_kpa > self.fracture_min_kpa:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from physcomp.tetmesh import signed_volumes
+from physcomp.mesh.tetmesh import signed_volumes
 
 #: Relative size (of the contact patch) below which contacts count as collinear.
 _COLLINEAR_RTOL = 1e-9

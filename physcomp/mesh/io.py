@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
-from physcomp.surface import weld
-from physcomp.tetmesh import TetMesh
+from physcomp.mesh.surface import weld
+from physcomp.mesh.tetmesh import TetMesh
 
 SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 TET_SUFFIXES = (".vtu", ".msh", ".mesh", ".veg")

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp.contact import ground_contact
+from physcomp.fem.contact import ground_contact
 from physcomp.errors import ConfigError, InputError
-from physcomp.tetmesh import TetMesh
+from physcomp.mesh.tetmesh import TetMesh
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,7 @@ class Scene:
     fixed_vertices: str | None = None
     """Path of a text file of 0-based vertex indices to fix (replaces the fix_below rule)."""
     contact: bool = False
-    """Penalty ground contact under the rest shape (physcomp.contact); with fix_below null
+    """Penalty ground contact under the rest shape (physcomp.fem.contact); with fix_below null
     and no fixed_vertices the shape rests on the ground instead of being attached to it."""
     contact_tol: float = 1.0e-3
     """Vertices within this height of the lowest point stick to the ground [m]."""

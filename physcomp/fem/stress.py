@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from physcomp import neohookean as nh
-from physcomp.elements import deformation_gradient, rest_data, rest_matrices
-from physcomp.material import Material, lame
-from physcomp.tetmesh import TetMesh
+from physcomp.fem import neohookean as nh
+from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
+from physcomp.fem.material import Material, lame
+from physcomp.mesh.tetmesh import TetMesh
 
 
 def cauchy_stress(F: np.ndarray, mu: float, lam: float) -> np.ndarray:

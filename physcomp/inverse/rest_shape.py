@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from physcomp.elements import rest_data, rest_matrices
-from physcomp.optimize.adjoint import rest_position_jacobian
-from physcomp.static import StaticProblem, StaticResult
-from physcomp.tetmesh import signed_volumes
+from physcomp.fem.elements import rest_data, rest_matrices
+from physcomp.inverse.adjoint import rest_position_jacobian
+from physcomp.fem.static import StaticProblem, StaticResult
+from physcomp.mesh.tetmesh import signed_volumes
 
 
 def rest_from_fp(problem: StaticProblem, X_init: np.ndarray) -> StaticResult:

@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from physcomp import settings as settings_mod
-from physcomp import surface
+from physcomp.mesh import surface
 from physcomp.errors import ConfigError, MeshingError
-from physcomp.quality import cell_components
-from physcomp.tetmesh import TetMesh
+from physcomp.mesh.quality import cell_components
+from physcomp.mesh.tetmesh import TetMesh
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,7 @@ def allocated_threads() -> int:
 
 
 def _mesher_main(argv: list[str]) -> int:
-    """Child process entry: ``python -m physcomp.tetrahedralize IN.npz OUT.npz KWARGS_JSON``."""
+    """Child process entry: ``python -m physcomp.mesh.tetrahedralize IN.npz OUT.npz KWARGS_JSON``."""
     import pytetwild
 
     data = np.load(argv[0])
@@ -119,11 +119,11 @@ def run_ftetwild(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedrali
         src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
         np.savez(src, vertices=vertices, faces=faces)
         # The child finds this physcomp even where it is not installed.
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             p for p in (root, os.environ.get("PYTHONPATH")) if p)}
         try:
-            proc = subprocess.run([sys.executable, "-m", "physcomp.tetrahedralize", str(src),
+            proc = subprocess.run([sys.executable, "-m", "physcomp.mesh.tetrahedralize", str(src),
                                    str(dst), json.dumps(kwargs)], capture_output=True, text=True,
                                   timeout=settings.time_limit_s, env=env, cwd=tmp)  # fTetWild writes scratch files to its cwd
         except subprocess.TimeoutExpired:

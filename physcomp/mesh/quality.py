@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from physcomp.tetmesh import _TET_FACES, signed_volumes
+from physcomp.mesh.tetmesh import _TET_FACES, signed_volumes
 
 # The 4 faces of a tet pairwise share the 6 edges; the dihedral angle at an edge is
 # pi minus the angle between the outward normals of its two faces.
@@ -72,7 +72,7 @@ def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray
 
     Returns (count, labels (M,) in 0..count-1). Unreferenced vertices form no
     component. Merge duplicate vertex positions first where that is meant
-    (:func:`physcomp.surface.weld`).
+    (:func:`physcomp.mesh.surface.weld`).
     """
     cells = np.asarray(cells, dtype=np.int64)
     if len(cells) == 0:

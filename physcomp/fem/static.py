@@ -28,15 +28,15 @@ from typing import Literal
 
 import numpy as np
 
-from physcomp import kernels
-from physcomp.assembly import FreeDofPattern, lumped_masses
-from physcomp.contact import GroundContact
-from physcomp.elements import (ElementRest, deformation_gradient, element_hessians, project_psd,
-                               rest_data, rest_matrices)
-from physcomp.linsolve import SymmetricSolver, blas_threads
-from physcomp.material import Material, lame
-from physcomp.neohookean import stable_params
-from physcomp.tetmesh import TetMesh
+from physcomp.fem import kernels
+from physcomp.fem.assembly import FreeDofPattern, lumped_masses
+from physcomp.fem.contact import GroundContact
+from physcomp.fem.elements import (ElementRest, deformation_gradient, element_hessians, project_psd,
+                                   rest_data, rest_matrices)
+from physcomp.fem.linsolve import SymmetricSolver, blas_threads
+from physcomp.fem.material import Material, lame
+from physcomp.fem.neohookean import stable_params
+from physcomp.mesh.tetmesh import TetMesh
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class SolverSettings:
     """Sparse factorization: CHOLMOD when installed ('auto'), else scipy's SuperLU."""
     blas_threads: int | None = 1
     """BLAS threads during a Newton solve; 1 is fastest for the many small factorizations of
-    a Newton loop on few cores (physcomp.linsolve.blas_threads); null: no cap."""
+    a Newton loop on few cores (physcomp.fem.linsolve.blas_threads); null: no cap."""
     armijo: float = 1.0e-4
     """Sufficient-decrease constant of the backtracking line search [-]."""
     backtrack: float = 0.5
@@ -395,7 +395,7 @@ def solve_static(mesh: TetMesh, material: Material, fixed: np.ndarray,
     """Static equilibrium of ``mesh`` (its vertices are the rest shape, or X_init under Fp).
 
     fixed (N,) bool; Fp (Z, 3, 3) symmetric positive definite or None; x0 (N, 3) warm start;
-    ground: penalty ground contact (physcomp.contact) or None.
+    ground: penalty ground contact (physcomp.fem.contact) or None.
     A non-converged solve returns converged=False with a message; it never raises for it.
     """
     return StaticProblem(mesh, material, fixed, settings, gravity=gravity, Fp=Fp,

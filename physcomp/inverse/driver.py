@@ -6,7 +6,7 @@
    and the gradient by one adjoint solve.
 2. Recover the rest shape X from Fp (f_int(X; Fp) = 0 without gravity).
 3. Refine (match task): Gauss-Newton over the rest positions so that X taken stress-free lands
-   on the target (:mod:`physcomp.optimize.rest_shape`).
+   on the target (:mod:`physcomp.inverse.rest_shape`).
 4. Verify: the stress-free static shape of the final X is what the user gets (``x_final``).
 """
 
@@ -18,20 +18,20 @@ from typing import Callable, Literal
 
 import numpy as np
 
-from physcomp.contact import GroundContact
-from physcomp.elements import rest_data, rest_matrices
+from physcomp.fem.contact import GroundContact
+from physcomp.fem.elements import rest_data, rest_matrices
 from physcomp.errors import NotConvergedError
-from physcomp.linsolve import blas_threads
-from physcomp.material import Material
+from physcomp.fem.linsolve import blas_threads
+from physcomp.fem.material import Material
 from physcomp.metrics.standability import stand_margin, support_polygon
-from physcomp.optimize import losses
-from physcomp.optimize import parameters as fp
-from physcomp.optimize.adjoint import adjoint_solve, rest_matrix_sensitivity
-from physcomp.optimize.optimizers import OPTIMIZERS
-from physcomp.optimize.rest_shape import (inverse_rest_positions, refine_rest_positions,
-                                          rest_from_fp, rms)
-from physcomp.static import SolverSettings, StaticProblem
-from physcomp.tetmesh import TetMesh, edge_matrices, signed_volumes
+from physcomp.inverse import losses
+from physcomp.inverse import parameters as fp
+from physcomp.inverse.adjoint import adjoint_solve, rest_matrix_sensitivity
+from physcomp.inverse.optimizers import OPTIMIZERS
+from physcomp.inverse.rest_shape import (inverse_rest_positions, refine_rest_positions,
+                                         rest_from_fp, rms)
+from physcomp.fem.static import SolverSettings, StaticProblem
+from physcomp.mesh.tetmesh import TetMesh, edge_matrices, signed_volumes
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,7 @@ class OptimizeSettings:
     refine_method: Literal["inverse", "gauss-newton"] = "inverse"
     """Refinement: Newton on the rest positions with the target as the equilibrium (inverse
     statics; Gauss-Newton takes over from its result when it does not converge), or only
-    Gauss-Newton steps through forward solves (physcomp.optimize.rest_shape)."""
+    Gauss-Newton steps through forward solves (physcomp.inverse.rest_shape)."""
     refine_max_iter: int = 10
     """Refinement iteration budget (of each method)."""
     refine_rms_tol: float = 1.0e-9

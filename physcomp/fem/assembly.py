@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from physcomp.kernels import scatter_blocks
+from physcomp.fem.kernels import scatter_blocks
 
 
 def element_dofs(tets: np.ndarray) -> np.ndarray:

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from physcomp import neohookean as nh
-from physcomp.kernels import hessian_blocks
-from physcomp.tetmesh import edge_matrices
+from physcomp.fem import neohookean as nh
+from physcomp.fem.kernels import hessian_blocks
+from physcomp.mesh.tetmesh import edge_matrices
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +75,7 @@ def element_hessians(F: np.ndarray, rest: ElementRest, mu: float, lam: float) ->
 
     Uses the structure of dP/dF = mu I + lam' cof (x) cof + lam' (J - alpha) d^2J/dF^2:
     the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).  The loop is
-    compiled (physcomp.kernels).
+    compiled (physcomp.fem.kernels).
     """
     lam_s, alpha = nh.stable_params(mu, lam)
     out = np.empty((len(F), 12, 12))

@@ -12,6 +12,6 @@
 - :mod:`.driver`: :class:`OptimizeSettings` and :func:`optimize_rest_shape`, the whole stage.
 """
 
-from physcomp.optimize.driver import OptimizeResult, OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.driver import OptimizeResult, OptimizeSettings, optimize_rest_shape
 
 __all__ = ["OptimizeResult", "OptimizeSettings", "optimize_rest_shape"]

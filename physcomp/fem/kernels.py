@@ -4,7 +4,7 @@ The element Hessians, their scatter into the sparse matrix, the elastic energy (
 and the element forces (residual) run over every element at every iteration; as plain loops
 compiled by numba they take a few milliseconds for 15k tets, against tens of milliseconds as
 chains of numpy temporaries.  They are the compiled form of the formulas of
-:mod:`physcomp.neohookean` and :mod:`physcomp.elements`, which stay the readable reference
+:mod:`physcomp.fem.neohookean` and :mod:`physcomp.fem.elements`, which stay the readable reference
 (tests/test_fem.py checks that both agree).
 """
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from physcomp.elements import deformation_gradient, rest_matrix_gradient, volume_gradient
-from physcomp.static import StaticProblem
+from physcomp.fem.elements import deformation_gradient, rest_matrix_gradient, volume_gradient
+from physcomp.fem.static import StaticProblem
 
 
 def adjoint_solve(problem: StaticProblem, x: np.ndarray, dL_dx: np.ndarray) -> np.ndarray:

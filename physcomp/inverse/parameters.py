@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from physcomp.tetmesh import face_adjacency
+from physcomp.mesh.tetmesh import face_adjacency
 
 _ROWS = np.array([0, 1, 2, 0, 1, 0])
 _COLS = np.array([0, 1, 2, 1, 2, 2])

@@ -1,0 +1,1 @@
+"""Meshes: the TetMesh, file I/O, surface repair, tetrahedralization and quality."""
