@@ -1,16 +1,23 @@
 """Settings: frozen dataclasses filled from YAML (``yaml.safe_load``) and validated.
 
-Each stage owns a frozen dataclass of its settings (fields documented where they
-are defined).  ``configs/defaults.yaml`` holds the default value of every field,
-``configs/profiles.yaml`` the speed/accuracy profiles that override them, and a
-manifest or command line may override single fields.  :func:`from_mapping`
-turns a nested mapping into a dataclass, refusing unknown keys and values of the
-wrong type with a :class:`~physcomp.errors.ConfigError` naming the source.
+Each stage owns a frozen dataclass of its settings: a field's default is the
+documented default and the string literal under the field (its attribute
+docstring) documents it with its unit.  ``configs/profiles.yaml`` holds the
+speed/accuracy profiles that override the defaults, and a manifest or the command
+line may override single fields.  :func:`from_mapping` turns a nested mapping into
+a dataclass, refusing unknown keys and values of the wrong type with a
+:class:`~physcomp.errors.ConfigError` naming the source.  :func:`field_help`
+reads a field's docstring and default for help texts (the CLI's), so that no
+default is typed twice.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
+import textwrap
 import typing
 from importlib import resources
 from pathlib import Path
@@ -70,10 +77,7 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
                 errors.append(str(exc))
         raise ConfigError(errors[0] if errors else f"{where}: invalid value {value!r}")
     if origin is typing.Literal:
-        if value not in args:
-            choices = ", ".join(repr(a) for a in args)
-            raise ConfigError(f"{where}: {value!r} is not one of {choices}")
-        return value
+        return check_choice(value, args, where)
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list")
@@ -117,10 +121,9 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "settings")
                           f"(known: {', '.join(sorted(names))})")
     kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()}
     try:
-        obj = cls(**kwargs)
-    except (TypeError, ValueError) as exc:
+        return cls(**kwargs)
+    except (TypeError, ValueError, ConfigError) as exc:   # the checks of __post_init__
         raise ConfigError(f"{where}: {exc}") from None
-    return obj
 
 
 def replace(obj: T, overrides: Mapping[str, Any] | None, where: str = "settings") -> T:
@@ -146,6 +149,87 @@ def to_dict(obj: Any) -> Any:
     """Plain (YAML/JSON-safe) nested dict of a settings dataclass."""
     if dataclasses.is_dataclass(obj):
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {key: to_dict(value) for key, value in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     return obj
+
+
+def check_choice(value: Any, choices: typing.Iterable[Any], where: str) -> Any:
+    """``value`` when it is one of ``choices``, else a ConfigError naming ``where``."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ConfigError(f"{where}: {value!r} is not one of {', '.join(map(str, choices))}")
+    return value
+
+
+def _field(cls: type, name: str) -> dataclasses.Field:
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            return f
+    raise KeyError(f"{cls.__name__} has no field {name!r}")
+
+
+def field_default(cls: type, name: str) -> Any:
+    """The default of the dataclass field ``cls.name`` (a factory's value for mutable ones)."""
+    f = _field(cls, name)
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    raise KeyError(f"{cls.__name__}.{name} has no default")
+
+
+def field_choices(cls: type, name: str) -> tuple:
+    """The values a ``Literal[...]`` field (or ``Literal[...] | None``) may take, in order."""
+    hint = typing.get_type_hints(cls)[_field(cls, name).name]
+    for candidate in (hint, *typing.get_args(hint)):
+        if typing.get_origin(candidate) is typing.Literal:
+            return typing.get_args(candidate)
+    raise TypeError(f"{cls.__name__}.{name} is not a Literal field")
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """{field name: its attribute docstring, white space folded} of a dataclass and its bases.
+
+    Read from the class source: the string literal right under an annotated field.
+    """
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        try:
+            source = textwrap.dedent(inspect.getsource(klass))
+        except (OSError, TypeError):
+            continue
+        body = ast.parse(source).body[0].body
+        for node, after in zip(body, body[1:]):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                    and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
+                    and isinstance(after.value.value, str)):
+                docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def format_value(value: Any) -> str:
+    """A setting's value as a user types it: 1e-06, 200, true, none, fast,paper."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if value is None:
+        return "none"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return ",".join(format_value(v) for v in value)
+    return str(value)
+
+
+def field_help(cls: type, name: str, *, doc: str | None = None, default: bool = True) -> str:
+    """A help text from the field's docstring (or ``doc``) and its default.
+
+    E.g. ``field_help(SolverSettings, "max_iter")`` -> ``"Newton iteration cap. Default: 200."``
+    """
+    text = doc if doc is not None else field_docs(cls).get(name, "")
+    if default:
+        text = f"{text.rstrip()} Default: {format_value(field_default(cls, name))}."
+    return text.strip()
