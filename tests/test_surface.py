@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from physcomp.errors import ConfigError
 from physcomp.mesh import surface
 from physcomp.mesh.quality import cell_components
 
@@ -69,7 +70,7 @@ def test_up_rotations_are_proper_and_map_the_axis_to_z(up):
 
 
 def test_unknown_up_axis():
-    with pytest.raises(ValueError, match="unknown up axis"):
+    with pytest.raises(ConfigError, match="up: .w. is not one of z, -z, y, -y, x, -x"):
         surface.up_rotation("w")
 
 

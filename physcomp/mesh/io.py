@@ -5,8 +5,9 @@ into one mesh, and welded (vertices at identical positions merged: loaders split
 them at UV and normal seams). Tet meshes: .vtu .msh .mesh through meshio and Vega
 .veg with its own reader/writer (SPEC section 2; 1-based indices). Every reader
 raises :class:`~physcomp.errors.InputError` naming the file on a missing,
-unreadable, empty or non-finite mesh; every writer writes a temporary file in the
-target folder and renames it, so a crash never leaves a half-written file.
+unreadable, empty or non-finite mesh; every writer goes through :func:`atomic_output`
+(a temporary file in the target folder, fsync, rename), so a crash never leaves a
+half-written file.
 """
 
 from __future__ import annotations
@@ -51,19 +52,57 @@ def _check_finite(path: Path, vertices: np.ndarray) -> None:
         raise InputError(path, "vertex coordinates are not all finite (NaN or inf)")
 
 
+def _unwritable(path: Path, exc: OSError) -> InputError:
+    return InputError(path, f"cannot write ({exc.strerror or exc})")
+
+
+def ensure_folder(path: str | Path) -> Path:
+    """``path`` as a folder, created with its parents; InputError when that is not possible."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(path, "is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(path, f"cannot create the folder ({exc.strerror or exc})") from None
+    return path
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | Path):
-    """Yield a temporary path beside ``path`` (same suffix); rename it to ``path`` on success."""
+    """Yield a temporary path beside ``path`` (same suffix) to write; on success its data are
+    flushed to disk (fsync) and it is renamed to ``path``, else it is removed.
+
+    Every file physcomp writes goes through here, so a crash never leaves a half-written
+    file under a final name.  An OSError (folder not writable, disk full) is an InputError
+    naming ``path``.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    ensure_folder(path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise _unwritable(path, exc) from None
     try:
         yield Path(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
+    except OSError as exc:
+        raise _unwritable(path, exc) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through :func:`atomic_output`."""
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
 
 
 def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +216,10 @@ def read_tetmesh(path: str | Path) -> TetMesh:
         raise InputError(path, "the file holds no tets")
     vertices = np.asarray(m.points, dtype=np.float64)[:, :3]
     _check_finite(path, vertices)
-    return TetMesh.oriented(vertices, np.concatenate(blocks))
+    try:
+        return TetMesh.oriented(vertices, np.concatenate(blocks))
+    except (ValueError, IndexError):  # connectivity that names missing vertices
+        raise InputError(path, "tet vertex ids out of range") from None
 
 
 def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None,

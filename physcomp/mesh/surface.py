@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from physcomp.mesh.quality import cell_components
+from physcomp.settings import check_choice
 
 
 def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,11 +81,9 @@ UP_ROTATIONS = {
 
 
 def up_rotation(up: str) -> np.ndarray:
-    """The rotation (3, 3) that maps the axis ``up`` (z, -z, y, -y, x, -x) to +z."""
-    try:
-        return UP_ROTATIONS[up]
-    except KeyError:
-        raise ValueError(f"unknown up axis {up!r} (choose from {', '.join(UP_ROTATIONS)})") from None
+    """The rotation (3, 3) that maps the axis ``up`` (a key of :data:`UP_ROTATIONS`) to +z;
+    ConfigError for another name."""
+    return UP_ROTATIONS[check_choice(up, UP_ROTATIONS, "up")]
 
 
 def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
