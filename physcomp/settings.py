@@ -6,9 +6,9 @@ docstring) documents it with its unit.  ``configs/profiles.yaml`` holds the
 speed/accuracy profiles that override the defaults, and a manifest or the command
 line may override single fields.  :func:`from_mapping` turns a nested mapping into
 a dataclass, refusing unknown keys and values of the wrong type with a
-:class:`~physcomp.errors.ConfigError` naming the source.  :func:`field_help`
-reads a field's docstring and default for help texts (the CLI's), so that no
-default is typed twice.
+:class:`~physcomp.errors.ConfigError` naming the source.  :func:`field_docs`,
+:func:`field_default` and :func:`field_choices` read a field's docstring, default
+and allowed values for help texts (the CLI's), so that none is typed twice.
 """
 
 from __future__ import annotations
@@ -222,14 +222,3 @@ def format_value(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return ",".join(format_value(v) for v in value)
     return str(value)
-
-
-def field_help(cls: type, name: str, *, doc: str | None = None, default: bool = True) -> str:
-    """A help text from the field's docstring (or ``doc``) and its default.
-
-    E.g. ``field_help(SolverSettings, "max_iter")`` -> ``"Newton iteration cap. Default: 200."``
-    """
-    text = doc if doc is not None else field_docs(cls).get(name, "")
-    if default:
-        text = f"{text.rstrip()} Default: {format_value(field_default(cls, name))}."
-    return text.strip()
