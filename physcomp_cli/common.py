@@ -1,22 +1,30 @@
-"""What every command shares: the error boundary and the console."""
+"""What every command shares: the error boundary, the console, and the shared options.
+
+Help texts that describe a setting are made from the settings dataclasses (the field's
+docstring, choices and default: :func:`physcomp.settings.field_docs` and friends) and the
+default profile, so no default is typed twice.
+"""
 
 from __future__ import annotations
 
 import functools
-import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, List, Optional
 
 import typer
 from rich.console import Console
 
 from physcomp.errors import PhyscompError
+from physcomp.fem.material import Material
+from physcomp.settings import field_default, field_docs, format_value
+from pipelines.config import DEFAULT_PROFILE, profile_names
 
 console = Console(stderr=False, highlight=False)
 err_console = Console(stderr=True, highlight=False)
 
 #: Set by the ``--debug`` option of the app callback: show tracebacks.
 state = {"debug": False}
+
 
 
 def user_errors(func):
@@ -41,17 +49,13 @@ def user_errors(func):
     return wrapper
 
 
-def not_yet(name: str) -> None:
-    """For a command whose stage has not landed yet: say so, exit code 2."""
-    err_console.print(f"physcomp {name}: not yet available", markup=False)
-    raise typer.Exit(2)
+def add_command(app: typer.Typer, name: str, command) -> None:
+    """Add the plain function ``command`` to ``app`` as ``physcomp NAME``, behind
+    :func:`user_errors`."""
+    app.command(name)(user_errors(command))
 
 
-def eprint(msg: str) -> None:
-    print(msg, file=sys.stderr)
-
-
-def material_from_options(name, E, nu, rho):
+def material_from_options(name, E, nu, rho) -> Material:
     """A Material from ``--material NAME`` and the ``--E/--nu/--rho`` overrides."""
     from physcomp.fem.material import load_material
 
@@ -60,28 +64,110 @@ def material_from_options(name, E, nu, rho):
     return load_material(overrides, base=base) if overrides else base
 
 
-def scene_from_options(fixed, fix_below, contact=False):
-    """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment),
-    with penalty ground contact when ``--contact``."""
-    from physcomp.fem.scene import Scene
-
+def scene_options(fixed: Path | None, fix_below: float | None,
+                  contact: bool | None = None) -> dict:
+    """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` and ``--contact/
+    --no-contact`` (unset options keep the profile's), as overrides for
+    :func:`pipelines.config.shape_settings`."""
+    out: dict = {}
     if fixed is not None:
-        return Scene(fixed_vertices=str(fixed), contact=contact)
+        out["fixed_vertices"] = str(fixed)
     if fix_below is not None:
-        return Scene(fix_below=fix_below, contact=contact)
-    return Scene(contact=contact)
+        out["fix_below"] = fix_below
+    if contact is not None:
+        out["contact"] = contact
+    return out
+
+
+def parse_sets(items: List[str]) -> dict:
+    """``section.field=value`` strings -> nested overrides."""
+    from physcomp.errors import ConfigError
+    from physcomp.settings import merge
+
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected section.field=value, e.g. solver.tol=1e-8")
+        nested: dict = {}
+        node = nested
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = _value(value.strip())
+        out = merge(out, nested)
+    return out
+
+
+def _value(text: str):
+    """A number when ``text`` is one (also ``1e-8``, which YAML 1.1 reads as a string), else
+    the YAML value (true, null, [1, 2], a string)."""
+    import yaml
+
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return yaml.safe_load(text)
+
+
+def profile_help(default: str = DEFAULT_PROFILE) -> str:
+    """Help of a ``--profile`` option: the profiles of configs/profiles.yaml and the default."""
+    try:
+        names = " | ".join(profile_names())
+    except PhyscompError:   # a broken profiles.yaml is reported when a command loads it
+        names = "a profile"
+    return f"{names} (configs/profiles.yaml); default: {default}."
+
+
+@functools.cache
+def _default_settings():
+    """The settings of the default profile, or None when configs/profiles.yaml is broken (a
+    command that loads it then says so)."""
+    from pipelines.config import load_settings
+
+    try:
+        return load_settings(DEFAULT_PROFILE)
+    except PhyscompError:
+        return None
+
+
+def setting_help(section: str, name: str) -> str:
+    """Help of an option that overrides the profile's ``section.name`` (a field of a section
+    of PipelineSettings): the field's choices when it has a fixed set, its docstring, and its
+    value in the default profile."""
+    from physcomp.settings import field_choices
+    from pipelines.config import PipelineSettings
+
+    cls = type(field_default(PipelineSettings, section))
+    try:
+        choices = f"{', '.join(map(str, field_choices(cls, name)))}: "
+    except TypeError:
+        choices = ""
+    settings = _default_settings()
+    current = "" if settings is None else \
+        f" ({DEFAULT_PROFILE}: {format_value(getattr(getattr(settings, section), name))})"
+    return f"{choices}{field_docs(cls)[name]} Default: the profile's{current}."
+
+
+def _material_help() -> str:
+    parts = [f"{name} {format_value(field_default(Material, name))}" for name in ("E", "nu", "rho")]
+    return f"Material preset of configs/materials.yaml (default: {', '.join(parts)})."
 
 
 # Options shared by the commands that simulate (simulate, optimize, tradeoff).
-MATERIAL_HELP = "Material preset of configs/materials.yaml (default: E 5e5, nu 0.45, rho 1000)."
-MaterialOption = Annotated[Optional[str], typer.Option("--material", help=MATERIAL_HELP)]
-EOption = Annotated[Optional[float], typer.Option("--E", help="Young's modulus [Pa].")]
-NuOption = Annotated[Optional[float], typer.Option("--nu", help="Poisson's ratio [-].")]
-RhoOption = Annotated[Optional[float], typer.Option("--rho", help="Density [kg/m^3].")]
+MaterialOption = Annotated[Optional[str], typer.Option("--material", help=_material_help())]
+EOption = Annotated[Optional[float], typer.Option("--E", help=field_docs(Material)["E"])]
+NuOption = Annotated[Optional[float], typer.Option("--nu", help=field_docs(Material)["nu"])]
+RhoOption = Annotated[Optional[float], typer.Option("--rho", help=field_docs(Material)["rho"])]
 FixedOption = Annotated[Optional[Path], typer.Option(
-    "--fixed", help="File of 0-based vertex indices to fix (default: z < min z + 5 mm).")]
+    "--fixed", help="File of 0-based vertex indices to fix, one per line (replaces the "
+    "--fix-below rule).")]
 FixBelowOption = Annotated[Optional[float], typer.Option(
-    "--fix-below", help="Fix vertices within this height of the lowest point [m].")]
-ContactOption = Annotated[bool, typer.Option(
-    "--contact/--no-contact", help="Penalty ground contact under the shape: parts cannot sink "
-    "through the floor (docs/physics.md).")]
+    "--fix-below", help=setting_help("scene", "fix_below"))]
+ContactOption = Annotated[Optional[bool], typer.Option(
+    "--contact/--no-contact", help=setting_help("scene", "contact"))]
+SetsOption = Annotated[List[str], typer.Option(
+    "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
+    "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]

@@ -3,45 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Annotated, List, Optional
 
 import typer
 
-from physcomp_cli.common import console, err_console, user_errors
+from physcomp_cli.common import (SetsOption, add_command, console, err_console, parse_sets,
+                                 profile_help)
 from physcomp_cli.report_cmd import describe_written
-
-
-def _value(text: str):
-    """A number when ``text`` is one (also ``1e-8``, which YAML 1.1 reads as a string), else
-    the YAML value (true, null, [1, 2], a string)."""
-    import yaml
-
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return yaml.safe_load(text)
-
-
-def parse_sets(items: List[str]) -> dict:
-    """``section.field=value`` strings -> nested overrides."""
-    from physcomp.errors import ConfigError
-    from physcomp.settings import merge
-
-    out: dict = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected section.field=value, e.g. solver.tol=1e-8")
-        nested: dict = {}
-        node = nested
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = _value(value.strip())
-        out = merge(out, nested)
-    return out
+from pipelines.backends import BACKENDS
+from pipelines.config import DEFAULT_PROFILE
+from pipelines.run import STAGES
 
 
 class StageProgress:
@@ -62,8 +33,14 @@ class StageProgress:
         self.progress.__enter__()
         return self
 
-    def __exit__(self, *exc):
-        return self.progress.__exit__(*exc)
+    def __exit__(self, kind, value, trace):
+        if kind is None:
+            return self.progress.__exit__(kind, value, trace)
+        # An error ends the run: leave its one line to read, not the bars (nor the blank
+        # line Progress.stop adds on a non-terminal).
+        self.progress.live.transient = True
+        self.progress.live.stop()
+        return False
 
     def __call__(self, outcome) -> None:
         for name, status in outcome.stages.items():
@@ -82,48 +59,55 @@ class StageProgress:
             console.print(f"{outcome.entry_id}: {error}", markup=False, soft_wrap=True)
 
 
-def register(app: typer.Typer) -> None:
-    @app.command("run")
-    @user_errors
-    def run(
-        manifest: Path = typer.Argument(..., exists=True, dir_okay=False, readable=True,
-                                        help="Manifest YAML (see docs/pipeline.md)."),
-        out: Path = typer.Option(..., "-o", "--out", help="Run folder (created; reused to "
-                                 "resume: finished stages are skipped)."),
-        stages: Optional[str] = typer.Option(None, "--stages", help="Comma-separated subset of "
-                                             "tetrahedralize,optimize,evaluate (default: all)."),
-        profile: Optional[str] = typer.Option(None, "--profile", help="fast | paper | accurate "
-                                              "(default: the manifest's, else paper)."),
-        jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Entries in parallel (local "
-                                 "processes; BLAS threads are split among them)."),
-        shard: Optional[str] = typer.Option(None, "--shard", help="I/N: run shard I of N "
-                                            "(default: SLURM_ARRAY_TASK_ID/COUNT when set)."),
-        backend: str = typer.Option("loky", "--backend", help="loky (local processes) | dask."),
-        scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of a "
-                                                "dask.distributed scheduler (--backend dask)."),
-        force: bool = typer.Option(False, "--force", help="Recompute even current results."),
-        sets: List[str] = typer.Option([], "--set", help="Override a setting: "
-                                       "section.field=value (repeatable), e.g. solver.tol=1e-8."),
-    ):
-        """Tetrahedralize, optimize and evaluate every entry of MANIFEST into OUT, then write
-        the tables and plots.  Exit code 1 when any entry failed (see OUT/run.log)."""
-        from physcomp.settings import merge
-        from pipelines.config import load_settings
-        from pipelines.manifest import load_manifest
-        from pipelines.run import STAGES, run_manifest
-        from pipelines.sharding import resolve_shard
+def run(
+    manifest: Annotated[Path, typer.Argument(
+        exists=True, dir_okay=False, readable=True, help="Manifest YAML (see docs/pipeline.md).")],
+    out: Annotated[Path, typer.Option(
+        "-o", "--out", help="Run folder (created; reused to resume: finished stages are "
+        "skipped).")],
+    stages: Annotated[Optional[str], typer.Option(
+        "--stages", help="Comma-separated subset of the stages "
+        f"{','.join(s.name for s in STAGES)} (default: all).")] = None,
+    profile: Annotated[Optional[str], typer.Option(
+        "--profile", help=profile_help("the manifest's, else " + DEFAULT_PROFILE))] = None,
+    jobs: Annotated[int, typer.Option(
+        "--jobs", "-j", min=1, help="Entries in parallel (local processes; BLAS threads are "
+        "split among them).")] = 1,
+    shard: Annotated[Optional[str], typer.Option(
+        "--shard", help="I/N: run shard I of N (default: SLURM_ARRAY_TASK_ID/COUNT when "
+        "set).")] = None,
+    backend: Annotated[str, typer.Option(
+        "--backend", help=f"{' | '.join(BACKENDS)}: local processes or a dask.distributed "
+        "cluster.")] = BACKENDS[0],
+    scheduler: Annotated[Optional[str], typer.Option(
+        "--scheduler", help="Address of a dask.distributed scheduler (--backend dask).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Recompute even current results.")] = False,
+    sets: SetsOption = [],
+):
+    """Tetrahedralize, optimize and evaluate every entry of MANIFEST into OUT, then write
+    the tables and plots.  Exit code 1 when any entry failed (see OUT/run.log)."""
+    selected = [s.strip() for s in stages.split(",") if s.strip()] if stages else None
+    return run_with_progress(manifest, out, profile=profile, sets=sets, shard=shard,
+                             selected=selected, jobs=jobs, backend=backend,
+                             scheduler=scheduler, force=force)
 
-        loaded = load_manifest(manifest)
-        settings = load_settings(profile or loaded.profile,
-                                 merge(loaded.settings_overrides, parse_sets(sets)))
-        selected = [s.strip() for s in stages.split(",") if s.strip()] if stages else None
-        the_shard = resolve_shard(shard)
-        names = [s.name for s in STAGES]
-        with StageProgress(names, len(the_shard.select(loaded.entries))) as progress:
-            summary = run_manifest(loaded, out, settings, selected=selected, shard=the_shard,
-                                   jobs=jobs, backend=backend, scheduler=scheduler, force=force,
-                                   progress=progress)
-        print_outcome(summary, out, the_shard)
+
+def run_with_progress(manifest: Path, out: Path, *, profile: str | None, sets: List[str],
+                      shard: str | None, **options):
+    """``physcomp run`` and ``physcomp evaluate``: the manifest's settings (the profile, the
+    manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
+    exit code 1 when an entry failed.  Returns the :class:`pipelines.run.RunSummary`."""
+    from pipelines.manifest import load_manifest
+    from pipelines.run import STAGES as stages, run_manifest, run_settings   # (tests swap them)
+    from pipelines.sharding import resolve_shard
+
+    loaded = load_manifest(manifest)
+    settings = run_settings(loaded, profile, parse_sets(sets))
+    the_shard = resolve_shard(shard)
+    with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries))) as bars:
+        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
+    print_outcome(summary, out, the_shard)
+    return summary
 
 
 def print_outcome(summary, out, the_shard) -> None:
@@ -140,3 +124,7 @@ def print_outcome(summary, out, the_shard) -> None:
                           f"{', '.join(summary.failed)} (details in {summary.log_path})",
                           markup=False, soft_wrap=True)
         raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    add_command(app, "run", run)

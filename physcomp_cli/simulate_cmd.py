@@ -3,53 +3,63 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 
-from physcomp_cli.common import (ContactOption, EOption,
-                                 FixBelowOption, FixedOption, MaterialOption, NuOption, RhoOption,
-                                 console, err_console, material_from_options, scene_from_options,
-                                 user_errors)
+from physcomp.mesh.io import TET_SUFFIXES
+from physcomp_cli.common import (ContactOption, EOption, FixBelowOption,
+                                 FixedOption, MaterialOption, NuOption, RhoOption, SetsOption,
+                                 add_command, console, err_console, material_from_options,
+                                 parse_sets, profile_help, scene_options,
+                                 setting_help)
+
+
+def simulate(
+    tet: Annotated[Path, typer.Argument(
+        metavar="TET", help=f"Tet mesh ({' '.join(TET_SUFFIXES)}), used at its own "
+        "coordinates (never rescaled).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output STATIC.vtu.")],
+    material: MaterialOption = None,
+    E: EOption = None,
+    nu: NuOption = None,
+    rho: RhoOption = None,
+    fixed: FixedOption = None,
+    fix_below: FixBelowOption = None,
+    contact: ContactOption = None,
+    tol: Annotated[Optional[float], typer.Option(
+        "--tol", help=setting_help("solver", "tol"))] = None,
+    max_iter: Annotated[Optional[int], typer.Option(
+        "--max-iter", help=setting_help("solver", "max_iter"))] = None,
+    linear_solver: Annotated[Optional[str], typer.Option(
+        "--linear-solver", help=setting_help("solver", "linear_solver"))] = None,
+    profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
+    sets: SetsOption = [],
+) -> dict:
+    """Solve the static equilibrium of TET under gravity and write it with von Mises stress.
+
+    The scene and solver are the profile's (as `physcomp optimize` and `physcomp run` use
+    them), with the options given.  Exits with code 3 when Newton does not converge (too
+    soft a material, say)."""
+    from pipelines.config import load_settings, shape_settings
+    from pipelines.simulate import simulate_file
+
+    solver = {k: v for k, v in (("tol", tol), ("max_iter", max_iter),
+                                ("linear_solver", linear_solver)) if v is not None}
+    s = shape_settings(load_settings(profile, parse_sets(sets)),
+                       scene=scene_options(fixed, fix_below, contact), solver=solver,
+                       where="command line")
+    mat = material_from_options(material, E, nu, rho)
+    with err_console.status(f"solving the static equilibrium of {tet}"):
+        summary = simulate_file(tet, output, material=mat, scene=s.scene, solver=s.solver)
+    console.print(
+        f"{output}: converged in {summary['iterations']} Newton iterations, relative residual "
+        f"{summary['rel_residual']:.2e}, max displacement {summary['max_displacement_m']:.4g} m, "
+        f"von Mises mean {summary['mean_von_mises_kpa']:.4g} kPa / max "
+        f"{summary['max_von_mises_kpa']:.4g} kPa, {summary['wall_s']:.2f} s "
+        f"({summary['linear_solver']})", markup=False, soft_wrap=True)
+    return summary
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("simulate")
-    @user_errors
-    def simulate(
-        tet: Path = typer.Argument(..., metavar="TET", help="Tet mesh (.vtu .msh .mesh .veg), "
-                                   "used at its own coordinates (never rescaled)."),
-        output: Path = typer.Option(..., "-o", "--output", help="Output STATIC.vtu."),
-        material: MaterialOption = None,
-        E: EOption = None,
-        nu: NuOption = None,
-        rho: RhoOption = None,
-        fixed: FixedOption = None,
-        fix_below: FixBelowOption = None,
-        contact: ContactOption = False,
-        tol: Optional[float] = typer.Option(None, "--tol", help="Residual tolerance relative "
-                                            "to the gravity force (default 1e-6)."),
-        max_iter: Optional[int] = typer.Option(None, "--max-iter", help="Newton iteration cap "
-                                               "(default 200)."),
-        linear_solver: str = typer.Option("auto", "--linear-solver",
-                                          help="auto, cholmod or scipy."),
-    ):
-        """Solve the static equilibrium of TET under gravity and write it with von Mises stress.
-
-        Exits with code 3 when Newton does not converge (too soft a material, say)."""
-        from physcomp.settings import replace
-        from physcomp.fem.static import SolverSettings
-        from pipelines.simulate import simulate_file
-
-        mat = material_from_options(material, E, nu, rho)
-        solver = replace(SolverSettings(), {k: v for k, v in (("tol", tol), ("max_iter", max_iter),
-                                                              ("linear_solver", linear_solver))
-                                            if v is not None}, "simulate")
-        with err_console.status(f"solving the static equilibrium of {tet}"):
-            s = simulate_file(tet, output, material=mat,
-                              scene=scene_from_options(fixed, fix_below, contact), solver=solver)
-        console.print(
-            f"{output}: converged in {s['iterations']} Newton iterations, relative residual "
-            f"{s['rel_residual']:.2e}, max displacement {s['max_displacement_m']:.4g} m, "
-            f"von Mises mean {s['mean_von_mises_kpa']:.4g} kPa / max {s['max_von_mises_kpa']:.4g} kPa, "
-            f"{s['wall_s']:.2f} s ({s['linear_solver']})", markup=False, soft_wrap=True)
+    add_command(app, "simulate", simulate)

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List
+from typing import Annotated, List
 
 import typer
 
-from physcomp_cli.common import (EOption, FixBelowOption, FixedOption, MaterialOption, NuOption,
-                                 RhoOption, console, err_console, material_from_options, scene_from_options,
-                                 user_errors)
+from physcomp.settings import field_default, field_docs, format_value
+from physcomp_cli.common import (ContactOption, EOption, FixBelowOption, FixedOption,
+                                 MaterialOption, NuOption, RhoOption, add_command, console,
+                                 err_console, material_from_options, parse_sets, scene_options)
+from pipelines.manifest import TASKS
+from pipelines.tradeoff import KNOBS, TradeoffSettings
 
 #: Columns of the printed table: (tradeoff.csv column, header, number format).
 SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
-         ("baseline_shape_err_m", "base shape m", ".2e"), ("ours_shape_err_m", "shape m", ".2e"), ("ours_stress_rel_err", "stress rel", ".2e"),
+         ("baseline_shape_err_m", "base shape m", ".2e"), ("ours_shape_err_m", "shape m", ".2e"),
+         ("ours_stress_rel_err", "stress rel", ".2e"),
          ("ours_image_l1_err", "image L1", ".2e"), ("ours_stand_agree", "stand", "d"),
          ("opt_rms_m", "opt RMS m", ".2e"))
 
@@ -48,56 +52,67 @@ def format_table(frame) -> str:
             + table.to_string(index=False))
 
 
+def _doc(name: str) -> str:
+    return field_docs(TradeoffSettings)[name]
+
+
+def _default(name: str) -> str:
+    return format_value(field_default(TradeoffSettings, name))
+
+
+def tradeoff(
+    meshes: Annotated[List[Path], typer.Argument(
+        metavar="MESH...", help="Surfaces (tetrahedralized and normalized per resolution) or "
+        "tet meshes (used as given, at their own scale).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder OUT.")],
+    knobs: Annotated[str, typer.Option(
+        "--knobs", help=f"{', '.join(KNOBS)}: {_doc('knobs')}")] = _default("knobs"),
+    profiles: Annotated[str, typer.Option(
+        "--profiles", help=_doc("profiles"))] = _default("profiles"),
+    resolutions: Annotated[str, typer.Option(
+        "--resolutions", help=_doc("resolutions"))] = _default("resolutions"),
+    tols: Annotated[str, typer.Option("--tols", help=_doc("tols"))] = _default("tols"),
+    iterations: Annotated[str, typer.Option(
+        "--iterations", help=_doc("iterations"))] = _default("iterations"),
+    base_profile: Annotated[str, typer.Option(
+        "--base-profile", help=_doc("base_profile"))] = _default("base_profile"),
+    reference_profile: Annotated[str, typer.Option(
+        "--reference-profile", help=_doc("reference_profile"))] = _default("reference_profile"),
+    task: Annotated[str, typer.Option(
+        "--task", help=f"{', '.join(TASKS)}: {_doc('task')}")] = _default("task"),
+    sets: Annotated[List[str], typer.Option(
+        "--set", help="Override a setting at every grid point (applied before the knob): "
+        "section.field=value, e.g. optimize.max_seconds=60; repeatable.")] = [],
+    material: MaterialOption = None,
+    E: EOption = None,
+    nu: NuOption = None,
+    rho: RhoOption = None,
+    fixed: FixedOption = None,
+    fix_below: FixBelowOption = None,
+    contact: ContactOption = None,
+):
+    """Run the stages over a grid of settings; write OUT/tradeoff.csv and OUT/tradeoff.png.
+
+    The finest setting is the reference; every other setting gets its wall time and the
+    error of each metric against it (docs/tradeoff.md defines the columns).  Each grid
+    point's scene is its profile's with the scene options given."""
+    from pipelines.tradeoff import profile_placement, run_tradeoff
+
+    settings = TradeoffSettings(
+        base_profile=base_profile, reference_profile=reference_profile,
+        profiles=_items(profiles, str, "--profiles"), knobs=_items(knobs, str, "--knobs"),
+        resolutions=_items(resolutions, str, "--resolutions"),
+        tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
+        task=task, overrides=parse_sets(sets))
+    frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
+                         scene=scene_options(fixed, fix_below, contact), settings=settings,
+                         progress=lambda msg: err_console.print(f"running {msg}", markup=False))
+    console.print(format_table(frame), markup=False, soft_wrap=True)
+    for line in profile_placement(frame):
+        console.print(line, markup=False, soft_wrap=True)
+    console.print(f"wrote {output / 'tradeoff.csv'} and {output / 'tradeoff.png'}", markup=False)
+    return frame
+
+
 def register(app: typer.Typer) -> None:
-    @app.command("tradeoff")
-    @user_errors
-    def tradeoff(
-        meshes: List[Path] = typer.Argument(..., metavar="MESH...", help="Surfaces (tetrahedralized "
-                                            "and normalized per resolution) or tet meshes (used "
-                                            "as given, at their own scale)."),
-        output: Path = typer.Option(..., "-o", "--output", help="Output folder OUT."),
-        knobs: str = typer.Option("resolution,tol,iterations", "--knobs",
-                                  help="Knobs varied one at a time around --base-profile."),
-        profiles: str = typer.Option("fast,paper,accurate", "--profiles",
-                                     help="Profiles run as grid points."),
-        resolutions: str = typer.Option("fast,paper,fine", "--resolutions",
-                                        help="Values of the resolution knob, coarse to fine."),
-        tols: str = typer.Option("1e-4,1e-6,1e-8", "--tols", help="Values of the tol knob."),
-        iterations: str = typer.Option("5,20,100", "--iterations",
-                                       help="Values of the iterations knob (Fp budget)."),
-        base_profile: str = typer.Option("paper", "--base-profile",
-                                         help="Profile each knob varies around."),
-        reference_profile: str = typer.Option("accurate", "--reference-profile",
-                                              help="Profile the reference starts from (every "
-                                              "knob then at its finest value)."),
-        task: str = typer.Option("match", "--task", help="Optimization task: match, stand, both."),
-        sets: List[str] = typer.Option([], "--set", help="Override a setting at every grid point "
-                                       "(applied before the knob): section.field=value, e.g. "
-                                       "optimize.max_seconds=60; repeatable."),
-        material: MaterialOption = None,
-        E: EOption = None,
-        nu: NuOption = None,
-        rho: RhoOption = None,
-        fixed: FixedOption = None,
-        fix_below: FixBelowOption = None,
-    ):
-        """Run the stages over a grid of settings; write OUT/tradeoff.csv and OUT/tradeoff.png.
-
-        The finest setting is the reference; every other setting gets its wall time and the
-        error of each metric against it (docs/tradeoff.md defines the columns)."""
-        from physcomp_cli.run_cmd import parse_sets
-        from pipelines.tradeoff import TradeoffSettings, profile_placement, run_tradeoff
-
-        settings = TradeoffSettings(
-            base_profile=base_profile, reference_profile=reference_profile,
-            profiles=_items(profiles, str, "--profiles"), knobs=_items(knobs, str, "--knobs"),
-            resolutions=_items(resolutions, str, "--resolutions"),
-            tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
-            task=task, overrides=parse_sets(sets))
-        frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
-                             scene=scene_from_options(fixed, fix_below), settings=settings,
-                             progress=lambda msg: err_console.print(f"running {msg}", markup=False))
-        console.print(format_table(frame), markup=False, soft_wrap=True)
-        for line in profile_placement(frame):
-            console.print(line, markup=False, soft_wrap=True)
-        console.print(f"wrote {output / 'tradeoff.csv'} and {output / 'tradeoff.png'}", markup=False)
+    add_command(app, "tradeoff", tradeoff)

@@ -17,35 +17,25 @@ threads (at least one), so ``--jobs K`` workers do not oversubscribe the cores:
 Code that starts threads of its own (the fTetWild mesher) asks :func:`worker_threads`.
 
 The CPU count is the allocation, not the machine: ``SLURM_CPUS_PER_TASK`` when
-set, else the CPUs this process may run on (``os.sched_getaffinity``).
+set, else the CPUs this process may run on (``os.sched_getaffinity``), as the
+mesher counts them (:func:`physcomp.mesh.tetrahedralize.allocated_threads`, the one
+CPU counter).
 """
 
 from __future__ import annotations
 
 import functools
-import os
-from typing import Callable, Iterable, Iterator, Literal, Mapping, TypeVar
+import typing
+from typing import Callable, Iterable, Iterator, Literal, TypeVar
 
 from physcomp.errors import ConfigError, PhyscompError
+from physcomp.mesh.tetrahedralize import allocated_threads as available_cpus
 
 T = TypeVar("T")
 R = TypeVar("R")
 
 Backend = Literal["loky", "dask"]
-BACKENDS = ("loky", "dask")
-
-
-def available_cpus(environ: Mapping[str, str] = os.environ) -> int:
-    """CPUs of this allocation: SLURM_CPUS_PER_TASK, else the affinity mask, else cpu_count."""
-    slurm = environ.get("SLURM_CPUS_PER_TASK")
-    if slurm:
-        try:
-            return max(1, int(slurm))
-        except ValueError:
-            raise ConfigError(f"SLURM_CPUS_PER_TASK={slurm!r}: expected an integer") from None
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
+BACKENDS: tuple[str, ...] = typing.get_args(Backend)
 
 
 def threads_per_worker(jobs: int, cpus: int | None = None) -> int:

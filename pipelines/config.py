@@ -10,16 +10,18 @@ in each stage record.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from physcomp.errors import ConfigError
-from physcomp.metrics.settings import EvaluateSettings
-from physcomp.inverse import OptimizeSettings
+from physcomp.fem.linsolve import resolve_backend
 from physcomp.fem.scene import Scene
-from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
 from physcomp.fem.static import SolverSettings
+from physcomp.inverse import OptimizeSettings
 from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
+from physcomp.metrics.settings import EvaluateSettings
+from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
 
 #: The profile used when neither the command line nor the manifest names one.
 DEFAULT_PROFILE = "paper"
@@ -45,8 +47,15 @@ class PipelineSettings:
     """Gravity and attachments; manifest entries may override fields."""
 
     def __post_init__(self):
-        if not self.size_m > 0:
-            raise ValueError(f"size_m must be positive [m], got {self.size_m}")
+        check_size(self.size_m)
+
+
+def check_size(value: Any, where: str = "size_m") -> float:
+    """A normalized size [m] as a float; ConfigError unless it is a positive finite number."""
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or not 0 < value < float("inf")):
+        raise ConfigError(f"{where}: expected a positive number [m], got {value!r}")
+    return float(value)
 
 
 def _profiles() -> dict:
@@ -60,6 +69,15 @@ def _profiles() -> dict:
 def profile_names() -> list[str]:
     """The profiles of ``configs/profiles.yaml``."""
     return list(_profiles())
+
+
+def default_resolution() -> str:
+    """The mesh-resolution profile (configs/tetrahedralize.yaml) of :data:`DEFAULT_PROFILE`."""
+    resolution = (_profiles()[DEFAULT_PROFILE] or {}).get("resolution")
+    if not isinstance(resolution, str):
+        raise ConfigError(f"{config_dir() / 'profiles.yaml'}: profile {DEFAULT_PROFILE} names "
+                          "no resolution")
+    return resolution
 
 
 def load_settings(profile: str | None = None,
@@ -83,4 +101,37 @@ def load_settings(profile: str | None = None,
         data["tetrahedralize"] = replace(base, data.get("tetrahedralize"),
                                          f"profile {profile}: tetrahedralize")
     data["profile"] = profile
-    return from_mapping(PipelineSettings, data, f"profile {profile}")
+    settings = from_mapping(PipelineSettings, data, f"profile {profile}")
+    check_solver(settings.solver)
+    return settings
+
+
+def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | None = None,
+                   optimize: Mapping[str, Any] | None = None,
+                   solver: Mapping[str, Any] | None = None,
+                   where: str = "settings") -> PipelineSettings:
+    """The settings one shape is simulated, optimized and evaluated with: ``settings`` (a
+    profile with its overrides) with the shape's own ``scene`` fields (a manifest entry's
+    ``scene``; the command line's --fixed, --fix-below, --contact), ``optimize`` fields
+    (the entry's task; the command line's --task, --max-iter, ...) and ``solver`` fields
+    (the command line's --tol, --linear-solver, ...).
+
+    ``physcomp run`` (:func:`pipelines.run.entry_settings`) and the commands on one shape
+    (``physcomp simulate``, ``optimize``, ``tradeoff``) build their scene, solver and
+    optimize settings here, so a profile means the same scene everywhere.  Bad fields
+    raise ConfigError naming ``where``.
+    """
+    return dataclasses.replace(
+        settings, scene=replace(settings.scene, scene, f"{where}: scene"),
+        optimize=replace(settings.optimize, optimize, f"{where}: optimize"),
+        solver=check_solver(replace(settings.solver, solver, f"{where}: solver")))
+
+
+def check_solver(solver: SolverSettings) -> SolverSettings:
+    """``solver`` when its linear solver can run here, else a ConfigError (``cholmod``
+    without scikit-sparse installed)."""
+    try:
+        resolve_backend(solver.linear_solver)
+    except ValueError as exc:
+        raise ConfigError(f"solver.linear_solver: {exc}") from None
+    return solver

@@ -17,27 +17,25 @@ whose evaluate stage calls :func:`evaluate_entry`; pipelines.tables writes the f
 
 from __future__ import annotations
 
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from physcomp import __version__
-from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings, solve_static
+from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
+from physcomp.mesh.quality import cell_components
+from physcomp.mesh.surface import count_components
+from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               load_target_image, standability, tet_masses, von_mises_stats)
 from physcomp.metrics.render import Camera, frame_camera, render
-from physcomp.mesh.quality import cell_components
-from physcomp.fem.scene import Scene, build_constraints
-from physcomp.settings import replace, to_dict
-from physcomp.fem.static import SolverSettings, solve_static
-from physcomp.fem.stress import von_mises
-from physcomp.mesh.surface import count_components
-from physcomp.mesh.tetmesh import TetMesh
+from pipelines.provenance import provenance
+from pipelines.store import one_line
 from pipelines.tables import METRIC_COLUMNS
 
 BASELINE = "baseline"
@@ -67,30 +65,18 @@ class ShapeEvaluation:
     variants: list[VariantEvaluation]
     target_image: np.ndarray | None
     """(H, W, 3) in [0, 1], or None when the target could not be prepared."""
-    settings: dict
-    """Everything that determined the numbers (see :func:`recorded_settings`)."""
+    provenance: dict
+    """Everything that determined the numbers (:func:`recorded`)."""
 
 
-def software_versions() -> dict:
-    """Versions of physcomp and the libraries the numbers depend on."""
-    import h5py
-    import scipy
-
-    return {"physcomp": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "h5py": h5py.__version__}
-
-
-def recorded_settings(material: Material, scene: Scene, solver: SolverSettings,
-                      settings: EvaluateSettings, **more) -> dict:
-    """The JSON-safe settings stored with every result (``more``: e.g. size_m, up, paths)."""
-    return {"material": to_dict(material), "scene": to_dict(scene), "solver": to_dict(solver),
-            "evaluate": to_dict(settings), "versions": software_versions(),
-            **{k: (str(v) if isinstance(v, Path) else v) for k, v in more.items()}}
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text if isinstance(exc, PhyscompError) else f"{type(exc).__name__}: {text}"
+def recorded(material: Material, scene: Scene, solver: SolverSettings,
+             settings: EvaluateSettings, more: dict | None = None,
+             inputs: dict | None = None) -> dict:
+    """The provenance stored with every shape's results (pipelines.provenance): the
+    material, scene, solver and evaluate settings plus ``more`` (e.g. size_m, profile), and
+    the ``inputs`` {name: path}."""
+    return provenance({"material": material, "scene": scene, "solver": solver,
+                       "evaluate": settings, **(more or {})}, inputs)
 
 
 def _base_row(shape_id: str, method: str, variant: str, material: Material,
@@ -123,71 +109,93 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     target_image (H, W, 3) in [0, 1] with H = W = settings.image_size; camera from
     physcomp.metrics.render.frame_camera of the target geometry; initial_guess: (N, 3) [m]
     starting point of the free vertices (default: the rest shape; fixed vertices always
-    stay at rest).  A non-converged solve gives a failed row carrying the solver's message;
-    other errors propagate.
+    stay at rest).  A non-converged solve, a shape hanging through the ground and a
+    non-finite metric give a failed row saying so; other errors propagate.
     """
-    start = time.perf_counter()
-    timings = {}
-
-    def lap(name: str, t0: float) -> float:
-        now = time.perf_counter()
-        timings[f"{name}_s"] = now - t0
-        return now
-
-    t = start
+    clock = _Laps()
     fixed, ground = build_constraints(rest, scene, material.E, f"{shape_id}/{variant}")
     x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
     result = solve_static(rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
-    t = lap("solve", t)
+    clock.lap("solve")
+
+    def failed(error: str, converged: bool) -> VariantEvaluation:
+        return failed_variant(shape_id, method, variant, material, error,
+                              n_components=n_components, mesh=rest, wall_s=clock.total(),
+                              converged=converged)
+
     if not result.converged:
-        return failed_variant(shape_id, method, variant, material,
-                              f"static solve did not converge: {result.message}",
-                              n_components=n_components, mesh=rest,
-                              wall_s=time.perf_counter() - start, converged=False)
-    x = result.x
+        return failed(f"static solve did not converge: {result.message}", False)
+    problem = _sinks_through_ground(rest, result.x, fixed, material, settings)
+    if problem:
+        return failed(problem, True)
+    metrics, extra, arrays = _metrics(rest, result.x, material, settings, target_image, camera,
+                                      clock)
+    bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
+    if bad:
+        return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
+    row = _base_row(shape_id, method, variant, material, n_components, rest)
+    row.update(metrics, status="ok", converged=True, wall_s=clock.total())
+    extra.update(iterations=result.iterations, rel_residual=result.rel_residual,
+                 linear_solver=result.linear_solver, warm_started=x0 is not None,
+                 max_displacement_m=float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
+                 **clock.timings)
+    return VariantEvaluation(row=row, extra=extra, arrays=arrays)
+
+
+class _Laps:
+    """Wall times of the steps of one evaluation: ``timings`` {step_s: seconds}."""
+
+    def __init__(self):
+        self.start = self.last = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[f"{name}_s"] = now - self.last
+        self.last = now
+
+    def total(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, material: Material,
+                          settings: EvaluateSettings) -> str:
+    """Why a static shape x (N, 3) [m] is impossible (it hangs more than
+    ``settings.ground_tol_m`` below the ground from its attachment), or ""."""
     sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
-    if sink > settings.ground_tol_m:
-        return failed_variant(shape_id, method, variant, material,
-                              f"the static shape sinks {sink:.3g} m below the ground, hanging "
-                              f"from its {int(fixed.sum())} fixed vertices (the scene models no "
-                              f"ground contact: set scene.contact): too soft at E = {material.E:g} "
-                              "Pa for its size, or too small an attachment",
-                              n_components=n_components, mesh=rest,
-                              wall_s=time.perf_counter() - start, converged=True)
+    if sink <= settings.ground_tol_m:
+        return ""
+    return (f"the static shape sinks {sink:.3g} m below the ground, hanging from its "
+            f"{int(fixed.sum())} fixed vertices (the scene models no ground contact: set "
+            f"scene.contact): too soft at E = {material.E:g} Pa for its size, or too small an "
+            "attachment")
+
+
+def _metrics(rest: TetMesh, x: np.ndarray, material: Material, settings: EvaluateSettings,
+             target_image: np.ndarray, camera: Camera, clock: _Laps) -> tuple[dict, dict, dict]:
+    """The metrics of the static shape x (N, 3) [m] of ``rest``: (metrics.csv values,
+    further scalars, per-shape arrays), each step timed on ``clock``."""
     vm = von_mises(rest, x, material)
     stats = von_mises_stats(vm, rest.volumes())
-    t = lap("stress", t)
+    clock.lap("stress")
     stand = standability(x, rest.tets, tet_masses(rest.vertices, rest.tets, material.rho),
                          settings.contact_tol_m)
-    t = lap("standability", t)
+    clock.lap("standability")
     rgb, mask = render(x, rest.boundary_faces(), camera, settings.image_size)
     l1 = image_l1(rgb, target_image)
-    t = lap("image", t)
+    clock.lap("image")
     thresholds = settings.thresholds_kpa()
     curve = fracture_curve(vm, thresholds)
     auc = fracture_auc(curve, thresholds)
-    lap("fracture", t)
-
+    clock.lap("fracture")
     metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
                "stand_margin_m": stand["stand_margin_m"], "image_l1": l1, "fracture_auc": auc}
-    bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
-    if bad:
-        return failed_variant(shape_id, method, variant, material,
-                              f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)",
-                              n_components=n_components, mesh=rest,
-                              wall_s=time.perf_counter() - start, converged=True)
-    row = _base_row(shape_id, method, variant, material, n_components, rest)
-    row.update(metrics, status="ok", converged=True, wall_s=time.perf_counter() - start)
     extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
-             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
-             "iterations": result.iterations, "rel_residual": result.rel_residual,
-             "linear_solver": result.linear_solver, "warm_started": x0 is not None,
-             "max_displacement_m": float(np.linalg.norm(x - rest.vertices, axis=1).max()),
-             **timings}
+             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"]}
     arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
               "image": rgb, "mask": mask, "static_vertices": x,
               "support_polygon": stand["support_polygon"]}
-    return VariantEvaluation(row=row, extra=extra, arrays=arrays)
+    return metrics, extra, arrays
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None):
@@ -211,22 +219,25 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                    material: Material = Material(), scene: Scene = Scene(),
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
-                   recorded: dict | None = None) -> ShapeEvaluation:
+                   recorded_settings: dict | None = None,
+                   inputs: dict | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
     baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
     n_components: connected components of the raw output (SPEC metric 1), shared by both
-    rows.  ``recorded``: extra settings stored with the results (size_m, paths, ...).
+    rows.  ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into
+    the shape's provenance besides the settings given here.
     """
-    settings_record = recorded_settings(material, scene, solver, settings, **(recorded or {}))
+    made = recorded(material, scene, solver, settings, recorded_settings,
+                    {**(inputs or {}), "image": image_path})
     variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
     try:
         camera, target = target_view(baseline, settings, image_path)
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
-        error = f"target image: {_one_line(exc)}"
+        error = f"target image: {one_line(exc)}"
         return ShapeEvaluation(shape_id, method, [
             failed_variant(shape_id, method, v, material, error, n_components=n_components, mesh=m)
-            for v, m in variants], None, settings_record)
+            for v, m in variants], None, made)
     out = []
     for variant, mesh in variants:
         start = time.perf_counter()
@@ -242,10 +253,10 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                                         n_components=count,
                                         initial_guess=baseline.vertices if warm else None))
         except Exception as exc:
-            out.append(failed_variant(shape_id, method, variant, material, _one_line(exc),
+            out.append(failed_variant(shape_id, method, variant, material, one_line(exc),
                                       n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
-    return ShapeEvaluation(shape_id, method, out, target, settings_record)
+    return ShapeEvaluation(shape_id, method, out, target, made)
 
 
 def raw_component_count(path: Path) -> int:
@@ -260,31 +271,30 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
                    n_components: int | None = None, scene: Scene = Scene(),
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
-                   recorded: dict | None = None) -> ShapeEvaluation:
+                   recorded_settings: dict | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
     tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
     stage's count of the raw output's components, or None to count them from entry.path.
-    ``scene`` is the run's scene before the entry's overrides.
+    ``scene`` is the entry's scene (the run's with the entry's overrides:
+    pipelines.run.entry_settings).
     """
     material = entry.material
-    recorded = {"entry": {"path": str(entry.path), "image": str(entry.image or ""),
-                          "up": entry.up, "size_m": entry.size_m},
-                "tet_path": str(tet_path), "rest_path": str(rest_path or ""), **(recorded or {})}
+    more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
+    inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
     try:
-        scene = replace(scene, dict(entry.scene), f"{entry.id}: scene")
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
         baseline = read_tetmesh(tet_path)
         ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
-        error = _one_line(exc)
+        error = one_line(exc)
         return ShapeEvaluation(entry.id, entry.method, [
             failed_variant(entry.id, entry.method, v, material, error, n_components=n_components)
-            for v in variants], None, recorded_settings(material, scene, solver, settings, **recorded))
+            for v in variants], None,
+            recorded(material, scene, solver, settings, more, {**inputs, "image": entry.image}))
     return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
                           image_path=entry.image, material=material, scene=scene, solver=solver,
-                          settings=settings, recorded=recorded)
-
+                          settings=settings, recorded_settings=more, inputs=inputs)

@@ -37,12 +37,18 @@ from typing import Any, Mapping
 
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
-from physcomp.metrics.render import CameraSettings
 from physcomp.fem.scene import Scene
-from physcomp.settings import from_mapping, load_yaml, merge
+from physcomp.inverse import OptimizeSettings
+from physcomp.mesh.surface import UP_ROTATIONS
+from physcomp.metrics.render import CameraSettings
+from physcomp.settings import (check_choice, field_choices, field_default, from_mapping, load_yaml,
+                               merge)
+from pipelines.config import check_size, profile_names
 
-TASKS = ("match", "stand", "both")
-UP_AXES = ("x", "y", "z", "-x", "-y", "-z")
+#: Optimization tasks: those of :class:`physcomp.inverse.OptimizeSettings` ``task``.
+TASKS: tuple[str, ...] = field_choices(OptimizeSettings, "task")
+#: Up axes a file may have: those :data:`physcomp.mesh.surface.UP_ROTATIONS` turns to +z.
+UP_AXES: tuple[str, ...] = tuple(UP_ROTATIONS)
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 _TOP_KEYS = ("defaults", "entries", "description")
 _DEFAULT_KEYS = ("material", "size_m", "profile", "task", "up", "scene", "camera")
@@ -65,13 +71,13 @@ class Entry:
     image: Path | None = None
     """Absolute path of the target picture, or None (render the target geometry)."""
     up: str = "z"
-    """Up axis of the file: one of x y z -x -y -z."""
+    """Up axis of the file: one of :data:`UP_AXES`."""
     rotation: tuple[float, ...] | None = None
     """Euler angles [deg] about x, y, z applied after the up axis, or None."""
     material: Material = field(default_factory=Material)
     """Material of the shape (defaults merged with the entry's override)."""
-    task: str = "both"
-    """Optimization task: match | stand | both."""
+    task: str = field_default(OptimizeSettings, "task")
+    """Optimization task: one of :data:`TASKS`."""
     size_m: float | None = None
     """Longest side after normalization [m]; None: the run's ``size_m``."""
     scene: Mapping[str, Any] = field(default_factory=dict)
@@ -163,10 +169,10 @@ def _defaults(raw: Mapping, path: Path, problems: _Problems) -> dict:
     where = "defaults"
     for key in sorted(set(raw) - set(_DEFAULT_KEYS)):
         problems.add(where, f"unknown key {key!r} (known: {', '.join(_DEFAULT_KEYS)})")
-    base = {"material": Material(), "task": "both", "up": "z", "size_m": None, "scene": {}}
+    base = {k: field_default(Entry, k) for k in ("material", "task", "up", "size_m", "scene")}
     if "material" in raw:
         base["material"] = problems.check(where, load_material, raw["material"]) or Material()
-    for key, check in (("task", _task), ("up", _up), ("size_m", _size)):
+    for key, check in _FIELD_CHECKS:
         if key in raw:
             base[key] = problems.check(where, check, raw[key], key)
     if "scene" in raw:
@@ -174,11 +180,7 @@ def _defaults(raw: Mapping, path: Path, problems: _Problems) -> dict:
     if "camera" in raw:
         problems.check(where, _section, CameraSettings, raw["camera"], "camera")
     if "profile" in raw:
-        from pipelines.config import profile_names
-
-        if raw["profile"] not in profile_names():
-            problems.add(where, f"profile {raw['profile']!r} is not one of "
-                                f"{', '.join(profile_names())}")
+        problems.check(where, check_choice, raw["profile"], profile_names(), "profile")
     return base
 
 
@@ -203,7 +205,7 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
     if "material" in raw:
         material = problems.check(where, load_material, raw["material"], base["material"])
     values = {k: base[k] for k in ("task", "up", "size_m")}
-    for key, check in (("task", _task), ("up", _up), ("size_m", _size)):
+    for key, check in _FIELD_CHECKS:
         if key in raw:
             values[key] = problems.check(where, check, raw[key], key)
     rotation = problems.check(where, _rotation, raw["rotation"]) if "rotation" in raw else None
@@ -219,21 +221,15 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
 
 
 def _task(value: Any, key: str) -> str:
-    if value not in TASKS:
-        raise ConfigError(f"{key}: {value!r} is not one of {', '.join(TASKS)}")
-    return value
+    return check_choice(value, TASKS, key)
 
 
 def _up(value: Any, key: str) -> str:
-    if value not in UP_AXES:
-        raise ConfigError(f"{key}: {value!r} is not one of {', '.join(UP_AXES)}")
-    return value
+    return check_choice(value, UP_AXES, key)
 
 
-def _size(value: Any, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ConfigError(f"{key}: expected a positive number [m], got {value!r}")
-    return float(value)
+#: The fields that ``defaults`` and entries both may set, with their checks.
+_FIELD_CHECKS = (("task", _task), ("up", _up), ("size_m", check_size))
 
 
 def _rotation(value: Any) -> tuple[float, ...]:

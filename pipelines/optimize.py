@@ -6,32 +6,29 @@ OUTDIR/rest.stl     the rest shape's boundary surface
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
                     estimate of it), equilibrium solves, Newton iterations, wall time
-OUTDIR/summary.json settings, final losses, times, converged flags, versions
+OUTDIR/summary.json final losses, times, converged flags and the ``provenance`` (settings,
+                    input digests, versions, host: pipelines.provenance)
 summary.json is written last: its presence marks a complete result.
 """
 
 from __future__ import annotations
 
 import io
-import json
-import platform
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import pandas as pd
 
-from physcomp import __version__
 from physcomp.errors import InputError
-from physcomp.fem.linsolve import available_backends
 from physcomp.fem.material import Material
-from physcomp.mesh.io import read_tetmesh, write_surface, write_vtu
-from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.settings import to_dict
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
-from pipelines.store import write_text_atomic
+from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.mesh.io import ensure_folder, read_tetmesh, write_surface, write_text, write_vtu
+from pipelines.config import check_solver
+from pipelines.provenance import provenance
+from pipelines.store import to_json
 
 HISTORY_COLUMNS = ["phase", "method", "iteration", "loss", "match", "stand", "reg", "grad_norm",
                    "rms_m", "gap_m", "max_move_m", "stand_margin_m", "equilibrium_solves",
@@ -53,7 +50,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
     names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary."""
-    outdir = Path(outdir)
+    outdir = ensure_folder(outdir)
+    check_solver(solver)
     mesh = read_tetmesh(tet_path)
     target = None
     if target_path is not None:
@@ -67,14 +65,13 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
                                  gravity=scene.gravity, ground=ground, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
-    outdir.mkdir(parents=True, exist_ok=True)
     write_vtu(outdir / "rest.vtu", rest)
     write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
               point_data={"displacement": result.x_static - result.X_rest})
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
     buf = io.StringIO()
     history_frame(result.history, result.refine_history).to_csv(buf, index=False)
-    write_text_atomic(outdir / "history.csv", buf.getvalue())
+    write_text(outdir / "history.csv", buf.getvalue())
     summary = {
         **result.summary,
         "mean_von_mises_kpa": float(vm.mean() / 1e3),
@@ -83,12 +80,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
         "n_fixed": int(fixed.sum()),
-        "material": to_dict(material),
-        "scene": to_dict(scene),
-        "optimize": to_dict(settings),
-        "solver": to_dict(solver),
-        "versions": {"physcomp": __version__, "numpy": np.__version__, "python": platform.python_version(),
-                     "linear_solvers": available_backends()},
+        "provenance": provenance({"material": material, "scene": scene, "optimize": settings,
+                                  "solver": solver}, {"input": tet_path, "target": target_path}),
     }
-    write_text_atomic(outdir / "summary.json", json.dumps(summary, indent=2))
+    write_text(outdir / "summary.json", to_json(summary))
     return summary

@@ -20,7 +20,8 @@ from typing import Sequence
 
 from physcomp.errors import ConfigError, InputError
 from physcomp.fem.material import Material
-from pipelines.store import Store, StageRecord, to_json, write_text_atomic
+from physcomp.mesh.io import write_text
+from pipelines.store import Store, StageRecord, to_json
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
 
 #: The stage whose results the report collects.
@@ -103,6 +104,6 @@ def write_report(folders: Sequence[str | Path], out: str | Path, manifest=None) 
         raise InputError(folders[0], "no evaluated entry in the given folder(s)")
     out = Path(out)
     written = write_outputs(out, data)
-    write_text_atomic(out / "report.json", to_json(info))
+    write_text(out / "report.json", to_json(info))
     written["report.json"] = out / "report.json"
     return written

@@ -21,6 +21,7 @@ with small stand-in stages, :data:`STAGES` holds the real ones.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import logging
@@ -30,13 +31,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from physcomp.errors import ConfigError, PhyscompError
-from physcomp.settings import to_dict
+from physcomp.errors import ConfigError, InputError, PhyscompError
+from physcomp.mesh.io import ensure_folder, write_text
+from physcomp.settings import merge, to_dict
 from pipelines.backends import Backend, available_cpus, map_unordered
 from pipelines.manifest import Entry, Manifest
+from pipelines.provenance import describe_file, provenance
 from pipelines.sharding import Shard
-from pipelines.store import FAILED, OK, StageRecord, Store, cache_key, file_digest, to_json, \
-    write_text_atomic
+from pipelines.store import FAILED, OK, StageRecord, Store, cache_key, one_line, to_json
 
 log = logging.getLogger("physcomp.run")
 
@@ -117,10 +119,7 @@ class RunSummary:
 def _describe(value: Any, key: str = "") -> Any:
     """A JSON-safe description of an entry field for the cache key (files by content)."""
     if isinstance(value, Path) or (key == "fixed_vertices" and isinstance(value, str)):
-        try:
-            return {"file": str(value), "sha256": file_digest(value)}
-        except OSError as exc:
-            raise PhyscompError(f"{value}: cannot read ({exc.strerror})") from None
+        return describe_file(value)
     if isinstance(value, Mapping):
         return {k: _describe(v, k) for k, v in value.items()}
     return to_dict(value)
@@ -142,11 +141,6 @@ def stage_inputs(stage: Stage, entry: Entry, settings: Any,
     }
 
 
-def _error_line(stage: str, exc: BaseException) -> str:
-    message = str(exc) if isinstance(exc, PhyscompError) else f"{type(exc).__name__}: {exc}"
-    return f"{stage}: {message.splitlines()[0] if message else type(exc).__name__}"
-
-
 def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Path,
               selected: frozenset[str] | None = None, force: bool = False) -> EntryOutcome:
     """Run (or reuse) every stage of one entry; never raises for a stage's failure.
@@ -155,53 +149,58 @@ def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Pat
     their record is ok and current.
     """
     store = Store(root)
-    write_text_atomic(store.entry_dir(entry.id) / "entry.json", to_json(to_dict(entry)))
+    write_text(store.entry_dir(entry.id) / "entry.json", to_json(to_dict(entry)))
     done: dict[str, StageRecord] = {}
     outcome = EntryOutcome(entry.id, {})
     for stage in stages:
         chosen = selected is None or stage.name in selected
-        missing = [n for n in stage.needs if n not in done or not done[n].ok]
-        upstream = {n: done[n] for n in (*stage.needs, *stage.uses) if n in done}
-        if missing:
-            if chosen:
-                cause = done[missing[0]].error if missing[0] in done else \
-                    f"{missing[0]}: not run (no current result; add it to --stages)"
-                done[stage.name] = store.fail(StageRecord(entry.id, stage.name, FAILED, "",
-                                                          error=cause))
-                outcome.stages[stage.name] = BLOCKED
-                outcome.errors[stage.name] = cause
-            else:
-                outcome.stages[stage.name] = NOT_SELECTED
+        status, record = _stage_outcome(stage, entry, settings, store, done, chosen=chosen,
+                                        force=force and chosen)
+        outcome.stages[stage.name] = status
+        if record is None:
             continue
-        try:
-            inputs = stage_inputs(stage, entry, settings, upstream)
-        except PhyscompError as exc:
-            inputs, key, input_error = {}, "", exc
-        else:
-            key, input_error = cache_key(inputs), None
-        old = store.load(entry.id, stage.name)
-        if old is not None and old.ok and old.key == key and input_error is None and \
-                not (force and chosen):
-            done[stage.name] = old
-            outcome.stages[stage.name] = CACHED
-            continue
-        if not chosen:
-            outcome.stages[stage.name] = NOT_SELECTED
-            continue
-        record = _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error)
         done[stage.name] = record
-        outcome.stages[stage.name] = RAN if record.ok else FAILED_NOW
-        outcome.wall_s[stage.name] = record.wall_s
-        if not record.ok:
+        if status in (RAN, FAILED_NOW):
+            outcome.wall_s[stage.name] = record.wall_s
+        if status in (FAILED_NOW, BLOCKED):
             outcome.errors[stage.name] = record.error
+        if status == FAILED_NOW:
             outcome.tracebacks[stage.name] = record.traceback
     return outcome
+
+
+def _stage_outcome(stage: Stage, entry: Entry, settings: Any, store: Store,
+                   done: Mapping[str, StageRecord], *, chosen: bool,
+                   force: bool) -> tuple[str, StageRecord | None]:
+    """One stage of one entry after the stages in ``done``: its outcome (ok, cached, failed,
+    blocked, not run) and its record (None when it has none in this run)."""
+    missing = [n for n in stage.needs if n not in done or not done[n].ok]
+    if missing:
+        if not chosen:
+            return NOT_SELECTED, None
+        cause = done[missing[0]].error if missing[0] in done else \
+            f"{missing[0]}: not run (no current result; add it to --stages)"
+        return BLOCKED, store.fail(StageRecord(entry.id, stage.name, FAILED, "", error=cause))
+    upstream = {n: done[n] for n in (*stage.needs, *stage.uses) if n in done}
+    try:
+        inputs = stage_inputs(stage, entry, settings, upstream)
+    except PhyscompError as exc:
+        inputs, key, input_error = {}, "", exc
+    else:
+        key, input_error = cache_key(inputs), None
+    old = store.load(entry.id, stage.name)
+    if old is not None and old.ok and old.key == key and input_error is None and not force:
+        return CACHED, old
+    if not chosen:
+        return NOT_SELECTED, None
+    record = _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error)
+    return (RAN if record.ok else FAILED_NOW), record
 
 
 def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error) -> StageRecord:
     base = StageRecord(entry.id, stage.name, FAILED, key, inputs=inputs)
     if input_error is not None:
-        return store.fail(dataclasses.replace(base, error=_error_line(stage.name, input_error)))
+        return store.fail(dataclasses.replace(base, error=f"{stage.name}: {one_line(input_error)}"))
     start = time.perf_counter()
     with store.workdir(entry.id, stage.name) as tmp:
         try:
@@ -210,7 +209,7 @@ def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error
             # A PhyscompError is the user-facing kind: its message says it all.
             trace = "" if isinstance(exc, PhyscompError) else traceback.format_exc()
             return store.fail(dataclasses.replace(
-                base, error=_error_line(stage.name, exc), traceback=trace,
+                base, error=f"{stage.name}: {one_line(exc)}", traceback=trace,
                 wall_s=time.perf_counter() - start))
         return store.commit(dataclasses.replace(
             base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start), tmp)
@@ -226,6 +225,17 @@ def dispatch_order(entries: Sequence) -> list:
         except OSError:
             return 0
     return sorted(entries, key=size, reverse=True)
+
+
+def run_settings(manifest: Manifest, profile: str | None = None,
+                 overrides: Mapping[str, Any] | None = None):
+    """The settings of a run of ``manifest``: the profile (``profile``, else the manifest's,
+    else the default), the manifest's run-level ``defaults`` (size_m, camera), then
+    ``overrides`` (the command line's ``--set``)."""
+    from pipelines.config import load_settings
+
+    return load_settings(profile or manifest.profile,
+                         merge(manifest.settings_overrides, overrides or {}))
 
 
 def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
@@ -244,19 +254,13 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
     stages = tuple(STAGES if stages is None else stages)
     names = [s.name for s in stages]
     if selected:
-        unknown = sorted(set(selected) - set(names))
-        if unknown:
-            raise ConfigError(f"--stages {', '.join(unknown)}: unknown (known: {', '.join(names)})")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+        check_stages(selected, names)
+    out = ensure_folder(out)
     label = f"-{shard.label}" if shard.label else ""
     log_path = out / f"run{label}.log"
     entries = shard.select(manifest.entries)
-    handler = logging.FileHandler(log_path)
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
-    log.addHandler(handler)
-    log.setLevel(logging.INFO)
-    try:
+    written = None
+    with _logging_to(log_path):
         started = time.time()
         log.info("run %s: %d of %d entries (shard %d/%d), backend %s, jobs %d, %d cpus, into %s",
                  manifest.path, len(entries), len(manifest.entries), shard.index, shard.count,
@@ -270,27 +274,45 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
             outcomes.append(outcome)
             if progress is not None:
                 progress(outcome)
-        failed = sum(o.failed for o in outcomes)
-        log.info("done: %d entries, %d failed, %.1f s", len(outcomes), failed,
-                 time.time() - started)
-        write_text_atomic(out / f"run{label}.json", to_json({
+        log.info("done: %d entries, %d failed, %.1f s", len(outcomes),
+                 sum(o.failed for o in outcomes), time.time() - started)
+        write_text(out / f"run{label}.json", to_json({
             "manifest": str(manifest.path), "shard": [shard.index, shard.count],
             "backend": backend, "jobs": jobs, "stages": list(selected or names),
-            "settings": to_dict(settings), "started_at": started, "finished_at": time.time(),
+            "started_at": started, "finished_at": time.time(),
             "entries": {o.entry_id: o.stages for o in outcomes},
-        }))
-        written = None
-        last_ran = not selected or names[-1] in selected
-        if report and shard.count == 1 and last_ran:
+            "provenance": provenance({"pipeline": settings}, {"manifest": manifest.path})}))
+        if report and shard.count == 1 and (not selected or names[-1] in selected):
             from pipelines.report import write_report
 
             written = write_report([out], out)
             log.info("report written: %s", ", ".join(sorted(written)))
+    return RunSummary(out, shard, tuple(sorted(outcomes, key=lambda o: o.entry_id)), log_path,
+                      written)
+
+
+def check_stages(selected: Sequence[str], names: Sequence[str]) -> None:
+    """ConfigError unless every name in ``selected`` is a stage of ``names``."""
+    unknown = sorted(set(selected) - set(names))
+    if unknown:
+        raise ConfigError(f"--stages {', '.join(unknown)}: unknown (known: {', '.join(names)})")
+
+
+@contextlib.contextmanager
+def _logging_to(path: Path):
+    """The run log :data:`log` also written to ``path`` inside the block."""
+    try:
+        handler = logging.FileHandler(path)
+    except OSError as exc:
+        raise InputError(path, f"cannot write the run log ({exc.strerror or exc})") from None
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    try:
+        yield
     finally:
         log.removeHandler(handler)
         handler.close()
-    return RunSummary(out, shard, tuple(sorted(outcomes, key=lambda o: o.entry_id)), log_path,
-                      written)
 
 
 def _log_outcome(outcome: EntryOutcome) -> None:
@@ -313,11 +335,13 @@ def entry_size(entry: Entry, settings: Any) -> float:
     return entry.size_m if entry.size_m is not None else settings.size_m
 
 
-def entry_scene(entry: Entry, settings: Any):
-    """The run's Scene with the entry's overrides."""
-    from physcomp.settings import replace
+def entry_settings(entry: Entry, settings: Any):
+    """The run's settings for one entry: its scene overrides and its task applied
+    (:func:`pipelines.config.shape_settings`, as the single-shape commands do)."""
+    from pipelines.config import shape_settings
 
-    return replace(settings.scene, dict(entry.scene), f"{entry.id}: scene")
+    return shape_settings(settings, scene=entry.scene, optimize={"task": entry.task},
+                          where=entry.id)
 
 
 def _rotated_input(entry: Entry, folder: Path) -> Path:
@@ -359,10 +383,9 @@ def _optimize(call: StageCall) -> dict:
     """The rest shape for the entry's task; the target is the tetrahedralized baseline."""
     from pipelines.optimize import optimize_file
 
-    entry, s = call.entry, call.settings
+    s = entry_settings(call.entry, call.settings)
     return optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
-                         material=entry.material, scene=entry_scene(entry, s),
-                         settings=dataclasses.replace(s.optimize, task=entry.task),
+                         material=call.entry.material, scene=s.scene, settings=s.optimize,
                          solver=s.solver)
 
 
@@ -371,15 +394,16 @@ def _evaluate(call: StageCall) -> dict:
     from pipelines.evaluate import OURS, evaluate_entry, failed_variant
     from pipelines.tables import from_evaluations, write_metrics_h5
 
-    entry, s = call.entry, call.settings
+    entry, s = call.entry, entry_settings(call.entry, call.settings)
     n_components = call.upstream["tetrahedralize"].result["n_components"]
     optimized = call.upstream.get("optimize")
     rest = call.upstream_dir("optimize") / "rest.vtu" if optimized and optimized.ok else None
     shape = evaluate_entry(entry, call.upstream_dir("tetrahedralize") / "mesh.vtu",
                            rest_path=rest, n_components=n_components, scene=s.scene,
                            solver=s.solver, settings=s.evaluate,
-                           recorded={"profile": s.profile, "size_m": entry_size(entry, s),
-                                     "pipeline": to_dict(s)})
+                           recorded_settings={"profile": s.profile,
+                                              "size_m": entry_size(entry, s),
+                                              "pipeline": s})
     if optimized is not None and not optimized.ok:
         shape.variants.append(failed_variant(entry.id, entry.method, OURS, entry.material,
                                              optimized.error, n_components=n_components))

@@ -2,21 +2,20 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from physcomp import __version__
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
-from physcomp.mesh.io import read_tetmesh, write_vtu
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.settings import to_dict
 from physcomp.fem.static import SolverSettings, StaticResult, solve_static
 from physcomp.fem.stress import von_mises
+from physcomp.mesh.io import ensure_folder, read_tetmesh, write_text, write_vtu
 from physcomp.mesh.tetmesh import TetMesh
-from pipelines.store import write_text_atomic
+from pipelines.config import check_solver
+from pipelines.provenance import provenance
+from pipelines.store import to_json
 
 
 def static_summary(mesh: TetMesh, res: StaticResult, vm: np.ndarray, fixed: np.ndarray) -> dict:
@@ -44,9 +43,11 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
                   scene: Scene = Scene(), solver: SolverSettings = SolverSettings()) -> dict:
     """Solve the static equilibrium of ``tet_path`` (its coordinates as given: no rescaling)
     and write ``out_vtu`` with ``von_mises`` [Pa] cell data and ``displacement`` [m] point data,
-    plus a sidecar JSON.  A solve that does not converge raises NotConvergedError (exit code 3)
-    and writes nothing.
+    plus a sidecar JSON (the returned summary with its ``provenance``).  A solve that does not
+    converge raises NotConvergedError (exit code 3) and writes nothing.
     """
+    check_solver(solver)
+    ensure_folder(Path(out_vtu).parent)
     mesh = read_tetmesh(tet_path)
     fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
     res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
@@ -56,9 +57,9 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
                                 "the material may be too soft to hold its own weight")
     vm = von_mises(mesh, res.x, material)
     summary = static_summary(mesh, res, vm, fixed)
-    summary.update(input=str(tet_path), physcomp_version=__version__,
-                   material=to_dict(material), scene=to_dict(scene), solver=to_dict(solver))
+    summary.update(input=str(tet_path), provenance=provenance(
+        {"material": material, "scene": scene, "solver": solver}, {"input": tet_path}))
     write_vtu(out_vtu, mesh.with_vertices(res.x), cell_data={"von_mises": vm},
               point_data={"displacement": res.x - mesh.vertices})
-    write_text_atomic(Path(out_vtu).with_suffix(".json"), json.dumps(summary, indent=2))
+    write_text(Path(out_vtu).with_suffix(".json"), to_json(summary))
     return summary

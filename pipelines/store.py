@@ -7,9 +7,10 @@ Layout under the run folder ``OUT``::
 
 A stage writes into a temporary folder beside its final one; :meth:`Store.commit`
 moves the folder into place with ``os.replace`` and then writes the record
-(itself through a temporary file and ``os.replace``).  The record is the commit
-point: a run killed at any moment leaves either a complete, recorded result or
-none, never a half-written file that a later run would trust.
+(itself through :func:`physcomp.mesh.io.atomic_output`: a temporary file, fsync,
+``os.replace``).  The record is the commit point: a run killed at any moment
+leaves either a complete, recorded result or none, never a half-written file
+that a later run would trust.
 
 A record's ``key`` is the SHA-256 of everything that determines the result (the
 content of the input files and the settings that affect the stage, see
@@ -34,6 +35,9 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
+
+from physcomp.errors import PhyscompError
+from physcomp.mesh.io import ensure_folder, write_text
 
 OK = "ok"
 FAILED = "failed"
@@ -75,26 +79,18 @@ def to_json(data: Any) -> str:
     return json.dumps(data, sort_keys=True, indent=1, default=_json_default)
 
 
+def one_line(exc: BaseException) -> str:
+    """An exception as results record it: a PhyscompError's message (it names the file and
+    the problem), another exception's type and message; white space folded to one line."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, PhyscompError):
+        return text or type(exc).__name__
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
 def cache_key(payload: Any) -> str:
     """SHA-256 of the canonical JSON of ``payload`` (file digests, settings, stage name)."""
     return hashlib.sha256(to_json(payload).encode()).hexdigest()
-
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 @dataclass(frozen=True)
@@ -151,8 +147,7 @@ class Store:
         Commit it with :meth:`commit` inside the ``with`` block.  Leftovers of a
         killed run (an entry is only ever run by one process at a time) are removed.
         """
-        parent = self.entry_dir(entry_id)
-        parent.mkdir(parents=True, exist_ok=True)
+        parent = ensure_folder(self.entry_dir(entry_id))
         for stale in (*parent.glob(f".{stage}.*.tmp"), *parent.glob(f".{stage}.*.old")):
             shutil.rmtree(stale, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{stage}.", suffix=".tmp"))
@@ -191,8 +186,8 @@ class Store:
 
     def _write(self, record: StageRecord) -> StageRecord:
         record = dataclasses.replace(record, finished_at=time.time())
-        write_text_atomic(self.record_path(record.entry_id, record.stage),
-                          to_json(dataclasses.asdict(record)))
+        write_text(self.record_path(record.entry_id, record.stage),
+                   to_json(dataclasses.asdict(record)))
         return record
 
 

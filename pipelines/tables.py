@@ -7,9 +7,11 @@ or from metrics.h5 files read back (:func:`read_metrics_h5`, merged over shards 
 through :func:`write_outputs`.  Every file is written to a temporary name beside its final
 one and moved into place with ``os.replace``.
 
-metrics.h5 layout (``format = "physcomp-metrics"``, ``format_version = 1``)::
+metrics.h5 layout (``format = "physcomp-metrics"``, ``format_version = 2``)::
 
-    /<shape_id>/                 attrs: method, settings (JSON of everything that was used)
+    /<shape_id>/                 attrs: method, provenance (JSON of pipelines.provenance:
+                                 settings, input digests, versions, host; format 1 named it
+                                 ``settings`` and held the settings and versions)
     /<shape_id>/target_image     (H, W, 3) uint8, the image both variants are compared with
     /<shape_id>/<variant>/       attrs: every metrics.csv column that has a value, plus
                                  vw_mean/max von Mises [kPa], com_m, iterations, rel_residual,
@@ -28,8 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from physcomp.mesh.io import atomic_output
-from pipelines.store import write_text_atomic
+from physcomp.mesh.io import atomic_output, write_text
 
 #: The metrics.csv columns of SPEC section 5, in order.
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
@@ -49,7 +50,7 @@ TABLE_COLUMNS = (("#CC ↓", "n_components", "{:.2f}"),
 
 VARIANT_ORDER = ("baseline", "ours")
 H5_FORMAT = "physcomp-metrics"
-H5_VERSION = 1
+H5_VERSION = 2
 
 
 @dataclass(eq=False)
@@ -64,8 +65,9 @@ class MetricsData:
     """(shape_id, variant) -> further scalars (vw-mean/max stress, timings, ...)."""
     targets: dict = field(default_factory=dict)
     """shape_id -> target image (H, W, 3) in [0, 1]."""
-    settings: dict = field(default_factory=dict)
-    """shape_id -> the JSON-safe settings its numbers were computed with."""
+    provenance: dict = field(default_factory=dict)
+    """shape_id -> the provenance of its numbers (pipelines.provenance: settings, inputs,
+    versions, host)."""
 
 
 def metrics_frame(rows: list[dict]) -> pd.DataFrame:
@@ -78,7 +80,7 @@ def from_evaluations(evaluations) -> MetricsData:
     """MetricsData of pipelines.evaluate.ShapeEvaluation objects."""
     rows, data = [], MetricsData(frame=metrics_frame([]))
     for shape in evaluations:
-        data.settings[shape.shape_id] = shape.settings
+        data.provenance[shape.shape_id] = shape.provenance
         if shape.target_image is not None:
             data.targets[shape.shape_id] = shape.target_image
         for v in shape.variants:
@@ -102,7 +104,7 @@ def merge(parts: list[MetricsData]) -> MetricsData:
             raise ValueError(f"shape ids evaluated twice: {', '.join(sorted(dup))}")
         seen |= ids
         frames.append(part.frame)
-        for name in ("arrays", "extra", "targets", "settings"):
+        for name in ("arrays", "extra", "targets", "provenance"):
             getattr(out, name).update(getattr(part, name))
     if frames:
         out.frame = pd.concat(frames, ignore_index=True)
@@ -138,7 +140,7 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
             sid, variant = row["shape_id"], row["variant"]
             shape = f[sid] if sid in f else f.create_group(sid, track_order=True)
             shape.attrs["method"] = row["method"]
-            shape.attrs["settings"] = json.dumps(data.settings.get(sid, {}), sort_keys=True)
+            shape.attrs["provenance"] = json.dumps(data.provenance.get(sid, {}), sort_keys=True)
             if sid in data.targets and "target_image" not in shape:
                 shape.create_dataset("target_image", data=_to_uint8(data.targets[sid]),
                                      compression="gzip")
@@ -168,7 +170,8 @@ def read_metrics_h5(path: str | Path) -> MetricsData:
         if f.attrs.get("format") != H5_FORMAT:
             raise InputError(path, f"not a physcomp metrics file (format attribute != {H5_FORMAT})")
         for sid, shape in f.items():
-            data.settings[sid] = json.loads(shape.attrs["settings"])
+            data.provenance[sid] = json.loads(shape.attrs.get("provenance")
+                                              or shape.attrs.get("settings", "{}"))
             if "target_image" in shape:
                 data.targets[sid] = shape["target_image"][()] / 255.0
             for variant, group in shape.items():
@@ -187,7 +190,7 @@ def read_metrics_h5(path: str | Path) -> MetricsData:
 # --- CSV and the Table-1 summaries ----------------------------------------------------------------
 
 def _write_csv(path: Path, frame: pd.DataFrame) -> None:
-    write_text_atomic(path, frame.to_csv(index=False, na_rep=""))
+    write_text(path, frame.to_csv(index=False, na_rep=""))
 
 
 def summarize(frame: pd.DataFrame) -> pd.DataFrame:
@@ -382,8 +385,8 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
     _write_csv(out / "metrics.csv", data.frame)
     summary = summarize(data.frame)
     _write_csv(out / "summary.csv", summary)
-    write_text_atomic(out / "summary.md", summary_markdown(summary))
-    write_text_atomic(out / "summary.tex", summary_latex(summary))
+    write_text(out / "summary.md", summary_markdown(summary))
+    write_text(out / "summary.tex", summary_latex(summary))
     curves = fracture_curves_frame(data)
     _write_csv(out / "fracture_curves.csv", curves)
     plot_fracture_curves(curves, out / "fracture_curves.png",

@@ -1,36 +1,30 @@
 """The tetrahedralize stage over files: INPUT (surface or tet mesh) -> OUT.vtu + OUT.json.
 
 The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
-done: input path and sha256, the raw component count ``n_components`` (SPEC 4.1),
-counts, min dihedral angle, volume, settings, options, timings and versions.
+done: the input, the raw component count ``n_components`` (SPEC 4.1), counts, min
+dihedral angle, volume, what the mesher did, timings and the ``provenance``
+(:func:`pipelines.provenance.provenance`: settings and options, the input's
+sha256, versions, host).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-import physcomp
-from physcomp.mesh import io as mesh_io
 from physcomp.errors import InputError, MeshingError
+from physcomp.mesh import io as mesh_io
 from physcomp.mesh.quality import cell_components, min_dihedral_deg
-from physcomp.settings import to_dict
-from physcomp.mesh.surface import count_components
+from physcomp.mesh.surface import count_components, up_rotation
+from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
                                           tetrahedralize_surface)
-
-
-def sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+from pipelines.config import check_size
+from pipelines.provenance import provenance
+from pipelines.store import to_json
 
 
 def sidecar_path(out_vtu: str | Path) -> Path:
@@ -56,67 +50,84 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     path = Path(input_path)
     if not path.is_file():
         raise InputError(path, "no such file")
-    kind = mesh_io.mesh_kind(path)
-    if kind == "surface":
-        vertices, faces = mesh_io.read_surface(path)
-        n_components = count_components(vertices, faces)
-        counts = {"input_vertices": len(vertices), "input_faces": len(faces)}
-    else:
-        tet_in = mesh_io.read_tetmesh(path)
-        n_components = cell_components(tet_in.tets, tet_in.n_vertices)[0]
-        counts = {"input_vertices": tet_in.n_vertices, "input_tets": tet_in.n_tets}
+    up_rotation(up)            # an unknown axis is a ConfigError before any work
+    if normalize:
+        check_size(size_m)
+    mesh_io.ensure_folder(Path(out_vtu).parent)
+    source = read_input(path)
     t_read = time.perf_counter() - t0
     options = dict(up=up, normalize=normalize, size_m=size_m,
                    keep_all_components=keep_all_components, flatten_base=flatten_base)
+    mesh, info = _mesh_input(path, source, settings, options)
+    timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
+                                                                 "mesher_cpu_s") if k in info}}
+    record = {
+        "input": str(path),
+        "input_kind": source.kind,
+        "output": str(out_vtu),
+        "n_components": source.n_components,
+        **source.counts,
+        **mesh_figures(mesh),
+        "mesher": info,
+        "timings_s": timings,
+        "provenance": provenance({"tetrahedralize": settings, "options": options},
+                                 {"input": path}),
+    }
+    mesh_io.write_vtu(out_vtu, mesh)
+    timings["total"] = time.perf_counter() - t0
+    mesh_io.write_text(sidecar_path(out_vtu), to_json(record))
+    return record
+
+
+@dataclass(frozen=True, eq=False)
+class InputMesh:
+    """A file read for the tetrahedralize stage."""
+
+    kind: str
+    """"surface" or "tets"."""
+    surface: tuple[np.ndarray, np.ndarray] | None
+    """(V (N, 3), F (M, 3)) of a surface file, welded; None for a tet mesh."""
+    tets: TetMesh | None
+    """The tet mesh of a tet-mesh file; None for a surface."""
+    n_components: int
+    """Connected components of the raw input (SPEC metric 1)."""
+    counts: dict
+    """input_vertices and input_faces or input_tets."""
+
+
+def read_input(path: Path) -> InputMesh:
+    """Read a surface or tet-mesh file and count its pieces."""
+    if mesh_io.mesh_kind(path) == "surface":
+        vertices, faces = mesh_io.read_surface(path)
+        return InputMesh("surface", (vertices, faces), None, int(count_components(vertices, faces)),
+                         {"input_vertices": len(vertices), "input_faces": len(faces)})
+    mesh = mesh_io.read_tetmesh(path)
+    return InputMesh("tets", None, mesh, int(cell_components(mesh.tets, mesh.n_vertices)[0]),
+                     {"input_vertices": mesh.n_vertices, "input_tets": mesh.n_tets})
+
+
+def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
+                options: dict) -> tuple[TetMesh, dict]:
+    """The stage's tet mesh of ``source`` and what the mesher did: a tet mesh is passed
+    through unless its base is flattened, anything else is meshed by fTetWild."""
     try:
-        if kind == "tets" and flatten_base is None:
-            mesh = prepare_tetmesh(tet_in, up=up, normalize=normalize, size_m=size_m,
-                                   keep_all_components=keep_all_components)
-            info = {"remeshed": False}
-        else:
-            if kind == "tets":
-                vertices, faces = tet_in.vertices, tet_in.boundary_faces()
-            mesh, info = tetrahedralize_surface(vertices, faces, settings, **options)
-            info["remeshed"] = True
+        if source.kind == "tets" and options["flatten_base"] is None:
+            mesh = prepare_tetmesh(source.tets, **{k: options[k] for k in (
+                "up", "normalize", "size_m", "keep_all_components")})
+            return mesh, {"remeshed": False}
+        vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
+        mesh, info = tetrahedralize_surface(vertices, faces, settings, **options)
+        return mesh, {**info, "remeshed": True}
     except ValueError as exc:  # geometric impossibilities of the input (zero extent, ...)
         raise InputError(path, str(exc)) from None
     except MeshingError as exc:
         raise MeshingError(f"{path}: {exc}") from None
 
-    timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
-                                                                 "mesher_cpu_s") if k in info}}
+
+def mesh_figures(mesh: TetMesh) -> dict:
+    """Counts, quality and size of a tet mesh, as recorded in the sidecar."""
     volumes = mesh.volumes()
-    record = {
-        "input": str(path),
-        "input_sha256": sha256(path),
-        "input_kind": kind,
-        "output": str(out_vtu),
-        "n_components": int(n_components),
-        **{k: int(v) for k, v in counts.items()},
-        "n_vertices": mesh.n_vertices,
-        "n_tets": mesh.n_tets,
-        "min_dihedral_deg": min_dihedral_deg(mesh.vertices, mesh.tets),
-        "volume_m3": float(volumes.sum()),
-        "min_tet_volume_m3": float(volumes.min()),
-        "bbox_extent_m": np.ptp(mesh.vertices, axis=0).tolist(),
-        "options": options,
-        "settings": to_dict(settings),
-        "mesher": info,
-        "timings_s": timings,
-        "physcomp_version": physcomp.__version__,
-        "pytetwild_version": _pytetwild_version(),
-    }
-    mesh_io.write_vtu(out_vtu, mesh)
-    timings["total"] = time.perf_counter() - t0
-    with mesh_io.atomic_output(sidecar_path(out_vtu)) as tmp:
-        tmp.write_text(json.dumps(record, indent=2) + "\n")
-    return record
-
-
-def _pytetwild_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("pytetwild")
-    except PackageNotFoundError:
-        return "unknown"
+    return {"n_vertices": mesh.n_vertices, "n_tets": mesh.n_tets,
+            "min_dihedral_deg": min_dihedral_deg(mesh.vertices, mesh.tets),
+            "volume_m3": float(volumes.sum()), "min_tet_volume_m3": float(volumes.min()),
+            "bbox_extent_m": np.ptp(mesh.vertices, axis=0).tolist()}

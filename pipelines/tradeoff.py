@@ -37,26 +37,30 @@ of its mesh is at least as fast and at least as accurate in every metric of
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
 
 from physcomp.errors import ConfigError, InputError, PhyscompError
 from physcomp.fem.material import Material
-from physcomp.mesh.io import mesh_kind, read_tetmesh
+from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.quality import distances_to_surface, sample_surface
-from physcomp.fem.scene import Scene
-from physcomp.settings import merge, replace, to_dict
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
-from pipelines.config import PipelineSettings, load_settings
+from physcomp.settings import check_choice, merge, to_dict
+from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, load_settings, profile_names,
+                              shape_settings)
 from pipelines.evaluate import BASELINE, OURS, evaluate_shape
+from pipelines.manifest import TASKS
 from pipelines.optimize import optimize_file
+from pipelines.provenance import provenance
+from pipelines.store import one_line, to_json
 from pipelines.tetrahedralize import tetrahedralize_file
 
 #: The knobs a grid varies (see :func:`_knob_overrides` for the setting each one sets).
@@ -80,15 +84,15 @@ PARETO_COLUMNS = ("baseline_shape_err_m", "ours_shape_err_m", "ours_stress_rel_e
 class TradeoffSettings:
     """The grid of settings and how errors are measured."""
 
-    base_profile: str = "paper"
+    base_profile: str = DEFAULT_PROFILE
     """Profile whose settings each knob varies around (configs/profiles.yaml)."""
     reference_profile: str = "accurate"
     """Profile the reference starts from before every knob is set to its finest value."""
-    profiles: tuple[str, ...] = ("fast", "paper", "accurate")
-    """Named profiles run as grid points."""
+    profiles: tuple[str, ...] = field(default_factory=lambda: tuple(profile_names()))
+    """Named profiles run as grid points (default: every profile of configs/profiles.yaml)."""
     knobs: tuple[str, ...] = KNOBS
-    """Knobs varied one at a time (subset of resolution, tol, iterations)."""
-    resolutions: tuple[str, ...] = ("fast", "paper", "fine")
+    """Knobs varied one at a time around base_profile."""
+    resolutions: tuple[str, ...] = PROFILES
     """Values of the resolution knob, coarse to fine (configs/tetrahedralize.yaml)."""
     tols: tuple[float, ...] = (1e-4, 1e-6, 1e-8)
     """Values of the Newton tolerance knob (relative to the gravity force) [-]."""
@@ -115,8 +119,7 @@ class TradeoffSettings:
                 raise ConfigError(f"tradeoff: knob {knob} has no values")
         if any(t <= 0 for t in self.tols) or any(i < 0 for i in self.iterations):
             raise ConfigError("tradeoff: tol values must be > 0 and iterations >= 0")
-        if self.task not in ("match", "stand", "both"):
-            raise ConfigError(f"tradeoff: task {self.task!r} is not one of match, stand, both")
+        check_choice(self.task, TASKS, "tradeoff: task")
 
 
 @dataclass(frozen=True)
@@ -187,6 +190,17 @@ def build_grid(ts: TradeoffSettings, tet_input: bool) -> list[GridPoint]:
     return list(points.values())
 
 
+def mesh_grid(path: Path, ts: TradeoffSettings,
+              scene: Mapping[str, Any] | None = None) -> list[GridPoint]:
+    """The grid points of the mesh at ``path`` (:func:`build_grid`) with the ``scene``
+    overrides and the task applied to each point's settings as ``physcomp run`` and
+    ``physcomp optimize`` apply them (pipelines.config.shape_settings); bad overrides are a
+    ConfigError."""
+    return [dataclasses.replace(p, settings=shape_settings(
+        p.settings, scene=scene, optimize={"task": ts.task}, where=f"tradeoff {p.labels[0]}"))
+        for p in build_grid(ts, mesh_kind(path) == "tets")]
+
+
 def _settings_key(settings: PipelineSettings, tet_input: bool) -> str:
     data = to_dict(settings)
     data.pop("profile")
@@ -214,18 +228,18 @@ def _slug(text: str) -> str:
 
 
 def _evaluate_point(mesh_id: str, tet_path: Path, workdir: Path, point: GridPoint,
-                    material: Material, scene: Scene, ts: TradeoffSettings) -> dict:
+                    material: Material) -> dict:
     """Optimize and evaluate one grid point; returns the raw row plus the static surfaces."""
     s = point.settings
     outdir = workdir / _slug(point.labels[0])
     t0 = time.perf_counter()
-    summary = optimize_file(tet_path, outdir, material=material, scene=scene,
-                            settings=replace(s.optimize, {"task": ts.task}), solver=s.solver)
+    summary = optimize_file(tet_path, outdir, material=material, scene=s.scene,
+                            settings=s.optimize, solver=s.solver)
     t_opt = time.perf_counter() - t0
     baseline, ours = read_tetmesh(tet_path), read_tetmesh(outdir / "rest.vtu")
     t0 = time.perf_counter()
     shape = evaluate_shape(mesh_id, "tradeoff", baseline, ours=ours, material=material,
-                           scene=scene, solver=s.solver, settings=s.evaluate)
+                           scene=s.scene, solver=s.solver, settings=s.evaluate)
     t_eval = time.perf_counter() - t0
     row = {"optimize_s": t_opt, "evaluate_s": t_eval, "opt_rms_m": summary["final_rms_m"],
            "newton_iterations": summary["newton_iterations"]}
@@ -242,8 +256,8 @@ def _evaluate_point(mesh_id: str, tet_path: Path, workdir: Path, point: GridPoin
     return {"row": row, "surfaces": surfaces}
 
 
-class _PointFailed(Exception):
-    pass
+class _PointFailed(PhyscompError):
+    """A grid point whose evaluation failed (the message holds the rows' errors)."""
 
 
 def _errors(point: dict, ref: dict, ts: TradeoffSettings) -> dict:
@@ -275,59 +289,68 @@ def _prepare_mesh(path: Path, workdir: Path, point: GridPoint, cache: dict) -> t
 
 
 def run_mesh(path: str | Path, outdir: str | Path, *, material: Material = Material(),
-             scene: Scene = Scene(), settings: TradeoffSettings = TradeoffSettings(),
-             mesh_id: str | None = None,
+             scene: Mapping[str, Any] | None = None,
+             settings: TradeoffSettings = TradeoffSettings(), mesh_id: str | None = None,
              progress: Callable[[str], None] | None = None) -> pd.DataFrame:
     """The tradeoff rows of one mesh (columns :data:`COLUMNS`); work files under outdir/<id>/.
 
     A surface is tetrahedralized at each resolution (normalized to the profile's size_m);
-    a tet mesh is used at its own coordinates.  A grid point that fails (no convergence,
-    mesher failure) gives a ``failed`` row with its error and empty metric cells; a failed
-    reference leaves every error cell empty.
+    a tet mesh is used at its own coordinates.  ``scene``: overrides of each grid point's
+    Scene (its profile's).  A grid point that fails (no convergence, mesher failure) gives a
+    ``failed`` row with its error and empty metric cells; a failed reference leaves every
+    error cell empty.
     """
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file")
     mesh_id = mesh_id or path.stem
-    workdir = Path(outdir) / _slug(mesh_id)
-    workdir.mkdir(parents=True, exist_ok=True)
-    grid = build_grid(settings, mesh_kind(path) == "tets")
+    workdir = ensure_folder(Path(outdir) / _slug(mesh_id))
     cache: dict = {}
     results = []
-    for point in grid:
-        label = ", ".join(point.labels)
+    for point in mesh_grid(path, settings, scene):
         if progress:
-            progress(f"{mesh_id}: {label}")
-        s = point.settings
-        base = {"mesh": mesh_id, "label": label,
-                "profiles": " ".join(x.split("=", 1)[1] for x in point.labels
-                                     if x.startswith("profile=")),
-                "resolution": point.resolution if mesh_kind(path) == "surface" else "as given",
-                "tol": s.solver.tol, "iterations": s.optimize.max_iter,
-                "reference": "reference" in point.labels, "status": "ok", "error": ""}
-        try:
-            tet_path, mesh_s = _prepare_mesh(path, workdir, point, cache)
-            mesh = read_tetmesh(tet_path)
-            base.update(n_vertices=mesh.n_vertices, n_tets=mesh.n_tets, mesh_s=mesh_s)
-            res = _evaluate_point(mesh_id, tet_path, workdir, point, material, scene, settings)
-            res["row"] = {**base, **res["row"]}
-            res["row"]["total_s"] = mesh_s + res["row"]["optimize_s"] + res["row"]["evaluate_s"]
-        except (PhyscompError, _PointFailed) as exc:
-            res = {"row": {**base, "status": "failed", "error": " ".join(str(exc).split())}}
-        results.append(res)
+            progress(f"{mesh_id}: {', '.join(point.labels)}")
+        results.append(_point_result(path, mesh_id, workdir, point, cache, material))
+    _add_errors(results, settings)
+    frame = pd.DataFrame([r["row"] for r in results]).reindex(columns=COLUMNS)
+    frame["pareto"] = pareto_front(frame)
+    return frame
+
+
+def _point_result(path: Path, mesh_id: str, workdir: Path, point: GridPoint, cache: dict,
+                  material: Material) -> dict:
+    """The raw row and static surfaces of one grid point, or its failed row."""
+    s = point.settings
+    base = {"mesh": mesh_id, "label": ", ".join(point.labels),
+            "profiles": " ".join(x.split("=", 1)[1] for x in point.labels
+                                 if x.startswith("profile=")),
+            "resolution": point.resolution if mesh_kind(path) == "surface" else "as given",
+            "tol": s.solver.tol, "iterations": s.optimize.max_iter,
+            "reference": "reference" in point.labels, "status": "ok", "error": ""}
+    try:
+        tet_path, mesh_s = _prepare_mesh(path, workdir, point, cache)
+        mesh = read_tetmesh(tet_path)
+        base.update(n_vertices=mesh.n_vertices, n_tets=mesh.n_tets, mesh_s=mesh_s)
+        res = _evaluate_point(mesh_id, tet_path, workdir, point, material)
+    except PhyscompError as exc:
+        return {"row": {**base, "status": "failed", "error": one_line(exc)}}
+    res["row"] = {**base, **res["row"]}
+    res["row"]["total_s"] = mesh_s + res["row"]["optimize_s"] + res["row"]["evaluate_s"]
+    return res
+
+
+def _add_errors(results: list[dict], ts: TradeoffSettings) -> None:
+    """Each ok row's errors and speedup against the reference row ``results[0]``."""
     ref = results[0]
     for res in results:
         if res is ref and ref["row"]["status"] == "ok":   # zero by definition
             res["row"].update({f"{v}_{e}": (1 if e == "stand_agree" else 0.0)
                                for v in (BASELINE, OURS) for e in VARIANT_ERRORS}, speedup=1.0)
         elif res["row"]["status"] == "ok" and ref["row"]["status"] == "ok":
-            res["row"].update(_errors(res, ref, settings))
+            res["row"].update(_errors(res, ref, ts))
             res["row"]["speedup"] = ref["row"]["total_s"] / res["row"]["total_s"]
         elif res["row"]["status"] == "ok":
             res["row"]["error"] = "reference failed: no errors"
-    frame = pd.DataFrame([r["row"] for r in results]).reindex(columns=COLUMNS)
-    frame["pareto"] = pareto_front(frame)
-    return frame
 
 
 def pareto_front(frame: pd.DataFrame) -> np.ndarray:
@@ -346,24 +369,27 @@ def pareto_front(frame: pd.DataFrame) -> np.ndarray:
 
 
 def run_tradeoff(paths, outdir: str | Path, *, material: Material = Material(),
-                 scene: Scene = Scene(), settings: TradeoffSettings = TradeoffSettings(),
+                 scene: Mapping[str, Any] | None = None,
+                 settings: TradeoffSettings = TradeoffSettings(),
                  progress: Callable[[str], None] | None = None) -> pd.DataFrame:
     """Run every mesh of ``paths``; write OUT/tradeoff.csv, OUT/tradeoff.png and
-    OUT/tradeoff.json (the grid, material, scene and each row's resolved settings); return
-    the table.  Work files (meshes, optimize outputs) go to OUT/work/<mesh>/."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    OUT/tradeoff.json (its provenance: the tradeoff settings, material, scene overrides and
+    input digests; and the grid: each row's resolved settings); return the table.  Work
+    files (meshes, optimize outputs) go to OUT/work/<mesh>/.  ``scene``: overrides of each
+    grid point's Scene (its profile's)."""
+    outdir = ensure_folder(outdir)
     ids = _unique_ids([Path(p) for p in paths])
     frame = pd.concat([run_mesh(p, outdir / "work", material=material, scene=scene,
                                 settings=settings, mesh_id=i, progress=progress)
                        for p, i in zip(paths, ids)], ignore_index=True)
-    frame.to_csv(outdir / "tradeoff.csv", index=False)
+    write_text(outdir / "tradeoff.csv", frame.to_csv(index=False))
     plot_tradeoff(frame, outdir / "tradeoff.png")
-    record = {"tradeoff": to_dict(settings), "material": to_dict(material), "scene": to_dict(scene),
-              "settings": {i: {", ".join(p.labels): to_dict(p.settings)
-                               for p in build_grid(settings, mesh_kind(Path(path)) == "tets")}
-                           for path, i in zip(paths, ids)}}
-    (outdir / "tradeoff.json").write_text(json.dumps(record, indent=1) + "\n")
+    record = {"provenance": provenance({"tradeoff": settings, "material": material,
+                                        "scene": dict(scene or {})}, dict(zip(ids, paths))),
+              "grid": {i: {", ".join(p.labels): to_dict(p.settings)
+                           for p in mesh_grid(Path(path), settings, scene)}
+                       for path, i in zip(paths, ids)}}
+    write_text(outdir / "tradeoff.json", to_json(record))
     return frame
 
 
@@ -435,5 +461,6 @@ def plot_tradeoff(frame: pd.DataFrame, path: Path) -> None:
     fig.suptitle("error vs time against the reference (filled: Pareto front, stars: profiles)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)

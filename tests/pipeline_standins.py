@@ -91,7 +91,7 @@ def evaluate(call: StageCall) -> dict:
                          variant="ours", status="failed", error=opt.error, E=entry.material.E,
                          nu=entry.material.nu, rho=entry.material.rho))
     data = MetricsData(frame=metrics_frame(rows), arrays=arrays,
-                       settings={entry.id: {"scale": call.settings.scale}})
+                       provenance={entry.id: {"settings": {"scale": call.settings.scale}}})
     write_metrics_h5(call.outdir / "metrics.h5", data)
     return {"rows": rows}
 

@@ -101,7 +101,8 @@ def test_unconstrained_scene_fails_clearly():
 def two_shapes():
     """An ok shape (baseline and ours) and a failed one."""
     ok = evaluate_shape("col", "A", column(), ours=column(height=0.8), n_components=3,
-                        material=Material(E=1e7), settings=SMALL, recorded={"size_m": 1.0})
+                        material=Material(E=1e7), settings=SMALL,
+                        recorded_settings={"size_m": 1.0})
     bad = evaluate_shape("bad", "B", column(), scene=Scene(fix_below=None), n_components=1,
                          settings=SMALL)
     return from_evaluations([ok, bad])
@@ -119,9 +120,10 @@ def test_hdf5_round_trip(tmp_path, two_shapes):
         for name, array in arrays.items():
             atol = 0.5 / 255 if name == "image" else 0.0
             np.testing.assert_allclose(back.arrays[key][name], array, atol=atol, err_msg=name)
-    assert back.settings == data.settings
-    assert back.settings["col"]["material"]["E"] == 1e7
-    assert back.settings["col"]["size_m"] == 1.0 and "numpy" in back.settings["col"]["versions"]
+    assert back.provenance == data.provenance
+    made = back.provenance["col"]
+    assert made["settings"]["material"]["E"] == 1e7 and made["settings"]["size_m"] == 1.0
+    assert made["versions"]["numpy"] == np.__version__ and made["host"]["cpus"] >= 1
     assert back.extra[("col", "ours")]["iterations"] == data.extra[("col", "ours")]["iterations"]
     np.testing.assert_allclose(back.targets["col"], data.targets["col"], atol=0.5 / 255)
 
@@ -216,8 +218,9 @@ def test_cli_evaluate_writes_every_file_and_reports_failures(tmp_path):
     assert float(ok["E"].iloc[0]) == 1e7
     gone = metrics[metrics["shape_id"] == "gone"]
     assert set(gone["status"]) == {"failed"} and all("missing.obj" in e for e in gone["error"])
-    settings = read_metrics_h5(out / "metrics.h5").settings["col"]
-    assert settings["evaluate"]["camera"]["margin"] == 0.2
+    made = read_metrics_h5(out / "metrics.h5").provenance["col"]
+    assert made["settings"]["evaluate"]["camera"]["margin"] == 0.2
+    assert made["inputs"]["mesh"]["file"] == str(tmp_path / "col.vtu")
     # Re-evaluating the run folder reuses its manifest and its current results.
     (out / "metrics.csv").unlink()
     again = CliRunner().invoke(app, ["evaluate", str(out)])

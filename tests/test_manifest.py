@@ -124,5 +124,5 @@ def test_single_problems_name_the_file(tmp_path, text, problem):
 def test_unknown_profile_is_reported(tmp_path):
     pytest.importorskip("pipelines.config")
     path = write(tmp_path, "defaults: {profile: turbo}\nentries:\n  - {id: a, method: M, path: a}\n")
-    with pytest.raises(ConfigError, match=r"defaults: profile 'turbo' is not one of fast, paper"):
+    with pytest.raises(ConfigError, match=r"defaults: profile: 'turbo' is not one of fast, paper"):
         load_manifest(path)

@@ -36,7 +36,7 @@ def test_profiles_resolve_sections_and_record_their_name():
     ("turbo", None, "profile 'turbo' is not one of fast, paper, accurate"),
     ("fast", {"solver": {"tol": "small"}}, r"solver\.tol: expected a number"),
     ("fast", {"solvr": {}}, r"unknown setting\(s\) solvr"),
-    ("fast", {"size_m": -1.0}, "size_m must be positive"),
+    ("fast", {"size_m": -1.0}, "size_m: expected a positive number"),
 ])
 def test_bad_settings_are_config_errors(profile, overrides, match):
     with pytest.raises(ConfigError, match=match):
@@ -90,7 +90,7 @@ def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
 
 
 def test_set_options_become_nested_overrides():
-    from physcomp_cli.run_cmd import parse_sets
+    from physcomp_cli.common import parse_sets
 
     got = parse_sets(["solver.tol=1e-8", "solver.max_iter=50", "optimize.refine=false",
                       "size_m=0.5", "solver.linear_solver=scipy"])
@@ -99,3 +99,52 @@ def test_set_options_become_nested_overrides():
     assert load_settings("fast", got).solver.tol == 1e-8
     with pytest.raises(ConfigError, match="--set 'oops'"):
         parse_sets(["oops"])
+
+
+@pytest.mark.parametrize("scene_flags, other_flags, entry, sets", [
+    ([], [], "", []),
+    (["--fix-below", "0.01", "--no-contact"], ["--task", "match", "--max-iter", "7"],
+     ", task: match, scene: {fix_below: 0.01, contact: false}", ["optimize.max_iter=7"]),
+])
+def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, scene_flags,
+                                                       other_flags, entry, sets):
+    """`physcomp optimize --profile P` and `physcomp run` of an entry asking for the same
+    call optimize_file with equal material, scene, optimize and solver settings (the
+    profile's scene included: contact), and `physcomp simulate` simulates that scene."""
+    from typer.testing import CliRunner
+
+    import pipelines.optimize
+    import pipelines.simulate
+    from physcomp.errors import PhyscompError
+    from physcomp.mesh.io import write_vtu
+    from physcomp.mesh.tetmesh import box_mesh
+    from physcomp_cli.app import app
+
+    calls = []
+
+    def capture(tet_path, out, **kwargs):
+        calls.append(kwargs)
+        raise PhyscompError("captured")
+
+    monkeypatch.setattr(pipelines.optimize, "optimize_file", capture)
+    monkeypatch.setattr(pipelines.simulate, "simulate_file", capture)
+    write_vtu(tmp_path / "box.vtu", box_mesh())
+    (tmp_path / "m.yaml").write_text("defaults: {profile: fast}\nentries:\n"
+                                     f"  - {{id: box, method: M, path: box.vtu{entry}}}\n")
+    runner = CliRunner()
+    box, solver_set = str(tmp_path / "box.vtu"), ["--set", "solver.tol=1e-7"]
+    cli = runner.invoke(app, ["optimize", box, "-o", str(tmp_path / "o"), "--profile", "fast",
+                              *scene_flags, *other_flags, *solver_set])
+    run = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-o", str(tmp_path / "r"),
+                              "--stages", "tetrahedralize,optimize", *solver_set,
+                              *[a for s in sets for a in ("--set", s)]])
+    sim = runner.invoke(app, ["simulate", box, "-o", str(tmp_path / "s.vtu"), "--profile",
+                              "fast", *scene_flags, *solver_set])
+    for result in (cli, run, sim):
+        assert result.exit_code == 1 and "captured" in result.stderr, result.output
+    from_cli, from_run, simulated = calls
+    assert from_cli == from_run | {"target_path": None, "progress": from_cli["progress"]}
+    assert from_cli["scene"].contact == (not scene_flags)    # the profile's contact: true
+    assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]
+    assert from_cli["solver"].tol == 1e-7
+    assert from_cli["settings"].max_iter == (7 if sets else load_settings("fast").optimize.max_iter)

@@ -1,5 +1,6 @@
 """The tetrahedralize stage: fTetWild on constructed surfaces, pass-through, CLI and errors."""
 
+import hashlib
 import json
 import re
 
@@ -128,8 +129,12 @@ def test_stage_writes_vtu_and_sidecar(tmp_path):
     rec = tetrahedralize_file(src, tmp_path / "o.vtu", FAST, up="y", size_m=0.5)
     side = json.loads((tmp_path / "o.json").read_text())
     assert side == json.loads(json.dumps(rec))
-    assert side["n_components"] == 1 and len(side["input_sha256"]) == 64
-    assert side["settings"]["epsilon"] == FAST.epsilon and side["options"]["up"] == "y"
+    made = side["provenance"]
+    assert side["n_components"] == 1
+    assert made["inputs"]["input"] == {"file": str(src),
+                                       "sha256": hashlib.sha256(src.read_bytes()).hexdigest()}
+    assert made["settings"]["tetrahedralize"]["epsilon"] == FAST.epsilon
+    assert made["settings"]["options"]["up"] == "y" and made["versions"]["pytetwild"]
     out = mesh_io.read_tetmesh(tmp_path / "o.vtu")
     assert (out.n_vertices, out.n_tets) == (side["n_vertices"], side["n_tets"])
     assert_normalized(out, size=0.5)
@@ -179,7 +184,7 @@ def test_errors_through_the_cli(tmp_path):
     assert isinstance(result.exception, InputError)
     result = runner.invoke(app, ["tetrahedralize", str(tmp_path / "empty.obj"), "-o",
                                  str(tmp_path / "o.vtu"), "--up", "w"])
-    assert result.exit_code == 1 and "unknown axis" in result.output
+    assert result.exit_code == 1 and "up: 'w' is not one of z, -z" in result.output
 
 
 def test_cli_success(tmp_path):

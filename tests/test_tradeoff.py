@@ -97,8 +97,9 @@ def test_tradeoff_writes_the_documented_csv_and_plot(tiny_run):
     assert list(csv.columns) == COLUMNS
     assert (out / "tradeoff.png").stat().st_size > 10_000
     record = json.loads((out / "tradeoff.json").read_text())
-    assert set(record["settings"]["block"]) == set(csv["label"])        # every row's settings
-    assert record["settings"]["block"][csv["label"][0]]["solver"]["tol"] == 1e-8
+    assert set(record["grid"]["block"]) == set(csv["label"])            # every row's settings
+    assert record["grid"]["block"][csv["label"][0]]["solver"]["tol"] == 1e-8
+    assert record["provenance"]["inputs"]["block"]["sha256"]
     assert (csv["status"] == "ok").all()
     ref = csv[csv["reference"]]
     assert len(ref) == 1 and ref["label"].iloc[0].startswith("reference")

@@ -1,0 +1,90 @@
+"""Provenance: what every result records about how it was made, in one format.
+
+:func:`provenance` is the one place that says what a result was computed from; the
+tetrahedralize sidecar (``mesh.json``), the simulate sidecar, the optimize stage's
+``summary.json``, each shape of ``metrics.h5``, ``run.json`` and ``tradeoff.json``
+all store its dict under the key ``provenance``::
+
+    settings    {name: the settings dataclass or value, as plain data}
+    inputs      {name: {"file": path, "sha256": digest}} of the input files
+    versions    physcomp, Python and the libraries the numbers depend on
+    host        machine name, platform and the CPUs of the allocation
+    created_at  UTC time of the record (ISO 8601)
+
+``inputs`` uses the same ``{"file", "sha256"}`` description as the cache keys of
+:mod:`pipelines.run`, so a result can be traced to the exact bytes it came from.
+"""
+
+from __future__ import annotations
+
+import datetime
+import functools
+import platform
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any, Mapping
+
+from physcomp import __version__
+from physcomp.errors import InputError
+from physcomp.settings import to_dict
+from pipelines.store import file_digest
+
+#: Distributions whose versions are recorded (besides physcomp and Python).
+LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "pytetwild",
+             "scikit-sparse")
+
+
+@functools.cache
+def software_versions() -> dict:
+    """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
+    from physcomp.fem.linsolve import available_backends
+
+    out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
+    for name in LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    out["linear_solvers"] = available_backends()
+    return out
+
+
+def host() -> dict:
+    """The machine: its name, platform and the CPUs this process may use."""
+    from pipelines.backends import available_cpus
+
+    return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}
+
+
+def describe_file(path: str | Path) -> dict:
+    """``{"file": path, "sha256": digest of its bytes}``; InputError when it cannot be read."""
+    try:
+        return {"file": str(path), "sha256": file_digest(path)}
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
+
+
+def _recorded_file(path: str | Path) -> dict:
+    """:func:`describe_file`, with ``sha256`` None for a file that cannot be read (the record
+    of a failure names what it could not use)."""
+    try:
+        return describe_file(path)
+    except InputError:
+        return {"file": str(path), "sha256": None}
+
+
+def provenance(settings: Mapping[str, Any],
+               inputs: Mapping[str, str | Path | None] | None = None) -> dict:
+    """The provenance record of a result (layout in the module docstring).
+
+    settings: {name: settings dataclass, mapping or plain value}; inputs: {name: path}
+    (None values are left out; an unreadable file is recorded with ``sha256`` None).
+    """
+    return {
+        "settings": {name: to_dict(value) for name, value in settings.items()},
+        "inputs": {name: _recorded_file(path) for name, path in (inputs or {}).items()
+                   if path is not None},
+        "versions": software_versions(),
+        "host": host(),
+        "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
