@@ -192,13 +192,16 @@ def build_grid(ts: TradeoffSettings, tet_input: bool) -> list[GridPoint]:
 
 def mesh_grid(path: Path, ts: TradeoffSettings,
               scene: Mapping[str, Any] | None = None) -> list[GridPoint]:
-    """The grid points of the mesh at ``path`` (:func:`build_grid`) with the ``scene``
-    overrides and the task applied to each point's settings as ``physcomp run`` and
-    ``physcomp optimize`` apply them (pipelines.config.shape_settings); bad overrides are a
+    """The grid points of the mesh at ``path`` (:func:`build_grid`), each with the task and
+    one scene: the base profile's with the ``scene`` overrides, built as ``physcomp run``
+    and ``physcomp optimize`` build a shape's (pipelines.config.shape_settings).  The scene
+    is the physics, the same at every point, not an accuracy knob.  Bad overrides are a
     ConfigError."""
+    base = shape_settings(load_settings(ts.base_profile, ts.overrides), scene=scene,
+                          where="tradeoff").scene
     return [dataclasses.replace(p, settings=shape_settings(
-        p.settings, scene=scene, optimize={"task": ts.task}, where=f"tradeoff {p.labels[0]}"))
-        for p in build_grid(ts, mesh_kind(path) == "tets")]
+        p.settings, scene=to_dict(base), optimize={"task": ts.task},
+        where=f"tradeoff {p.labels[0]}")) for p in build_grid(ts, mesh_kind(path) == "tets")]
 
 
 def _settings_key(settings: PipelineSettings, tet_input: bool) -> str:
