@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from physcomp.errors import ConfigError, InputError
 from physcomp.mesh.io import atomic_output, write_text
 
 #: The metrics.csv columns of SPEC section 5, in order.
@@ -101,7 +102,7 @@ def merge(parts: list[MetricsData]) -> MetricsData:
         ids = set(part.frame["shape_id"])
         dup = seen & ids
         if dup:
-            raise ValueError(f"shape ids evaluated twice: {', '.join(sorted(dup))}")
+            raise ConfigError(f"shape ids evaluated twice: {', '.join(sorted(dup))}")
         seen |= ids
         frames.append(part.frame)
         for name in ("arrays", "extra", "targets", "provenance"):
@@ -158,8 +159,6 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
 def read_metrics_h5(path: str | Path) -> MetricsData:
     """Read a metrics.h5 file back (images as float in [0, 1])."""
     import h5py
-
-    from physcomp.errors import InputError
 
     try:
         f = h5py.File(path, "r")
@@ -282,7 +281,8 @@ def fracture_curves_frame(data: MetricsData) -> pd.DataFrame:
         arrays = [data.arrays[(sid, variant)] for sid in group["shape_id"]]
         thresholds = arrays[0]["fracture_thresholds_kpa"]
         if any(not np.array_equal(a["fracture_thresholds_kpa"], thresholds) for a in arrays):
-            raise ValueError(f"{method}/{variant}: shapes were evaluated on different thresholds")
+            raise ConfigError(f"{method}/{variant}: shapes were evaluated on different fracture "
+                              "thresholds (evaluate.fracture_*): report them separately")
         mean = np.mean([a["fracture_rate"] for a in arrays], axis=0)
         out += [{"method": method, "variant": variant, "threshold_kpa": float(t),
                  "fracture_rate": float(r), "n_shapes": len(arrays)} for t, r in zip(thresholds, mean)]

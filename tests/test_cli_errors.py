@@ -35,9 +35,28 @@ def files(tmp_path):
     (evaluate / "entry.json").write_text('{"id": "box", "index": 0}')
     (evaluate / "evaluate.json").write_text(
         '{"entry_id": "box", "stage": "evaluate", "status": "ok", "key": "k"}')
+    for index, top in enumerate((2.0, 20.0)):     # two shapes on different fracture grids
+        _evaluated_entry(tmp_path / "mixed", f"s{index}", index, np.linspace(0.0, top, 5))
     meshio.write(tmp_path / "badids.vtu", meshio.Mesh(box_mesh().vertices[:4],
                                                       [("tetra", np.array([[0, 1, 2, 99]]))]))
     return tmp_path
+
+
+def _evaluated_entry(run, entry_id, index, thresholds):
+    """An ok evaluate record of one baseline row with the given fracture thresholds."""
+    from pipelines.store import OK, StageRecord, Store
+    from pipelines.tables import METRIC_COLUMNS, MetricsData, metrics_frame, write_metrics_h5
+
+    store = Store(run)
+    row = dict(dict.fromkeys(METRIC_COLUMNS), shape_id=entry_id, method="M", variant="baseline",
+               status="ok", n_components=1, mean_von_mises_kpa=1.0, standable=True,
+               stand_margin_m=0.1, image_l1=0.1, fracture_auc=1.0, E=5e5, nu=0.45, rho=1e3)
+    arrays = {(entry_id, "baseline"): {"fracture_thresholds_kpa": thresholds,
+                                       "fracture_rate": np.zeros_like(thresholds)}}
+    with store.workdir(entry_id, "evaluate") as tmp:
+        write_metrics_h5(tmp / "metrics.h5", MetricsData(metrics_frame([row]), arrays))
+        store.commit(StageRecord(entry_id, "evaluate", OK, "k"), tmp)
+    (store.entry_dir(entry_id) / "entry.json").write_text(f'{{"id": "{entry_id}", "index": {index}}}')
 
 
 @pytest.fixture
@@ -80,6 +99,7 @@ def cases(d):
         (["run", str(d / "box.vtu"), "-o", str(d / "r")], "box.vtu: expected a mapping"),
         (["report", str(d / "run")], "metrics.h5: cannot read HDF5 file"),
         (["report", str(d)], "not a physcomp run folder"),
+        (["report", str(d / "mixed")], "M/baseline: shapes were evaluated on different fracture"),
         (["tradeoff", box, "-o", str(d / "tr"), "--fix-below", "-1"], "fix_below must be >= 0"),
         (["tradeoff", box, "-o", str(d / "tr"), "--tols", "-1"], "tol values must be > 0"),
         (["tradeoff", box, "-o", str(d / "tr"), "--task", "jump"], "task: 'jump' is not one of"),
