@@ -79,13 +79,13 @@ def scene_options(fixed: Path | None, fix_below: float | None,
     return out
 
 
-def parse_sets(items: List[str]) -> dict:
-    """``section.field=value`` strings -> nested overrides."""
+def parse_sets(items: List[str] | None) -> dict:
+    """``section.field=value`` strings (``--set``, None: none) -> nested overrides."""
     from physcomp.errors import ConfigError
     from physcomp.settings import merge
 
     out: dict = {}
-    for item in items:
+    for item in items or ():
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set {item!r}: expected section.field=value, e.g. solver.tol=1e-8")
@@ -168,6 +168,6 @@ FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(
     "--contact/--no-contact", help=setting_help("scene", "contact"))]
-SetsOption = Annotated[List[str], typer.Option(
+SetsOption = Annotated[Optional[List[str]], typer.Option(
     "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
     "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]

@@ -42,7 +42,7 @@ def evaluate(
         "--shard", help="I/N: evaluate shard I of N (default: SLURM_ARRAY_TASK_ID/COUNT when "
         "set); merge the shards with `physcomp report`.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute even current results.")] = False,
-    sets: SetsOption = [],
+    sets: SetsOption = None,
 ):
     """Evaluate the entries of MANIFEST into OUT: tetrahedralize where no tet mesh is cached,
     simulate baseline and ours under gravity, write metrics.csv, metrics.h5, the Table-1

@@ -41,7 +41,7 @@ def optimize(
     refine: Annotated[Optional[bool], typer.Option(
         "--refine/--no-refine", help=_help("refine"))] = None,
     profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
-    sets: SetsOption = [],
+    sets: SetsOption = None,
 ) -> dict:
     """Optimize the rest shape of TET under gravity; writes rest.vtu, static.vtu, rest.stl,
     history.csv and summary.json to OUTDIR.

@@ -82,7 +82,7 @@ def run(
     scheduler: Annotated[Optional[str], typer.Option(
         "--scheduler", help="Address of a dask.distributed scheduler (--backend dask).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute even current results.")] = False,
-    sets: SetsOption = [],
+    sets: SetsOption = None,
 ):
     """Tetrahedralize, optimize and evaluate every entry of MANIFEST into OUT, then write
     the tables and plots.  Exit code 1 when any entry failed (see OUT/run.log)."""
@@ -92,8 +92,8 @@ def run(
                              scheduler=scheduler, force=force)
 
 
-def run_with_progress(manifest: Path, out: Path, *, profile: str | None, sets: List[str],
-                      shard: str | None, **options):
+def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
+                      sets: List[str] | None, shard: str | None, **options):
     """``physcomp run`` and ``physcomp evaluate``: the manifest's settings (the profile, the
     manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
     exit code 1 when an entry failed.  Returns the :class:`pipelines.run.RunSummary`."""

@@ -34,7 +34,7 @@ def simulate(
     linear_solver: Annotated[Optional[str], typer.Option(
         "--linear-solver", help=setting_help("solver", "linear_solver"))] = None,
     profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
-    sets: SetsOption = [],
+    sets: SetsOption = None,
 ) -> dict:
     """Solve the static equilibrium of TET under gravity and write it with von Mises stress.
 

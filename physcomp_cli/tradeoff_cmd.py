@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, List
+from typing import Annotated, List, Optional
 
 import typer
 
@@ -80,9 +80,9 @@ def tradeoff(
         "--reference-profile", help=_doc("reference_profile"))] = _default("reference_profile"),
     task: Annotated[str, typer.Option(
         "--task", help=f"{', '.join(TASKS)}: {_doc('task')}")] = _default("task"),
-    sets: Annotated[List[str], typer.Option(
+    sets: Annotated[Optional[List[str]], typer.Option(
         "--set", help="Override a setting at every grid point (applied before the knob): "
-        "section.field=value, e.g. optimize.max_seconds=60; repeatable.")] = [],
+        "section.field=value, e.g. optimize.max_seconds=60; repeatable.")] = None,
     material: MaterialOption = None,
     E: EOption = None,
     nu: NuOption = None,
