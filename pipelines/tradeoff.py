@@ -149,7 +149,7 @@ def _finest(knob: str, candidates: list[PipelineSettings]):
     """The finest value of ``knob`` over the settings of the other grid points."""
     if knob == "resolution":
         names = [_resolution_name(c) for c in candidates]
-        return max((n for n in names if n in PROFILES), key=PROFILES.index, default="fine")
+        return max((n for n in names if n in PROFILES), key=PROFILES.index, default=PROFILES[-1])
     if knob == "tol":
         return min(c.solver.tol for c in candidates)
     return max(c.optimize.max_iter for c in candidates)
