@@ -26,7 +26,6 @@ err_console = Console(stderr=True, highlight=False)
 state = {"debug": False}
 
 
-
 def user_errors(func):
     """Turn a PhyscompError into one line on stderr and its exit code.
 
@@ -101,7 +100,8 @@ def parse_sets(items: List[str] | None) -> dict:
 
 def _value(text: str):
     """A number when ``text`` is one (also ``1e-8``, which YAML 1.1 reads as a string), else
-    the YAML value (true, null, [1, 2], a string)."""
+    the YAML value (true, null, [1, 2], a string); text that is not YAML stays a string (the
+    settings then say what they expected)."""
     import yaml
 
     for kind in (int, float):
@@ -109,7 +109,10 @@ def _value(text: str):
             return kind(text)
         except ValueError:
             pass
-    return yaml.safe_load(text)
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
 
 
 def profile_help(default: str = DEFAULT_PROFILE) -> str:

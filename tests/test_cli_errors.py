@@ -92,6 +92,7 @@ def cases(d):
         (["evaluate", str(d / "run")], "not a run folder"),
         (["run", m, "-o", str(d / "r"), "--set", "scene.fix_below=-1"], "fix_below must be >= 0"),
         (["run", m, "-o", str(d / "r"), "--set", "size_m=-1"], "size_m: expected a positive"),
+        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=[1,"], "solver.tol: expected a number"),
         (["run", m, "-o", str(d / "r"), "--stages", "mesh"], "--stages mesh: unknown"),
         (["run", m, "-o", str(d / "r"), "--backend", "slurm", "--jobs", "2"], "--backend 'slurm'"),
         (["run", m, "-o", str(d / "r"), "--shard", "3/2"], "shard 3/2"),
