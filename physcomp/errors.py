@@ -35,3 +35,14 @@ class NotConvergedError(PhyscompError):
     """A static solve that did not reach its tolerance (exit code 3)."""
 
     exit_code = 3
+
+
+class NotPositiveDefinite(NotConvergedError):
+    """A Newton (stiffness) matrix that does not factor as positive definite.
+
+    Raised by :meth:`physcomp.fem.linsolve.SymmetricSolver.factorize` and by the static
+    solver's factorization where no fallback applies (an exact factorization was asked for:
+    stability tests, adjoint solves).  The library catches it by type where an unstable or
+    singular matrix has a meaning (the Newton loop stops with a message, an optimizer rejects
+    the trial); should one escape, it is a non-converged solve (exit code 3).
+    """

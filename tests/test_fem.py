@@ -318,3 +318,49 @@ def test_compiled_energy_and_forces_match_the_formulas():
     f = kernels.element_forces(x, mesh.tets, rest.G, rest.W, MU, lam_s, alpha,
                                np.empty((mesh.n_tets, 4, 3)))
     np.testing.assert_allclose(f, element_forces(F, rest, MU, LAM), rtol=1e-11, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["scipy", "cholmod"])
+def test_an_indefinite_or_singular_matrix_raises_not_positive_definite(backend):
+    """The factorization reports an indefinite or singular matrix by type, not by a flag."""
+    import scipy.sparse as sp
+
+    from physcomp.errors import NotPositiveDefinite
+    from physcomp.fem.linsolve import SymmetricSolver, available_backends
+
+    if backend not in available_backends():
+        pytest.skip(f"{backend} is not installed")
+    def matrix(a, b):  # one sparsity pattern, as the solver requires
+        return sp.csr_matrix(np.array([[a, b, 0.0], [b, 1.0, 0.0], [0.0, 0.0, 3.0]]))
+
+    solver = SymmetricSolver(backend)
+    solver.factorize(matrix(2.0, 0.5))
+    np.testing.assert_allclose(solver.solve(np.array([2.5, 1.5, 3.0])), 1.0)
+    for a, b in ((-2.0, 0.5), (1.0, 2.0), (1.0, 1.0)):    # indefinite twice, then singular
+        with pytest.raises(NotPositiveDefinite):
+            solver.factorize(matrix(a, b))
+    solver.factorize(matrix(2.0, 0.5))
+    np.testing.assert_allclose(solver.solve(np.array([2.5, 1.5, 3.0])), 1.0)
+
+
+def test_an_unavailable_linear_solver_is_a_one_line_error(tmp_path, monkeypatch):
+    """`physcomp simulate --linear-solver cholmod` without scikit-sparse: a ConfigError, printed
+    as one line with exit code 1 (no traceback)."""
+    from typer.testing import CliRunner
+
+    from physcomp.errors import ConfigError
+    from physcomp.fem import linsolve
+    from physcomp.mesh.io import write_vtu
+    from physcomp_cli.app import app
+
+    monkeypatch.setattr(linsolve, "_cholmod", None)
+    with pytest.raises(ConfigError, match="'cholmod' is not available"):
+        linsolve.resolve_backend("cholmod")
+    write_vtu(tmp_path / "box.vtu", box_mesh(1, 1, 2))
+    r = CliRunner().invoke(app, ["simulate", str(tmp_path / "box.vtu"), "-o", str(tmp_path / "s.vtu"),
+                                 "--linear-solver", "cholmod"])
+    assert r.exit_code == 1, r.output
+    assert "Traceback" not in r.output and r.exception is None or isinstance(r.exception, SystemExit)
+    lines = [line for line in r.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "cholmod" in lines[0]
+    assert not (tmp_path / "s.vtu").exists()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from physcomp.errors import NotPositiveDefinite
 from physcomp.fem.elements import rest_data, rest_matrices
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh, write_vtu
@@ -183,11 +184,19 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
     objective = FpObjective(problem, mesh.vertices, mesh.vertices, OptimizeSettings(task="match"))
 
     def unstable(*args, **kwargs):
-        raise RuntimeError("stiffness matrix is not positive definite")
+        raise NotPositiveDefinite("stiffness matrix is not positive definite")
 
     monkeypatch.setattr(driver, "adjoint_solve", unstable)
     J, g = objective(fp.identity_params(mesh.n_tets))
     assert J == np.inf and not np.any(g) and objective.failed_solves == 1
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("an unrelated failure")
+
+    # Anything else is not a rejected trial: it propagates.
+    monkeypatch.setattr(driver, "adjoint_solve", broken)
+    with pytest.raises(RuntimeError, match="unrelated"):
+        objective(fp.identity_params(mesh.n_tets) * 1.01)
 
 
 def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):

@@ -13,6 +13,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from threadpoolctl import threadpool_limits
 
+from physcomp.errors import ConfigError, NotPositiveDefinite
+
 try:  # optional: ~10x faster factorization on large meshes
     from sksparse import cholmod as _cholmod
 except ImportError:  # pragma: no cover - depends on the installation
@@ -25,24 +27,29 @@ def available_backends() -> list[str]:
 
 
 def resolve_backend(name: str) -> str:
-    """'auto' -> the best available backend; an explicit name must be available."""
+    """'auto' -> the best available backend; an explicit name must be available (else a
+    one-line ConfigError)."""
     if name == "auto":
         return available_backends()[0]
     if name not in available_backends():
-        raise ValueError(f"linear solver {name!r} is not available (have: {available_backends()})")
+        hint = " (it needs scikit-sparse: pip install scikit-sparse)" if name == "cholmod" else ""
+        raise ConfigError(f"linear solver {name!r} is not available here{hint}; available: "
+                          f"{', '.join(available_backends())}, or 'auto'")
     return name
 
 
 class SymmetricSolver:
-    """Factorize-and-solve for a fixed pattern; ``factorize`` returns False if not positive definite."""
+    """Factorize-and-solve for a fixed sparsity pattern: the symbolic analysis is made on the
+    first factorization and reused; ``factorize`` raises NotPositiveDefinite."""
 
     def __init__(self, backend: str = "auto"):
         self.backend = resolve_backend(backend)
         self._symbolic = None
         self._lu = None
 
-    def factorize(self, A: sp.spmatrix) -> bool:
-        """Numeric factorization of the symmetric matrix A; False when A is not positive definite."""
+    def factorize(self, A: sp.spmatrix) -> None:
+        """Numeric factorization of the symmetric matrix A; raises NotPositiveDefinite when A
+        is not positive definite (the last good factorization is then not kept)."""
         if self.backend == "cholmod":
             A = sp.csc_matrix(A)
             try:
@@ -50,14 +57,17 @@ class SymmetricSolver:
                     self._symbolic = _cholmod.analyze(A, mode="supernodal")
                 self._symbolic.cholesky_inplace(A)
             except _cholmod.CholmodNotPositiveDefiniteError:
-                return False
-            return True
+                raise NotPositiveDefinite("stiffness matrix is not positive definite") from None
+            return
+        self._lu = None
         try:
-            self._lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                 options={"SymmetricMode": True})
-        except RuntimeError:  # exactly singular
-            return False
-        return bool(np.all(self._lu.U.diagonal() > 0))
+            lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options={"SymmetricMode": True})
+        except RuntimeError:  # scipy's SuperLU: "Factor is exactly singular"
+            raise NotPositiveDefinite("stiffness matrix is singular") from None
+        if not np.all(lu.U.diagonal() > 0):
+            raise NotPositiveDefinite("stiffness matrix is not positive definite")
+        self._lu = lu
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with A x = b for the last factorized A."""

@@ -33,6 +33,7 @@ from physcomp.fem.assembly import FreeDofPattern, lumped_masses
 from physcomp.fem.contact import GroundContact
 from physcomp.fem.elements import (ElementRest, deformation_gradient, element_hessians, project_psd,
                                    rest_data, rest_matrices)
+from physcomp.errors import NotPositiveDefinite
 from physcomp.fem.linsolve import SymmetricSolver, blas_threads
 from physcomp.fem.material import Material, lame
 from physcomp.fem.neohookean import stable_params
@@ -180,27 +181,35 @@ class StaticProblem:
         """Factorize the Newton matrix at x; returns True if the exact Hessian was used.
 
         Falls back to per-element PSD projection where the exact matrix is not positive
-        definite; raises RuntimeError if even that fails to factor.
+        definite; raises NotPositiveDefinite if even that fails to factor (or, with
+        ``allow_projection=False``, if the exact matrix does not).
         """
         t0 = time.perf_counter()
         Ke = self.element_hessians(x)
         A = self.stiffness(x, Ke)
         t1 = time.perf_counter()
-        ok = self.solver.factorize(A)
-        self.timings["assembly"] += t1 - t0
-        self.timings["factorization"] += time.perf_counter() - t1
-        if ok:
+        try:
+            self.solver.factorize(A)
             return True
-        if not allow_projection:
-            raise RuntimeError("stiffness matrix is not positive definite")
+        except NotPositiveDefinite:
+            if not allow_projection:
+                raise
+        finally:
+            self.timings["assembly"] += t1 - t0
+            self.timings["factorization"] += time.perf_counter() - t1
         Kp = project_psd(Ke)
         A = self.stiffness(x, Kp)
-        if self.solver.factorize(A):
+        try:
+            self.solver.factorize(A)
             return False
+        except NotPositiveDefinite:
+            pass
         # A floppy part (or a mechanism) leaves the projected matrix singular: regularize.
         A = self.stiffness(x, Kp, shift=1e-8 * float(np.abs(A.diagonal()).max()))
-        if not self.solver.factorize(A):
-            raise RuntimeError("stiffness matrix could not be factorized")
+        try:
+            self.solver.factorize(A)
+        except NotPositiveDefinite:
+            raise NotPositiveDefinite("stiffness matrix could not be factorized") from None
         return False
 
     # -- the Newton loop --------------------------------------------------------------------
@@ -257,7 +266,7 @@ class StaticProblem:
                 break
             try:
                 projected += not self.factorize(x)
-            except RuntimeError as exc:
+            except NotPositiveDefinite as exc:
                 message = str(exc)
                 break
             direction = self._direction(r)
@@ -307,7 +316,7 @@ class StaticProblem:
         """Whether the exact Newton matrix at x is positive definite (a stable equilibrium)."""
         try:
             self.factorize(x, allow_projection=False)
-        except RuntimeError:
+        except NotPositiveDefinite:
             return False
         return True
 
@@ -361,7 +370,7 @@ class StaticProblem:
         """
         try:
             self.factorize(x, allow_projection=False)
-        except RuntimeError:
+        except NotPositiveDefinite:
             return None
         x_lin = x + self.pattern.scatter(-self.solver.solve(r))
         strain = max_green_strain(self._F(x_lin))

@@ -20,7 +20,7 @@ import numpy as np
 
 from physcomp.fem.contact import GroundContact
 from physcomp.fem.elements import rest_data, rest_matrices
-from physcomp.errors import NotConvergedError
+from physcomp.errors import NotConvergedError, NotPositiveDefinite
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.metrics.standability import stand_margin, support_polygon
@@ -175,7 +175,7 @@ class FpObjective:
              + (s.w_stand * terms["stand"] if self.stand_active and "stand" in terms else 0.0))
         try:
             lam = adjoint_solve(self.problem, x, dx)
-        except RuntimeError:  # an unstable equilibrium (K not positive definite): reject this Fp
+        except NotPositiveDefinite:  # an unstable equilibrium (K not positive definite): reject this Fp
             self.failed_solves += 1
             return np.inf, np.zeros_like(p)
         dR = rest_matrix_sensitivity(self.problem, x, lam, dm if np.any(dm) else None)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from physcomp.errors import NotPositiveDefinite
 from physcomp.fem.elements import rest_data, rest_matrices
 from physcomp.inverse.adjoint import rest_position_jacobian
 from physcomp.fem.static import StaticProblem, StaticResult
@@ -104,7 +105,7 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
             return None
         try:
             problem.factorize(target)
-        except RuntimeError:
+        except NotPositiveDefinite:
             return None
         move = problem.pattern.scatter(problem.solver.solve(r))
         return rms(move, 0.0), r
