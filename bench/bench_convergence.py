@@ -19,7 +19,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh
 from physcomp.fem.scene import Scene, fixed_mask
-from physcomp.fem.static import solve_static
+from physcomp.fem.newton import solve_static
 
 E547 = (Path(__file__).resolve().parents[1].parent / "shared" / "data" / "physcomp_examples"
         / "e547b70f8bb549e3ad5cea9a4eed800d" / "reconstruct_res.veg")

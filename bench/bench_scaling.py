@@ -34,14 +34,16 @@ def job_size(target_tets: int) -> dict:
     from physcomp.inverse import parameters as fp
     from physcomp.inverse.driver import FpObjective
     from physcomp.fem.scene import Scene, fixed_mask
-    from physcomp.fem.static import StaticProblem
+    from physcomp.fem.newton import NewtonSolver
+    from physcomp.fem.problem import StaticProblem
 
     warm_up()
     mesh = box_mesh(box_n_for_tets(target_tets))
     fixed = fixed_mask(mesh, Scene())
     r = timed_forward_solve(mesh, E547_MATERIAL, fixed)
     settings = OptimizeSettings(task="match")
-    objective = FpObjective(StaticProblem(mesh, E547_MATERIAL, fixed), mesh.vertices,
+    problem = StaticProblem.create(mesh, E547_MATERIAL, fixed)
+    objective = FpObjective(NewtonSolver.for_problem(problem), problem, mesh.vertices,
                             mesh.vertices, settings)
     objective.x = r.pop("x")                       # start from the converged equilibrium
     p = fp.identity_params(mesh.n_tets)

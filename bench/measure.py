@@ -73,27 +73,16 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
     factorization (numeric, and the symbolic analysis on the first), the rest (forces,
     energies, line search, triangular solves); plus Newton iterations and convergence.
     """
-    from physcomp.fem.static import SolverSettings, StaticProblem
+    from physcomp.fem.newton import NewtonSolver
+    from physcomp.fem.problem import StaticProblem
+    from physcomp.fem.static import SolverSettings
 
     t0 = time.perf_counter()
-    problem = StaticProblem(mesh, material, fixed, solver or SolverSettings())
+    problem = StaticProblem.create(mesh, material, fixed)
+    newton = NewtonSolver.for_problem(problem, solver or SolverSettings())
     setup = time.perf_counter() - t0
-    spent = {"assembly": 0.0, "factorization": 0.0}
-
-    def timed(part, func):
-        def wrapper(*args, **kwargs):
-            t = time.perf_counter()
-            try:
-                return func(*args, **kwargs)
-            finally:
-                spent[part] += time.perf_counter() - t
-        return wrapper
-
-    # Instance-level wrappers: the solver code itself is unchanged.
-    problem.element_hessians = timed("assembly", problem.element_hessians)
-    problem.pattern.matrix = timed("assembly", problem.pattern.matrix)
-    problem.solver.factorize = timed("factorization", problem.solver.factorize)
-    res = problem.solve()
+    res = newton.solve(problem)
+    spent = res.timings          # element Hessians + sparse fill; every numeric factorization
     return {"setup_s": setup, "assembly_s": spent["assembly"],
             "factorization_s": spent["factorization"],
             "rest_s": res.wall_s - spent["assembly"] - spent["factorization"],

@@ -34,7 +34,8 @@ from physcomp.metrics.render import Camera, frame_camera, render
 from physcomp.mesh.quality import cell_components
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import replace, to_dict
-from physcomp.fem.static import SolverSettings, solve_static
+from physcomp.fem.newton import solve_static
+from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh

@@ -13,7 +13,8 @@ from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh, write_vtu
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import to_dict
-from physcomp.fem.static import SolverSettings, StaticResult, solve_static
+from physcomp.fem.newton import solve_static
+from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.tetmesh import TetMesh
 from pipelines.store import write_text_atomic

@@ -12,7 +12,9 @@ from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse import parameters as fp
 from physcomp.mesh.quality import min_dihedral_deg
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.static import SolverSettings, StaticProblem, solve_static
+from physcomp.fem.newton import NewtonSolver, solve_static
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.static import SolverSettings
 from physcomp.mesh.tetmesh import TetMesh
 
 from conftest import box_mesh
@@ -159,8 +161,8 @@ def test_ground_contact_scene_stands_without_attachment():
     material = Material(E=1e7, nu=0.0)
     fixed, ground = build_constraints(mesh, Scene(fix_below=None, contact=True), material.E)
     assert not fixed.any() and ground is not None and len(ground.stick) == 4
-    pb = StaticProblem(mesh, material, fixed, ground=ground)
-    res = pb.solve()
+    pb = StaticProblem.create(mesh, material, fixed, ground=ground)
+    res = NewtonSolver.for_problem(pb).solve(pb)
     assert res.converged, res.message
     push = -ground.gradient(res.x)[:, 2].sum()
     weight = -pb.f_ext[:, 2].sum()

@@ -9,7 +9,10 @@ from physcomp.fem import neohookean as nh
 from physcomp.fem.elements import (deformation_gradient, element_forces, element_hessians, elastic_energy,
                                    project_psd, rest_data, rest_matrices, rest_matrix_gradient)
 from physcomp.fem.material import Material, lame
-from physcomp.fem.static import SolverSettings, StaticProblem, solve_static
+from physcomp.fem.energy import potential, residual
+from physcomp.fem.newton import NewtonSolver, solve_static
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import cauchy_stress, von_mises, von_mises_of
 
 from conftest import box_mesh
@@ -152,11 +155,12 @@ def test_plastic_scaling_scales_the_rest_shape():
     mesh = box_mesh(2, 2, 2)
     s = 1.3
     Fp = np.tile(s * np.eye(3), (mesh.n_tets, 1, 1))
-    pb = StaticProblem(mesh, Material(), np.zeros(mesh.n_vertices, bool), Fp=Fp)
-    assert abs(pb.potential(s * mesh.vertices, with_gravity=False)) < 1e-12
-    assert np.abs(pb.residual(s * mesh.vertices, with_gravity=False)).max() < 1e-9
+    pb = StaticProblem.create(mesh, Material(), np.zeros(mesh.n_vertices, bool), Fp=Fp)
+    assert abs(potential(pb, s * mesh.vertices, with_gravity=False)) < 1e-12
+    assert np.abs(residual(pb, s * mesh.vertices, with_gravity=False)).max() < 1e-9
     np.testing.assert_allclose(pb.rest.W, s ** 3 * mesh.volumes())
-    assert pb.potential(mesh.vertices, with_gravity=False) > 1.0
+    np.testing.assert_allclose(pb.masses.sum(), s ** 3 * mesh.volumes().sum() * pb.material.rho)
+    assert potential(pb, mesh.vertices, with_gravity=False) > 1.0
 
 
 def test_energy_and_forces_rotation_translation_invariant():
@@ -186,8 +190,8 @@ def test_patch_test_affine_deformation_gives_uniform_stress():
     x0 = V.copy()
     x0[on_boundary] = target[on_boundary]
     material = Material(E=1e6, nu=0.3)
-    pb = StaticProblem(mesh, material, on_boundary)
-    res = pb.solve(x0, with_gravity=False, tol=1e-12)
+    pb = StaticProblem.create(mesh, material, on_boundary)
+    res = NewtonSolver.for_problem(pb).solve(pb, x0, with_gravity=False, tol=1e-12)
     assert res.converged
     np.testing.assert_allclose(res.x, target, atol=1e-10)
     vm = von_mises(mesh, res.x, material)
@@ -292,11 +296,12 @@ def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monke
     test made to fail once), the monotone search solves again and says so."""
     mesh = box_mesh(16, 2, 2, size=(0.8, 0.04, 0.04))
     fixed = mesh.vertices[:, 0] < 1e-9
-    problem = StaticProblem(mesh, Material(E=1e6, nu=0.45), fixed)
+    problem = StaticProblem.create(mesh, Material(E=1e6, nu=0.45), fixed)
+    solver = NewtonSolver.for_problem(problem)
     calls = []
-    real = problem._stable
-    monkeypatch.setattr(problem, "_stable", lambda x: bool(calls.append(1)) and real(x))
-    res = problem.solve()
+    real = solver.is_stable
+    monkeypatch.setattr(solver, "is_stable", lambda pb, x: bool(calls.append(1)) and real(pb, x))
+    res = solver.solve(problem)
     assert calls and res.converged and "unstable equilibrium" in res.message
     monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed, SolverSettings(watchdog=0))
     assert np.abs(res.x - monotone.x).max() < 1e-9
@@ -364,3 +369,32 @@ def test_an_unavailable_linear_solver_is_a_one_line_error(tmp_path, monkeypatch)
     lines = [line for line in r.output.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: ") and "cholmod" in lines[0]
     assert not (tmp_path / "s.vtu").exists()
+
+
+def test_a_derived_problem_shares_the_pattern_and_one_symbolic_analysis(monkeypatch):
+    """with_rest returns a new problem (the original is unchanged) on the same free-DOF
+    pattern; one NewtonSolver solves both with a single symbolic analysis, and refuses a
+    problem built on another pattern."""
+    import dataclasses
+
+    from physcomp.fem import linsolve
+
+    pytest.importorskip("sksparse")
+    calls = []
+    real = linsolve._cholmod.analyze
+    monkeypatch.setattr(linsolve._cholmod, "analyze", lambda *a, **k: calls.append(1) or real(*a, **k))
+    mesh = box_mesh(2, 1, 1, size=(0.2, 0.1, 0.1))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    problem = StaticProblem.create(mesh, Material(E=1e5), fixed)
+    W = problem.rest.W.copy()
+    plastic = problem.with_rest_positions(1.1 * mesh.vertices)
+    assert plastic.pattern is problem.pattern and plastic is not problem
+    np.testing.assert_array_equal(problem.rest.W, W)
+    np.testing.assert_allclose(plastic.masses.sum(), 1.1 ** 3 * problem.masses.sum())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        problem.rest = plastic.rest
+    solver = NewtonSolver.for_problem(problem, SolverSettings(linear_solver="cholmod"))
+    assert solver.solve(problem).converged and solver.solve(plastic).converged
+    assert len(calls) == 1
+    with pytest.raises(ValueError, match="another free-DOF pattern"):
+        solver.solve(StaticProblem.create(mesh, Material(E=1e5), fixed))

@@ -9,7 +9,6 @@ import pytest
 from typer.testing import CliRunner
 
 from physcomp.errors import NotPositiveDefinite
-from physcomp.fem.elements import rest_data, rest_matrices
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh, write_vtu
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
@@ -18,7 +17,10 @@ from physcomp.inverse.adjoint import (adjoint_solve, rest_matrix_sensitivity, re
                                       rest_position_jacobian)
 from physcomp.inverse.driver import FpObjective
 from physcomp.inverse.losses import StandTarget, match_loss, stand_loss
-from physcomp.fem.static import SolverSettings, StaticProblem
+from physcomp.fem.energy import residual
+from physcomp.fem.newton import NewtonSolver, solve_static
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.static import SolverSettings
 from physcomp_cli.app import app
 
 from conftest import box_mesh
@@ -36,9 +38,9 @@ def soft_beam():
 def test_fp_gradient_matches_central_differences(task):
     mesh, fixed, material = soft_beam()
     settings = OptimizeSettings(task=task, w_reg=1e-3, w_stand=10.0)
-    problem = StaticProblem(mesh, material, fixed, TIGHT)
+    problem = StaticProblem.create(mesh, material, fixed)
     target = mesh.vertices + 0.01 * RNG.standard_normal(mesh.vertices.shape)
-    obj = FpObjective(problem, mesh.vertices, target, settings)
+    obj = FpObjective(NewtonSolver.for_problem(problem, TIGHT), problem, mesh.vertices, target, settings)
     obj.stand = StandTarget(c=np.array([0.05, 0.08]), safe_margin=1.0)
     p = fp.identity_params(mesh.n_tets) + 0.05 * RNG.standard_normal((mesh.n_tets, 6))
     J, g = obj(p)
@@ -52,32 +54,31 @@ def test_fp_gradient_matches_central_differences(task):
 
 def test_rest_position_gradient_and_jacobian_by_finite_differences():
     mesh, fixed, material = soft_beam()
-    problem = StaticProblem(mesh, material, fixed, TIGHT)
+    base = StaticProblem.create(mesh, material, fixed)
+    solver = NewtonSolver.for_problem(base, TIGHT)
     X = mesh.vertices + 0.005 * RNG.standard_normal(mesh.vertices.shape) * ~fixed[:, None]
     target = mesh.vertices
 
     def loss(Xr):
-        problem.set_rest(rest_data(rest_matrices(Xr, mesh.tets)))
-        res = problem.solve(mesh.vertices)
+        res = solver.solve(base.with_rest_positions(Xr), mesh.vertices)
         assert res.converged
         val, dx, _ = match_loss(res.x, target)
         return val, dx, res.x
 
     val, dx, x = loss(X)
-    lam = adjoint_solve(problem, x, dx)
-    g = rest_position_gradient(rest_matrix_sensitivity(problem, x, lam), mesh.tets, mesh.n_vertices)
+    problem = base.with_rest_positions(X)
+    adjoint = adjoint_solve(solver, problem, x, dx)
+    g = rest_position_gradient(rest_matrix_sensitivity(problem, x, adjoint), mesh.tets, mesh.n_vertices)
     d = RNG.standard_normal(X.shape) * ~fixed[:, None]
     h = 1e-6
     fd = (loss(X + h * d)[0] - loss(X - h * d)[0]) / (2 * h)
     assert abs(float(np.sum(g * d)) - fd) < 1e-4 * abs(fd)
     # The Jacobian blocks of the net force with respect to rest positions, at fixed x.
-    problem.set_rest(rest_data(rest_matrices(X, mesh.tets)))
-    N = problem.pattern.matrix(rest_position_jacobian(problem, x))
-    dfree = d.reshape(-1)[problem.pattern.free_dofs]
+    N = problem.assemble(rest_position_jacobian(problem, x))
+    dfree = problem.gather(d)
 
     def net_force(Xr):
-        problem.set_rest(rest_data(rest_matrices(Xr, mesh.tets)))
-        return problem.residual(x)
+        return residual(base.with_rest_positions(Xr), x)
 
     fd_force = (net_force(X + h * d) - net_force(X - h * d)) / (2 * h)
     np.testing.assert_allclose(N @ dfree, fd_force, rtol=1e-5, atol=1e-6 * np.abs(fd_force).max())
@@ -142,18 +143,18 @@ def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
     T = mesh.vertices
-    problem = StaticProblem(mesh, Material(E=5e5), fixed)
-    inv = inverse_rest_positions(problem, T, T, rms_tol=1e-10)
+    problem = StaticProblem.create(mesh, Material(E=5e5), fixed)
+    inv = inverse_rest_positions(NewtonSolver.for_problem(problem), problem, T, T, rms_tol=1e-10)
     assert inv.converged and inv.iterations <= 8
     assert np.sqrt(((inv.x - T) ** 2).sum(axis=1)).max() < 1e-9
     gaps = [h["gap_m"] for h in inv.history]
     assert all(b < a for a, b in zip(gaps, gaps[1:])) and gaps[0] > 1e-2
-    problem = StaticProblem(mesh, Material(E=5e5), fixed)
-    gn = refine_rest_positions(problem, T, T, rms_tol=1e-10, max_iter=20)
+    gn = refine_rest_positions(NewtonSolver.for_problem(problem), problem, T, T, rms_tol=1e-10,
+                               max_iter=20)
     assert gn.converged
     assert np.abs(inv.X - gn.X).max() < 1e-8
     # Its rest shape, solved forward from scratch, lands on the target.
-    cold = StaticProblem(mesh.with_vertices(inv.X), Material(E=5e5), fixed).solve()
+    cold = solve_static(mesh.with_vertices(inv.X), Material(E=5e5), fixed)
     assert cold.converged and np.abs(cold.x - T).max() < 1e-6
 
 
@@ -180,8 +181,9 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
     from physcomp.inverse import driver
 
     mesh, fixed, material = soft_beam()
-    problem = StaticProblem(mesh, material, fixed)
-    objective = FpObjective(problem, mesh.vertices, mesh.vertices, OptimizeSettings(task="match"))
+    problem = StaticProblem.create(mesh, material, fixed)
+    objective = FpObjective(NewtonSolver.for_problem(problem), problem, mesh.vertices, mesh.vertices,
+                            OptimizeSettings(task="match"))
 
     def unstable(*args, **kwargs):
         raise NotPositiveDefinite("stiffness matrix is not positive definite")
@@ -223,7 +225,7 @@ def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
 
     mesh, fixed, material = soft_beam()
 
-    def worse(problem, target, X, x=None, **kwargs):
+    def worse(solver, problem, target, X, x=None, **kwargs):
         return RefineResult(X + 0.01, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
                             "no refinement step lowered the error")
 
@@ -251,7 +253,7 @@ def test_stand_task_makes_a_leaning_column_standable():
     margins = [h["stand_margin_m"] for h in res.history]
     assert margins[0] < 0 < margins[-1]
     assert margins[-1] > margins[0]
-    masses = StaticProblem(mesh.with_vertices(res.X_rest), Material(E=1e8), fixed).masses
+    masses = StaticProblem.create(mesh.with_vertices(res.X_rest), Material(E=1e8), fixed).masses
     com = masses @ res.x_static / masses.sum()
     assert stand_margin(com[:2], support_polygon(res.x_static, 1e-3)) > 0
 

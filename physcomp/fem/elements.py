@@ -89,16 +89,17 @@ def project_psd(K: np.ndarray, floor: float = 0.0) -> np.ndarray:
     return np.einsum("zij,zj,zkj->zik", Q, np.maximum(w, floor), Q)
 
 
-def rest_matrix_gradient(F: np.ndarray, rest: ElementRest, lam_e: np.ndarray,
+def rest_matrix_gradient(F: np.ndarray, rest: ElementRest, adjoint_e: np.ndarray,
                          mu: float, lam: float) -> np.ndarray:
-    """d/dR of sum_e lam_e . f_e(x; R): the adjoint-weighted force derivative (Z, 3, 3).
+    """d/dR of sum_e a_e . f_e(x; R): the adjoint-weighted force derivative (Z, 3, 3).
 
-    With Fe = F (this element's elastic deformation gradient), the variation dFe = lam_e^T G,
-    Q = (dP/dF) : dFe and the stress P:  d(lam . f)/dR = W [(P : dFe) I - Fe^T Q - dFe^T P] B^T.
-    lam_e (Z, 4, 3) [m/N-scaled adjoint]; result in the units of lam . f per metre.
+    With Fe = F (this element's elastic deformation gradient), the variation dFe = a_e^T G,
+    Q = (dP/dF) : dFe and the stress P:  d(a . f)/dR = W [(P : dFe) I - Fe^T Q - dFe^T P] B^T.
+    adjoint_e (Z, 4, 3): the adjoint a at each element's vertices; mu, lam: Lame parameters
+    [Pa]; result in the units of a . f per metre.
     """
     P = nh.first_piola(F, mu, lam)
-    dFe = np.einsum("zar,zac->zrc", lam_e, rest.G)
+    dFe = np.einsum("zar,zac->zrc", adjoint_e, rest.G)
     Q = nh.piola_differential(F, dFe, mu, lam)
     s = np.einsum("zij,zij->z", P, dFe)
     M = (s[:, None, None] * np.eye(3) - np.swapaxes(F, 1, 2) @ Q - np.swapaxes(dFe, 1, 2) @ P)

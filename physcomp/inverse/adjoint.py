@@ -14,28 +14,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from physcomp.fem.elements import deformation_gradient, rest_matrix_gradient, volume_gradient
-from physcomp.fem.static import StaticProblem
+from physcomp.fem.elements import rest_matrix_gradient, volume_gradient
+from physcomp.fem.energy import deformation_gradients
+from physcomp.fem.newton import NewtonSolver
+from physcomp.fem.problem import StaticProblem
 
 
-def adjoint_solve(problem: StaticProblem, x: np.ndarray, dL_dx: np.ndarray) -> np.ndarray:
-    """lambda (N, 3), zero on fixed vertices, with K(x) lambda = dL/dx over the free DOFs.
+def adjoint_solve(solver: NewtonSolver, problem: StaticProblem, x: np.ndarray,
+                  dL_dx: np.ndarray) -> np.ndarray:
+    """lambda (N, 3), zero on fixed vertices, with K(x) lambda = dL/dx (N, 3) over the free DOFs.
 
-    Factorizes the exact stiffness at x (a stable equilibrium has it positive definite).
+    Factorizes the exact stiffness at x (a stable equilibrium has it positive definite);
+    raises NotPositiveDefinite where it is not (the equilibrium is unstable).
     """
-    problem.factorize(x, allow_projection=False)
-    lam_free = problem.solver.solve(dL_dx.reshape(-1)[problem.pattern.free_dofs])
-    return problem.pattern.scatter(lam_free)
+    return problem.scatter(solver.solve_tangent(problem, x, problem.gather(dL_dx), exact=True))
 
 
-def rest_matrix_sensitivity(problem: StaticProblem, x: np.ndarray, lam: np.ndarray,
+def rest_matrix_sensitivity(problem: StaticProblem, x: np.ndarray, adjoint: np.ndarray,
                             dL_dm: np.ndarray | None = None) -> np.ndarray:
     """dL/dR (Z, 3, 3) from the adjoint lambda (N, 3) and the loss's mass partial dL/dm (N,)."""
     tets = problem.mesh.tets
     rest = problem.rest
-    F = deformation_gradient(x[tets], rest.G)
-    grad = -rest_matrix_gradient(F, rest, lam[tets], problem.mu, problem.lam)
-    per_vertex = lam @ problem.gravity                     # lambda . g per vertex
+    F = deformation_gradients(problem, x)
+    grad = -rest_matrix_gradient(F, rest, adjoint[tets], problem.mu, problem.lam)
+    per_vertex = adjoint @ problem.gravity                 # lambda . g per vertex
     if dL_dm is not None:
         per_vertex = per_vertex + dL_dm
     weight = problem.material.rho / 4.0 * per_vertex[tets].sum(axis=1)
@@ -56,7 +58,7 @@ def rest_position_jacobian(problem: StaticProblem, x: np.ndarray) -> np.ndarray:
     coordinate r) changes with its rest vertex positions (columns), at positions x."""
     tets = problem.mesh.tets
     rest = problem.rest
-    F = deformation_gradient(x[tets], rest.G)
+    F = deformation_gradients(problem, x)
     Z = len(tets)
     blocks = np.empty((Z, 12, 12))
     dW = volume_gradient(rest)

@@ -19,7 +19,7 @@ from typing import Callable, Literal
 import numpy as np
 
 from physcomp.fem.contact import GroundContact
-from physcomp.fem.elements import rest_data, rest_matrices
+from physcomp.fem.elements import rest_data
 from physcomp.errors import NotConvergedError, NotPositiveDefinite
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
@@ -30,7 +30,9 @@ from physcomp.inverse.adjoint import adjoint_solve, rest_matrix_sensitivity
 from physcomp.inverse.optimizers import OPTIMIZERS
 from physcomp.inverse.rest_shape import (inverse_rest_positions, refine_rest_positions,
                                          rest_from_fp, rms)
-from physcomp.fem.static import SolverSettings, StaticProblem
+from physcomp.fem.newton import NewtonSolver
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.static import SolverSettings
 from physcomp.mesh.tetmesh import TetMesh, edge_matrices, signed_volumes
 
 
@@ -118,8 +120,10 @@ class OptimizeResult:
 class FpObjective:
     """J(p) with its gradient, warm-starting every static solve from the previous one."""
 
-    def __init__(self, problem: StaticProblem, X_init: np.ndarray, target: np.ndarray,
-                 settings: OptimizeSettings):
+    def __init__(self, solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarray,
+                 target: np.ndarray, settings: OptimizeSettings):
+        self.solver = solver
+        self.base = problem
         self.problem = problem
         self.settings = settings
         self.tets = problem.mesh.tets
@@ -138,9 +142,9 @@ class FpObjective:
         self._cache = None
 
     def solve(self, p: np.ndarray):
-        self.problem.set_rest(rest_data(fp.to_matrix(p) @ self.Dm))
-        res = self.problem.solve(self.x, max_iter=self.settings.trial_newton_cap
-                                 if self.solves else None)
+        self.problem = self.base.with_rest(rest_data(fp.to_matrix(p) @ self.Dm))
+        res = self.solver.solve(self.problem, self.x, max_iter=self.settings.trial_newton_cap
+                                if self.solves else None)
         self.last = res
         self.solves += 1
         self.newton_iterations += res.iterations
@@ -174,11 +178,11 @@ class FpObjective:
         J = (s.w_match * terms.get("match", 0.0) + s.w_reg * reg
              + (s.w_stand * terms["stand"] if self.stand_active and "stand" in terms else 0.0))
         try:
-            lam = adjoint_solve(self.problem, x, dx)
+            adjoint = adjoint_solve(self.solver, self.problem, x, dx)
         except NotPositiveDefinite:  # an unstable equilibrium (K not positive definite): reject this Fp
             self.failed_solves += 1
             return np.inf, np.zeros_like(p)
-        dR = rest_matrix_sensitivity(self.problem, x, lam, dm if np.any(dm) else None)
+        dR = rest_matrix_sensitivity(self.problem, x, adjoint, dm if np.any(dm) else None)
         g = fp.matrix_gradient_to_params(dR @ self.DmT) + s.w_reg * reg_grad
         self.terms = terms
         self._cache = (p.copy(), J, g)
@@ -207,8 +211,9 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     t0 = time.perf_counter()
     X_init = mesh.vertices
     target = X_init if target is None else np.asarray(target, dtype=np.float64)
-    problem = StaticProblem(mesh, material, fixed, solver, gravity=gravity, ground=ground)
-    objective = FpObjective(problem, X_init, target, settings)
+    problem = StaticProblem.create(mesh, material, fixed, gravity=gravity, ground=ground)
+    newton = NewtonSolver.for_problem(problem, solver)
+    objective = FpObjective(newton, problem, X_init, target, settings)
     Z = mesh.n_tets
     project = lambda q: fp.eigenvalue_floor(q, settings.eig_floor)[0]  # noqa: E731
     p = fp.identity_params(Z)
@@ -251,14 +256,12 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
     fp_seconds = time.perf_counter() - t0
     x_fp = objective.x.copy()
     # Rest shape of Fp (no gravity), then its stress-free equilibrium.
-    problem.set_rest(rest_data(fp.to_matrix(p) @ objective.Dm))
-    rest = rest_from_fp(problem, X_init)
+    rest = rest_from_fp(newton, problem.with_rest(rest_data(fp.to_matrix(p) @ objective.Dm)), X_init)
     X_fp_rest = rest.x
     fp_rest_valid = bool(rest.converged and signed_volumes(X_fp_rest, mesh.tets).min() > 0)
     x_fp_rest_static = None      # the Fp rest shape taken stress-free, under gravity
     if fp_rest_valid:
-        problem.set_rest(rest_data(rest_matrices(X_fp_rest, mesh.tets)))
-        free = problem.solve(x_fp)
+        free = newton.solve(problem.with_rest_positions(X_fp_rest), x_fp)
         x_fp_rest_static = free.x if free.converged else None
     refine_history: list = []
     _update_stand_activity(objective)
@@ -269,7 +272,7 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
         # refinement then starts from the initial shape itself.
         start, x_start = ((X_fp_rest, x_fp_rest_static) if x_fp_rest_static is not None
                           else (X_init, target))
-        ref = _refine(problem, target, start, x_start, settings)
+        ref = _refine(newton, problem, target, start, x_start, settings)
         if not ref.history:
             raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
         X_rest, x_static, refine_history = ref.X, ref.x, ref.history
@@ -293,10 +296,10 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
                                     "lower the step or enable refinement")
         X_rest, x_static = X_fp_rest, x_fp_rest_static
         refine_message = "not refined"
-    problem.set_rest(rest_data(rest_matrices(X_rest, mesh.tets)))
+    objective.problem = problem.with_rest_positions(X_rest)
     verify = None
     if settings.verify_cold:
-        verify = problem.solve(X_rest)
+        verify = newton.solve(objective.problem, X_rest)
         if not verify.converged:
             raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
                                     f"converge ({verify.message})")
@@ -329,21 +332,21 @@ def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, 
                           history=history, refine_history=refine_history, summary=summary)
 
 
-def _refine(problem, target, X, x, settings):
+def _refine(newton, problem, target, X, x, settings):
     """Refine the rest positions from X (static shape x): inverse statics, then Gauss-Newton
     from its end where it did not converge; the history rows carry their method."""
     kw = dict(max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
               min_volume_ratio=settings.min_volume_ratio, solve_tol=settings.refine_solve_tol)
     rows = []
     if settings.refine_method == "inverse":
-        inv = inverse_rest_positions(problem, target, X, **kw)
+        inv = inverse_rest_positions(newton, problem, target, X, **kw)
         rows = [{"method": "inverse", **h} for h in inv.history]
         if inv.converged:
             inv.history = rows
             return inv
         if inv.history and inv.history[-1]["rms_m"] < rms(x, target):
             X, x = inv.X, inv.x        # Gauss-Newton goes on from it only if it got closer
-    gn = refine_rest_positions(problem, target, X, x, **kw)
+    gn = refine_rest_positions(newton, problem, target, X, x, **kw)
     gn.history = rows + [{"method": "gauss-newton", **h} for h in gn.history]
     if rows:
         gn.message = f"inverse statics: {inv.message}; gauss-newton: {gn.message}"

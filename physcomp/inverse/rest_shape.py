@@ -26,18 +26,20 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from physcomp.errors import NotPositiveDefinite
-from physcomp.fem.elements import rest_data, rest_matrices
+from physcomp.fem.energy import residual, stiffness
+from physcomp.fem.newton import NewtonSolver
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.static import StaticResult
 from physcomp.inverse.adjoint import rest_position_jacobian
-from physcomp.fem.static import StaticProblem, StaticResult
 from physcomp.mesh.tetmesh import signed_volumes
 
 
-def rest_from_fp(problem: StaticProblem, X_init: np.ndarray) -> StaticResult:
+def rest_from_fp(solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarray) -> StaticResult:
     """Solve f_int(X; Fp) = 0 without gravity, fixed vertices held at X_init (N, 3) [m].
 
-    ``problem`` must hold the rest data of Fp (R = Fp Dm); the result's ``x`` is X_rest.
+    ``problem`` holds the rest data of Fp (R = Fp Dm); the result's ``x`` is X_rest.
     """
-    return problem.solve(X_init, with_gravity=False)
+    return solver.solve(problem, X_init, with_gravity=False)
 
 
 @dataclass
@@ -62,8 +64,8 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
 def _rest_step(problem: StaticProblem, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """dX (N, 3) solving N dX = rhs (free DOFs), N = d f_net/dX at positions x (sparse LU:
     N is not symmetric)."""
-    N = problem.pattern.matrix(rest_position_jacobian(problem, x)).tocsc()
-    return problem.pattern.scatter(spla.splu(N).solve(rhs))
+    N = problem.assemble(rest_position_jacobian(problem, x)).tocsc()
+    return problem.scatter(spla.splu(N).solve(rhs))
 
 
 def _halved_step(X, dX, tets, v_start, min_volume_ratio, trial):
@@ -81,7 +83,7 @@ def _halved_step(X, dX, tets, v_start, min_volume_ratio, trial):
     return None
 
 
-def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray, *,
+def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray, X: np.ndarray, *,
                            max_iter: int = 20, rms_tol: float = 1e-9, min_volume_ratio: float = 1e-3,
                            solve_tol: float = 1e-9, max_seconds: float | None = None,
                            on_iteration=None) -> RefineResult:
@@ -98,22 +100,22 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
     X = X.copy()
 
     def gap(X_try):
-        """(RMS of the forward Newton move from T [m], f_net(T; X_try) free) or None."""
-        problem.set_rest(rest_data(rest_matrices(X_try, tets)))
-        r = problem.residual(target)
+        """(RMS of the forward Newton move from T [m], f_net(T; X_try) free, the problem of
+        X_try) or None."""
+        trial = problem.with_rest_positions(X_try)
+        r = residual(trial, target)
         if not np.all(np.isfinite(r)):
             return None
         try:
-            problem.factorize(target)
+            move = trial.scatter(solver.solve_tangent(trial, target, r, exact=False))
         except NotPositiveDefinite:
             return None
-        move = problem.pattern.scatter(problem.solver.solve(r))
-        return rms(move, 0.0), r
+        return rms(move, 0.0), r, trial
 
     start = gap(X)
     if start is None:
         return RefineResult(X, target.copy(), False, 0, [], "the target has no finite forces")
-    g, r = start
+    g, r, problem = start
     history = [{"iteration": 0, "gap_m": g, "wall_s": time.perf_counter() - t0}]
     message = "iteration budget reached"
     it = 0
@@ -136,12 +138,11 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
             message = "no inverse step lowered the gap"
             it -= 1
             break
-        alpha, X, (g, r) = step
+        alpha, X, (g, r, problem) = step
         history.append({"iteration": it, "gap_m": g, "step": alpha, "wall_s": time.perf_counter() - t0})
         if on_iteration is not None:
             on_iteration(history[-1])
-    problem.set_rest(rest_data(rest_matrices(X, tets)))
-    res = problem.solve(target, tol=solve_tol)
+    res = solver.solve(problem, target, tol=solve_tol)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
     converged = res.converged and err <= rms_tol
@@ -153,7 +154,7 @@ def inverse_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.nda
     return RefineResult(X, res.x, converged, it, history, message)
 
 
-def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndarray,
+def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray, X: np.ndarray,
                           x: np.ndarray | None = None, *, max_iter: int = 10, rms_tol: float = 1e-9,
                           min_volume_ratio: float = 1e-3, solve_tol: float = 1e-9,
                           max_seconds: float | None = None, on_iteration=None) -> RefineResult:
@@ -166,15 +167,14 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
     """
     t0 = time.perf_counter()
     tets = problem.mesh.tets
-    free = problem.pattern.free_dofs
     v_start = signed_volumes(X, tets)
     X = X.copy()
 
     def equilibrium(X_try, x_start):
-        problem.set_rest(rest_data(rest_matrices(X_try, tets)))
-        return problem.solve(x_start, tol=solve_tol)
+        trial = problem.with_rest_positions(X_try)
+        return trial, solver.solve(trial, x_start, tol=solve_tol)
 
-    res = equilibrium(X, target if x is None else x)
+    problem, res = equilibrium(X, target if x is None else x)
     history = []
     if not res.converged:
         return RefineResult(X, res.x, False, 0, history, f"static solve of the start failed: {res.message}")
@@ -193,20 +193,19 @@ def refine_rest_positions(problem: StaticProblem, target: np.ndarray, X: np.ndar
             message = "time budget reached"
             it -= 1
             break
-        rhs = (target - x).reshape(-1)[free]
-        dX = _rest_step(problem, x, -(problem.stiffness(x) @ rhs))
+        rhs = problem.gather(target - x)
+        dX = _rest_step(problem, x, -(stiffness(problem, x) @ rhs))
 
         def lower_error(X_try, alpha):
-            res_try = equilibrium(X_try, x + alpha * (target - x))
-            return res_try if res_try.converged and rms(res_try.x, target) < err else None
+            trial, res_try = equilibrium(X_try, x + alpha * (target - x))
+            return (trial, res_try) if res_try.converged and rms(res_try.x, target) < err else None
 
         step = _halved_step(X, dX, tets, v_start, min_volume_ratio, lower_error)
         if step is None:
-            problem.set_rest(rest_data(rest_matrices(X, tets)))
             message = "no refinement step lowered the error"
             it -= 1
             break
-        alpha, X, res_try = step
+        alpha, X, (problem, res_try) = step
         x, err = res_try.x, rms(res_try.x, target)
         history.append({"iteration": it, "rms_m": err, "step": alpha,
                         "newton_iterations": res_try.iterations, "wall_s": time.perf_counter() - t0})

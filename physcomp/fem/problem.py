@@ -1,0 +1,115 @@
+"""The static problem: what is simulated, as immutable data.
+
+A :class:`StaticProblem` is one tet mesh with its element rest data, a material, the fixed
+vertices, gravity and an optional ground contact.  It holds no solver state: the energy and
+its derivatives at a state are functions of it (:mod:`physcomp.fem.energy`), and a
+:class:`~physcomp.fem.newton.NewtonSolver` solves it.  The free-DOF sparsity pattern depends
+only on the tets and the fixed mask, so it is built once and shared by every problem derived
+with :meth:`StaticProblem.with_rest` (a plastic Fp, a refined rest shape): those problems
+keep one pattern, and one Newton solver keeps one symbolic factorization for all of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from physcomp.fem.assembly import FreeDofPattern, lumped_masses
+from physcomp.fem.contact import GroundContact
+from physcomp.fem.elements import ElementRest, rest_data, rest_matrices
+from physcomp.fem.material import Material, lame
+from physcomp.fem.neohookean import stable_params
+from physcomp.mesh.tetmesh import TetMesh
+
+
+@dataclass(frozen=True, eq=False)
+class StaticProblem:
+    """One mesh + rest data + material + attachment + loads (build it with :meth:`create`).
+
+    The fields after ``ground`` are derived in ``__post_init__`` and documented here because
+    other modules read them: ``masses`` (N,) [kg] lumped from the rest volumes, ``f_ext``
+    (N, 3) [N] the gravity load, ``gravity_norm`` |f_ext| [N] (the residual scale), the Lame
+    parameters ``mu``, ``lam`` [Pa] and the stable Neo-Hookean ``lam_s`` [Pa], ``alpha`` [-]
+    (:func:`physcomp.fem.neohookean.stable_params`).
+    """
+
+    mesh: TetMesh
+    """The tet mesh; its vertices are the default start of a solve (N, 3) [m]."""
+    material: Material
+    fixed: np.ndarray
+    """(N,) bool, read-only: the vertices held where the start of a solve has them."""
+    pattern: FreeDofPattern
+    """Free-DOF sparsity pattern of tets and ``fixed`` (shared by derived problems)."""
+    rest: ElementRest
+    """Element rest data: R = Dm of the rest shape, or Fp Dm under a plastic field."""
+    gravity: np.ndarray
+    """Gravitational acceleration (3,) [m/s^2]."""
+    ground: GroundContact | None = None
+    masses: np.ndarray = field(init=False, repr=False)
+    f_ext: np.ndarray = field(init=False, repr=False)
+    f_ext_free: np.ndarray = field(init=False, repr=False)
+    gravity_norm: float = field(init=False, repr=False)
+    mu: float = field(init=False, repr=False)
+    lam: float = field(init=False, repr=False)
+    lam_s: float = field(init=False, repr=False)
+    alpha: float = field(init=False, repr=False)
+
+    @classmethod
+    def create(cls, mesh: TetMesh, material: Material, fixed: np.ndarray, *,
+               gravity=(0.0, 0.0, -9.8), Fp: np.ndarray | None = None,
+               rest_vertices: np.ndarray | None = None,
+               ground: GroundContact | None = None) -> "StaticProblem":
+        """The problem of ``mesh`` with rest matrices Fp Dm of ``rest_vertices`` (default the
+        mesh vertices; Fp (Z, 3, 3) default identity); builds the free-DOF pattern."""
+        fixed = np.array(fixed, dtype=bool)
+        if fixed.shape != (mesh.n_vertices,):
+            raise ValueError(f"fixed mask must have shape ({mesh.n_vertices},)")
+        fixed.flags.writeable = False
+        X = mesh.vertices if rest_vertices is None else rest_vertices
+        return cls(mesh=mesh, material=material, fixed=fixed,
+                   pattern=FreeDofPattern(mesh.tets, np.repeat(~fixed, 3)),
+                   rest=rest_data(rest_matrices(X, mesh.tets, Fp)),
+                   gravity=np.asarray(gravity, dtype=np.float64), ground=ground)
+
+    def __post_init__(self):
+        if self.pattern.n_dofs != 3 * self.mesh.n_vertices:
+            raise ValueError("the free-DOF pattern belongs to another mesh")
+        derived = {"masses": lumped_masses(self.mesh.tets, self.rest.W, self.material.rho,
+                                           self.mesh.n_vertices)}
+        derived["f_ext"] = derived["masses"][:, None] * self.gravity              # (N, 3) [N]
+        derived["f_ext_free"] = self.gather(derived["f_ext"])
+        derived["gravity_norm"] = float(np.linalg.norm(derived["f_ext"])) or 1.0
+        derived["mu"], derived["lam"] = lame(self.material)
+        derived["lam_s"], derived["alpha"] = stable_params(derived["mu"], derived["lam"])
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
+
+    def with_rest(self, rest: ElementRest) -> "StaticProblem":
+        """The same problem with other element rest data (masses follow the rest volumes);
+        shares the pattern."""
+        return dataclasses.replace(self, rest=rest)
+
+    def with_rest_positions(self, X: np.ndarray) -> "StaticProblem":
+        """The same problem with the stress-free rest shape X (N, 3) [m] (R = edge matrices)."""
+        return self.with_rest(rest_data(rest_matrices(X, self.mesh.tets)))
+
+    @cached_property
+    def size(self) -> float:
+        """Bounding-box diagonal of the mesh vertices [m] (1 for a degenerate mesh)."""
+        return float(np.linalg.norm(np.ptp(self.mesh.vertices, axis=0))) or 1.0
+
+    def gather(self, a: np.ndarray) -> np.ndarray:
+        """The free-DOF entries (n_free,) of a per-vertex array (N, 3)."""
+        return a.reshape(-1)[self.pattern.free_dofs]
+
+    def scatter(self, u_free: np.ndarray) -> np.ndarray:
+        """A free-DOF vector (n_free,) as (N, 3), zero on the fixed vertices."""
+        return self.pattern.scatter(u_free)
+
+    def assemble(self, Ke: np.ndarray, diagonal: np.ndarray | None = None):
+        """Element blocks Ke (Z, 12, 12) (+ ``diagonal`` (n_free,)) as the free-DOF sparse
+        matrix (n_free, n_free) on the fixed pattern."""
+        return self.pattern.matrix(Ke, diagonal)
