@@ -32,7 +32,7 @@ def job_size(target_tets: int) -> dict:
     """Forward solve and one optimization iteration of the smallest box of >= target_tets."""
     from physcomp.inverse import OptimizeSettings
     from physcomp.inverse import parameters as fp
-    from physcomp.inverse.driver import FpObjective
+    from physcomp.inverse.objective import FpEquilibria, FpObjective
     from physcomp.fem.scene import Scene, fixed_mask
     from physcomp.fem.newton import NewtonSolver
     from physcomp.fem.problem import StaticProblem
@@ -43,18 +43,18 @@ def job_size(target_tets: int) -> dict:
     r = timed_forward_solve(mesh, E547_MATERIAL, fixed)
     settings = OptimizeSettings(task="match")
     problem = StaticProblem.create(mesh, E547_MATERIAL, fixed)
-    objective = FpObjective(NewtonSolver.for_problem(problem), problem, mesh.vertices,
-                            mesh.vertices, settings)
-    objective.x = r.pop("x")                       # start from the converged equilibrium
+    equilibria = FpEquilibria(NewtonSolver.for_problem(problem), problem, settings.trial_newton_cap)
+    equilibria.x = r.pop("x")                      # start from the converged equilibrium
+    objective = FpObjective(equilibria, mesh.vertices, settings, fp.element_laplacian(mesh.tets), None)
     p = fp.identity_params(mesh.n_tets)
     _, g = objective(p)
     step = settings.first_step * g / np.abs(g).max()
     p_new = fp.eigenvalue_floor(p - step, settings.eig_floor)[0]
-    its = objective.newton_iterations
+    its = equilibria.newton_iterations
     t0 = time.perf_counter()
     objective(p_new)
     return {**r, "opt_iter_s": time.perf_counter() - t0,
-            "opt_newton_iterations": objective.newton_iterations - its}
+            "opt_newton_iterations": equilibria.newton_iterations - its}
 
 
 def main(argv=None):

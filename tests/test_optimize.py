@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -15,7 +16,7 @@ from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse import parameters as fp
 from physcomp.inverse.adjoint import (adjoint_solve, rest_matrix_sensitivity, rest_position_gradient,
                                       rest_position_jacobian)
-from physcomp.inverse.driver import FpObjective
+from physcomp.inverse.objective import FpEquilibria, FpObjective
 from physcomp.inverse.losses import StandTarget, match_loss, stand_loss
 from physcomp.fem.energy import residual
 from physcomp.fem.newton import NewtonSolver, solve_static
@@ -40,8 +41,9 @@ def test_fp_gradient_matches_central_differences(task):
     settings = OptimizeSettings(task=task, w_reg=1e-3, w_stand=10.0)
     problem = StaticProblem.create(mesh, material, fixed)
     target = mesh.vertices + 0.01 * RNG.standard_normal(mesh.vertices.shape)
-    obj = FpObjective(NewtonSolver.for_problem(problem, TIGHT), problem, mesh.vertices, target, settings)
-    obj.stand = StandTarget(c=np.array([0.05, 0.08]), safe_margin=1.0)
+    stand = StandTarget(c=np.array([0.05, 0.08]), safe_margin=1.0) if task != "match" else None
+    obj = FpObjective(FpEquilibria(NewtonSolver.for_problem(problem, TIGHT), problem, 40), target,
+                      settings, fp.element_laplacian(mesh.tets), stand)
     p = fp.identity_params(mesh.n_tets) + 0.05 * RNG.standard_normal((mesh.n_tets, 6))
     J, g = obj(p)
     d = RNG.standard_normal(p.shape)
@@ -144,13 +146,14 @@ def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
     fixed = mesh.vertices[:, 0] < 1e-9
     T = mesh.vertices
     problem = StaticProblem.create(mesh, Material(E=5e5), fixed)
-    inv = inverse_rest_positions(NewtonSolver.for_problem(problem), problem, T, T, rms_tol=1e-10)
+    inv = inverse_rest_positions(NewtonSolver.for_problem(problem), problem, T, T,
+                                 OptimizeSettings(refine_rms_tol=1e-10))
     assert inv.converged and inv.iterations <= 8
     assert np.sqrt(((inv.x - T) ** 2).sum(axis=1)).max() < 1e-9
     gaps = [h["gap_m"] for h in inv.history]
     assert all(b < a for a, b in zip(gaps, gaps[1:])) and gaps[0] > 1e-2
-    gn = refine_rest_positions(NewtonSolver.for_problem(problem), problem, T, T, rms_tol=1e-10,
-                               max_iter=20)
+    gn = refine_rest_positions(NewtonSolver.for_problem(problem), problem, T, T, None,
+                               OptimizeSettings(refine_rms_tol=1e-10, refine_max_iter=20))
     assert gn.converged
     assert np.abs(inv.X - gn.X).max() < 1e-8
     # Its rest shape, solved forward from scratch, lands on the target.
@@ -167,7 +170,7 @@ def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypa
     fixed = mesh.vertices[:, 0] < 1e-9
     real = driver.inverse_rest_positions
     monkeypatch.setattr(driver, "inverse_rest_positions",
-                        lambda *a, **k: real(*a, **{**k, "max_iter": 1}))
+                        lambda *a: real(*a[:-1], dataclasses.replace(a[-1], refine_max_iter=1)))
     res = optimize_rest_shape(mesh, Material(E=5e5), fixed,
                               OptimizeSettings(task="match", max_iter=0, refine_rms_tol=1e-10))
     methods = [h["method"] for h in res.refine_history]
@@ -178,25 +181,26 @@ def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypa
 def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
     """A trial Fp whose equilibrium is not stable (the adjoint's stiffness does not factor)
     counts as a failed evaluation (J = inf), so the optimizer shortens its step."""
-    from physcomp.inverse import driver
+    from physcomp.inverse import objective as module
 
     mesh, fixed, material = soft_beam()
     problem = StaticProblem.create(mesh, material, fixed)
-    objective = FpObjective(NewtonSolver.for_problem(problem), problem, mesh.vertices, mesh.vertices,
-                            OptimizeSettings(task="match"))
+    equilibria = FpEquilibria(NewtonSolver.for_problem(problem), problem, 40)
+    objective = FpObjective(equilibria, mesh.vertices, OptimizeSettings(task="match"),
+                            fp.element_laplacian(mesh.tets), None)
 
     def unstable(*args, **kwargs):
         raise NotPositiveDefinite("stiffness matrix is not positive definite")
 
-    monkeypatch.setattr(driver, "adjoint_solve", unstable)
+    monkeypatch.setattr(module, "adjoint_solve", unstable)
     J, g = objective(fp.identity_params(mesh.n_tets))
-    assert J == np.inf and not np.any(g) and objective.failed_solves == 1
+    assert J == np.inf and not np.any(g) and equilibria.failed == 1
 
     def broken(*args, **kwargs):
         raise RuntimeError("an unrelated failure")
 
     # Anything else is not a rejected trial: it propagates.
-    monkeypatch.setattr(driver, "adjoint_solve", broken)
+    monkeypatch.setattr(module, "adjoint_solve", broken)
     with pytest.raises(RuntimeError, match="unrelated"):
         objective(fp.identity_params(mesh.n_tets) * 1.01)
 
@@ -204,13 +208,13 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
 def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
     """Task both: when the refined (exactly matching) static shape would not stand but the Fp
     stage's does, the Fp stage's rest shape is kept, and the summary says why."""
-    from physcomp.inverse.driver import FpObjective as Objective
+    from physcomp.inverse import driver
 
     mesh, fixed, material = soft_beam()
     target = mesh.vertices
     # Stand-in margins: the target itself "does not stand", any sagged shape does.
-    monkeypatch.setattr(Objective, "stand_margin",
-                        lambda self, x: -1.0 if np.abs(x - target).max() < 1e-6 else 1.0)
+    monkeypatch.setattr(driver, "margin",
+                        lambda problem, x, tol: -1.0 if np.abs(x - target).max() < 1e-6 else 1.0)
     res = optimize_rest_shape(mesh, material, fixed, OptimizeSettings(task="both", max_iter=2))
     assert res.summary["refine"].startswith("refinement dropped")
     np.testing.assert_array_equal(res.X_rest, res.X_fp_rest)
@@ -225,7 +229,7 @@ def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
 
     mesh, fixed, material = soft_beam()
 
-    def worse(solver, problem, target, X, x=None, **kwargs):
+    def worse(solver, problem, target, X, x, settings):
         return RefineResult(X + 0.01, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
                             "no refinement step lowered the error")
 
@@ -256,6 +260,27 @@ def test_stand_task_makes_a_leaning_column_standable():
     masses = StaticProblem.create(mesh.with_vertices(res.X_rest), Material(E=1e8), fixed).masses
     com = masses @ res.x_static / masses.sum()
     assert stand_margin(com[:2], support_polygon(res.x_static, 1e-3)) > 0
+
+
+def test_switching_the_standing_term_builds_a_new_objective_and_optimizer(monkeypatch):
+    """Task both: the standing term is on until the shape stands with the safe margin, and
+    each switch starts a new objective with fixed terms and an optimizer without the old
+    one's memory (no curvature pairs from another function)."""
+    from physcomp.inverse import driver
+
+    built = []
+    real = driver._make_optimizer
+    monkeypatch.setattr(driver, "_make_optimizer",
+                        lambda settings, objective, project, p: built.append(objective.stand)
+                        or real(settings, objective, project, p))
+    mesh = leaning_column()
+    res = optimize_rest_shape(mesh, Material(E=1e8), mesh.vertices[:, 2] < 1e-9,
+                              OptimizeSettings(task="both", max_iter=6, refine=False))
+    safe = built[0].safe_margin
+    on = [h["stand_margin_m"] < safe for h in res.history]
+    switches = sum(a != b for a, b in zip(on, on[1:]))
+    assert switches >= 1 and len(built) == 1 + switches
+    assert [b is not None for b in built] == [True] + [o for a, o in zip(on, on[1:]) if a != o]
 
 
 def test_optimize_command_outputs_and_resimulation(tmp_path):

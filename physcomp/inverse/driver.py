@@ -3,102 +3,42 @@
 1. Optimize the plastic field Fp (6 parameters per tet) so that the static equilibrium under
    gravity matches the target and/or stands: J = w_match L_match + w_stand L_stand
    + w_reg ||L6 Fp||^2, with the equilibrium solved exactly (warm-started) at every evaluation
-   and the gradient by one adjoint solve.
-2. Recover the rest shape X from Fp (f_int(X; Fp) = 0 without gravity).
-3. Refine (match task): Gauss-Newton over the rest positions so that X taken stress-free lands
-   on the target (:mod:`physcomp.inverse.rest_shape`).
-4. Verify: the stress-free static shape of the final X is what the user gets (``x_final``).
+   and the gradient by one adjoint solve (:mod:`physcomp.inverse.objective`).  The standing
+   term is on until the shape stands with the safe margin; when it switches, the objective and
+   the optimizer are built anew (:func:`_fp_stage`).
+2. Recover the rest shape X from Fp (f_int(X; Fp) = 0 without gravity: :func:`_recover_rest`).
+3. Refine (match task, or both once standing): rest positions whose stress-free equilibrium
+   is the target (:mod:`physcomp.inverse.rest_shape`), kept or dropped by the rules of
+   :func:`_choose_rest`.
+4. Verify: the stress-free static shape of the final X, solved cold, is what the user gets.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import Callable
 
 import numpy as np
 
+from physcomp.errors import NotConvergedError
 from physcomp.fem.contact import GroundContact
-from physcomp.fem.elements import rest_data
-from physcomp.errors import NotConvergedError, NotPositiveDefinite
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
-from physcomp.metrics.standability import stand_margin, support_polygon
-from physcomp.inverse import losses
-from physcomp.inverse import parameters as fp
-from physcomp.inverse.adjoint import adjoint_solve, rest_matrix_sensitivity
-from physcomp.inverse.optimizers import OPTIMIZERS
-from physcomp.inverse.rest_shape import (inverse_rest_positions, refine_rest_positions,
-                                         rest_from_fp, rms)
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.static import SolverSettings
-from physcomp.mesh.tetmesh import TetMesh, edge_matrices, signed_volumes
+from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.inverse import losses
+from physcomp.inverse import parameters as fp
+from physcomp.inverse.objective import FpEquilibria, FpObjective, FpState, fp_terms, margin
+from physcomp.inverse.optimizers import OPTIMIZERS
+from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
+                                         refine_rest_positions, rest_from_fp, rms, tag_history)
+from physcomp.inverse.settings import OptimizeSettings
+from physcomp.mesh.tetmesh import TetMesh, signed_volumes
 
 
-@dataclass(frozen=True)
-class OptimizeSettings:
-    """Rest-shape optimization settings (SPEC section 3; reference values noted)."""
-
-    task: Literal["match", "stand", "both"] = "both"
-    """match: static shape = target; stand: centre of mass over the support; both: weighted sum."""
-    optimizer: Literal["lbfgs", "adam", "gd"] = "lbfgs"
-    """Fp optimizer: L-BFGS (fewest equilibrium solves), Adam, or plain gradient steps (reference)."""
-    max_iter: int = 100
-    """Fp iteration budget (reference: 2000 for matching, 1000 for standing)."""
-    max_seconds: float = 600.0
-    """Wall-time budget of the Fp stage [s]."""
-    gd_step: float = 0.2
-    """Gradient-descent step on Fp (the reference's value)."""
-    adam_lr: float = 1.0e-3
-    """Adam learning rate [Fp units per step]."""
-    lbfgs_memory: int = 10
-    """L-BFGS history length."""
-    first_step: float = 3.0e-2
-    """Largest Fp entry change of the first L-BFGS step [-]."""
-    max_step: float = 0.05
-    """Largest Fp entry change of any L-BFGS step [-] (a trust bound: a quasi-Newton step
-    that moves the rest shape far costs a long Newton solve and is usually rejected)."""
-    trial_newton_cap: int = 40
-    """Newton iterations allowed to the static solve of a proposed Fp; a proposal that needs
-    more counts as failed and the step is shortened."""
-    w_match: float = 1.0
-    """Weight of the matching loss 1/2 ||x - X_target||^2 [1/m^2 scaling of J]."""
-    w_stand: float = 1000.0
-    """Weight of the standing loss (reference: 1000)."""
-    w_reg: float = 1.0e-3
-    """Weight of the Fp smoothness ||L6 Fp||^2 (reference: 1e-3)."""
-    eig_floor: float = 1.0e-5
-    """Lower bound of the Fp eigenvalues after every update (reference: 1e-5)."""
-    move_tol: float = 1.0e-7
-    """Stop when no static vertex moves more than this between iterations [m] (reference)."""
-    stand_safety: float = 0.5
-    """The standing term is active until the margin reaches this fraction of the support
-    polygon centroid's margin [-]."""
-    contact_tol: float = 1.0e-3
-    """Ground-contact tolerance defining the support polygon [m] (SPEC metric 3)."""
-    refine: bool = True
-    """Refine the rest positions after the Fp stage (match task, or both once standing)."""
-    refine_method: Literal["inverse", "gauss-newton"] = "inverse"
-    """Refinement: Newton on the rest positions with the target as the equilibrium (inverse
-    statics; Gauss-Newton takes over from its result when it does not converge), or only
-    Gauss-Newton steps through forward solves (physcomp.inverse.rest_shape)."""
-    refine_max_iter: int = 10
-    """Refinement iteration budget (of each method)."""
-    refine_rms_tol: float = 1.0e-9
-    """Refinement stops when the stress-free static shape is this close to the target (RMS) [m]."""
-    min_volume_ratio: float = 1.0e-3
-    """Refinement never shrinks a rest tet below this fraction of its volume [-]."""
-    refine_solve_tol: float = 1.0e-9
-    """Relative residual tolerance of the refinement's static solves (tighter than the
-    solver's, so the equilibrium error stays below the RMS being driven down) [-]."""
-    verify_cold: bool = True
-    """Judge the result by a cold static solve of the final rest shape taken stress-free
-    (started from the rest shape itself, as `physcomp simulate rest.vtu` does) rather than
-    by the warm-started equilibrium of the last iteration."""
-
-
-@dataclass
+@dataclass(frozen=True, eq=False)
 class OptimizeResult:
     """Everything the optimize stage produced (arrays in metres, SI)."""
 
@@ -117,81 +57,46 @@ class OptimizeResult:
     summary: dict = field(default_factory=dict)
 
 
-class FpObjective:
-    """J(p) with its gradient, warm-starting every static solve from the previous one."""
+@dataclass(frozen=True, eq=False)
+class _Inputs:
+    """What every step of the stage reads: the problem of X_init, its solver, the target."""
 
-    def __init__(self, solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarray,
-                 target: np.ndarray, settings: OptimizeSettings):
-        self.solver = solver
-        self.base = problem
-        self.problem = problem
-        self.settings = settings
-        self.tets = problem.mesh.tets
-        self.Dm = edge_matrices(X_init, self.tets)
-        self.DmT = np.swapaxes(self.Dm, 1, 2)
-        self.L = fp.element_laplacian(self.tets)
-        self.target = target
-        self.x = X_init.copy()
-        self.solves = 0
-        self.newton_iterations = 0
-        self.failed_solves = 0
-        self.stand: losses.StandTarget | None = None
-        self.stand_active = settings.task in ("stand", "both")
-        self.terms: dict = {}
-        self.last = None
-        self._cache = None
+    problem: StaticProblem
+    solver: NewtonSolver
+    target: np.ndarray
+    settings: OptimizeSettings
+    t0: float
 
-    def solve(self, p: np.ndarray):
-        self.problem = self.base.with_rest(rest_data(fp.to_matrix(p) @ self.Dm))
-        res = self.solver.solve(self.problem, self.x, max_iter=self.settings.trial_newton_cap
-                                if self.solves else None)
-        self.last = res
-        self.solves += 1
-        self.newton_iterations += res.iterations
-        return res
 
-    def __call__(self, p: np.ndarray) -> tuple[float, np.ndarray]:
-        if self._cache is not None and np.array_equal(self._cache[0], p):
-            return self._cache[1], self._cache[2]
-        s = self.settings
-        res = self.solve(p)
-        if not res.converged:
-            self.failed_solves += 1
-            return np.inf, np.zeros_like(p)
-        x = res.x
-        self.x = x
-        terms, dx, dm = {}, np.zeros_like(x), np.zeros(len(x))
-        if s.task in ("match", "both"):
-            val, d, _ = losses.match_loss(x, self.target)
-            terms["match"] = val
-            dx += s.w_match * d
-        if s.task in ("stand", "both"):
-            if self.stand is None:
-                self.stand = losses.stand_target(x, s.contact_tol, s.stand_safety)
-            val, d, m = losses.stand_loss(x, self.problem.masses, self.stand)
-            terms["stand"] = val
-            if self.stand_active:
-                dx += s.w_stand * d
-                dm += s.w_stand * m
-        reg, reg_grad = fp.smoothness(self.L, p - fp.identity_params(len(p)))
-        terms["reg"] = reg
-        J = (s.w_match * terms.get("match", 0.0) + s.w_reg * reg
-             + (s.w_stand * terms["stand"] if self.stand_active and "stand" in terms else 0.0))
-        try:
-            adjoint = adjoint_solve(self.solver, self.problem, x, dx)
-        except NotPositiveDefinite:  # an unstable equilibrium (K not positive definite): reject this Fp
-            self.failed_solves += 1
-            return np.inf, np.zeros_like(p)
-        dR = rest_matrix_sensitivity(self.problem, x, adjoint, dm if np.any(dm) else None)
-        g = fp.matrix_gradient_to_params(dR @ self.DmT) + s.w_reg * reg_grad
-        self.terms = terms
-        self._cache = (p.copy(), J, g)
-        return J, g
+@dataclass(frozen=True, eq=False)
+class _FpOutcome:
+    state: FpState
+    """The equilibrium under the last accepted Fp."""
+    history: list
+    stop: str
+    seconds: float
+    stand: losses.StandTarget | None
+    """The standing target (tasks stand and both)."""
+    standing_on: bool
+    """Whether the standing term is on at the final state (it does not stand safely)."""
 
-    def stand_margin(self, x: np.ndarray) -> float:
-        """Signed margin [m] of the centre of mass of x over its support polygon."""
-        com = losses.center_of_mass(x, self.problem.masses)
-        return stand_margin(com[:2], support_polygon(x, self.settings.contact_tol))
+
+@dataclass(frozen=True, eq=False)
+class _FpRest:
+    result: StaticResult
+    """The solve of f_int(X; Fp) = 0; ``result.x`` is the Fp rest shape (N, 3) [m]."""
+    valid: bool
+    """It converged and inverts no tet."""
+    x_static: np.ndarray | None
+    """Its stress-free static equilibrium under gravity, or None where it has none."""
+
+
+@dataclass(frozen=True, eq=False)
+class _Choice:
+    X: np.ndarray
+    x: np.ndarray
+    history: list
+    message: str
 
 
 def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
@@ -201,159 +106,213 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
                         ground: GroundContact | None = None,
                         progress: Callable[[dict], None] | None = None) -> OptimizeResult:
     """Find the rest shape whose static equilibrium matches ``target`` (default: the mesh
-    itself, the reconstruction as depicted) and/or stands.  mesh.vertices is X_init.
+    itself, the reconstruction as depicted) and/or stands.  mesh.vertices is X_init; fixed
+    (N,) bool; ``progress`` is called with every Fp history row.
     """
     with blas_threads(solver.blas_threads):
-        return _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, progress)
+        problem = StaticProblem.create(mesh, material, fixed, gravity=gravity, ground=ground)
+        run = _Inputs(problem, NewtonSolver.for_problem(problem, solver),
+                      mesh.vertices if target is None else np.asarray(target, dtype=np.float64),
+                      settings, time.perf_counter())
+        equilibria = FpEquilibria(run.solver, problem, settings.trial_newton_cap)
+        fps = _fp_stage(run, equilibria, progress)
+        fp_rest = _recover_rest(run, fps.state)
+        choice = _choose_rest(run, fps, fp_rest)
+        verify, x_static = _verify(run, choice)
+        summary = _summary(run, equilibria, fps, fp_rest, choice, verify, x_static)
+        return OptimizeResult(p=fps.state.p, x_fp=fps.state.result.x, X_fp_rest=fp_rest.result.x,
+                              X_rest=choice.X, x_static=x_static, history=fps.history,
+                              refine_history=choice.history, summary=summary)
 
 
-def _optimize(mesh, material, fixed, settings, solver, target, gravity, ground, progress):
-    t0 = time.perf_counter()
-    X_init = mesh.vertices
-    target = X_init if target is None else np.asarray(target, dtype=np.float64)
-    problem = StaticProblem.create(mesh, material, fixed, gravity=gravity, ground=ground)
-    newton = NewtonSolver.for_problem(problem, solver)
-    objective = FpObjective(newton, problem, X_init, target, settings)
-    Z = mesh.n_tets
-    project = lambda q: fp.eigenvalue_floor(q, settings.eig_floor)[0]  # noqa: E731
-    p = fp.identity_params(Z)
-    opt = _make_optimizer(settings, objective, project, p)
-    history = []
-    x_prev = None
-    stop = "iteration budget reached"
-    J0, g0 = objective(p)
-    if not np.isfinite(J0):
-        if objective.last.converged:
-            raise NotConvergedError("the static equilibrium of the initial shape is not stable "
-                                    "(its stiffness matrix is not positive definite)")
-        raise NotConvergedError(f"the initial static solve did not converge ({objective.last.message}); "
-                                "the material may be too soft to hold the shape's own weight")
-    x_prev = objective.x.copy()
-    history.append(_record(0, J0, g0, objective, x_prev, t0, 0.0))
+def _fp_stage(run: _Inputs, equilibria: FpEquilibria, progress) -> _FpOutcome:
+    """The Fp loop: optimizer steps until a stopping rule; the standing term starts on and is
+    switched after every step by the margin the step reached."""
+    s = run.settings
+    state, stand = _initial_state(run, equilibria)
+    L = fp.element_laplacian(run.problem.mesh.tets)
+    project = lambda q: fp.eigenvalue_floor(q, s.eig_floor)[0]  # noqa: E731
+    standing_on = stand is not None
+    objective = FpObjective(equilibria, run.target, s, L, stand if standing_on else None)
+    J, g = objective(state.p)
+    if not np.isfinite(J):
+        raise NotConvergedError("the static equilibrium of the initial shape is not stable "
+                                "(its stiffness matrix is not positive definite)")
+    history = [_record(run, equilibria, 0, J, g, state, stand, L, 0.0)]
     if progress:
         progress(history[-1])
-    for it in range(1, settings.max_iter + 1):
-        if settings.task == "stand" and not objective.stand_active:
+    opt = _make_optimizer(s, objective, project, state.p)
+    stop = "iteration budget reached"
+    for it in range(1, s.max_iter + 1):
+        if s.task == "stand" and not standing_on:
             stop = "stands with the safe margin"
             break
         step = next(opt, None)
         if step is None:
             stop = "line search found no decrease"
             break
-        p = step.p
-        moved = float(np.sqrt(((objective.x - x_prev) ** 2).sum(axis=1)).max())
-        x_prev = objective.x.copy()
-        history.append(_record(it, step.J, step.g, objective, x_prev, t0, moved))
+        previous, state = state, equilibria.at(step.p)
+        moved = float(np.sqrt(((state.result.x - previous.result.x) ** 2).sum(axis=1)).max())
+        history.append(_record(run, equilibria, it, step.J, step.g, state, stand, L, moved))
         if progress:
             progress(history[-1])
-        _update_stand_activity(objective)
-        if moved <= settings.move_tol:
-            stop = f"no vertex moved more than {settings.move_tol:g} m"
+        if stand is not None and _needs_standing(state, stand, s) != standing_on:
+            # The terms change: a new objective, and an optimizer without the old one's memory.
+            standing_on = not standing_on
+            objective = FpObjective(equilibria, run.target, s, L, stand if standing_on else None)
+            opt = _make_optimizer(s, objective, project, state.p)
+        if moved <= s.move_tol:
+            stop = f"no vertex moved more than {s.move_tol:g} m"
             break
-        if time.perf_counter() - t0 > settings.max_seconds:
+        if time.perf_counter() - run.t0 > s.max_seconds:
             stop = "time budget reached"
             break
-    fp_seconds = time.perf_counter() - t0
-    x_fp = objective.x.copy()
-    # Rest shape of Fp (no gravity), then its stress-free equilibrium.
-    rest = rest_from_fp(newton, problem.with_rest(rest_data(fp.to_matrix(p) @ objective.Dm)), X_init)
-    X_fp_rest = rest.x
-    fp_rest_valid = bool(rest.converged and signed_volumes(X_fp_rest, mesh.tets).min() > 0)
-    x_fp_rest_static = None      # the Fp rest shape taken stress-free, under gravity
-    if fp_rest_valid:
-        free = newton.solve(problem.with_rest_positions(X_fp_rest), x_fp)
-        x_fp_rest_static = free.x if free.converged else None
-    refine_history: list = []
-    _update_stand_activity(objective)
-    do_refine = settings.refine and (settings.task == "match"
-                                     or (settings.task == "both" and not objective.stand_active))
-    if do_refine:
-        # An Fp whose rest shape cannot be solved (or inverts a tet) is dropped: the
-        # refinement then starts from the initial shape itself.
-        start, x_start = ((X_fp_rest, x_fp_rest_static) if x_fp_rest_static is not None
-                          else (X_init, target))
-        ref = _refine(newton, problem, target, start, x_start, settings)
-        if not ref.history:
-            raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
-        X_rest, x_static, refine_history = ref.X, ref.x, ref.history
-        refine_message = ref.message
-        if x_fp_rest_static is not None and rms(ref.x, target) > rms(x_fp_rest_static, target):
-            # The target is out of reach (e.g. too soft a material): keep the closer shape.
-            X_rest, x_static = X_fp_rest, x_fp_rest_static
-            refine_message = f"refinement dropped: {ref.message}, and it did not get closer"
-        elif settings.task == "both" and x_fp_rest_static is not None:
-            refined_margin = objective.stand_margin(ref.x)
-            if refined_margin <= 0 < objective.stand_margin(x_fp_rest_static):
-                # Matching the target exactly would topple what the Fp stage made stand (the
-                # target itself does not stand): standing comes first.
-                X_rest, x_static = X_fp_rest, x_fp_rest_static
-                refine_message = (f"refinement dropped: {ref.message}, but its static shape "
-                                  f"does not stand (margin {refined_margin:.3g} m)")
-    else:
-        if x_fp_rest_static is None:
+    standing_on = stand is not None and _needs_standing(state, stand, s)
+    return _FpOutcome(state, history, stop, time.perf_counter() - run.t0, stand, standing_on)
+
+
+def _initial_state(run: _Inputs, equilibria: FpEquilibria):
+    """The equilibrium of the initial shape (Fp = I) and the standing target (tasks stand
+    and both: the support polygon's centroid of that equilibrium)."""
+    s = run.settings
+    state = equilibria.at(fp.identity_params(run.problem.mesh.n_tets))
+    if not state.result.converged:
+        raise NotConvergedError(f"the initial static solve did not converge ({state.result.message}); "
+                                "the material may be too soft to hold the shape's own weight")
+    stand = None
+    if s.task in ("stand", "both"):
+        stand = losses.stand_target(state.result.x, s.contact_tol, s.stand_safety)
+    return state, stand
+
+
+def _needs_standing(state: FpState, stand: losses.StandTarget, settings: OptimizeSettings) -> bool:
+    """Whether the standing term is on at this state: its margin is below the safe one."""
+    return margin(state.problem, state.result.x, settings.contact_tol) < stand.safe_margin
+
+
+def _recover_rest(run: _Inputs, state: FpState) -> _FpRest:
+    """The rest shape of the final Fp (no gravity, from X_init) and, where it is valid, its
+    stress-free static equilibrium under gravity (warm-started from the Fp equilibrium)."""
+    rest = rest_from_fp(run.solver, state.problem, run.problem.mesh.vertices)
+    valid = bool(rest.converged and signed_volumes(rest.x, run.problem.mesh.tets).min() > 0)
+    x_static = None
+    if valid:
+        free = run.solver.solve(run.problem.with_rest_positions(rest.x), state.result.x)
+        x_static = free.x if free.converged else None
+    return _FpRest(rest, valid, x_static)
+
+
+def _choose_rest(run: _Inputs, fps: _FpOutcome, fp_rest: _FpRest) -> _Choice:
+    """The final rest shape: the refined one, unless a rule keeps the Fp stage's."""
+    s = run.settings
+    if not (s.refine and (s.task == "match" or (s.task == "both" and not fps.standing_on))):
+        if fp_rest.x_static is None:
             raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
-                                    f"inverting a tet, or not taken stress-free ({rest.message}); "
+                                    f"inverting a tet, or not taken stress-free ({fp_rest.result.message}); "
                                     "lower the step or enable refinement")
-        X_rest, x_static = X_fp_rest, x_fp_rest_static
-        refine_message = "not refined"
-    objective.problem = problem.with_rest_positions(X_rest)
-    verify = None
-    if settings.verify_cold:
-        verify = newton.solve(objective.problem, X_rest)
-        if not verify.converged:
-            raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
-                                    f"converge ({verify.message})")
-        x_static = verify.x
-    margin = objective.stand_margin(x_static) if objective.stand is not None else None
-    summary = {
-        "stop_reason": stop,
-        "fp_iterations": len(history) - 1,
-        "equilibrium_solves": objective.solves,
-        "newton_iterations": objective.newton_iterations,
-        "failed_solves": objective.failed_solves,
-        "fp_seconds": fp_seconds,
-        "rest_solve_converged": bool(rest.converged),
-        "fp_rest_valid": fp_rest_valid,
-        "fp_equilibrium_rms_m": rms(x_fp, target),
-        "fp_equilibrium_max_m": float(np.sqrt(((x_fp - target) ** 2).sum(axis=1)).max()),
-        "initial_rms_m": history[0]["rms_m"],
-        "refine": refine_message,
-        "refine_iterations": sum(h["iteration"] > 0 for h in refine_history),
-        "final_rms_m": rms(x_static, target),
-        "final_max_m": float(np.sqrt(((x_static - target) ** 2).sum(axis=1)).max()),
-        "fp_rest_stress_free_rms_m": rms(x_fp_rest_static, target) if x_fp_rest_static is not None else None,
-        "min_rest_volume_ratio": float((signed_volumes(X_rest, mesh.tets) / mesh.volumes()).min()),
-        "stand_margin_m": margin,
-        "verified_cold": verify is not None,
-        "verify_newton_iterations": verify.iterations if verify is not None else None,
-        "wall_s": time.perf_counter() - t0,
-    }
-    return OptimizeResult(p=p, x_fp=x_fp, X_fp_rest=X_fp_rest, X_rest=X_rest, x_static=x_static,
-                          history=history, refine_history=refine_history, summary=summary)
+        return _Choice(fp_rest.result.x, fp_rest.x_static, [], "not refined")
+    ref = _refine(run, *_refinement_start(run, fp_rest))
+    if not ref.history:
+        raise NotConvergedError(f"rest-shape refinement failed: {ref.message}")
+    refined = _Choice(ref.X, ref.x, ref.history, ref.message)
+    if fp_rest.x_static is None:
+        return refined
+    dropped = _Choice(fp_rest.result.x, fp_rest.x_static, ref.history, "")
+    if rms(ref.x, run.target) > rms(fp_rest.x_static, run.target):
+        # The target is out of reach (e.g. too soft a material): keep the closer shape.
+        return _dropped(dropped, f"refinement dropped: {ref.message}, and it did not get closer")
+    if s.task == "both":
+        ref_margin = margin(run.problem.with_rest_positions(ref.X), ref.x, s.contact_tol)
+        fp_margin = margin(run.problem.with_rest_positions(fp_rest.result.x), fp_rest.x_static,
+                           s.contact_tol)
+        if ref_margin <= 0 < fp_margin:
+            # Matching the target exactly would topple what the Fp stage made stand (the
+            # target itself does not stand): standing comes first.
+            return _dropped(dropped, f"refinement dropped: {ref.message}, but its static shape "
+                                     f"does not stand (margin {ref_margin:.3g} m)")
+    return refined
 
 
-def _refine(newton, problem, target, X, x, settings):
+def _dropped(choice: _Choice, message: str) -> _Choice:
+    return _Choice(choice.X, choice.x, choice.history, message)
+
+
+def _refinement_start(run: _Inputs, fp_rest: _FpRest) -> tuple[np.ndarray, np.ndarray]:
+    """(rest shape, its static shape) the refinement starts from: the Fp rest shape, or the
+    initial shape itself where the Fp rest shape cannot be solved (or inverts a tet)."""
+    if fp_rest.x_static is not None:
+        return fp_rest.result.x, fp_rest.x_static
+    return run.problem.mesh.vertices, run.target
+
+
+def _refine(run: _Inputs, X: np.ndarray, x: np.ndarray) -> RefineResult:
     """Refine the rest positions from X (static shape x): inverse statics, then Gauss-Newton
     from its end where it did not converge; the history rows carry their method."""
-    kw = dict(max_iter=settings.refine_max_iter, rms_tol=settings.refine_rms_tol,
-              min_volume_ratio=settings.min_volume_ratio, solve_tol=settings.refine_solve_tol)
-    rows = []
-    if settings.refine_method == "inverse":
-        inv = inverse_rest_positions(newton, problem, target, X, **kw)
-        rows = [{"method": "inverse", **h} for h in inv.history]
+    s, rows = run.settings, []
+    if s.refine_method == "inverse":
+        inv = tag_history(inverse_rest_positions(run.solver, run.problem, run.target, X, s), "inverse")
         if inv.converged:
-            inv.history = rows
             return inv
-        if inv.history and inv.history[-1]["rms_m"] < rms(x, target):
+        rows = inv.history
+        if inv.history and inv.history[-1]["rms_m"] < rms(x, run.target):
             X, x = inv.X, inv.x        # Gauss-Newton goes on from it only if it got closer
-    gn = refine_rest_positions(newton, problem, target, X, x, **kw)
-    gn.history = rows + [{"method": "gauss-newton", **h} for h in gn.history]
-    if rows:
-        gn.message = f"inverse statics: {inv.message}; gauss-newton: {gn.message}"
-    return gn
+    gn = tag_history(refine_rest_positions(run.solver, run.problem, run.target, X, x, s),
+                     "gauss-newton")
+    message = f"inverse statics: {inv.message}; gauss-newton: {gn.message}" if rows else gn.message
+    return RefineResult(gn.X, gn.x, gn.converged, gn.iterations, rows + gn.history, message)
 
 
-def _make_optimizer(settings, objective, project, p):
+def _verify(run: _Inputs, choice: _Choice) -> tuple[StaticResult | None, np.ndarray]:
+    """(the cold stress-free static solve of the chosen rest shape, or None when not asked;
+    the static shape the user gets)."""
+    if not run.settings.verify_cold:
+        return None, choice.x
+    verify = run.solver.solve(run.problem.with_rest_positions(choice.X), choice.X)
+    if not verify.converged:
+        raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
+                                f"converge ({verify.message})")
+    return verify, verify.x
+
+
+def _summary(run: _Inputs, equilibria: FpEquilibria, fps: _FpOutcome, fp_rest: _FpRest,
+             choice: _Choice, verify: StaticResult | None, x_static: np.ndarray) -> dict:
+    """The stage's figures, JSON-safe (lengths in m, times in s)."""
+    mesh, target = run.problem.mesh, run.target
+    x_fp = fps.state.result.x
+    final = run.problem.with_rest_positions(choice.X)
+    return {
+        "stop_reason": fps.stop,
+        "fp_iterations": len(fps.history) - 1,
+        "equilibrium_solves": equilibria.solves,
+        "newton_iterations": equilibria.newton_iterations,
+        "failed_solves": equilibria.failed,
+        "fp_seconds": fps.seconds,
+        "rest_solve_converged": bool(fp_rest.result.converged),
+        "fp_rest_valid": fp_rest.valid,
+        "fp_equilibrium_rms_m": rms(x_fp, target),
+        "fp_equilibrium_max_m": _max_distance(x_fp, target),
+        "initial_rms_m": fps.history[0]["rms_m"],
+        "refine": choice.message,
+        "refine_iterations": sum(h["iteration"] > 0 for h in choice.history),
+        "final_rms_m": rms(x_static, target),
+        "final_max_m": _max_distance(x_static, target),
+        "fp_rest_stress_free_rms_m": (rms(fp_rest.x_static, target)
+                                      if fp_rest.x_static is not None else None),
+        "min_rest_volume_ratio": float((signed_volumes(choice.X, mesh.tets) / mesh.volumes()).min()),
+        "stand_margin_m": (margin(final, x_static, run.settings.contact_tol)
+                           if fps.stand is not None else None),
+        "verified_cold": verify is not None,
+        "verify_newton_iterations": verify.iterations if verify is not None else None,
+        "wall_s": time.perf_counter() - run.t0,
+    }
+
+
+def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest vertex distance [m] of (N, 3) arrays."""
+    return float(np.sqrt(((a - b) ** 2).sum(axis=1)).max())
+
+
+def _make_optimizer(settings: OptimizeSettings, objective, project, p):
     name = settings.optimizer
     if name == "gd":
         return OPTIMIZERS[name](objective, project, p, settings.gd_step)
@@ -363,25 +322,20 @@ def _make_optimizer(settings, objective, project, p):
                             max_step=settings.max_step)
 
 
-def _update_stand_activity(objective: FpObjective) -> None:
-    if objective.stand is None:
-        return
-    margin = objective.stand_margin(objective.x)
-    objective.stand_active = margin < objective.stand.safe_margin
-
-
-def _record(it, J, g, objective, x, t0, moved) -> dict:
+def _record(run: _Inputs, equilibria: FpEquilibria, it: int, J: float, g: np.ndarray,
+            state: FpState, stand: losses.StandTarget | None, L, moved: float) -> dict:
+    """One row of the Fp history: loss and terms, gradient norm, distance to the target,
+    the largest vertex move of the step [m], solves and time so far."""
+    x = state.result.x
+    terms = fp_terms(state, run.target, stand, L, run.settings)
     row = {"iteration": it, "loss": float(J),
-           "match": objective.terms.get("match"),
-           "stand": objective.terms.get("stand"),
-           "reg": objective.terms.get("reg"),
+           "match": terms.get("match"), "stand": terms.get("stand"), "reg": terms.get("reg"),
            "grad_norm": float(np.linalg.norm(g)),
-           "rms_m": rms(x, objective.target),
+           "rms_m": rms(x, run.target),
            "max_move_m": moved,
-           "equilibrium_solves": objective.solves,
-           "newton_iterations": objective.newton_iterations,
-           "wall_s": time.perf_counter() - t0}
-    if objective.stand is not None:
-        row["stand_margin_m"] = objective.stand_margin(x)
+           "equilibrium_solves": equilibria.solves,
+           "newton_iterations": equilibria.newton_iterations,
+           "wall_s": time.perf_counter() - run.t0}
+    if stand is not None:
+        row["stand_margin_m"] = margin(state.problem, x, run.settings.contact_tol)
     return row
-

@@ -19,8 +19,10 @@ K = d f_net/dx and N = d f_net/dX:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import scipy.sparse.linalg as spla
@@ -31,6 +33,7 @@ from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.adjoint import rest_position_jacobian
+from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import signed_volumes
 
 
@@ -42,7 +45,7 @@ def rest_from_fp(solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarra
     return solver.solve(problem, X_init, with_gravity=False)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class RefineResult:
     """Outcome of the rest-position refinement."""
 
@@ -52,6 +55,7 @@ class RefineResult:
     """Their stress-free static equilibrium (N, 3) [m]."""
     converged: bool
     iterations: int
+    """Accepted steps (the history has one row more: the start)."""
     history: list = field(default_factory=list)
     message: str = ""
 
@@ -68,151 +72,128 @@ def _rest_step(problem: StaticProblem, x: np.ndarray, rhs: np.ndarray) -> np.nda
     return problem.scatter(spla.splu(N).solve(rhs))
 
 
-def _halved_step(X, dX, tets, v_start, min_volume_ratio, trial):
-    """The first of X + dX, X + dX/2, ... (8 tries) that shrinks no rest tet below
-    ``min_volume_ratio`` of ``v_start`` and that ``trial(X_try, alpha)`` accepts (returns
-    something other than None): (alpha, X_try, that result), or None."""
-    alpha = 1.0
-    for _ in range(8):
-        X_try = X + alpha * dX
-        if np.all(signed_volumes(X_try, tets) > min_volume_ratio * v_start):
-            out = trial(X_try, alpha)
+def _halved_step(X, dX, tets, v_start, settings: OptimizeSettings, trial):
+    """The first of X + dX, X + dX/2, ... (``refine_max_halvings`` tries) that shrinks no rest
+    tet below ``min_volume_ratio`` of ``v_start`` (Z,) and that ``trial(X_try, t)`` accepts
+    (returns something other than None): (t, X_try, that result), or None."""
+    t = 1.0
+    for _ in range(settings.refine_max_halvings):
+        X_try = X + t * dX
+        if np.all(signed_volumes(X_try, tets) > settings.min_volume_ratio * v_start):
+            out = trial(X_try, t)
             if out is not None:
-                return alpha, X_try, out
-        alpha *= 0.5
+                return t, X_try, out
+        t *= 0.5
     return None
 
 
-def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray, X: np.ndarray, *,
-                           max_iter: int = 20, rms_tol: float = 1e-9, min_volume_ratio: float = 1e-3,
-                           solve_tol: float = 1e-9, max_seconds: float | None = None,
-                           on_iteration=None) -> RefineResult:
+def _row(t0: float, **values) -> dict:
+    return {**values, "wall_s": time.perf_counter() - t0}
+
+
+def _gap(solver, problem, target, below, X_try, t=None):
+    """(gap [m], f_net(T; X_try) free (n_free,), the problem of X_try) when the gap, the RMS of
+    the forward Newton move K^-1 f_net from T (PSD-projected K where it is not positive
+    definite), is below ``below``; None otherwise or where it cannot be had."""
+    trial = problem.with_rest_positions(X_try)
+    r = residual(trial, target)
+    if not np.all(np.isfinite(r)):
+        return None
+    try:
+        move = trial.scatter(solver.solve_tangent(trial, target, r, exact=False))
+    except NotPositiveDefinite:
+        return None
+    g = rms(move, 0.0)
+    return (g, r, trial) if g < below else None
+
+
+def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
+                           X: np.ndarray, settings: OptimizeSettings) -> RefineResult:
     """Rest positions (N, 3) whose stress-free equilibrium is ``target`` (N, 3), by Newton on
-    f_net(T; X) = 0 from X.  A step is halved (at most 8 times) until it shrinks no rest tet
-    below ``min_volume_ratio`` of its starting volume and lowers the gap (RMS of
-    K^-1 f_net [m]).  When the gap is below ``rms_tol`` the equilibrium is solved from T
-    (tolerance ``solve_tol``): the result's ``x`` and the last row's ``rms_m`` are that
-    stable static shape, which a forward solve confirms rather than assumes.
+    f_net(T; X) = 0 from X, at most ``refine_max_iter`` steps.  A step is halved until it
+    shrinks no rest tet below ``min_volume_ratio`` of its starting volume and lowers the gap
+    (RMS of K^-1 f_net [m]).  When the gap is below ``refine_rms_tol`` the equilibrium is
+    solved from T (tolerance ``refine_solve_tol``): the result's ``x`` and the last row's
+    ``rms_m`` are that stable static shape, which a forward solve confirms rather than assumes.
+    ``problem`` gives the mesh, material, attachment and loads (its rest data is not used).
     """
     t0 = time.perf_counter()
     tets = problem.mesh.tets
     v_start = signed_volumes(X, tets)
-    X = X.copy()
-
-    def gap(X_try):
-        """(RMS of the forward Newton move from T [m], f_net(T; X_try) free, the problem of
-        X_try) or None."""
-        trial = problem.with_rest_positions(X_try)
-        r = residual(trial, target)
-        if not np.all(np.isfinite(r)):
-            return None
-        try:
-            move = trial.scatter(solver.solve_tangent(trial, target, r, exact=False))
-        except NotPositiveDefinite:
-            return None
-        return rms(move, 0.0), r, trial
-
-    start = gap(X)
+    start = _gap(solver, problem, target, np.inf, X)
     if start is None:
-        return RefineResult(X, target.copy(), False, 0, [], "the target has no finite forces")
-    g, r, problem = start
-    history = [{"iteration": 0, "gap_m": g, "wall_s": time.perf_counter() - t0}]
+        return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces")
+    (g, r, current), X = start, X.copy()
+    history = [_row(t0, iteration=0, gap_m=g)]
     message = "iteration budget reached"
-    it = 0
-    for it in range(1, max_iter + 1):
-        if g <= rms_tol:
-            it -= 1
+    for it in range(1, settings.refine_max_iter + 1):
+        if g <= settings.refine_rms_tol:
             break
-        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-            message = "time budget reached"
-            it -= 1
-            break
-        dX = _rest_step(problem, target, -r)
-
-        def lower_gap(X_try, alpha):
-            trial = gap(X_try)
-            return trial if trial is not None and trial[0] < g else None
-
-        step = _halved_step(X, dX, tets, v_start, min_volume_ratio, lower_gap)
+        dX = _rest_step(current, target, -r)
+        step = _halved_step(X, dX, tets, v_start, settings, partial(_gap, solver, problem, target, g))
         if step is None:
             message = "no inverse step lowered the gap"
-            it -= 1
             break
-        alpha, X, (g, r, problem) = step
-        history.append({"iteration": it, "gap_m": g, "step": alpha, "wall_s": time.perf_counter() - t0})
-        if on_iteration is not None:
-            on_iteration(history[-1])
-    res = solver.solve(problem, target, tol=solve_tol)
+        t, X, (g, r, current) = step
+        history.append(_row(t0, iteration=it, gap_m=g, step=t))
+    res = solver.solve(current, target, tol=settings.refine_solve_tol)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
-    converged = res.converged and err <= rms_tol
-    if g <= rms_tol:
+    converged = res.converged and err <= settings.refine_rms_tol
+    if g <= settings.refine_rms_tol:
         message = ("converged" if converged else
                    f"the target is an equilibrium, but not a stable one: the static solve from "
                    f"it ends {err:.3g} m RMS away" if res.converged else
                    f"static solve failed: {res.message}")
-    return RefineResult(X, res.x, converged, it, history, message)
+    return RefineResult(X, res.x, converged, len(history) - 1, history, message)
 
 
-def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray, X: np.ndarray,
-                          x: np.ndarray | None = None, *, max_iter: int = 10, rms_tol: float = 1e-9,
-                          min_volume_ratio: float = 1e-3, solve_tol: float = 1e-9,
-                          max_seconds: float | None = None, on_iteration=None) -> RefineResult:
+def _closer(solver, problem, target, x, below, tol, X_try, t):
+    """(the problem of X_try, its equilibrium solved from x + t (T - x) to ``tol``) when that
+    converges closer to the target T than ``below`` [m RMS]; else None."""
+    trial = problem.with_rest_positions(X_try)
+    res = solver.solve(trial, x + t * (target - x), tol=tol)
+    return (trial, res) if res.converged and rms(res.x, target) < below else None
+
+
+def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
+                          X: np.ndarray, x: np.ndarray | None,
+                          settings: OptimizeSettings) -> RefineResult:
     """Gauss-Newton over the free rest positions so that the stress-free static shape of X
-    matches ``target`` (N, 3).  ``problem`` is rebuilt onto X (its pattern and symbolic
-    factorization are reused).  Steps that would shrink any rest tet below ``min_volume_ratio``
-    of its starting volume, or that do not lower the RMS error, are halved (at most 8 times).
-    The static solves use the tight relative tolerance ``solve_tol`` so that the equilibrium
-    error stays below the RMS being measured.
+    matches ``target`` (N, 3); x: a start of its static solve (default the target).  At most
+    ``refine_max_iter`` steps; a step that would shrink any rest tet below
+    ``min_volume_ratio`` of its starting volume, or that does not lower the RMS error, is
+    halved.  The static solves use the tight relative tolerance ``refine_solve_tol`` so that
+    the equilibrium error stays below the RMS being measured.
     """
     t0 = time.perf_counter()
-    tets = problem.mesh.tets
+    tets, tol = problem.mesh.tets, settings.refine_solve_tol
     v_start = signed_volumes(X, tets)
+    current = problem.with_rest_positions(X)
+    res = solver.solve(current, target if x is None else x, tol=tol)
     X = X.copy()
-
-    def equilibrium(X_try, x_start):
-        trial = problem.with_rest_positions(X_try)
-        return trial, solver.solve(trial, x_start, tol=solve_tol)
-
-    problem, res = equilibrium(X, target if x is None else x)
-    history = []
     if not res.converged:
-        return RefineResult(X, res.x, False, 0, history, f"static solve of the start failed: {res.message}")
-    x = res.x
-    err = rms(x, target)
-    history.append({"iteration": 0, "rms_m": err, "newton_iterations": res.iterations,
-                    "wall_s": time.perf_counter() - t0})
+        return RefineResult(X, res.x, False, 0, [], f"static solve of the start failed: {res.message}")
+    x, err = res.x, rms(res.x, target)
+    history = [_row(t0, iteration=0, rms_m=err, newton_iterations=res.iterations)]
     message = "iteration budget reached"
-    it = 0
-    for it in range(1, max_iter + 1):
-        if err <= rms_tol:
-            message = "converged"
-            it -= 1
+    for it in range(1, settings.refine_max_iter + 1):
+        if err <= settings.refine_rms_tol:
             break
-        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-            message = "time budget reached"
-            it -= 1
-            break
-        rhs = problem.gather(target - x)
-        dX = _rest_step(problem, x, -(stiffness(problem, x) @ rhs))
-
-        def lower_error(X_try, alpha):
-            trial, res_try = equilibrium(X_try, x + alpha * (target - x))
-            return (trial, res_try) if res_try.converged and rms(res_try.x, target) < err else None
-
-        step = _halved_step(X, dX, tets, v_start, min_volume_ratio, lower_error)
+        dX = _rest_step(current, x, -(stiffness(current, x) @ current.gather(target - x)))
+        trial = partial(_closer, solver, problem, target, x, err, tol)
+        step = _halved_step(X, dX, tets, v_start, settings, trial)
         if step is None:
             message = "no refinement step lowered the error"
-            it -= 1
             break
-        alpha, X, (problem, res_try) = step
-        x, err = res_try.x, rms(res_try.x, target)
-        history.append({"iteration": it, "rms_m": err, "step": alpha,
-                        "newton_iterations": res_try.iterations, "wall_s": time.perf_counter() - t0})
-        if on_iteration is not None:
-            on_iteration(history[-1])
-    else:
-        if err <= rms_tol:
-            message = "converged"
-    return RefineResult(X, x, err <= rms_tol, it, history, message)
+        t, X, (current, res) = step
+        x, err = res.x, rms(res.x, target)
+        history.append(_row(t0, iteration=it, rms_m=err, step=t, newton_iterations=res.iterations))
+    if err <= settings.refine_rms_tol:
+        message = "converged"
+    return RefineResult(X, x, err <= settings.refine_rms_tol, len(history) - 1, history, message)
 
+
+def tag_history(result: RefineResult, method: str) -> RefineResult:
+    """The result with every history row marked with the refinement ``method``."""
+    return dataclasses.replace(result, history=[{"method": method, **h} for h in result.history])
