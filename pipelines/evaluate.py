@@ -159,7 +159,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     stats = von_mises_stats(vm, rest.volumes())
     t = lap("stress", t)
     stand = standability(x, rest.tets, tet_masses(rest.vertices, rest.tets, material.rho),
-                         settings.contact_tol_m)
+                         scene.contact_tol)
     t = lap("standability", t)
     rgb, mask = render(x, rest.boundary_faces(), camera, settings.image_size)
     l1 = image_l1(rgb, target_image)

@@ -64,7 +64,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         target = tmesh.vertices
     fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
     result = optimize_rest_shape(mesh, material, fixed, settings, solver, target=target,
-                                 gravity=scene.gravity, ground=ground, progress=progress)
+                                 gravity=scene.gravity, ground=ground,
+                                 contact_tol=scene.contact_tol, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     outdir.mkdir(parents=True, exist_ok=True)

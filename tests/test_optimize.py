@@ -87,19 +87,24 @@ def test_rest_position_gradient_and_jacobian_by_finite_differences():
 
 
 def test_stand_loss_derivatives():
+    """dL/dx and dL/dm (element masses) of the standing loss by central differences."""
     x = RNG.standard_normal((10, 3))
-    m = RNG.uniform(0.5, 2.0, 10)
+    tets = np.array([RNG.permutation(10)[:4] for _ in range(7)])
+    m = RNG.uniform(0.5, 2.0, 7)
     t = StandTarget(c=np.array([0.1, -0.2]), safe_margin=0.0)
-    val, dx, dm = stand_loss(x, m, t)
+    val, dx, dm = stand_loss(x, tets, m, t)
     h = 1e-7
-    for i in range(3):
-        e = np.zeros_like(x)
-        e[4, i] = h
-        assert np.isclose(dx[4, i], (stand_loss(x + e, m, t)[0] - stand_loss(x - e, m, t)[0]) / (2 * h),
-                          atol=1e-8)
-    em = np.zeros_like(m)
-    em[2] = h
-    assert np.isclose(dm[2], (stand_loss(x, m + em, t)[0] - stand_loss(x, m - em, t)[0]) / (2 * h), atol=1e-8)
+    for v in range(10):
+        for i in range(3):
+            e = np.zeros_like(x)
+            e[v, i] = h
+            fd = (stand_loss(x + e, tets, m, t)[0] - stand_loss(x - e, tets, m, t)[0]) / (2 * h)
+            assert np.isclose(dx[v, i], fd, atol=1e-8)
+    for k in range(7):
+        em = np.zeros_like(m)
+        em[k] = h
+        fd = (stand_loss(x, tets, m + em, t)[0] - stand_loss(x, tets, m - em, t)[0]) / (2 * h)
+        assert np.isclose(dm[k], fd, atol=1e-8)
 
 
 def test_eigenvalue_floor_keeps_fp_positive_definite():
@@ -269,8 +274,8 @@ def test_switching_the_standing_term_builds_a_new_objective_and_optimizer(monkey
     from physcomp.inverse import driver
 
     built = []
-    real = driver._make_optimizer
-    monkeypatch.setattr(driver, "_make_optimizer",
+    real = driver.make_optimizer
+    monkeypatch.setattr(driver, "make_optimizer",
                         lambda settings, objective, project, p: built.append(objective.stand)
                         or real(settings, objective, project, p))
     mesh = leaning_column()

@@ -32,6 +32,7 @@ from physcomp.fem.linesearch import Direction, Iterate, LineSearch, Watchdog
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.fem.problem import StaticProblem
+from physcomp.fem.scene import GRAVITY
 from physcomp.fem.static import SolverSettings, StaticResult, max_green_strain
 from physcomp.mesh.tetmesh import TetMesh
 
@@ -197,7 +198,7 @@ class NewtonSolver:
 
 def solve_static(mesh: TetMesh, material: Material, fixed: np.ndarray,
                  settings: SolverSettings = SolverSettings(), *, Fp: np.ndarray | None = None,
-                 x0: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8),
+                 x0: np.ndarray | None = None, gravity=GRAVITY,
                  ground: GroundContact | None = None) -> StaticResult:
     """Static equilibrium of ``mesh`` (its vertices are the rest shape, or X_init under Fp).
 

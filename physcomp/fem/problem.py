@@ -22,6 +22,7 @@ from physcomp.fem.contact import GroundContact
 from physcomp.fem.elements import ElementRest, rest_data, rest_matrices
 from physcomp.fem.material import Material, lame
 from physcomp.fem.neohookean import stable_params
+from physcomp.fem.scene import GRAVITY
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -30,7 +31,8 @@ class StaticProblem:
     """One mesh + rest data + material + attachment + loads (build it with :meth:`create`).
 
     The fields after ``ground`` are derived in ``__post_init__`` and documented here because
-    other modules read them: ``masses`` (N,) [kg] lumped from the rest volumes, ``f_ext``
+    other modules read them: ``element_masses`` (Z,) [kg] = rho W of the rest volumes W,
+    ``masses`` (N,) [kg] lumped from them (a quarter of each tet's to each vertex), ``f_ext``
     (N, 3) [N] the gravity load, ``gravity_norm`` |f_ext| [N] (the residual scale), the Lame
     parameters ``mu``, ``lam`` [Pa] and the stable Neo-Hookean ``lam_s`` [Pa], ``alpha`` [-]
     (:func:`physcomp.fem.neohookean.stable_params`).
@@ -48,6 +50,7 @@ class StaticProblem:
     gravity: np.ndarray
     """Gravitational acceleration (3,) [m/s^2]."""
     ground: GroundContact | None = None
+    element_masses: np.ndarray = field(init=False, repr=False)
     masses: np.ndarray = field(init=False, repr=False)
     f_ext: np.ndarray = field(init=False, repr=False)
     f_ext_free: np.ndarray = field(init=False, repr=False)
@@ -59,7 +62,7 @@ class StaticProblem:
 
     @classmethod
     def create(cls, mesh: TetMesh, material: Material, fixed: np.ndarray, *,
-               gravity=(0.0, 0.0, -9.8), Fp: np.ndarray | None = None,
+               gravity=GRAVITY, Fp: np.ndarray | None = None,
                rest_vertices: np.ndarray | None = None,
                ground: GroundContact | None = None) -> "StaticProblem":
         """The problem of ``mesh`` with rest matrices Fp Dm of ``rest_vertices`` (default the
@@ -77,7 +80,8 @@ class StaticProblem:
     def __post_init__(self):
         if self.pattern.n_dofs != 3 * self.mesh.n_vertices:
             raise ValueError("the free-DOF pattern belongs to another mesh")
-        derived = {"masses": lumped_masses(self.mesh.tets, self.rest.W, self.material.rho,
+        derived = {"element_masses": self.material.rho * self.rest.W,
+                   "masses": lumped_masses(self.mesh.tets, self.rest.W, self.material.rho,
                                            self.mesh.n_vertices)}
         derived["f_ext"] = derived["masses"][:, None] * self.gravity              # (N, 3) [N]
         derived["f_ext_free"] = self.gather(derived["f_ext"])

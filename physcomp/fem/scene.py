@@ -17,12 +17,21 @@ from physcomp.fem.contact import ground_contact
 from physcomp.errors import ConfigError, InputError
 from physcomp.mesh.tetmesh import TetMesh
 
+GRAVITY = (0.0, 0.0, -9.8)
+"""Gravitational acceleration [m/s^2], up is +z (SPEC): the default of Scene.gravity and of
+every library function that takes a gravity."""
+
+CONTACT_TOL = 1.0e-3
+"""Height above the lowest point within which a vertex touches the ground [m] (SPEC metric 3):
+the default of Scene.contact_tol, which the contact penalty, the standing loss and the
+standability metric all take."""
+
 
 @dataclass(frozen=True)
 class Scene:
     """Forces and constraints of a static simulation."""
 
-    gravity: tuple[float, ...] = (0.0, 0.0, -9.8)
+    gravity: tuple[float, ...] = GRAVITY
     """Gravitational acceleration [m/s^2]; up is +z."""
     fix_below: float | None = 5.0e-3
     """Fix the vertices with z < min z + fix_below [m] (SPEC ground attachment); null: no rule."""
@@ -31,8 +40,10 @@ class Scene:
     contact: bool = False
     """Penalty ground contact under the rest shape (physcomp.fem.contact); with fix_below null
     and no fixed_vertices the shape rests on the ground instead of being attached to it."""
-    contact_tol: float = 1.0e-3
-    """Vertices within this height of the lowest point stick to the ground [m]."""
+    contact_tol: float = CONTACT_TOL
+    """Vertices within this height of the lowest point touch the ground [m]: they stick to it
+    under contact (the rest shape), and they span the support polygon of the standing loss
+    and of the standability metric (the static shape)."""
     contact_stiffness: float = 100.0
     """Penalty stiffness per vertex, as a multiple of E times the mean edge length [-]."""
 

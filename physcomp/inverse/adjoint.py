@@ -5,8 +5,9 @@ the element rest matrices R as
 
     dL/dR = -lambda^T d f_net/dR + dL/dm dm/dR,      K lambda = dL/dx,   K = d f_net/dx,
 
-with lambda zero on fixed DOFs.  f_ext = m g depends on R through the lumped masses
-m = rho W / 4 per element vertex (W = det R / 6).  The result (Z, 3, 3) chains to the plastic
+with lambda zero on fixed DOFs.  f_ext = m g depends on R through the lumped vertex masses
+(rho W / 4 from each element, W = det R / 6), and a loss may depend on the element masses
+m_e = rho W_e.  The result (Z, 3, 3) chains to the plastic
 field (R = Fp Dm) or to rest vertex positions (R = edge matrix of X).
 """
 
@@ -32,15 +33,16 @@ def adjoint_solve(solver: NewtonSolver, problem: StaticProblem, x: np.ndarray,
 
 def rest_matrix_sensitivity(problem: StaticProblem, x: np.ndarray, adjoint: np.ndarray,
                             dL_dm: np.ndarray | None = None) -> np.ndarray:
-    """dL/dR (Z, 3, 3) from the adjoint lambda (N, 3) and the loss's mass partial dL/dm (N,)."""
+    """dL/dR (Z, 3, 3) from the adjoint lambda (N, 3) and the loss's partial derivative dL/dm
+    (Z,) in the element masses (None: the loss does not depend on them)."""
     tets = problem.mesh.tets
     rest = problem.rest
     F = deformation_gradients(problem, x)
     grad = -rest_matrix_gradient(F, rest, adjoint[tets], problem.mu, problem.lam)
     per_vertex = adjoint @ problem.gravity                 # lambda . g per vertex
+    weight = problem.material.rho / 4.0 * per_vertex[tets].sum(axis=1)    # d(lambda . f_ext)/dW
     if dL_dm is not None:
-        per_vertex = per_vertex + dL_dm
-    weight = problem.material.rho / 4.0 * per_vertex[tets].sum(axis=1)
+        weight = weight + problem.material.rho * dL_dm
     return grad + weight[:, None, None] * volume_gradient(rest)
 
 

@@ -27,11 +27,12 @@ from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
+from physcomp.fem.scene import CONTACT_TOL, GRAVITY
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import losses
 from physcomp.inverse import parameters as fp
 from physcomp.inverse.objective import FpEquilibria, FpObjective, FpState, fp_terms, margin
-from physcomp.inverse.optimizers import OPTIMIZERS
+from physcomp.inverse.optimizers import make_optimizer
 from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
                                          refine_rest_positions, rest_from_fp, rms, tag_history)
 from physcomp.inverse.settings import OptimizeSettings
@@ -65,6 +66,8 @@ class _Inputs:
     solver: NewtonSolver
     target: np.ndarray
     settings: OptimizeSettings
+    contact_tol: float
+    """Ground-contact tolerance of the support polygon [m]."""
     t0: float
 
 
@@ -102,18 +105,20 @@ class _Choice:
 def optimize_rest_shape(mesh: TetMesh, material: Material, fixed: np.ndarray,
                         settings: OptimizeSettings = OptimizeSettings(),
                         solver: SolverSettings = SolverSettings(), *,
-                        target: np.ndarray | None = None, gravity=(0.0, 0.0, -9.8),
-                        ground: GroundContact | None = None,
+                        target: np.ndarray | None = None, gravity=GRAVITY,
+                        ground: GroundContact | None = None, contact_tol: float = CONTACT_TOL,
                         progress: Callable[[dict], None] | None = None) -> OptimizeResult:
     """Find the rest shape whose static equilibrium matches ``target`` (default: the mesh
     itself, the reconstruction as depicted) and/or stands.  mesh.vertices is X_init; fixed
-    (N,) bool; ``progress`` is called with every Fp history row.
+    (N,) bool; gravity (3,) [m/s^2], ground contact and ``contact_tol`` [m] (the support
+    polygon's, SPEC metric 3) as in the scene (physcomp.fem.scene.Scene); ``progress`` is
+    called with every Fp history row.
     """
     with blas_threads(solver.blas_threads):
         problem = StaticProblem.create(mesh, material, fixed, gravity=gravity, ground=ground)
         run = _Inputs(problem, NewtonSolver.for_problem(problem, solver),
                       mesh.vertices if target is None else np.asarray(target, dtype=np.float64),
-                      settings, time.perf_counter())
+                      settings, contact_tol, time.perf_counter())
         equilibria = FpEquilibria(run.solver, problem, settings.trial_newton_cap)
         fps = _fp_stage(run, equilibria, progress)
         fp_rest = _recover_rest(run, fps.state)
@@ -141,7 +146,7 @@ def _fp_stage(run: _Inputs, equilibria: FpEquilibria, progress) -> _FpOutcome:
     history = [_record(run, equilibria, 0, J, g, state, stand, L, 0.0)]
     if progress:
         progress(history[-1])
-    opt = _make_optimizer(s, objective, project, state.p)
+    opt = make_optimizer(s, objective, project, state.p)
     stop = "iteration budget reached"
     for it in range(1, s.max_iter + 1):
         if s.task == "stand" and not standing_on:
@@ -156,18 +161,18 @@ def _fp_stage(run: _Inputs, equilibria: FpEquilibria, progress) -> _FpOutcome:
         history.append(_record(run, equilibria, it, step.J, step.g, state, stand, L, moved))
         if progress:
             progress(history[-1])
-        if stand is not None and _needs_standing(state, stand, s) != standing_on:
+        if stand is not None and _needs_standing(run, state, stand) != standing_on:
             # The terms change: a new objective, and an optimizer without the old one's memory.
             standing_on = not standing_on
             objective = FpObjective(equilibria, run.target, s, L, stand if standing_on else None)
-            opt = _make_optimizer(s, objective, project, state.p)
+            opt = make_optimizer(s, objective, project, state.p)
         if moved <= s.move_tol:
             stop = f"no vertex moved more than {s.move_tol:g} m"
             break
         if time.perf_counter() - run.t0 > s.max_seconds:
             stop = "time budget reached"
             break
-    standing_on = stand is not None and _needs_standing(state, stand, s)
+    standing_on = stand is not None and _needs_standing(run, state, stand)
     return _FpOutcome(state, history, stop, time.perf_counter() - run.t0, stand, standing_on)
 
 
@@ -181,13 +186,13 @@ def _initial_state(run: _Inputs, equilibria: FpEquilibria):
                                 "the material may be too soft to hold the shape's own weight")
     stand = None
     if s.task in ("stand", "both"):
-        stand = losses.stand_target(state.result.x, s.contact_tol, s.stand_safety)
+        stand = losses.stand_target(state.result.x, run.contact_tol, s.stand_safety)
     return state, stand
 
 
-def _needs_standing(state: FpState, stand: losses.StandTarget, settings: OptimizeSettings) -> bool:
+def _needs_standing(run: _Inputs, state: FpState, stand: losses.StandTarget) -> bool:
     """Whether the standing term is on at this state: its margin is below the safe one."""
-    return margin(state.problem, state.result.x, settings.contact_tol) < stand.safe_margin
+    return margin(state.problem, state.result.x, run.contact_tol) < stand.safe_margin
 
 
 def _recover_rest(run: _Inputs, state: FpState) -> _FpRest:
@@ -222,9 +227,9 @@ def _choose_rest(run: _Inputs, fps: _FpOutcome, fp_rest: _FpRest) -> _Choice:
         # The target is out of reach (e.g. too soft a material): keep the closer shape.
         return _dropped(dropped, f"refinement dropped: {ref.message}, and it did not get closer")
     if s.task == "both":
-        ref_margin = margin(run.problem.with_rest_positions(ref.X), ref.x, s.contact_tol)
+        ref_margin = margin(run.problem.with_rest_positions(ref.X), ref.x, run.contact_tol)
         fp_margin = margin(run.problem.with_rest_positions(fp_rest.result.x), fp_rest.x_static,
-                           s.contact_tol)
+                           run.contact_tol)
         if ref_margin <= 0 < fp_margin:
             # Matching the target exactly would topple what the Fp stage made stand (the
             # target itself does not stand): standing comes first.
@@ -299,7 +304,7 @@ def _summary(run: _Inputs, equilibria: FpEquilibria, fps: _FpOutcome, fp_rest: _
         "fp_rest_stress_free_rms_m": (rms(fp_rest.x_static, target)
                                       if fp_rest.x_static is not None else None),
         "min_rest_volume_ratio": float((signed_volumes(choice.X, mesh.tets) / mesh.volumes()).min()),
-        "stand_margin_m": (margin(final, x_static, run.settings.contact_tol)
+        "stand_margin_m": (margin(final, x_static, run.contact_tol)
                            if fps.stand is not None else None),
         "verified_cold": verify is not None,
         "verify_newton_iterations": verify.iterations if verify is not None else None,
@@ -310,16 +315,6 @@ def _summary(run: _Inputs, equilibria: FpEquilibria, fps: _FpOutcome, fp_rest: _
 def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Largest vertex distance [m] of (N, 3) arrays."""
     return float(np.sqrt(((a - b) ** 2).sum(axis=1)).max())
-
-
-def _make_optimizer(settings: OptimizeSettings, objective, project, p):
-    name = settings.optimizer
-    if name == "gd":
-        return OPTIMIZERS[name](objective, project, p, settings.gd_step)
-    if name == "adam":
-        return OPTIMIZERS[name](objective, project, p, settings.adam_lr)
-    return OPTIMIZERS[name](objective, project, p, settings.first_step, settings.lbfgs_memory,
-                            max_step=settings.max_step)
 
 
 def _record(run: _Inputs, equilibria: FpEquilibria, it: int, J: float, g: np.ndarray,
@@ -337,5 +332,5 @@ def _record(run: _Inputs, equilibria: FpEquilibria, it: int, J: float, g: np.nda
            "newton_iterations": equilibria.newton_iterations,
            "wall_s": time.perf_counter() - run.t0}
     if stand is not None:
-        row["stand_margin_m"] = margin(state.problem, x, run.settings.contact_tol)
+        row["stand_margin_m"] = margin(state.problem, x, run.contact_tol)
     return row

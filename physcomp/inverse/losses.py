@@ -1,8 +1,9 @@
 """Losses of the static shape x (N, 3) [m]: matching a target and standing (SPEC section 3).
 
-Each loss returns (value [m^2], dL/dx (N, 3), dL/dm (N,)) where m are the lumped vertex masses:
-the standing loss depends on the masses through the centre of mass, and the masses depend on
-the rest shape, so the adjoint needs that partial derivative too.
+Each loss returns (value [m^2], dL/dx (N, 3), dL/dm or None) where m are the element masses
+(Z,) [kg]: the standing loss depends on them through the centre of mass (the standability
+metric's, :func:`physcomp.metrics.standability.center_of_mass`), and they depend on the rest
+shape, so the adjoint needs that partial derivative too.
 """
 
 from __future__ import annotations
@@ -11,18 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from physcomp.metrics.standability import stand_margin, support_polygon
+from physcomp.metrics.standability import center_of_mass, stand_margin, support_polygon
 
 
 def match_loss(x: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, None]:
     """L = 1/2 ||x - X_target||^2 over all vertices."""
     d = x - target
     return 0.5 * float(np.sum(d * d)), d, None
-
-
-def center_of_mass(x: np.ndarray, masses: np.ndarray) -> np.ndarray:
-    """Centre of mass (3,) [m] of vertex positions (N, 3) with lumped masses (N,) [kg]."""
-    return masses @ x / masses.sum()
 
 
 def polygon_centroid(poly: np.ndarray) -> np.ndarray:
@@ -53,12 +49,15 @@ def stand_target(x: np.ndarray, contact_tol: float, safety: float) -> StandTarge
     return StandTarget(c=c, safe_margin=safety * max(stand_margin(c, poly), 0.0))
 
 
-def stand_loss(x: np.ndarray, masses: np.ndarray, target: StandTarget) -> tuple[float, np.ndarray, np.ndarray]:
-    """L = 1/2 |P_xy (CoM(x) - c)|^2, with its partial derivatives in x and in the masses."""
+def stand_loss(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+               target: StandTarget) -> tuple[float, np.ndarray, np.ndarray]:
+    """L = 1/2 |P_xy (CoM(x) - c)|^2, with its partial derivatives in x (N, 3) and in the
+    element masses (Z,) [kg] of tets (Z, 4) (each at its element's centroid)."""
     M = masses.sum()
-    com = center_of_mass(x, masses)
+    com = center_of_mass(x, tets, masses)
     e = np.zeros(3)
     e[:2] = com[:2] - target.c
-    dx = masses[:, None] / M * e
-    dm = (x - com) @ e / M
+    share = np.bincount(tets.ravel(), weights=np.repeat(masses / 4.0, 4), minlength=len(x))
+    dx = share[:, None] / M * e
+    dm = (x[tets].mean(axis=1) - com) @ e / M
     return 0.5 * float(e @ e), dx, dm

@@ -24,7 +24,7 @@ from physcomp.inverse import parameters as fp
 from physcomp.inverse.adjoint import adjoint_solve, rest_matrix_sensitivity
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import edge_matrices
-from physcomp.metrics.standability import stand_margin, support_polygon
+from physcomp.metrics.standability import standability
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,11 +75,10 @@ class FpEquilibria:
         return self._last
 
 
-def margin(state_problem: StaticProblem, x: np.ndarray, contact_tol: float) -> float:
-    """Signed margin [m] of the centre of mass of x (N, 3) (the masses of ``state_problem``)
-    over its support polygon (SPEC metric 3)."""
-    com = losses.center_of_mass(x, state_problem.masses)
-    return stand_margin(com[:2], support_polygon(x, contact_tol))
+def margin(problem: StaticProblem, x: np.ndarray, contact_tol: float) -> float:
+    """The standability metric's margin [m] of x (N, 3) with the element masses of ``problem``
+    (the state x is an equilibrium of): + when the centre of mass is over the support."""
+    return standability(x, problem.mesh.tets, problem.element_masses, contact_tol)["stand_margin_m"]
 
 
 def fp_terms(state: FpState, target: np.ndarray, stand: losses.StandTarget | None,
@@ -91,7 +90,8 @@ def fp_terms(state: FpState, target: np.ndarray, stand: losses.StandTarget | Non
     if settings.task in ("match", "both"):
         terms["match"] = losses.match_loss(x, target)[0]
     if stand is not None:
-        terms["stand"] = losses.stand_loss(x, state.problem.masses, stand)[0]
+        terms["stand"] = losses.stand_loss(x, state.problem.mesh.tets, state.problem.element_masses,
+                                           stand)[0]
     terms["reg"] = fp.smoothness(L, state.p - fp.identity_params(len(state.p)))[0]
     return terms
 
@@ -134,7 +134,8 @@ class FpObjective:
         return J, g
 
     def _losses(self, state: FpState):
-        """(J, dJ/dx (N, 3), dJ/dm (N,) or None, the smoothness gradient (Z, 6))."""
+        """(J, dJ/dx (N, 3), dJ/dm (Z,) of the element masses or None, the smoothness
+        gradient (Z, 6))."""
         s, x = self.settings, state.result.x
         J, dx, dm = 0.0, np.zeros_like(x), None
         if s.task in ("match", "both"):
@@ -143,6 +144,7 @@ class FpObjective:
         reg, reg_grad = fp.smoothness(self.L, state.p - fp.identity_params(len(state.p)))
         J = J + s.w_reg * reg
         if self.stand is not None:
-            val, d, m = losses.stand_loss(x, state.problem.masses, self.stand)
+            val, d, m = losses.stand_loss(x, state.problem.mesh.tets, state.problem.element_masses,
+                                          self.stand)
             J, dx, dm = J + s.w_stand * val, dx + s.w_stand * d, s.w_stand * m
         return J, dx, dm, reg_grad

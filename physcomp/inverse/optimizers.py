@@ -14,6 +14,8 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from physcomp.inverse.settings import OptimizeSettings
+
 Evaluate = Callable[[np.ndarray], tuple[float, np.ndarray]]
 Project = Callable[[np.ndarray], np.ndarray]
 
@@ -29,9 +31,10 @@ class Step:
 
 
 def _safeguarded(evaluate: Evaluate, project: Project, p: np.ndarray, step: np.ndarray,
-                 max_halvings: int = 8):
+                 max_halvings: int):
     """Evaluate P(p + step), halving the step while the objective is not finite (the static
-    solve of a proposed rest shape failed).  Returns (p, J, g, evaluations) or None."""
+    solve of a proposed rest shape failed), at most ``max_halvings`` times.  Returns
+    (p, J, g, evaluations) or None."""
     for n in range(1, max_halvings + 1):
         q = project(p + step)
         J, g = evaluate(q)
@@ -41,50 +44,54 @@ def _safeguarded(evaluate: Evaluate, project: Project, p: np.ndarray, step: np.n
     return None
 
 
-def gradient_descent(evaluate: Evaluate, project: Project, p: np.ndarray, step: float) -> Iterator[Step]:
+def _first_order(evaluate: Evaluate, project: Project, p: np.ndarray,
+                 propose: Callable[[np.ndarray], np.ndarray], max_halvings: int) -> Iterator[Step]:
+    """Steps p <- P(p + propose(g)), each safeguarded; ends when even the smallest halving of a
+    step fails."""
+    J, g = evaluate(p)
+    n = 1
+    while True:
+        out = _safeguarded(evaluate, project, p, propose(g), max_halvings)
+        if out is None:
+            return
+        p, J, g, k = out
+        n += k
+        yield Step(p, J, g, n)
+
+
+def gradient_descent(evaluate: Evaluate, project: Project, p: np.ndarray, *, step: float,
+                     max_halvings: int) -> Iterator[Step]:
     """Plain projected gradient steps p <- P(p - step * g) (the reference code's optimizer)."""
-    J, g = evaluate(p)
-    n = 1
-    while True:
-        out = _safeguarded(evaluate, project, p, -step * g)
-        if out is None:
-            return
-        p, J, g, k = out
-        n += k
-        yield Step(p, J, g, n)
+    return _first_order(evaluate, project, p, lambda g: -step * g, max_halvings)
 
 
-def adam(evaluate: Evaluate, project: Project, p: np.ndarray, lr: float,
-         beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-12) -> Iterator[Step]:
-    """Projected Adam (Kingma and Ba 2015)."""
-    J, g = evaluate(p)
-    m = np.zeros_like(p)
-    v = np.zeros_like(p)
-    n = 1
-    t = 0
-    while True:
-        t += 1
-        m = beta1 * m + (1 - beta1) * g
-        v = beta2 * v + (1 - beta2) * g * g
-        mhat, vhat = m / (1 - beta1 ** t), v / (1 - beta2 ** t)
-        out = _safeguarded(evaluate, project, p, -lr * mhat / (np.sqrt(vhat) + eps))
-        if out is None:
-            return
-        p, J, g, k = out
-        n += k
-        yield Step(p, J, g, n)
+def adam(evaluate: Evaluate, project: Project, p: np.ndarray, *, lr: float, beta1: float,
+         beta2: float, eps: float, max_halvings: int) -> Iterator[Step]:
+    """Projected Adam (Kingma and Ba 2015): learning rate ``lr``, moment decay rates beta1,
+    beta2 [-], division guard eps."""
+    moments = {"m": np.zeros_like(p), "v": np.zeros_like(p), "t": 0}
+
+    def propose(g):
+        moments["t"] += 1
+        m = moments["m"] = beta1 * moments["m"] + (1 - beta1) * g
+        v = moments["v"] = beta2 * moments["v"] + (1 - beta2) * g * g
+        mhat, vhat = m / (1 - beta1 ** moments["t"]), v / (1 - beta2 ** moments["t"])
+        return -lr * mhat / (np.sqrt(vhat) + eps)
+
+    return _first_order(evaluate, project, p, propose, max_halvings)
 
 
-def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float,
-          memory: int = 10, armijo: float = 1e-4, max_backtracks: int = 12,
-          max_step: float = np.inf) -> Iterator[Step]:
+def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, *, first_step: float,
+          memory: int, max_step: float, armijo: float, max_backtracks: int,
+          curvature_tol: float) -> Iterator[Step]:
     """Projected L-BFGS with a backtracking line search.
 
     The first direction is steepest descent scaled so that its largest entry is ``first_step``;
     later ones use the two-loop recursion with the usual s.y / y.y initial scaling, and no
-    step changes an entry by more than ``max_step``.  A direction that fails to descend, or
-    whose line search fails, resets the memory; the generator ends when even a steepest-
-    descent step finds no decrease.
+    step changes an entry by more than ``max_step``.  A trial is accepted under the Armijo
+    condition (constant ``armijo``); after ``max_backtracks`` halvings the memory is reset,
+    as it is when a direction fails to descend; the generator ends when even a steepest-
+    descent step finds no decrease.  A pair (s, y) is kept when s.y > curvature_tol |s| |y|.
     """
     J, g = evaluate(p)
     n = 1
@@ -96,14 +103,14 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float
             pairs.clear()
             d = -g
         scale = max(float(np.abs(d).max()), 1e-300)
-        alpha = min(1.0 if pairs else first_step / scale, max_step / scale)
+        t = min(1.0 if pairs else first_step / scale, max_step / scale)
         for _ in range(max_backtracks):
-            p_try = project(p + alpha * d)
+            p_try = project(p + t * d)
             J_try, g_try = evaluate(p_try)
             n += 1
             if np.isfinite(J_try) and J_try <= J + armijo * float(g.ravel() @ (p_try - p).ravel()):
                 break
-            alpha *= 0.5
+            t *= 0.5
         else:
             if not pairs:
                 return
@@ -111,7 +118,7 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, first_step: float
             continue
         s, y = (p_try - p).ravel(), (g_try - g).ravel()
         sy = float(s @ y)
-        if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+        if sy > curvature_tol * float(np.linalg.norm(s) * np.linalg.norm(y)):
             pairs.append((s, y, 1.0 / sy))
         p, J, g = p_try, J_try, g_try
         yield Step(p, J, g, n)
@@ -133,4 +140,16 @@ def _two_loop(g: np.ndarray, pairs) -> np.ndarray:
     return -q.reshape(g.shape)
 
 
-OPTIMIZERS = {"gd": gradient_descent, "adam": adam, "lbfgs": lbfgs}
+def make_optimizer(settings: OptimizeSettings, evaluate: Evaluate, project: Project, p: np.ndarray) -> Iterator[Step]:
+    """The optimizer ``settings.optimizer`` ('gd', 'adam' or 'lbfgs') with its settings,
+    started at p."""
+    s = settings
+    if s.optimizer == "gd":
+        return gradient_descent(evaluate, project, p, step=s.gd_step,
+                                max_halvings=s.failed_step_halvings)
+    if s.optimizer == "adam":
+        return adam(evaluate, project, p, lr=s.adam_lr, beta1=s.adam_beta1, beta2=s.adam_beta2,
+                    eps=s.adam_eps, max_halvings=s.failed_step_halvings)
+    return lbfgs(evaluate, project, p, first_step=s.first_step, memory=s.lbfgs_memory,
+                 max_step=s.max_step, armijo=s.lbfgs_armijo, max_backtracks=s.lbfgs_max_backtracks,
+                 curvature_tol=s.lbfgs_curvature_tol)

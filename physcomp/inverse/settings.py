@@ -22,8 +22,25 @@ class OptimizeSettings:
     """Gradient-descent step on Fp (the reference's value)."""
     adam_lr: float = 1.0e-3
     """Adam learning rate [Fp units per step]."""
+    adam_beta1: float = 0.9
+    """Adam's decay rate of the gradient's running mean [-] (Kingma and Ba 2015)."""
+    adam_beta2: float = 0.999
+    """Adam's decay rate of the squared gradient's running mean [-]."""
+    adam_eps: float = 1.0e-12
+    """Adam's guard against division by zero [units of the gradient]."""
+    failed_step_halvings: int = 8
+    """Gradient descent and Adam: how many times a step whose static solve fails is halved
+    before the optimizer gives up."""
     lbfgs_memory: int = 10
     """L-BFGS history length."""
+    lbfgs_armijo: float = 1.0e-4
+    """Sufficient-decrease constant of the L-BFGS backtracking line search [-]."""
+    lbfgs_max_backtracks: int = 12
+    """Step halvings of one L-BFGS line search before the memory is reset (or, from steepest
+    descent, the optimizer gives up)."""
+    lbfgs_curvature_tol: float = 1.0e-12
+    """A step's curvature pair (s, y) is kept only when s.y > this * |s| |y| [-] (keeps the
+    inverse-Hessian model positive definite)."""
     first_step: float = 3.0e-2
     """Largest Fp entry change of the first L-BFGS step [-]."""
     max_step: float = 0.05
@@ -44,9 +61,7 @@ class OptimizeSettings:
     """Stop when no static vertex moves more than this between iterations [m] (reference)."""
     stand_safety: float = 0.5
     """The standing term is active until the margin reaches this fraction of the support
-    polygon centroid's margin [-]."""
-    contact_tol: float = 1.0e-3
-    """Ground-contact tolerance defining the support polygon [m] (SPEC metric 3)."""
+    polygon centroid's margin [-] (the support polygon takes the scene's contact_tol)."""
     refine: bool = True
     """Refine the rest positions after the Fp stage (match task, or both once standing)."""
     refine_method: Literal["inverse", "gauss-newton"] = "inverse"

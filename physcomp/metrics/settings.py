@@ -14,8 +14,6 @@ from physcomp.metrics.render import CameraSettings
 class EvaluateSettings:
     """How the five metrics are computed; every field is recorded with the results."""
 
-    contact_tol_m: float = 1e-3
-    """Vertices within this height of min z are ground contacts (support polygon) [m]."""
     fracture_min_kpa: float = 0.0
     """First stress threshold of the fracture curve [kPa]."""
     fracture_max_kpa: float = 20.0
@@ -44,8 +42,8 @@ class EvaluateSettings:
             raise ValueError("fracture thresholds need >= 2 points and max > min")
         if self.image_size < 8:
             raise ValueError("image_size must be at least 8 pixels")
-        if self.contact_tol_m < 0 or self.ground_tol_m < 0:
-            raise ValueError("contact_tol_m and ground_tol_m must be >= 0")
+        if self.ground_tol_m < 0:
+            raise ValueError("ground_tol_m must be >= 0")
 
     def thresholds_kpa(self) -> np.ndarray:
         """The fracture threshold grid (fracture_points,) [kPa]."""

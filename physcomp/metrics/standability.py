@@ -14,13 +14,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from physcomp.fem.scene import CONTACT_TOL
 from physcomp.mesh.tetmesh import signed_volumes
 
 #: Relative size (of the contact patch) below which contacts count as collinear.
 _COLLINEAR_RTOL = 1e-9
 
 
-def support_polygon(x: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+def support_polygon(x: np.ndarray, tol: float = CONTACT_TOL) -> np.ndarray:
     """Support polygon of a shape resting on z = min z.
 
     x: vertices (N, 3) [m]; tol: contact tolerance [m].  Returns the convex hull
@@ -92,7 +93,8 @@ def center_of_mass(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> np.nd
     return masses @ centroids / masses.sum()
 
 
-def standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, tol: float = 1e-3) -> dict:
+def standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+                 tol: float = CONTACT_TOL) -> dict:
     """The standability metric of a static shape.
 
     Returns ``standable`` (bool), ``stand_margin_m`` (float, m), ``com`` (3,) [m]
