@@ -27,7 +27,7 @@ from physcomp.mesh.io import read_tetmesh
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.metrics import EvaluateSettings, image_l1
 from physcomp.metrics.render import frame_camera, render
-from physcomp.fem.scene import read_vertex_list
+from pipelines.scenes import read_vertex_list
 from pipelines.evaluate import evaluate_shape
 
 E547 = (Path(__file__).resolve().parents[2] / "shared" / "data" / "physcomp_examples"
@@ -55,7 +55,7 @@ def main():
         ours = read_tetmesh(args.ours)
     else:
         fixed = np.zeros(base.n_vertices, dtype=bool)
-        fixed[read_vertex_list(args.data / "fixed.txt", base.n_vertices)] = True
+        fixed[list(read_vertex_list(args.data / "fixed.txt"))] = True
         t0 = time.perf_counter()
         opt = optimize_rest_shape(base, material, fixed, OptimizeSettings(task="match", max_iter=0))
         ours = base.with_vertices(opt.X_rest)

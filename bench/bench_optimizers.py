@@ -25,7 +25,7 @@ import pandas as pd
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
-from physcomp.fem.scene import read_vertex_list
+from pipelines.scenes import read_vertex_list
 
 ROOT = Path(__file__).resolve().parents[1]
 E547 = ROOT.parent / "shared" / "data" / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
@@ -41,7 +41,7 @@ def main() -> int:
         return 0
     mesh = read_tetmesh(E547 / "reconstruct_res.veg")
     fixed = np.zeros(mesh.n_vertices, bool)
-    fixed[read_vertex_list(E547 / "fixed.txt", mesh.n_vertices)] = True
+    fixed[list(read_vertex_list(E547 / "fixed.txt"))] = True
     material = Material(E=5e5, nu=0.45, rho=1000)
     runs = {
         "gd (reference)": OptimizeSettings(task="match", optimizer="gd", max_iter=100000,

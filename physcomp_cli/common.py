@@ -64,9 +64,10 @@ def scene_from_options(fixed, fix_below, contact=False):
     """A Scene from ``--fixed FILE`` or ``--fix-below H`` (default: SPEC ground attachment),
     with penalty ground contact when ``--contact``."""
     from physcomp.fem.scene import Scene
+    from pipelines.scenes import read_vertex_list
 
     if fixed is not None:
-        return Scene(fixed_vertices=str(fixed), contact=contact)
+        return Scene(fixed_vertices=read_vertex_list(fixed), contact=contact)
     if fix_below is not None:
         return Scene(fix_below=fix_below, contact=contact)
     return Scene(contact=contact)

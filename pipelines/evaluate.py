@@ -33,12 +33,13 @@ from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, im
 from physcomp.metrics.render import Camera, frame_camera, render
 from physcomp.mesh.quality import cell_components
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.settings import replace, to_dict
+from physcomp.settings import to_dict
 from physcomp.fem.newton import solve_static
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
+from pipelines.scenes import scene_with_overrides
 from pipelines.tables import METRIC_COLUMNS
 
 BASELINE = "baseline"
@@ -275,7 +276,7 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
                 "tet_path": str(tet_path), "rest_path": str(rest_path or ""), **(recorded or {})}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
     try:
-        scene = replace(scene, dict(entry.scene), f"{entry.id}: scene")
+        scene = scene_with_overrides(scene, entry.scene, f"{entry.id}: scene")
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
         baseline = read_tetmesh(tet_path)

@@ -250,9 +250,14 @@ def _section(cls: type, value: Any, key: str):
 
 
 def _scene(value: Any, folder: Path) -> dict:
-    """Scene overrides, validated against Scene; ``fixed_vertices`` made absolute."""
-    _section(Scene, value, "scene")
+    """Scene overrides, validated against Scene; a ``fixed_vertices`` file path made absolute
+    (it is read when the stage runs: pipelines.scenes)."""
+    if not isinstance(value, Mapping):
+        raise ConfigError("scene: expected a mapping")
+    path = value.get("fixed_vertices")
+    _section(Scene, {k: v for k, v in value.items() if not (k == "fixed_vertices" and isinstance(path, str))},
+             "scene")
     value = dict(value)
-    if value.get("fixed_vertices") is not None:
-        value["fixed_vertices"] = str((folder / value["fixed_vertices"]).resolve())
+    if isinstance(path, str):
+        value["fixed_vertices"] = str((folder / path).resolve())
     return value

@@ -314,10 +314,10 @@ def entry_size(entry: Entry, settings: Any) -> float:
 
 
 def entry_scene(entry: Entry, settings: Any):
-    """The run's Scene with the entry's overrides."""
-    from physcomp.settings import replace
+    """The run's Scene with the entry's overrides (a fixed-vertex file read)."""
+    from pipelines.scenes import scene_with_overrides
 
-    return replace(settings.scene, dict(entry.scene), f"{entry.id}: scene")
+    return scene_with_overrides(settings.scene, entry.scene, f"{entry.id}: scene")
 
 
 def _rotated_input(entry: Entry, folder: Path) -> Path:

@@ -154,6 +154,39 @@ def test_free_floating_scene_is_refused():
         build_constraints(mesh, Scene(fix_below=None), 5e5)
 
 
+def test_fixed_vertices_are_indices_and_the_file_is_read_outside_the_library(tmp_path):
+    """Scene.fixed_vertices holds indices (the library opens no file); the CLI's --fixed file
+    is read by pipelines.scenes; bad files and out-of-range indices are one-line errors."""
+    from typer.testing import CliRunner
+
+    from physcomp.fem.scene import fixed_mask
+    from physcomp.mesh.io import write_vtu
+    from physcomp_cli.app import app
+    from pipelines.scenes import read_vertex_list, scene_with_overrides
+
+    mesh = column()
+    mask = fixed_mask(mesh, Scene(fixed_vertices=(0, 3)))
+    np.testing.assert_array_equal(np.flatnonzero(mask), [0, 3])
+    with pytest.raises(ConfigError, match=f"mesh.vtu: fixed vertex index {mesh.n_vertices} is out of range"):
+        build_constraints(mesh, Scene(fixed_vertices=(0, mesh.n_vertices)), 5e5, "mesh.vtu")
+    (tmp_path / "fixed.txt").write_text("0\n3\n")
+    assert read_vertex_list(tmp_path / "fixed.txt") == (0, 3)
+    scene = scene_with_overrides(Scene(), {"fixed_vertices": str(tmp_path / "fixed.txt")}, "entry")
+    assert scene.fixed_vertices == (0, 3) and scene.fix_below == Scene().fix_below
+    write_vtu(tmp_path / "mesh.vtu", mesh)
+    runner = CliRunner()
+    for text, problem in (("0\n1.5\n", "integers >= 0"), ("0\nx\n", "one integer index per line"),
+                          (f"0\n{mesh.n_vertices}\n", "out of range")):
+        (tmp_path / "bad.txt").write_text(text)
+        r = runner.invoke(app, ["simulate", str(tmp_path / "mesh.vtu"), "-o", str(tmp_path / "s.vtu"),
+                                "--fixed", str(tmp_path / "bad.txt")])
+        lines = [line for line in r.output.splitlines() if line.strip()]
+        assert r.exit_code == 1 and len(lines) == 1 and problem in lines[0], r.output
+    r = runner.invoke(app, ["simulate", str(tmp_path / "mesh.vtu"), "-o", str(tmp_path / "s.vtu"),
+                            "--fixed", str(tmp_path / "fixed.txt")])
+    assert r.exit_code == 0, r.output
+
+
 def test_ground_contact_scene_stands_without_attachment():
     """No fixed vertex, penalty ground contact: the column settles onto the ground like the
     attached one (within the penalty's sink), with the ground force equal to its weight."""

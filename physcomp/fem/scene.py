@@ -1,20 +1,20 @@
 """Scenes: the external forces and constraints a simulation models.
 
 Gravity is always on.  A scene fixes vertices by rule (``fix_below``: within that
-height of the lowest point), by an explicit vertex list, or not at all; a scene
+height of the lowest point), by explicit vertex indices, or not at all; a scene
 with no fixed vertex needs ground contact, otherwise the body floats freely and
-has no static equilibrium (refused with a clear error).
+has no static equilibrium (refused with a clear error).  The library reads no
+files here: a vertex-list file is read by ``pipelines.scenes.read_vertex_list``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from physcomp.fem.contact import ground_contact
-from physcomp.errors import ConfigError, InputError
+from physcomp.errors import ConfigError
 from physcomp.mesh.tetmesh import TetMesh
 
 GRAVITY = (0.0, 0.0, -9.8)
@@ -35,8 +35,9 @@ class Scene:
     """Gravitational acceleration [m/s^2]; up is +z."""
     fix_below: float | None = 5.0e-3
     """Fix the vertices with z < min z + fix_below [m] (SPEC ground attachment); null: no rule."""
-    fixed_vertices: str | None = None
-    """Path of a text file of 0-based vertex indices to fix (replaces the fix_below rule)."""
+    fixed_vertices: tuple[int, ...] | None = None
+    """0-based indices of the vertices to fix (replaces the fix_below rule); a manifest or
+    ``--fixed`` gives them as a file, read by pipelines.scenes."""
     contact: bool = False
     """Penalty ground contact under the rest shape (physcomp.fem.contact); with fix_below null
     and no fixed_vertices the shape rests on the ground instead of being attached to it."""
@@ -52,27 +53,20 @@ class Scene:
             raise ValueError("gravity must have 3 components")
         if self.fix_below is not None and not self.fix_below >= 0:
             raise ValueError(f"fix_below must be >= 0 [m], got {self.fix_below}")
+        if self.fixed_vertices is not None and any(i < 0 for i in self.fixed_vertices):
+            raise ValueError("fixed_vertices must be 0-based vertex indices (>= 0)")
 
 
-def read_vertex_list(path: str | Path, n_vertices: int) -> np.ndarray:
-    """0-based vertex indices (K,) from a text file, one per line, validated against N."""
-    path = Path(path)
-    try:
-        idx = np.loadtxt(path, dtype=np.float64, ndmin=1)
-    except OSError:
-        raise InputError(path, "cannot read the fixed-vertex list") from None
-    except ValueError:
-        raise InputError(path, "fixed-vertex list must hold one integer index per line") from None
-    if idx.size and (np.any(idx != np.round(idx)) or idx.min() < 0 or idx.max() >= n_vertices):
-        raise InputError(path, f"fixed-vertex indices must be integers in [0, {n_vertices})")
-    return idx.astype(np.int64)
-
-
-def fixed_mask(mesh: TetMesh, scene: Scene) -> np.ndarray:
-    """Boolean mask (N,) of the vertices held at their position."""
+def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
+    """Boolean mask (N,) of the vertices held at their position; an index beyond the mesh is
+    a ConfigError naming ``where``."""
     mask = np.zeros(mesh.n_vertices, dtype=bool)
     if scene.fixed_vertices is not None:
-        mask[read_vertex_list(scene.fixed_vertices, mesh.n_vertices)] = True
+        idx = np.asarray(scene.fixed_vertices, dtype=np.int64)
+        if idx.size and idx.max() >= mesh.n_vertices:
+            raise ConfigError(f"{where}: fixed vertex index {int(idx.max())} is out of range "
+                              f"(the mesh has {mesh.n_vertices} vertices)")
+        mask[idx] = True
     elif scene.fix_below is not None:
         z = mesh.vertices[:, 2]
         mask = z < z.min() + scene.fix_below
@@ -91,7 +85,7 @@ def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene
 
     Only the terms the scene declares are built; an under-constrained scene is refused.
     """
-    fixed = fixed_mask(mesh, scene)
+    fixed = fixed_mask(mesh, scene, where)
     require_constrained(fixed, where, scene.contact)
     ground = None
     if scene.contact:
