@@ -1,11 +1,15 @@
 """Settings: frozen dataclasses filled from YAML (``yaml.safe_load``) and validated.
 
-Each stage owns a frozen dataclass of its settings (fields documented where they
-are defined).  ``configs/defaults.yaml`` holds the default value of every field,
-``configs/profiles.yaml`` the speed/accuracy profiles that override them, and a
-manifest or command line may override single fields.  :func:`from_mapping`
-turns a nested mapping into a dataclass, refusing unknown keys and values of the
-wrong type with a :class:`~physcomp.errors.ConfigError` naming the source.
+Each concern owns a frozen dataclass of its settings, and the dataclass field defaults
+are the defaults users get (each field documented, with its unit, where it is defined:
+``physcomp.fem.static.SolverSettings``, ``physcomp.fem.scene.Scene``,
+``physcomp.inverse.settings.OptimizeSettings``, ``physcomp.metrics.settings.EvaluateSettings``,
+...).  The YAML files of ``configs/`` (:func:`config_dir`) hold named presets and
+overrides only: ``materials.yaml`` the material presets, ``tetrahedralize.yaml`` the
+mesh-resolution profiles, ``profiles.yaml`` the speed/accuracy profiles; a manifest or the
+command line may override single fields.  :func:`from_mapping` turns a nested mapping into a
+dataclass, refusing unknown keys and values of the wrong type with a
+:class:`~physcomp.errors.ConfigError` naming the source.
 """
 
 from __future__ import annotations

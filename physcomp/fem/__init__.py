@@ -1,1 +1,2 @@
-"""The FEM core: material, elements, assembly, linear solvers, scene and the static problem."""
+"""The FEM core: material, elements, kernels, assembly, linear solvers, contact, scene, the
+static problem (problem.py), its energy (energy.py) and the Newton solver (newton.py)."""
