@@ -1,14 +1,17 @@
 """Settings: frozen dataclasses filled from YAML (``yaml.safe_load``) and validated.
 
-Each stage owns a frozen dataclass of its settings: a field's default is the
-documented default and the string literal under the field (its attribute
-docstring) documents it with its unit.  ``configs/profiles.yaml`` holds the
-speed/accuracy profiles that override the defaults, and a manifest or the command
-line may override single fields.  :func:`from_mapping` turns a nested mapping into
-a dataclass, refusing unknown keys and values of the wrong type with a
-:class:`~physcomp.errors.ConfigError` naming the source.  :func:`field_docs`,
-:func:`field_default` and :func:`field_choices` read a field's docstring, default
-and allowed values for help texts (the CLI's), so that none is typed twice.
+Each concern owns a frozen dataclass of its settings, and the dataclass field defaults
+are the defaults users get (each field documented, with its unit, where it is defined:
+``physcomp.fem.static.SolverSettings``, ``physcomp.fem.scene.Scene``,
+``physcomp.inverse.settings.OptimizeSettings``, ``physcomp.metrics.settings.EvaluateSettings``,
+...).  The YAML files of ``configs/`` (:func:`config_dir`) hold named presets and
+overrides only: ``materials.yaml`` the material presets, ``tetrahedralize.yaml`` the
+mesh-resolution profiles, ``profiles.yaml`` the speed/accuracy profiles; a manifest or the
+command line may override single fields.  :func:`from_mapping` turns a nested mapping into a
+dataclass, refusing unknown keys and values of the wrong type with a
+:class:`~physcomp.errors.ConfigError` naming the source.
+:func:`field_docs`, :func:`field_default` and :func:`field_choices` read a field's docstring,
+default and allowed values for help texts (the CLI's), so that none is typed twice.
 """
 
 from __future__ import annotations

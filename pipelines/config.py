@@ -22,6 +22,7 @@ from physcomp.inverse import OptimizeSettings
 from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
+from pipelines.scenes import scene_with_overrides
 
 #: The profile used when neither the command line nor the manifest names one.
 DEFAULT_PROFILE = "paper"
@@ -122,7 +123,7 @@ def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | Non
     raise ConfigError naming ``where``.
     """
     return dataclasses.replace(
-        settings, scene=replace(settings.scene, scene, f"{where}: scene"),
+        settings, scene=scene_with_overrides(settings.scene, scene or {}, f"{where}: scene"),
         optimize=replace(settings.optimize, optimize, f"{where}: optimize"),
         solver=check_solver(replace(settings.solver, solver, f"{where}: solver")))
 
@@ -130,8 +131,5 @@ def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | Non
 def check_solver(solver: SolverSettings) -> SolverSettings:
     """``solver`` when its linear solver can run here, else a ConfigError (``cholmod``
     without scikit-sparse installed)."""
-    try:
-        resolve_backend(solver.linear_solver)
-    except ValueError as exc:
-        raise ConfigError(f"solver.linear_solver: {exc}") from None
+    resolve_backend(solver.linear_solver)
     return solver

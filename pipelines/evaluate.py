@@ -25,7 +25,8 @@ import numpy as np
 
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.static import SolverSettings, solve_static
+from physcomp.fem.newton import solve_static
+from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
 from physcomp.mesh.quality import cell_components
@@ -128,7 +129,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     problem = _sinks_through_ground(rest, result.x, fixed, material, settings)
     if problem:
         return failed(problem, True)
-    metrics, extra, arrays = _metrics(rest, result.x, material, settings, target_image, camera,
+    metrics, extra, arrays = _metrics(rest, result.x, material, scene, settings, target_image, camera,
                                       clock)
     bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
     if bad:
@@ -171,7 +172,8 @@ def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, mater
             "attachment")
 
 
-def _metrics(rest: TetMesh, x: np.ndarray, material: Material, settings: EvaluateSettings,
+def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
+             settings: EvaluateSettings,
              target_image: np.ndarray, camera: Camera, clock: _Laps) -> tuple[dict, dict, dict]:
     """The metrics of the static shape x (N, 3) [m] of ``rest``: (metrics.csv values,
     further scalars, per-shape arrays), each step timed on ``clock``."""
@@ -179,7 +181,7 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, settings: Evaluat
     stats = von_mises_stats(vm, rest.volumes())
     clock.lap("stress")
     stand = standability(x, rest.tets, tet_masses(rest.vertices, rest.tets, material.rho),
-                         settings.contact_tol_m)
+                         scene.contact_tol)
     clock.lap("standability")
     rgb, mask = render(x, rest.boundary_faces(), camera, settings.image_size)
     l1 = image_l1(rgb, target_image)

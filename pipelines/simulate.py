@@ -9,7 +9,8 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.static import SolverSettings, StaticResult, solve_static
+from physcomp.fem.newton import solve_static
+from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import ensure_folder, read_tetmesh, write_text, write_vtu
 from physcomp.mesh.tetmesh import TetMesh
