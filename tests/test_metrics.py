@@ -146,17 +146,3 @@ def test_unicorn_reference_standability(shared_data):
     np.testing.assert_allclose(result["stand_opt_rest"]["com"][:2] * 1e3, [-2.09, -6.85], atol=0.01)
     assert not result["make_it_stand_init_flattened"]["standable"]
     assert result["stand_opt_rest"]["standable"] and result["stand_opt"]["standable"]
-
-
-@pytest.mark.parametrize("shear", [0.05, 0.11, 0.5])
-def test_rigid_drop_agrees_with_the_support_polygon(shear):
-    pytest.importorskip("pybullet", reason="the optional 'rigid' extra (pybullet) is not installed")
-    from physcomp.metrics.rigid import rigid_drop
-
-    col = box_mesh(1, 1, 6, size=(0.2, 0.2, 2.0))
-    x = col.vertices.copy()
-    x[:, 0] += shear * x[:, 2]
-    static = standability(x, col.tets, tet_masses(col.vertices, col.tets, 1000.0))
-    drop = rigid_drop(x, static["com"])
-    assert drop["stands"] == static["standable"]
-    assert (drop["tilt_deg"] < 1.0) if static["standable"] else (drop["tilt_deg"] > 45.0)

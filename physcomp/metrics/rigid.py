@@ -1,13 +1,20 @@
-"""Rigid-body cross-check of standability with a physics engine (optional extra ``rigid``).
+"""Dynamic standability (SPEC section 4, metric 3): the static shape as a rigid body on a plane.
 
-The support-polygon test (:mod:`physcomp.metrics.standability`) is the static criterion; this
-module drops the same static shape, as a rigid body, on a plane with pybullet and checks that
-it stays upright.  The body's collision shape is the convex hull of its vertices (exact for
-resting contact on a plane), its centre of mass the one given (from the tet masses).  Rigid
-standability does not depend on the size, so the shape is scaled to a longest side of
-``RigidSettings.size_m`` first, which keeps pybullet's collision margins negligible.  The
-inertia is pybullet's (from the hull's bounding box): it changes how fast a shape tips, not
-whether.  Needs ``pip install physcomp[rigid]`` (pybullet).
+The support-polygon test (:mod:`physcomp.metrics.standability`) is the static criterion.  This
+module is the dynamic one of DSO (2025), with MuJoCo: the static shape becomes one rigid body
+(mass, centre of mass and inertia tensor integrated exactly over its tets, at the material
+density; :func:`rigid_body`), its contact geometry the convex hull of its vertices (exact for a
+body touching a plane).  It starts at rest, in the orientation of the static shape, with its
+lowest point on the plane z = 0, and is simulated for ``RigidSettings.duration_s`` under gravity;
+it has toppled when its final tilt (the angle between its initial and final vertical axis)
+exceeds ``RigidSettings.tilt_tol_deg``.  A rotation about the vertical (a spin) is no tilt.
+
+The simulation runs at the shape's true size.  MuJoCo's contacts are soft: the default contact
+time constant (0.02 s) lets a body sink about 0.1 mm into the plane, 0.2 % of a 5 cm shape, so the
+contact here is stiffer (``contact_timeconst_s``, critically damped: no bounce): a resting cube
+sinks 3.6e-6 m into the plane at 5e-3 s (5.7e-5 m at MuJoCo's default 0.02 s), at 5 cm as at 1 m:
+the depth grows with the square of the time constant, not with the size.  MuJoCo is deterministic: the same input gives the same tilt bit for
+bit on one machine and version.
 """
 
 from __future__ import annotations
@@ -15,57 +22,125 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 
 @dataclass(frozen=True)
 class RigidSettings:
-    """The drop test."""
+    """The rigid-body standing test (DSO 2025 protocol; MuJoCo)."""
 
-    size_m: float = 1.0
-    """Longest side the shape is scaled to before simulating [m]."""
-    duration_s: float = 3.0
+    duration_s: float = 10.0
     """Simulated time [s]."""
-    time_step_s: float = 1.0 / 240.0
-    """Physics time step [s]."""
+    time_step_s: float = 1e-3
+    """Integration time step [s]."""
     friction: float = 0.8
-    """Lateral friction coefficient of body and plane [-]."""
-    tilt_tol_deg: float = 10.0
-    """Stands when the body's final tilt from its initial orientation is below this [deg]."""
+    """Sliding (Coulomb) friction coefficient between body and plane [-]; no rolling or
+    torsional friction (MuJoCo condim 3)."""
+    contact_timeconst_s: float = 5e-3
+    """Time constant of MuJoCo's soft contact (solref[0]) [s]; at least 2 time steps. Smaller is
+    stiffer: the resting penetration grows with its square (3.6e-6 m at 5e-3 s)."""
+    contact_dampratio: float = 1.0
+    """Damping ratio of the contact (solref[1]) [-]; 1 = critically damped, no restitution."""
+    tilt_tol_deg: float = 20.0
+    """Toppled when the final tilt from the start exceeds this [deg]."""
+
+    def __post_init__(self):
+        if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0):
+            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction >= 0")
+        if not self.contact_timeconst_s >= 2 * self.time_step_s:
+            raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
 
 
-def rigid_drop(x: np.ndarray, com: np.ndarray, settings: RigidSettings = RigidSettings()) -> dict:
-    """Drop the rigid shape x (N, 3) [m] with centre of mass com (3,) [m] on z = min z.
+@dataclass(frozen=True, eq=False)
+class RigidBody:
+    """Mass properties of a rigid shape and its contact hull."""
 
-    Returns ``stands`` (bool), ``tilt_deg`` (final tilt, deg) and ``com_drop`` (how far the
-    centre of mass fell, in units of the scaled size, i.e. fraction of the longest side).
+    mass: float
+    """Total mass [kg]."""
+    com: np.ndarray
+    """Centre of mass (3,) [m]."""
+    inertia: np.ndarray
+    """Inertia tensor about the centre of mass (3, 3) [kg m^2], world axes."""
+    hull: np.ndarray
+    """Vertices of the convex hull (H, 3) [m]."""
+
+
+def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody:
+    """The rigid body of a deformed tet mesh: x (N, 3) [m], tets (Z, 4), masses (Z,) [kg].
+
+    Each tet carries its (rest) mass spread uniformly over its current shape, so its second
+    moment about the origin is m/20 (sum_i p_i p_i^T + s s^T), s = sum_i p_i, exactly.
     """
-    import pybullet as pb
-
     x = np.asarray(x, dtype=np.float64)
-    scale = settings.size_m / float(np.ptp(x, axis=0).max())
-    pts = (x - np.asarray(com, dtype=np.float64)) * scale  # body frame at the centre of mass
-    hull = pts[ConvexHull(pts).vertices]
-    client = pb.connect(pb.DIRECT)
+    masses = np.asarray(masses, dtype=np.float64)
+    p = x[tets]  # (Z, 4, 3)
+    s = p.sum(axis=1)
+    mass = float(masses.sum())
+    com = masses @ s / (4.0 * mass)
+    second = (np.einsum("z,zki,zkj->ij", masses, p, p)
+              + np.einsum("z,zi,zj->ij", masses, s, s)) / 20.0
+    second -= mass * np.outer(com, com)  # about the centre of mass
+    inertia = np.trace(second) * np.eye(3) - second
     try:
-        pb.setGravity(0.0, 0.0, -9.8, physicsClientId=client)
-        pb.setTimeStep(settings.time_step_s, physicsClientId=client)
-        plane = pb.createMultiBody(0.0, pb.createCollisionShape(pb.GEOM_PLANE,
-                                                                physicsClientId=client),
-                                   physicsClientId=client)
-        shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=hull.tolist(),
-                                        physicsClientId=client)
-        z0 = -float(hull[:, 2].min())
-        body = pb.createMultiBody(1.0, shape, basePosition=[0.0, 0.0, z0],
-                                  physicsClientId=client)
-        for b in (plane, body):
-            pb.changeDynamics(b, -1, lateralFriction=settings.friction, physicsClientId=client)
-        for _ in range(int(round(settings.duration_s / settings.time_step_s))):
-            pb.stepSimulation(physicsClientId=client)
-        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=client)
-        rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
-    finally:
-        pb.disconnect(client)
-    tilt = float(np.degrees(np.arccos(np.clip(rot[2, 2], -1.0, 1.0))))
-    return {"stands": tilt < settings.tilt_tol_deg, "tilt_deg": tilt,
-            "com_drop": (z0 - pos[2]) / settings.size_m}
+        hull = x[ConvexHull(x).vertices]
+    except QhullError as exc:
+        raise ValueError(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
+    return RigidBody(mass=mass, com=com, inertia=inertia, hull=hull)
+
+
+def _numbers(values) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
+
+
+def _model_xml(body: RigidBody, settings: RigidSettings, gravity) -> str:
+    """MJCF of the plane and the free body; body frame = world frame at the start."""
+    shift = np.array([0.0, 0.0, -body.hull[:, 2].min()])  # lowest point on z = 0
+    i = body.inertia
+    solref = _numbers([settings.contact_timeconst_s, settings.contact_dampratio])
+    friction = _numbers([settings.friction, 0.0, 0.0])
+    return f"""<mujoco model="standing">
+  <option timestep="{settings.time_step_s:.17g}" gravity="{_numbers(gravity)}"/>
+  <asset><mesh name="hull" vertex="{_numbers(body.hull + shift)}"/></asset>
+  <worldbody>
+    <geom name="ground" type="plane" size="0 0 1" condim="3" friction="{friction}"
+          solref="{solref}"/>
+    <body name="shape">
+      <freejoint/>
+      <inertial pos="{_numbers(body.com + shift)}" mass="{body.mass:.17g}"
+                fullinertia="{_numbers([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])}"/>
+      <geom type="mesh" mesh="hull" condim="3" friction="{friction}" solref="{solref}"/>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings(),
+                      gravity=(0.0, 0.0, -9.8)) -> dict:
+    """Simulate the body resting on the plane; returns the verdict and the tilt.
+
+    ``standable_dynamic`` (bool: final tilt <= tilt_tol_deg), ``dynamic_tilt_deg`` (final tilt,
+    deg), ``dynamic_max_tilt_deg`` (largest tilt over the run, deg) and ``dynamic_slide_m`` (how
+    far the centre of mass moved horizontally, m).
+    """
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(_model_xml(body, settings, gravity))
+    data = mujoco.MjData(model)
+    steps = int(round(settings.duration_s / settings.time_step_s))
+    mujoco.mj_forward(model, data)
+    start = data.xipos[1].copy()
+    max_cos = 1.0
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+        max_cos = min(max_cos, float(data.xmat[1][8]))
+    tilt = float(np.degrees(np.arccos(np.clip(data.xmat[1][8], -1.0, 1.0))))
+    return {"standable_dynamic": bool(tilt <= settings.tilt_tol_deg), "dynamic_tilt_deg": tilt,
+            "dynamic_max_tilt_deg": float(np.degrees(np.arccos(np.clip(max_cos, -1.0, 1.0)))),
+            "dynamic_slide_m": float(np.linalg.norm(data.xipos[1][:2] - start[:2]))}
+
+
+def dynamic_standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+                         settings: RigidSettings = RigidSettings(),
+                         gravity=(0.0, 0.0, -9.8)) -> dict:
+    """:func:`simulate_standing` of :func:`rigid_body` (x (N, 3) [m], tets (Z, 4), masses (Z,))."""
+    return simulate_standing(rigid_body(x, tets, masses), settings, gravity)
