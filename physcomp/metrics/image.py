@@ -41,38 +41,81 @@ def foreground_mask(rgba: np.ndarray, background_tol: float) -> np.ndarray:
     return ~np.isin(labels, edge[edge > 0])
 
 
-def load_target_image(path: str | Path, size: int, margin: float, background_tol: float) -> np.ndarray:
-    """A target picture (PNG/JPG) framed like :func:`physcomp.metrics.render.frame_camera` frames a shape.
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two silhouettes (H, W) bool, in [0, 1] (1 if both are empty)."""
+    a = np.asarray(a, dtype=bool)
+    b = np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"mask shapes differ: {a.shape} vs {b.shape}")
+    union = int(np.count_nonzero(a | b))
+    return float(np.count_nonzero(a & b)) / union if union else 1.0
 
-    The picture's background becomes white (:func:`foreground_mask`), and it is
-    cropped to the square centred on its foreground's bounding box whose side is
-    (1 + margin) times the box's longer side (padding with white), then resized
-    to (size, size, 3) in [0, 1].  So the object fills the frame the same way as
-    in the renders of the target geometry, wherever it sits in the picture.
-    """
+
+def silhouette(mask: np.ndarray) -> np.ndarray:
+    """The mask (H, W) bool with its enclosed holes filled: what a picture's foreground can show
+    (:func:`foreground_mask` keeps background seen through closed holes as foreground)."""
+    return ndimage.binary_fill_holes(np.asarray(mask, dtype=bool))
+
+
+def read_picture(path: str | Path) -> np.ndarray:
+    """A PNG/JPG as (H, W, 3) or, with transparency, (H, W, 4) float in [0, 1]."""
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
     try:
         with Image.open(path) as img:
             mode = "RGBA" if ("A" in img.getbands() or "transparency" in img.info) else "RGB"
-            pixels = np.asarray(img.convert(mode), dtype=np.float64) / 255.0
+            return np.asarray(img.convert(mode), dtype=np.float64) / 255.0
     except (OSError, UnidentifiedImageError) as exc:
         raise InputError(path, f"cannot read image ({exc})") from None
-    mask = foreground_mask(pixels, background_tol)
-    if not mask.any():
-        raise InputError(path, "image has no foreground (it is all background colour)")
-    white = np.where(mask[..., None], pixels[..., :3], 1.0)
+
+
+def frame_picture(rgb: np.ndarray, mask: np.ndarray, size: int, margin: float):
+    """Crop and resize a picture like :func:`physcomp.metrics.render.frame_camera` frames a shape.
+
+    rgb (H, W, 3) in [0, 1], mask (H, W) bool its foreground (not empty).  The square centred on
+    the foreground's bounding box, of side (1 + margin) times the box's longer side (padded with
+    background), resized to size x size.  Returns ``(image, mask)``: image (size, size, 3) with a
+    white background (Lanczos resampling), mask (size, size) bool (area average >= 1/2).
+    """
     rows, cols = np.nonzero(mask)
     centre = np.array([rows.min() + rows.max() + 1, cols.min() + cols.max() + 1]) / 2.0
     side = (1.0 + margin) * max(rows.max() + 1 - rows.min(), cols.max() + 1 - cols.min())
     lo = np.round(centre - side / 2).astype(int)
     n = int(round(side))
-    canvas = np.ones((n, n, 3))
+    canvas = np.zeros((n, n, 4))
+    canvas[..., :3] = 1.0
     src_lo = np.maximum(lo, 0)
-    src_hi = np.minimum(lo + n, white.shape[:2])
-    canvas[src_lo[0] - lo[0]:src_hi[0] - lo[0], src_lo[1] - lo[1]:src_hi[1] - lo[1]] = \
-        white[src_lo[0]:src_hi[0], src_lo[1]:src_hi[1]]
-    resized = Image.fromarray(np.round(canvas * 255).astype(np.uint8)).resize(
-        (size, size), Image.Resampling.LANCZOS)
-    return np.asarray(resized, dtype=np.float64) / 255.0
+    src_hi = np.minimum(lo + n, mask.shape)
+    dst = (slice(src_lo[0] - lo[0], src_hi[0] - lo[0]), slice(src_lo[1] - lo[1], src_hi[1] - lo[1]))
+    src = (slice(src_lo[0], src_hi[0]), slice(src_lo[1], src_hi[1]))
+    canvas[dst] = np.concatenate([np.where(mask[..., None], rgb[..., :3], 1.0),
+                                  mask[..., None].astype(float)], axis=2)[src]
+    return _resized(canvas[..., :3], size, "LANCZOS"), _resized(canvas[..., 3], size, "BOX") >= 0.5
+
+
+def _resized(array: np.ndarray, size: int, method: str) -> np.ndarray:
+    from PIL import Image
+
+    img = Image.fromarray(np.round(array * 255).astype(np.uint8))
+    return np.asarray(img.resize((size, size), getattr(Image.Resampling, method)),
+                      dtype=np.float64) / 255.0
+
+
+def load_target_picture(path: str | Path, size: int, margin: float, background_tol: float):
+    """A target picture framed like the renders: ``(image (size, size, 3), mask (size, size))``.
+
+    The picture's foreground is :func:`foreground_mask`; its background becomes white, and it
+    is framed by :func:`frame_picture`.  So the object fills the frame the same way as in the
+    renders of the target geometry, wherever it sits in the picture.
+    """
+    pixels = read_picture(path)
+    mask = foreground_mask(pixels, background_tol)
+    if not mask.any():
+        raise InputError(path, "image has no foreground (it is all background colour)")
+    return frame_picture(pixels[..., :3], mask, size, margin)
+
+
+def load_target_image(path: str | Path, size: int, margin: float, background_tol: float) -> np.ndarray:
+    """The image (size, size, 3) in [0, 1] of :func:`load_target_picture`."""
+    return load_target_picture(path, size, margin, background_tol)[0]

@@ -1,23 +1,26 @@
 """Shaded RGB and mask images of triangle meshes: a vectorized numpy z-buffer rasterizer.
 
-The camera (SPEC section 4, metric 4) is orthographic and looks along +y: image
-columns run along +x, image rows down along -z, and depth is y (the camera sits
-at y = -infinity, so smaller y is nearer).  :func:`frame_camera` frames a box
-(the target shape's bounding box): the frame is the square centred on the box's
-x-z centre whose half width is (1 + margin) times half the longer of its x and z
-extents.  The same camera renders the target and the simulated static shapes, so
-the images are comparable pixel for pixel; a normalized shape (longest side 1 m)
-is framed at about 1.1 m.  Pixels are square; pixel (i, j) samples the point at
-its centre, without anti-aliasing.
+The camera (SPEC section 4, metric 4) is orthographic.  Its view is given by an azimuth and an
+elevation in degrees (:func:`view_basis`): the camera sits in the direction
+(sin az cos el, -cos az cos el, sin el) from the object, infinitely far, looking back at it, with
+the image's up as close to +z as the view allows.  The default view (0, 0) looks along +y: image
+columns run along +x, image rows down along -z, and depth is y.  Positive azimuths turn the camera
+counter-clockwise about +z seen from above (az 90: the camera on +x looking along -x, image
+columns along +y); positive elevations raise it (el 90 would look straight down, and is excluded).
+:func:`frame_camera` frames a shape in a view: the frame is the square centred on the box that
+bounds the shape's projection, whose half width is (1 + margin) times half the box's longer side.
+The same camera renders the target and the simulated static shapes, so the images are comparable
+pixel for pixel.  Pixels are square; pixel (i, j) samples the point at its centre, without
+anti-aliasing.
 
-Shading is flat Lambert with one directional light and an ambient term, two-sided
-(|n . l|) so that open surfaces with inconsistent normals still render; the
-background is white.  Images are float (H, W, 3) in [0, 1].
+Shading is flat Lambert with one directional light, fixed to the camera, and an ambient term,
+two-sided (|n . l|) so that open surfaces with inconsistent normals still render; the background
+is white.  Images are float (H, W, 3) in [0, 1].
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,9 +30,11 @@ class CameraSettings:
     """How the default camera frames and shades a shape."""
 
     margin: float = 0.1
-    """Frame half width = (1 + margin) x half the longer x or z extent of the framed box (fraction)."""
+    """Frame half width = (1 + margin) x half the longer side of the box bounding the framed
+    shape's projection (fraction)."""
     light: tuple[float, float, float] = (-0.4, -1.0, 0.6)
-    """Direction towards the directional light (any length; normalized when used)."""
+    """Direction towards the directional light in the camera's frame (image right, viewing
+    direction, image up), which is the world's (x, y, z) in the default view (any length)."""
     ambient: float = 0.25
     """Ambient intensity in [0, 1]."""
     diffuse: float = 0.7
@@ -38,34 +43,96 @@ class CameraSettings:
 
 @dataclass(frozen=True)
 class Camera:
-    """An orthographic camera looking along +y at the square frame it covers."""
+    """A camera looking at the square frame it covers (see the module docstring)."""
 
     center: tuple[float, float]
-    """Frame centre (x, z) [m]."""
+    """Frame centre in the image plane (along image right, along image up) [m]; (x, z) in the
+    default view."""
     half_width: float
-    """Half the side of the square frame [m]."""
+    """Half the side of the square frame [m] (for a perspective camera: at the pivot's depth)."""
     light: tuple[float, float, float] = CameraSettings.light
-    """Direction towards the light."""
+    """Direction towards the light in the camera's frame (CameraSettings.light)."""
     ambient: float = CameraSettings.ambient
     """Ambient intensity in [0, 1]."""
     diffuse: float = CameraSettings.diffuse
     """Diffuse intensity in [0, 1]."""
+    azimuth_deg: float = 0.0
+    """Azimuth of the view [deg] (module docstring)."""
+    elevation_deg: float = 0.0
+    """Elevation of the view [deg], in (-90, 90)."""
+    distance_m: float | None = None
+    """Distance of a perspective camera's eye from the pivot [m]; None: orthographic."""
+    pivot: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The point a perspective camera looks at [m] (the framed shape's bounding-box centre)."""
+
+    def basis(self) -> np.ndarray:
+        """:func:`view_basis` of this camera's view, (3, 3)."""
+        return view_basis(self.azimuth_deg, self.elevation_deg)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Image-plane coordinates (right, up) [m] and depth [m] (..., 3) of points (..., 3).
+
+        Orthographic: the coordinates along the basis.  Perspective: right and up scaled by
+        d / (d + depth - pivot depth), so that the pivot's depth plane keeps its scale.
+        """
+        q = np.asarray(points, dtype=np.float64) @ self.basis().T
+        if self.distance_m is None:
+            return q
+        c = np.asarray(self.pivot, dtype=np.float64) @ self.basis().T
+        scale = self.distance_m / np.maximum(self.distance_m + q[..., 2] - c[2],
+                                             1e-3 * self.distance_m)
+        q[..., :2] = c[:2] + (q[..., :2] - c[:2]) * scale[..., None]
+        return q
 
 
 #: Candidate (triangle, pixel) pairs rasterized per batch (bounds the working memory to ~150 MB).
 _BATCH = 1 << 20
 
 
-def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings()) -> Camera:
-    """The camera framing the bounding box of ``vertices`` (N, 3) [m] (see module docstring)."""
+def view_basis(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """Rows: image right, image up and viewing direction (3, 3), unit vectors, of a view [deg]."""
+    if not -90.0 < elevation_deg < 90.0:
+        raise ValueError(f"view elevation must lie strictly between -90 and 90 degrees, "
+                         f"got {elevation_deg}")
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    forward = -np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
+    right = np.array([np.cos(az), np.sin(az), 0.0])  # = forward x z, normalized
+    return np.stack([right, np.cross(right, forward), forward])
+
+
+def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings(),
+                 azimuth_deg: float = 0.0, elevation_deg: float = 0.0,
+                 distance: float | None = None) -> Camera:
+    """The camera of a view framing the projection of ``vertices`` (N, 3) [m] (module docstring).
+
+    distance: a perspective camera's distance from the vertices' bounding-box centre, in
+    longest sides of the box (at least 1, so that the whole shape lies in front of the eye);
+    None: orthographic.
+    """
     v = np.asarray(vertices, dtype=np.float64)
     lo, hi = v.min(axis=0), v.max(axis=0)
-    half = 0.5 * max(hi[0] - lo[0], hi[2] - lo[2]) * (1.0 + settings.margin)
+    distance_m = None
+    if distance is not None:
+        if not distance >= 1.0:
+            raise ValueError(f"camera distance must be at least 1 longest side, got {distance}")
+        distance_m = float(distance * (hi - lo).max())
+    camera = Camera(center=(0.0, 0.0), half_width=1.0, azimuth_deg=float(azimuth_deg),
+                    elevation_deg=float(elevation_deg), distance_m=distance_m,
+                    pivot=tuple(float(c) for c in (lo + hi) / 2))
+    uv = camera.project(v)[:, :2]
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    half = 0.5 * float((hi - lo).max()) * (1.0 + settings.margin)
     if not half > 0:
-        raise ValueError("cannot frame a shape with no extent in x or z")
-    return Camera(center=(float((lo[0] + hi[0]) / 2), float((lo[2] + hi[2]) / 2)),
-                  half_width=float(half), light=settings.light, ambient=settings.ambient,
-                  diffuse=settings.diffuse)
+        raise ValueError("cannot frame a shape with no extent in the image plane")
+    return replace(camera, center=(float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2)),
+                   half_width=half, light=settings.light, ambient=settings.ambient,
+                   diffuse=settings.diffuse)
+
+
+def _corners(op, a: np.ndarray) -> np.ndarray:
+    """op (np.minimum or np.maximum) over the 3 corners of a (F, 3): several times faster than
+    a.min(axis=1) over so short an axis."""
+    return op(op(a[:, 0], a[:, 1]), a[:, 2])
 
 
 def _rasterize(u: np.ndarray, v: np.ndarray, depth: np.ndarray, size: int) -> np.ndarray:
@@ -90,10 +157,10 @@ def _rasterize(u: np.ndarray, v: np.ndarray, depth: np.ndarray, size: int) -> np
                for k in range(3)]
     plane_d[2] = plane_d[2] + depth[:, 2]
 
-    col0 = np.clip(np.ceil(u.min(axis=1) - 0.5), 0, size).astype(np.int64)
-    col1 = np.clip(np.floor(u.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
-    row0 = np.clip(np.ceil(v.min(axis=1) - 0.5), 0, size).astype(np.int64)
-    row1 = np.clip(np.floor(v.max(axis=1) - 0.5), -1, size - 1).astype(np.int64)
+    col0 = np.clip(np.ceil(_corners(np.minimum, u) - 0.5), 0, size).astype(np.int64)
+    col1 = np.clip(np.floor(_corners(np.maximum, u) - 0.5), -1, size - 1).astype(np.int64)
+    row0 = np.clip(np.ceil(_corners(np.minimum, v) - 0.5), 0, size).astype(np.int64)
+    row1 = np.clip(np.floor(_corners(np.maximum, v) - 0.5), -1, size - 1).astype(np.int64)
     width = np.maximum(col1 - col0 + 1, 0)
     counts = np.where(ok, width * np.maximum(row1 - row0 + 1, 0), 0)
     live = np.nonzero(counts)[0]
@@ -130,6 +197,21 @@ def _rasterize(u: np.ndarray, v: np.ndarray, depth: np.ndarray, size: int) -> np
     return face_id
 
 
+def _face_ids(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int) -> np.ndarray:
+    """The nearest face per pixel (size * size,) int, -1 for the background."""
+    faces = np.asarray(faces, dtype=np.int64)
+    q = camera.project(vertices)[faces]  # (F, 3, 3): (right, up, depth) of the corners
+    pix = 2.0 * camera.half_width / size
+    u = (q[..., 0] - camera.center[0] + camera.half_width) / pix  # column coordinate (F, 3)
+    v = (camera.center[1] + camera.half_width - q[..., 1]) / pix  # row coordinate (F, 3)
+    return _rasterize(u, v, q[..., 2], size)
+
+
+def render_mask(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int) -> np.ndarray:
+    """The (size, size) bool mask of :func:`render`, without shading."""
+    return (_face_ids(vertices, faces, camera, size) >= 0).reshape(size, size)
+
+
 def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
     """Render triangles with the camera into a size x size image.
 
@@ -137,18 +219,13 @@ def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
     (size, size, 3) float in [0, 1] on a white background, mask (size, size)
     bool where a triangle covers the pixel centre.
     """
-    p = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]  # (F, 3, 3)
-    pix = 2.0 * camera.half_width / size
-    u = (p[..., 0] - camera.center[0] + camera.half_width) / pix  # column coordinate (F, 3)
-    v = (camera.center[1] + camera.half_width - p[..., 2]) / pix  # row coordinate (F, 3)
-    face_id = _rasterize(u, v, p[..., 1], size)
+    face_id = _face_ids(vertices, faces, camera, size)
     mask = face_id >= 0
-
-    normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)[face_id[mask]]]
+    normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # of the visible face per pixel
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-    light = np.asarray(camera.light, dtype=np.float64)
+    light = np.asarray(camera.light, dtype=np.float64) @ camera.basis()[[0, 2, 1]]  # to world
     light /= np.linalg.norm(light)
-    shade = np.clip(camera.ambient + camera.diffuse * np.abs(normals @ light), 0.0, 1.0)
     rgb = np.ones((size * size, 3))
-    rgb[mask] = shade[face_id[mask], None]
+    rgb[mask] = np.clip(camera.ambient + camera.diffuse * np.abs(normals @ light), 0.0, 1.0)[:, None]
     return rgb.reshape(size, size, 3), mask.reshape(size, size)
