@@ -4,8 +4,9 @@ Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the 
 ``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Both
 are solved to static equilibrium with the scene's attachment (default: the ground rule), and
 measured against the same target: the manifest's picture when given, else a render of the
-baseline rest geometry ("the baseline output as depicted"), with the camera framing the
-target geometry's bounding box (physcomp.metrics.render).
+baseline rest geometry ("the baseline output as depicted"), with one camera framing the
+target geometry (physcomp.metrics.render) from the entry's view, the view found by matching
+the picture's silhouette (physcomp.metrics.view), or the default view (:func:`target_view`).
 
 :func:`evaluate_shape` works on meshes in memory, :func:`evaluate_entry` on a manifest entry's
 files; both return a :class:`ShapeEvaluation` (the metrics.csv rows plus the arrays and
@@ -29,8 +30,11 @@ from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
-                              load_target_image, standability, tet_masses, von_mises_stats)
-from physcomp.metrics.render import Camera, frame_camera, render
+                              standability, tet_masses, von_mises_stats)
+from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
+from physcomp.metrics.render import Camera, render
+from physcomp.metrics.rigid import dynamic_standability
+from physcomp.metrics.view import View, search_view
 from physcomp.mesh.quality import cell_components
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.settings import replace, to_dict
@@ -71,13 +75,38 @@ class ShapeEvaluation:
     """Everything that determined the numbers (see :func:`recorded_settings`)."""
 
 
+@dataclass(eq=False)
+class Target:
+    """What both variants of a shape are compared with, and from where."""
+
+    camera: Camera
+    """The camera of every image of the shape."""
+    image: np.ndarray
+    """Target image (H, W, 3) in [0, 1]."""
+    mask: np.ndarray
+    """Target silhouette (H, W) bool (enclosed holes filled, physcomp.metrics.image.silhouette)."""
+    view: View
+    """The view of the camera."""
+    source: str
+    """Where the view came from: ``manifest``, ``search`` (of the picture) or ``default``."""
+    search_iou: float | None = None
+    """The view search's silhouette IoU (at its refinement size), when searched."""
+
+    def columns(self) -> dict:
+        """The view columns of the shape's metrics rows."""
+        return {"view_azimuth_deg": self.view.azimuth_deg,
+                "view_elevation_deg": self.view.elevation_deg,
+                "view_distance": self.view.distance, "view_source": self.source}
+
+
 def software_versions() -> dict:
     """Versions of physcomp and the libraries the numbers depend on."""
     import h5py
+    import mujoco
     import scipy
 
     return {"physcomp": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "h5py": h5py.__version__}
+            "scipy": scipy.__version__, "h5py": h5py.__version__, "mujoco": mujoco.__version__}
 
 
 def recorded_settings(material: Material, scene: Scene, solver: SolverSettings,
@@ -113,15 +142,13 @@ def failed_variant(shape_id: str, method: str, variant: str, material: Material,
 
 
 def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
-                     target_image: np.ndarray, camera: Camera, material: Material,
-                     scene: Scene,
+                     target: Target, material: Material, scene: Scene,
                      solver: SolverSettings, settings: EvaluateSettings,
                      n_components: int | None,
                      initial_guess: np.ndarray | None = None) -> VariantEvaluation:
     """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
 
-    target_image (H, W, 3) in [0, 1] with H = W = settings.image_size; camera from
-    physcomp.metrics.render.frame_camera of the target geometry; initial_guess: (N, 3) [m]
+    target: from :func:`target_view` (images of settings.image_size); initial_guess: (N, 3) [m]
     starting point of the free vertices (default: the rest shape; fixed vertices always
     stay at rest).  A non-converged solve gives a failed row carrying the solver's message;
     other errors propagate.
@@ -157,11 +184,14 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     vm = von_mises(rest, x, material)
     stats = von_mises_stats(vm, rest.volumes())
     t = lap("stress", t)
-    stand = standability(x, rest.tets, tet_masses(rest.vertices, rest.tets, material.rho),
-                         settings.contact_tol_m)
+    masses = tet_masses(rest.vertices, rest.tets, material.rho)
+    stand = standability(x, rest.tets, masses, settings.contact_tol_m)
     t = lap("standability", t)
-    rgb, mask = render(x, rest.boundary_faces(), camera, settings.image_size)
-    l1 = image_l1(rgb, target_image)
+    dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
+    t = lap("dynamic", t)
+    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
+    l1 = image_l1(rgb, target.image)
+    iou = mask_iou(silhouette(mask), target.mask)
     t = lap("image", t)
     thresholds = settings.thresholds_kpa()
     curve = fracture_curve(vm, thresholds)
@@ -169,7 +199,9 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     lap("fracture", t)
 
     metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
-               "stand_margin_m": stand["stand_margin_m"], "image_l1": l1, "fracture_auc": auc}
+               "stand_margin_m": stand["stand_margin_m"], "image_l1": l1, "fracture_auc": auc,
+               "standable_dynamic": dynamic["standable_dynamic"],
+               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
     bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
     if bad:
         return failed_variant(shape_id, method, variant, material,
@@ -183,27 +215,38 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
              "iterations": result.iterations, "rel_residual": result.rel_residual,
              "linear_solver": result.linear_solver, "warm_started": x0 is not None,
              "max_displacement_m": float(np.linalg.norm(x - rest.vertices, axis=1).max()),
-             **timings}
+             "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
+             "dynamic_slide_m": dynamic["dynamic_slide_m"], **timings}
     arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
               "image": rgb, "mask": mask, "static_vertices": x,
               "support_polygon": stand["support_polygon"]}
     return VariantEvaluation(row=row, extra=extra, arrays=arrays)
 
 
-def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None):
-    """The camera framing the target geometry and the target image (H, W, 3) in [0, 1].
+def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
+                view: View | None = None) -> Target:
+    """The camera, target image and silhouette both variants are compared with.
 
-    The image is the picture at image_path (framed like the geometry, see
-    physcomp.metrics.image.load_target_image) or, without one, a render of the target mesh.
+    The view is ``view`` when given (source ``manifest``); else, with a picture at image_path,
+    the best silhouette match with it (physcomp.metrics.view.search_view on the target mesh,
+    source ``search``); else the default camera (``default``).  The image is the picture
+    (framed like the geometry, physcomp.metrics.image.load_target_picture) or a render of the
+    target mesh with the camera.
     """
-    camera = frame_camera(target_mesh.vertices, settings.camera)
+    faces = target_mesh.boundary_faces()
+    size, search_iou = settings.image_size, None
     if image_path is not None:
-        image = load_target_image(image_path, settings.image_size, settings.camera.margin,
-                                  settings.background_tol)
-    else:
-        image, _ = render(target_mesh.vertices, target_mesh.boundary_faces(), camera,
-                          settings.image_size)
-    return camera, image
+        image, mask = load_target_picture(image_path, size, settings.camera.margin,
+                                          settings.background_tol)
+    source = "manifest" if view is not None else "search" if image_path is not None else "default"
+    if source == "search":
+        view, search_iou = search_view(target_mesh.vertices, faces, mask, settings.camera,
+                                       settings.view_search)
+    view = view or View()
+    camera = view.camera(target_mesh.vertices, settings.camera)
+    if image_path is None:
+        image, mask = render(target_mesh.vertices, faces, camera, size)
+    return Target(camera, image, silhouette(mask), view, source, search_iou)
 
 
 def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
@@ -211,17 +254,20 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                    material: Material = Material(), scene: Scene = Scene(),
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
-                   recorded: dict | None = None) -> ShapeEvaluation:
+                   recorded: dict | None = None, view: View | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
     baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
     n_components: connected components of the raw output (SPEC metric 1), shared by both
-    rows.  ``recorded``: extra settings stored with the results (size_m, paths, ...).
+    rows.  ``recorded``: extra settings stored with the results (size_m, paths, ...);
+    ``view``: the camera's view (default: searched for a picture, see :func:`target_view`).
     """
     settings_record = recorded_settings(material, scene, solver, settings, **(recorded or {}))
     variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
     try:
-        camera, target = target_view(baseline, settings, image_path)
+        t0 = time.perf_counter()
+        target = target_view(baseline, settings, image_path, view)
+        view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {_one_line(exc)}"
         return ShapeEvaluation(shape_id, method, [
@@ -236,8 +282,8 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
         # rest shape itself (the tetrahedralize stage kept the largest component).
         count = cell_components(mesh.tets, mesh.n_vertices)[0] if variant == OURS else n_components
         try:
-            out.append(evaluate_variant(shape_id, method, variant, mesh, target_image=target,
-                                        camera=camera, material=material, scene=scene,
+            out.append(evaluate_variant(shape_id, method, variant, mesh, target=target,
+                                        material=material, scene=scene,
                                         solver=solver, settings=settings,
                                         n_components=count,
                                         initial_guess=baseline.vertices if warm else None))
@@ -245,7 +291,11 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
             out.append(failed_variant(shape_id, method, variant, material, _one_line(exc),
                                       n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
-    return ShapeEvaluation(shape_id, method, out, target, settings_record)
+    for v in out:  # the view is the shape's, on every row (failed ones too)
+        v.row.update(target.columns())
+        v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
+                                         if target.search_iou is not None else {}))
+    return ShapeEvaluation(shape_id, method, out, target.image, settings_record)
 
 
 def raw_component_count(path: Path) -> int:
@@ -286,5 +336,5 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
             for v in variants], None, recorded_settings(material, scene, solver, settings, **recorded))
     return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
                           image_path=entry.image, material=material, scene=scene, solver=solver,
-                          settings=settings, recorded=recorded)
+                          settings=settings, recorded=recorded, view=entry.view)
 

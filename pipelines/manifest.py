@@ -21,6 +21,9 @@ A manifest is a YAML file (paths relative to it)::
         task: match            # optional override
         size_m: 0.025          # optional override
         scene: {fixed_vertices: fixed.txt}        # optional override (paths relative)
+        view: triposr          # optional camera of the image: a preset (configs/views.yaml) or
+                               # {azimuth_deg: 90, elevation_deg: 10, distance: 2.0}; without
+                               # one, an image's view is searched (physcomp.metrics.view)
 
 :func:`load_manifest` validates everything it can without reading the meshes and
 raises one :class:`~physcomp.errors.ConfigError` listing every problem, each
@@ -38,6 +41,7 @@ from typing import Any, Mapping
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
 from physcomp.metrics.render import CameraSettings
+from physcomp.metrics.view import View, load_view
 from physcomp.fem.scene import Scene
 from physcomp.settings import from_mapping, load_yaml, merge
 
@@ -47,7 +51,7 @@ _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 _TOP_KEYS = ("defaults", "entries", "description")
 _DEFAULT_KEYS = ("material", "size_m", "profile", "task", "up", "scene", "camera")
 _ENTRY_KEYS = ("id", "method", "path", "image", "up", "rotation", "material", "task", "size_m",
-               "scene")
+               "scene", "view")
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,8 @@ class Entry:
     """Longest side after normalization [m]; None: the run's ``size_m``."""
     scene: Mapping[str, Any] = field(default_factory=dict)
     """Overrides of the run's Scene (``fixed_vertices`` made absolute)."""
+    view: View | None = None
+    """Camera of the target image, or None (search it for an image, else the default camera)."""
 
 
 @dataclass(frozen=True)
@@ -207,6 +213,7 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
         if key in raw:
             values[key] = problems.check(where, check, raw[key], key)
     rotation = problems.check(where, _rotation, raw["rotation"]) if "rotation" in raw else None
+    view = problems.check(where, load_view, raw["view"]) if "view" in raw else None
     scene = base["scene"]
     if "scene" in raw:
         scene = merge(scene, problems.check(where, _scene, raw["scene"], path.parent) or {})
@@ -215,7 +222,7 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
     return Entry(id=raw["id"], method=raw["method"], path=(path.parent / raw["path"]).resolve(),
                  index=index, image=(path.parent / image).resolve() if image else None,
                  up=values["up"], rotation=rotation, material=material, task=values["task"],
-                 size_m=values["size_m"], scene=scene)
+                 size_m=values["size_m"], scene=scene, view=view)
 
 
 def _task(value: Any, key: str) -> str:

@@ -394,6 +394,6 @@ STAGES: tuple[Stage, ...] = (
     Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
           entry_fields=("material", "task", "scene"), needs=("tetrahedralize",)),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
-          entry_fields=("id", "method", "path", "image", "material", "scene"),
+          entry_fields=("id", "method", "path", "image", "material", "scene", "view"),
           needs=("tetrahedralize",), uses=("optimize",)),
 )

@@ -33,18 +33,34 @@ from pipelines.store import write_text_atomic
 
 #: The metrics.csv columns of SPEC section 5, in order.
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
-                  "mean_von_mises_kpa", "standable", "stand_margin_m", "image_l1", "fracture_auc",
+                  "mean_von_mises_kpa", "standable", "stand_margin_m",
+                  "standable_dynamic", "dynamic_tilt_deg",
+                  "image_l1",
+                  "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
+                  "view_source",
+                  "fracture_auc",
                   "n_vertices", "n_tets", "E", "nu", "rho", "converged", "wall_s")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
+                   "mask_iou",
                    "fracture_auc")
+
+#: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, and the
+#: rows where the support-polygon and rigid-body verdicts agree).
+PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
+               "standable_dynamic_pct": lambda ok: ok["standable_dynamic"].astype(bool),
+               "stand_agreement_pct": lambda ok: (ok["standable"].astype(bool)
+                                                  == ok["standable_dynamic"].astype(bool))}
 
 #: Table-1 columns of summary.md / summary.tex: (header, metric, number format).
 TABLE_COLUMNS = (("#CC ↓", "n_components", "{:.2f}"),
                  ("Mean stress (kPa) ↓", "mean_von_mises_kpa", "{:.3f}"),
                  ("Standable (%) ↑", "standable_pct", "{:.1f}"),
+                 ("Standable, rigid-body (%) ↑", "standable_dynamic_pct", "{:.1f}"),
+                 ("Verdicts agree (%)", "stand_agreement_pct", "{:.1f}"),
                  ("Img. loss ↓", "image_l1", "{:.4f}"),
+                 ("Mask IoU ↑", "mask_iou", "{:.3f}"),
                  ("Fracture AUC (kPa) ↓", "fracture_auc", "{:.3f}"))
 
 VARIANT_ORDER = ("baseline", "ours")
@@ -211,17 +227,17 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 values = ok[metric].astype(float).to_numpy()
                 row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
                 row[f"{metric}_std"] = float(values.std()) if len(values) else None
-            row["standable_pct"] = (100.0 * float(ok["standable"].astype(bool).mean())
-                                    if len(ok) else None)
+            for name, counted in PERCENTAGES.items():
+                row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
             out.append(row)
     columns = (["method", "variant", "n_ok", "n_failed"]
-               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + ["standable_pct"])
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES))
     return pd.DataFrame(out, columns=columns, dtype=object)
 
 
 def _cell(row: dict, metric: str, fmt: str, pm: str) -> str:
-    if metric == "standable_pct":
-        value = row["standable_pct"]
+    if metric in PERCENTAGES:
+        value = row[metric]
         return "" if value is None else fmt.format(value)
     mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
     return "" if mean is None else f"{fmt.format(mean)}{pm}{fmt.format(std)}"
@@ -252,7 +268,8 @@ def _tex_escape(text: str) -> str:
 def summary_latex(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a LaTeX (booktabs) tabular."""
     heads = [r"\#CC $\downarrow$", r"Mean stress (kPa) $\downarrow$", r"Standable (\%) $\uparrow$",
-             r"Img. loss $\downarrow$", r"Fracture AUC (kPa) $\downarrow$"]
+             r"Standable, rigid-body (\%) $\uparrow$", r"Verdicts agree (\%)",
+             r"Img. loss $\downarrow$", r"Mask IoU $\uparrow$", r"Fracture AUC (kPa) $\downarrow$"]
     lines = [r"\begin{tabular}{ll" + "c" * len(heads) + "}", r"\toprule",
              " & ".join(["Method", "Variant", *heads]) + r" \\", r"\midrule"]
     previous = None
@@ -397,8 +414,9 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
             row = rows.loc[variant]
             image = data.arrays.get((sid, variant), {}).get("image")
             ok = row["status"] == "ok"
+            iou = "" if row.get("mask_iou") is None else f", IoU {row['mask_iou']:.3f}"
             panels[variant] = (image if ok else None,
-                               f" (L1 {row['image_l1']:.4f})" if ok else row["error"])
+                               f" (L1 {row['image_l1']:.4f}{iou})" if ok else row["error"])
         plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
         written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
     return written

@@ -97,6 +97,86 @@ def test_unconstrained_scene_fails_clearly():
     assert row["status"] == "failed" and "no vertex is fixed" in row["error"]
 
 
+def test_rows_carry_both_standability_verdicts():
+    """An upright column stands by both verdicts; a column leaning past its base by neither."""
+    upright = evaluate_shape("up", "M", column(0.01, 0.05), material=Material(E=1e9),
+                             settings=SMALL).variants[0].row
+    lean = column(0.01, 0.05)
+    from physcomp.mesh.tetmesh import TetMesh
+
+    x = lean.vertices.copy()
+    x[:, 0] += 0.3 * x[:, 2]  # the centre of mass 7.5 mm past the 1 cm base's centre
+    leaning = evaluate_shape("lean", "M", TetMesh(x, lean.tets), material=Material(E=1e9),
+                             settings=SMALL).variants[0].row
+    assert upright["status"] == leaning["status"] == "ok"
+    assert upright["standable"] and upright["standable_dynamic"]
+    assert upright["dynamic_tilt_deg"] < 1.0
+    assert not leaning["standable"] and not leaning["standable_dynamic"]
+    assert leaning["dynamic_tilt_deg"] > 20.0
+
+
+def asymmetric_block():
+    """A tet block with cells removed so that no view has a mirror twin."""
+    from physcomp.mesh.tetmesh import TetMesh
+
+    mesh = box_mesh(3, 2, 3, size=(0.03, 0.02, 0.03))
+    c = mesh.vertices[mesh.tets].mean(axis=1)
+    keep = ~(((c[:, 0] > 0.01) & (c[:, 2] > 0.01) & (c[:, 1] > 0.01))
+             | ((c[:, 0] < 0.02) & (c[:, 2] > 0.02)))
+    used, tets = np.unique(mesh.tets[keep], return_inverse=True)
+    return TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
+
+
+def test_a_picture_s_view_is_searched_and_used_for_both_variants(tmp_path):
+    """The target picture is a render of the shape from a view off the search grid, with a
+    perspective camera: the rows record that view (source 'search'), and both variants are
+    rendered from it (a stiff shape matches its picture: IoU ~1).  A manifest view is used as
+    given (source 'manifest'); without a picture the default view (source 'default')."""
+    from PIL import Image
+
+    from physcomp.metrics.render import render
+    from physcomp.metrics.view import View
+
+    block = asymmetric_block()
+    truth = View(130.0, 20.0, 2.0)
+    rgb, _ = render(block.vertices, block.boundary_faces(), truth.camera(block.vertices), 300)
+    Image.fromarray(np.round(rgb * 255).astype(np.uint8)).save(tmp_path / "photo.png")
+    stiff = dict(material=Material(E=1e10), settings=SMALL, solver=STIFF_SOLVER)
+    searched = evaluate_shape("b", "M", block, ours=block, image_path=tmp_path / "photo.png",
+                              **stiff)
+    for v in searched.variants:
+        row = v.row
+        assert row["status"] == "ok", row["error"]
+        assert row["view_source"] == "search" and row["view_distance"] == 2.0
+        assert abs(row["view_azimuth_deg"] - 130.0) <= 3.0
+        assert abs(row["view_elevation_deg"] - 20.0) <= 3.0
+        assert row["mask_iou"] > 0.95 and 0.0 <= row["image_l1"] < 0.05
+    given = evaluate_shape("b", "M", block, image_path=tmp_path / "photo.png",
+                           view=View(10.0, 5.0, None), **stiff).variants[0].row
+    assert given["view_source"] == "manifest" and given["view_azimuth_deg"] == 10.0
+    assert given["view_distance"] is None and given["mask_iou"] < searched.variants[0].row["mask_iou"]
+    default = evaluate_shape("b", "M", block, **stiff).variants[0].row
+    assert (default["view_source"], default["view_azimuth_deg"],
+            default["view_elevation_deg"]) == ("default", 0.0, 0.0)
+    assert default["mask_iou"] > 0.99  # against its own render
+
+
+def test_summary_reports_both_standable_percentages_and_their_agreement():
+    from pipelines.tables import metrics_frame, summarize, summary_markdown
+
+    verdicts = [(True, True), (True, False), (False, False), (False, False)]
+    rows = [{"shape_id": f"s{i}", "method": "M", "variant": "baseline", "status": "ok",
+             "standable": a, "standable_dynamic": b, "mask_iou": 0.5 + 0.1 * i}
+            for i, (a, b) in enumerate(verdicts)]
+    rows.append({"shape_id": "x", "method": "M", "variant": "baseline", "status": "failed"})
+    summary = summarize(metrics_frame(rows)).iloc[0]
+    assert summary["standable_pct"] == 50.0 and summary["standable_dynamic_pct"] == 25.0
+    assert summary["stand_agreement_pct"] == 75.0
+    assert summary["mask_iou_mean"] == pytest.approx(0.65)
+    md = summary_markdown(summarize(metrics_frame(rows)))
+    assert "Standable, rigid-body (%)" in md and "Verdicts agree (%)" in md and "| 75.0 |" in md
+
+
 @pytest.fixture(scope="module")
 def two_shapes():
     """An ok shape (baseline and ours) and a failed one."""

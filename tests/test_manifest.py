@@ -126,3 +126,27 @@ def test_unknown_profile_is_reported(tmp_path):
     path = write(tmp_path, "defaults: {profile: turbo}\nentries:\n  - {id: a, method: M, path: a}\n")
     with pytest.raises(ConfigError, match=r"defaults: profile 'turbo' is not one of fast, paper"):
         load_manifest(path)
+
+
+def test_entry_views_are_presets_or_angles_and_bad_ones_name_the_entry(tmp_path):
+    from physcomp.metrics.view import View
+
+    m = load_manifest(write(tmp_path, """
+entries:
+  - {id: a, method: TripoSR, path: a.obj, image: a.png, view: triposr}
+  - {id: b, method: M, path: b.obj, view: {azimuth_deg: 30, elevation_deg: 10, distance: 2.5}}
+  - {id: c, method: M, path: c.obj, image: c.png}
+"""))
+    a, b, c = m.entries
+    assert a.view == View(90.0, 0.0, 1.9)
+    assert b.view == View(30.0, 10.0, 2.5)
+    assert c.view is None  # searched from its picture at evaluation
+    path = write(tmp_path, """
+entries:
+  - {id: a, method: M, path: a.obj, view: sideways}
+  - {id: b, method: M, path: b.obj, view: {azimuth_deg: 0, elevation_deg: 0, distance: 0.2}}
+""")
+    with pytest.raises(ConfigError) as info:
+        load_manifest(path)
+    assert "entry #0 (a): unknown view preset 'sideways'" in str(info.value)
+    assert "entry #1 (b): view: distance must be at least 1" in str(info.value)

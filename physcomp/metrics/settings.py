@@ -8,6 +8,8 @@ import numpy as np
 
 from physcomp.metrics.fracture import fracture_thresholds
 from physcomp.metrics.render import CameraSettings
+from physcomp.metrics.rigid import RigidSettings
+from physcomp.metrics.view import ViewSearchSettings
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,10 @@ class EvaluateSettings:
     iterations (e547: 15 instead of 56, results 2e-11 m apart)."""
     camera: CameraSettings = field(default_factory=CameraSettings)
     """Camera framing and shading (physcomp.metrics.render)."""
+    rigid: RigidSettings = field(default_factory=RigidSettings)
+    """The rigid-body standing test (physcomp.metrics.rigid)."""
+    view_search: ViewSearchSettings = field(default_factory=ViewSearchSettings)
+    """The views tried for a target picture without a view (physcomp.metrics.view)."""
 
     def __post_init__(self):
         if self.fracture_points < 2 or not self.fracture_max_kpa > self.fracture_min_kpa:
