@@ -12,13 +12,14 @@ from physcomp.metrics.rigid import (RigidSettings, dynamic_standability, rigid_b
                                     simulate_standing)
 
 
-def leaning_box(size: float, com_offset: float, n: int = 2):
-    """A w x w x 3w box (w = size / 3) sheared along x so that its centre of mass projects
-    ``com_offset`` half widths from the base centre (> 1: outside the base).  (x, tets, masses)."""
-    w = size / 3.0
-    box = box_mesh(n, n, 3 * n, size=(w, w, 3 * w))
+def leaning_box(size: float, com_offset: float, n: int = 2, aspect: int = 3):
+    """A w x w x (aspect w) box (longest side ``size``) sheared along x so that its centre of
+    mass projects ``com_offset`` half widths from the base centre (> 1: outside the base).
+    (x, tets, masses)."""
+    w = size / aspect
+    box = box_mesh(n, n, aspect * n, size=(w, w, aspect * w))
     x = box.vertices - [w / 2, w / 2, 0.0]
-    x[:, 0] += com_offset * (w / 2) / (1.5 * w) * x[:, 2]  # the centroid is at height 1.5 w
+    x[:, 0] += com_offset * (w / 2) / (aspect * w / 2) * x[:, 2]  # the centroid's height
     return x, box.tets, tet_masses(box.vertices, box.tets, 1000.0)
 
 
@@ -51,6 +52,17 @@ def test_leaning_box_stands_exactly_when_its_centre_of_mass_is_over_its_base(siz
         assert result["dynamic_tilt_deg"] < 0.5 and result["dynamic_slide_m"] < 1e-3 * size
     else:  # it falls onto its long side: the sheared box rests tilted by ~70 degrees
         assert 45.0 < result["dynamic_tilt_deg"] < 95.0
+
+
+@pytest.mark.parametrize("size", [0.06, 1.2])
+@pytest.mark.parametrize("com_offset", [0.98, 1.02])
+def test_tall_column_near_its_edge_gets_the_same_verdict_and_tilt_at_both_sizes(size, com_offset):
+    """A 1 x 6 column, centre of mass 2 % of the half width (0.1 mm at 6 cm) inside or outside
+    its base: with MuJoCo's default contact impedance the inside one fell at 6 cm only."""
+    result = dynamic_standability(*leaning_box(size, com_offset, n=1, aspect=6))
+    assert result["standable_dynamic"] == (com_offset < 1)
+    reference = dynamic_standability(*leaning_box(0.06, com_offset, n=1, aspect=6))
+    assert result["dynamic_tilt_deg"] == pytest.approx(reference["dynamic_tilt_deg"], abs=0.05)
 
 
 def test_the_verdict_uses_the_final_tilt_and_its_threshold():

@@ -9,12 +9,16 @@ lowest point on the plane z = 0, and is simulated for ``RigidSettings.duration_s
 it has toppled when its final tilt (the angle between its initial and final vertical axis)
 exceeds ``RigidSettings.tilt_tol_deg``.  A rotation about the vertical (a spin) is no tilt.
 
-The simulation runs at the shape's true size.  MuJoCo's contacts are soft: the default contact
-time constant (0.02 s) lets a body sink about 0.1 mm into the plane, 0.2 % of a 5 cm shape, so the
-contact here is stiffer (``contact_timeconst_s``, critically damped: no bounce): a resting cube
-sinks 3.6e-6 m into the plane at 5e-3 s (5.7e-5 m at MuJoCo's default 0.02 s), at 5 cm as at 1 m:
-the depth grows with the square of the time constant, not with the size.  MuJoCo is deterministic: the same input gives the same tilt bit for
-bit on one machine and version.
+The simulation runs at the shape's true size.  MuJoCo's contacts are soft; with its defaults
+(time constant 0.02 s, impedance 0.9-0.95) a resting body sinks 5e-5 m into the plane, 0.1 % of a
+5 cm shape, and a 6 cm column loaded near one edge of its base tips where a 1.2 m one stands.  The contact here is
+harder (``contact_timeconst_s`` 5 ms, critically damped: no bounce; ``contact_impedance`` 0.99):
+a resting cube sinks 3.2e-7 m, at 5 cm as at 1 m (the depth does not depend on the size), and
+leaning boxes and columns get the same verdict and tilt at 5 cm as at 1.2 m.  The verdict is
+exact (the support-polygon one) for centres of mass more than 0.5 % of the base's half width
+from its edge; closer, MuJoCo's float32 mesh vertices (1e-8 of the size) and its contact
+selection make it chaotic (tests/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
+deterministic: the same input gives the same tilt bit for bit on one machine and version.
 """
 
 from __future__ import annotations
@@ -38,9 +42,14 @@ class RigidSettings:
     torsional friction (MuJoCo condim 3)."""
     contact_timeconst_s: float = 5e-3
     """Time constant of MuJoCo's soft contact (solref[0]) [s]; at least 2 time steps. Smaller is
-    stiffer: the resting penetration grows with its square (3.6e-6 m at 5e-3 s)."""
+    stiffer: the resting penetration grows with its square (3.2e-7 m at 5e-3 s)."""
     contact_dampratio: float = 1.0
     """Damping ratio of the contact (solref[1]) [-]; 1 = critically damped, no restitution."""
+    contact_impedance: float = 0.99
+    """MuJoCo's contact impedance in (0, 1), constant (solimp dmin = dmax): closer to 1 is
+    harder.  MuJoCo's default rises from 0.9 to 0.95 over 1 mm of penetration, which is not
+    scale-free: a 1 x 6 column whose centre of mass is 2 % of the half width inside its base
+    falls at 6 cm and stands at 1.2 m; a constant 0.9 or 0.95 fails at 1 %, 0.99 at neither."""
     tilt_tol_deg: float = 20.0
     """Toppled when the final tilt from the start exceeds this [deg]."""
 
@@ -49,6 +58,8 @@ class RigidSettings:
             raise ValueError("rigid: duration_s and time_step_s must be > 0, friction >= 0")
         if not self.contact_timeconst_s >= 2 * self.time_step_s:
             raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
+        if not 0.0 < self.contact_impedance < 1.0:
+            raise ValueError("rigid: contact_impedance must lie in (0, 1)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,19 +107,19 @@ def _model_xml(body: RigidBody, settings: RigidSettings, gravity) -> str:
     """MJCF of the plane and the free body; body frame = world frame at the start."""
     shift = np.array([0.0, 0.0, -body.hull[:, 2].min()])  # lowest point on z = 0
     i = body.inertia
-    solref = _numbers([settings.contact_timeconst_s, settings.contact_dampratio])
-    friction = _numbers([settings.friction, 0.0, 0.0])
+    contact = (f'condim="3" friction="{_numbers([settings.friction, 0.0, 0.0])}" '
+               f'solref="{_numbers([settings.contact_timeconst_s, settings.contact_dampratio])}" '
+               f'solimp="{_numbers([settings.contact_impedance] * 2 + [1e-3])}"')
     return f"""<mujoco model="standing">
   <option timestep="{settings.time_step_s:.17g}" gravity="{_numbers(gravity)}"/>
   <asset><mesh name="hull" vertex="{_numbers(body.hull + shift)}"/></asset>
   <worldbody>
-    <geom name="ground" type="plane" size="0 0 1" condim="3" friction="{friction}"
-          solref="{solref}"/>
+    <geom name="ground" type="plane" size="0 0 1" {contact}/>
     <body name="shape">
       <freejoint/>
       <inertial pos="{_numbers(body.com + shift)}" mass="{body.mass:.17g}"
                 fullinertia="{_numbers([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])}"/>
-      <geom type="mesh" mesh="hull" condim="3" friction="{friction}" solref="{solref}"/>
+      <geom type="mesh" mesh="hull" {contact}/>
     </body>
   </worldbody>
 </mujoco>"""
