@@ -141,3 +141,24 @@ def test_triposr_chair_photo_view_is_found_without_a_hand_set_view(shared_data):
     # The default camera shows the chair from its side: far from the photo.
     assert mask_iou(silhouette(render_mask(vertices, faces, View().camera(vertices), 512)),
                     silhouette(photo)) < 0.5
+
+
+@pytest.mark.parametrize("entry, up", [("giraffe_lgm", "y"), ("leaning_figure_triposr", "z")])
+def test_the_embedded_pictures_are_found_as_the_default_view(entry, up):
+    """The embedded data's pictures are renders of the default camera (pipelines.embedded_data):
+    the search keeps the default view for them (their best views 1-2 degrees off match only
+    0.004-0.009 better, within ViewSearchSettings.default_preference)."""
+    from pathlib import Path
+
+    from physcomp.mesh import surface
+    from physcomp.mesh.io import read_surface
+    from physcomp.metrics.image import load_target_picture
+
+    data = Path(__file__).resolve().parents[1] / "pipelines" / "data"
+    vertices, faces = surface.largest_component(*read_surface(data / "meshes" / f"{entry}.obj"))
+    vertices = surface.normalize(vertices @ surface.up_rotation(up).T, 0.05)
+    _, picture = load_target_picture(data / "images" / f"{entry}.png", 256, 0.1, 0.04)
+    found, iou = search_view(vertices, faces, picture)
+    assert found == View() and iou > 0.95
+    strict = search_view(vertices, faces, picture, settings=ViewSearchSettings(default_preference=0))
+    assert strict[0] != View() and 0 < strict[1] - iou <= 0.01

@@ -1,14 +1,17 @@
 """Shaded RGB and mask images of triangle meshes: a vectorized numpy z-buffer rasterizer.
 
-The camera (SPEC section 4, metric 4) is orthographic.  Its view is given by an azimuth and an
-elevation in degrees (:func:`view_basis`): the camera sits in the direction
-(sin az cos el, -cos az cos el, sin el) from the object, infinitely far, looking back at it, with
+The camera (SPEC section 4, metric 4) is orthographic, or perspective at a given distance.  Its
+view is given by an azimuth and an elevation in degrees (:func:`view_basis`): the camera sits in
+the direction (sin az cos el, -cos az cos el, sin el) from the object and looks back at it, with
 the image's up as close to +z as the view allows.  The default view (0, 0) looks along +y: image
 columns run along +x, image rows down along -z, and depth is y.  Positive azimuths turn the camera
 counter-clockwise about +z seen from above (az 90: the camera on +x looking along -x, image
 columns along +y); positive elevations raise it (el 90 would look straight down, and is excluded).
 :func:`frame_camera` frames a shape in a view: the frame is the square centred on the box that
 bounds the shape's projection, whose half width is (1 + margin) times half the box's longer side.
+A perspective camera looks at the centre of the shape's bounding box from a distance in longest
+sides of the box, and scales the image-plane coordinates about that centre by
+d / (d + depth offset) (:meth:`Camera.project`).
 The same camera renders the target and the simulated static shapes, so the images are comparable
 pixel for pixel.  Pixels are square; pixel (i, j) samples the point at its centre, without
 anti-aliasing.

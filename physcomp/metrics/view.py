@@ -14,8 +14,9 @@ elevations, the orthographic camera and one perspective distance) at a small ima
 from the best, a pattern search at a larger size: azimuth and elevation by +-step, the camera by
 one place in the list (orthographic, then the distances from far to near), moving to the best
 neighbour while it improves and halving the step when none does, down to a minimum step.  Ties
-keep the earlier candidate, and the grid starts from the default view (azimuth 0, elevation 0,
-orthographic), so a render of the default camera is found as itself.
+keep the earlier candidate, the grid starts from the default view (azimuth 0, elevation 0,
+orthographic), and the default view is kept unless the best beats it by more than a small IoU
+margin, so a render of the default camera is found as itself.
 """
 
 from __future__ import annotations
@@ -78,6 +79,10 @@ class ViewSearchSettings:
     """The refinement stops when the step falls below this [deg]."""
     max_elevation_deg: float = 80.0
     """Elevations searched lie within +- this [deg]."""
+    default_preference: float = 0.01
+    """The default view is kept unless the best view's IoU beats it by more than this [-]:
+    smaller differences do not tell views apart (the project's own renders of the default
+    camera, with their fTetWild boundaries, are matched 0.0005-0.0085 better 1-20 degrees off)."""
 
     def __post_init__(self):
         if not (self.azimuth_step_deg > 0 and self.min_step_deg > 0
@@ -143,6 +148,8 @@ def search_view(vertices: np.ndarray, faces: np.ndarray, target_mask: np.ndarray
             best, score = candidate, fine(candidate)
         else:
             step /= 2.0
+    if score - fine(View()) <= settings.default_preference:
+        return View(), fine(View())
     return View(best.azimuth_deg % 360.0, best.elevation_deg, best.distance), score
 
 
