@@ -154,7 +154,8 @@ def test_a_picture_s_view_is_searched_and_used_for_both_variants(tmp_path):
     given = evaluate_shape("b", "M", block, image_path=tmp_path / "photo.png",
                            view=View(10.0, 5.0, None), **stiff).variants[0].row
     assert given["view_source"] == "manifest" and given["view_azimuth_deg"] == 10.0
-    assert given["view_distance"] is None and given["mask_iou"] < searched.variants[0].row["mask_iou"]
+    assert given["view_distance"] is None
+    assert given["mask_iou"] < searched.variants[0].row["mask_iou"]
     default = evaluate_shape("b", "M", block, **stiff).variants[0].row
     assert (default["view_source"], default["view_azimuth_deg"],
             default["view_elevation_deg"]) == ("default", 0.0, 0.0)

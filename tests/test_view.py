@@ -160,5 +160,6 @@ def test_the_embedded_pictures_are_found_as_the_default_view(entry, up):
     _, picture = load_target_picture(data / "images" / f"{entry}.png", 256, 0.1, 0.04)
     found, iou = search_view(vertices, faces, picture)
     assert found == View() and iou > 0.95
-    strict = search_view(vertices, faces, picture, settings=ViewSearchSettings(default_preference=0))
+    strict = search_view(vertices, faces, picture,
+                         settings=ViewSearchSettings(default_preference=0.0))
     assert strict[0] != View() and 0 < strict[1] - iou <= 0.01

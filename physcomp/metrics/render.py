@@ -230,5 +230,6 @@ def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
     light = np.asarray(camera.light, dtype=np.float64) @ camera.basis()[[0, 2, 1]]  # to world
     light /= np.linalg.norm(light)
     rgb = np.ones((size * size, 3))
-    rgb[mask] = np.clip(camera.ambient + camera.diffuse * np.abs(normals @ light), 0.0, 1.0)[:, None]
+    shade = np.clip(camera.ambient + camera.diffuse * np.abs(normals @ light), 0.0, 1.0)
+    rgb[mask] = shade[:, None]
     return rgb.reshape(size, size, 3), mask.reshape(size, size)

@@ -11,10 +11,11 @@ exceeds ``RigidSettings.tilt_tol_deg``.  A rotation about the vertical (a spin) 
 
 The simulation runs at the shape's true size.  MuJoCo's contacts are soft; with its defaults
 (time constant 0.02 s, impedance 0.9-0.95) a resting body sinks 5e-5 m into the plane, 0.1 % of a
-5 cm shape, and a 6 cm column loaded near one edge of its base tips where a 1.2 m one stands.  The contact here is
-harder (``contact_timeconst_s`` 5 ms, critically damped: no bounce; ``contact_impedance`` 0.99):
-a resting cube sinks 3.2e-7 m, at 5 cm as at 1 m (the depth does not depend on the size), and
-leaning boxes and columns get the same verdict and tilt at 5 cm as at 1.2 m.  The verdict is
+5 cm shape, and a 6 cm column loaded near one edge of its base tips where a 1.2 m one stands.
+The contact here is harder (``contact_timeconst_s`` 5 ms, critically damped: no bounce;
+``contact_impedance`` 0.99): a resting cube sinks 3.2e-7 m, at 5 cm as at 1 m (the depth does not
+depend on the size), and leaning boxes and columns get the same verdict and tilt at 6 cm as at
+1.2 m.  The verdict is
 exact (the support-polygon one) for centres of mass more than 0.5 % of the base's half width
 from its edge; closer, MuJoCo's float32 mesh vertices (1e-8 of the size) and its contact
 selection make it chaotic (tests/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
