@@ -30,7 +30,7 @@ from physcomp.settings import to_dict
 from pipelines.store import file_digest
 
 #: Distributions whose versions are recorded (besides physcomp and Python).
-LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "pytetwild",
+LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "pytetwild", "mujoco",
              "scikit-sparse")
 
 
