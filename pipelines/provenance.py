@@ -60,6 +60,10 @@ def describe_file(path: str | Path) -> dict:
     """``{"file": path, "sha256": digest of its bytes}``; InputError when it cannot be read."""
     try:
         return {"file": str(path), "sha256": file_digest(path)}
+    except IsADirectoryError:
+        raise InputError(path, "is a directory, not a file") from None
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
     except OSError as exc:
         raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +42,8 @@ def mesh_kind(path: str | Path) -> str:
 
 def _existing(path: str | Path) -> Path:
     path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a file")
     if not path.is_file():
         raise InputError(path, "no such file")
     return path
@@ -74,14 +76,15 @@ def atomic_output(path: str | Path):
     flushed to disk (fsync) and it is renamed to ``path``, else it is removed.
 
     Every file physcomp writes goes through here, so a crash never leaves a half-written
-    file under a final name.  An OSError (folder not writable, disk full) is an InputError
-    naming ``path``.
+    file under a final name.  The file gets the permissions the umask (or the folder's
+    default ACL) gives a new file, as any other program's would (tempfile.mkstemp would
+    make it 0600).  An OSError (folder not writable, disk full) is an InputError naming
+    ``path``.
     """
     path = Path(path)
     ensure_folder(path.parent)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-        os.close(fd)
+        tmp = str(_new_file(path.parent, f".{path.stem}.", path.suffix))
     except OSError as exc:
         raise _unwritable(path, exc) from None
     try:
@@ -97,6 +100,17 @@ def atomic_output(path: str | Path):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _new_file(folder: Path, prefix: str, suffix: str) -> Path:
+    """A new empty file of a unique name in ``folder``, mode 0666 less the umask."""
+    while True:
+        candidate = folder / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            os.close(os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return candidate
+        except FileExistsError:
+            continue
 
 
 def write_text(path: str | Path, text: str) -> None:
