@@ -68,9 +68,11 @@ def scene_options(fixed: Path | None, fix_below: float | None,
     """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` and ``--contact/
     --no-contact`` (unset options keep the profile's), as overrides for
     :func:`pipelines.config.shape_settings`."""
+    from pipelines.checks import input_file
+
     out: dict = {}
     if fixed is not None:
-        out["fixed_vertices"] = str(fixed)
+        out["fixed_vertices"] = str(input_file(fixed))
     if fix_below is not None:
         out["fix_below"] = fix_below
     if contact is not None:
@@ -171,6 +173,12 @@ FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(
     "--contact/--no-contact", help=setting_help("scene", "contact"))]
+BreakLockOption = Annotated[bool, typer.Option(
+    "--break-lock", help="Take over the run folder's lock even from a writer that seems alive "
+    "(one on another host, killed less than lock.stale_after_s ago; docs/pipeline.md).")]
+JobsOption = Annotated[int, typer.Option(
+    "--jobs", "-j", help="Entries in parallel (local processes; BLAS threads are split "
+    "among them).")]
 SetsOption = Annotated[Optional[List[str]], typer.Option(
     "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
     "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]

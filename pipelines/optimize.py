@@ -25,7 +25,8 @@ from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
-from physcomp.mesh.io import ensure_folder, read_tetmesh, write_surface, write_text, write_vtu
+from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
+from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
 from pipelines.store import to_json
@@ -49,13 +50,18 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
                   solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
-    names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary."""
-    outdir = ensure_folder(outdir)
+    names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary.
+
+    Everything that can be checked is checked before optimizing: OUTDIR writable, the
+    meshes readable and not degenerate, the solver usable."""
+    outdir = writable_folder(outdir)
     check_solver(solver)
     mesh = read_tetmesh(tet_path)
+    check_tetmesh(tet_path, mesh)
     target = None
     if target_path is not None:
         tmesh = read_tetmesh(target_path)
+        check_tetmesh(target_path, tmesh)
         if tmesh.n_vertices != mesh.n_vertices:
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")

@@ -11,8 +11,9 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult, solve_static
 from physcomp.fem.stress import von_mises
-from physcomp.mesh.io import ensure_folder, read_tetmesh, write_text, write_vtu
+from physcomp.mesh.io import read_tetmesh, write_text, write_vtu
 from physcomp.mesh.tetmesh import TetMesh
+from pipelines.checks import check_tetmesh, output_file
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
 from pipelines.store import to_json
@@ -44,11 +45,14 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
     """Solve the static equilibrium of ``tet_path`` (its coordinates as given: no rescaling)
     and write ``out_vtu`` with ``von_mises`` [Pa] cell data and ``displacement`` [m] point data,
     plus a sidecar JSON (the returned summary with its ``provenance``).  A solve that does not
-    converge raises NotConvergedError (exit code 3) and writes nothing.
+    converge raises NotConvergedError (exit code 3) and writes nothing.  A degenerate mesh
+    or an output that cannot be written is an InputError before the solve.
     """
     check_solver(solver)
-    ensure_folder(Path(out_vtu).parent)
+    output_file(out_vtu, (".vtu",))
+    output_file(Path(out_vtu).with_suffix(".json"))
     mesh = read_tetmesh(tet_path)
+    check_tetmesh(tet_path, mesh)
     fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
     res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
     if not res.converged:

@@ -15,13 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from physcomp.errors import InputError, MeshingError
+from physcomp.errors import ConfigError, InputError, MeshingError
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh.quality import cell_components, min_dihedral_deg
 from physcomp.mesh.surface import count_components, up_rotation
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
                                           tetrahedralize_surface)
+from pipelines.checks import check_coordinates, check_tetmesh, input_file, output_file
 from pipelines.config import check_size
 from pipelines.provenance import provenance
 from pipelines.store import to_json
@@ -44,16 +45,17 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     its bottom ``flatten_base`` metres clipped flat, thin parts thickened, and meshed
     with fTetWild. A tet mesh is passed through (largest piece, z-up, normalized);
     with ``flatten_base`` its boundary is re-meshed instead. Raises InputError
-    (bad file) or MeshingError (mesher failure), each naming ``input_path``.
+    (bad file, degenerate geometry, unwritable output) or MeshingError (mesher
+    failure), each naming the file, before any meshing where it can.
     """
     t0 = time.perf_counter()
-    path = Path(input_path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    path = input_file(input_path)
     up_rotation(up)            # an unknown axis is a ConfigError before any work
-    if normalize:
-        check_size(size_m)
-    mesh_io.ensure_folder(Path(out_vtu).parent)
+    check_size(size_m)
+    if flatten_base is not None and not 0 <= flatten_base < float("inf"):
+        raise ConfigError(f"flatten_base: expected a depth >= 0 [m], got {flatten_base!r}")
+    output_file(out_vtu, (".vtu",))
+    output_file(sidecar_path(out_vtu))
     source = read_input(path)
     t_read = time.perf_counter() - t0
     options = dict(up=up, normalize=normalize, size_m=size_m,
@@ -99,9 +101,11 @@ def read_input(path: Path) -> InputMesh:
     """Read a surface or tet-mesh file and count its pieces."""
     if mesh_io.mesh_kind(path) == "surface":
         vertices, faces = mesh_io.read_surface(path)
+        check_coordinates(path, vertices)
         return InputMesh("surface", (vertices, faces), None, int(count_components(vertices, faces)),
                          {"input_vertices": len(vertices), "input_faces": len(faces)})
     mesh = mesh_io.read_tetmesh(path)
+    check_tetmesh(path, mesh)
     return InputMesh("tets", None, mesh, int(cell_components(mesh.tets, mesh.n_vertices)[0]),
                      {"input_vertices": mesh.n_vertices, "input_tets": mesh.n_tets})
 

@@ -48,12 +48,13 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import pandas as pd
 
-from physcomp.errors import ConfigError, InputError, PhyscompError
+from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.quality import distances_to_surface, sample_surface
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
 from physcomp.settings import check_choice, merge, to_dict
+from pipelines.checks import input_file, writable_folder
 from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, load_settings, profile_names,
                               shape_settings)
 from pipelines.evaluate import BASELINE, OURS, evaluate_shape
@@ -303,9 +304,7 @@ def run_mesh(path: str | Path, outdir: str | Path, *, material: Material = Mater
     ``failed`` row with its error and empty metric cells; a failed reference leaves every
     error cell empty.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "no such file")
+    path = input_file(path)
     mesh_id = mesh_id or path.stem
     workdir = ensure_folder(Path(outdir) / _slug(mesh_id))
     cache: dict = {}
@@ -379,8 +378,11 @@ def run_tradeoff(paths, outdir: str | Path, *, material: Material = Material(),
     OUT/tradeoff.json (its provenance: the tradeoff settings, material, scene overrides and
     input digests; and the grid: each row's resolved settings); return the table.  Work
     files (meshes, optimize outputs) go to OUT/work/<mesh>/.  ``scene``: overrides of each
-    grid point's Scene (its profile's)."""
-    outdir = ensure_folder(outdir)
+    grid point's Scene (its profile's).  Every input and the output folder are checked
+    before the first grid point runs."""
+    outdir = writable_folder(outdir)
+    for path in paths:
+        mesh_kind(input_file(path))
     ids = _unique_ids([Path(p) for p in paths])
     frame = pd.concat([run_mesh(p, outdir / "work", material=material, scene=scene,
                                 settings=settings, mesh_id=i, progress=progress)

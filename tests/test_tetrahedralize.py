@@ -149,7 +149,7 @@ def bad_inputs(tmp_path):
     (tmp_path / "nan.obj").write_text("v 0 0 0\nv 1 0 inf\nv 0 1 0\nf 1 2 3\n")
     (tmp_path / "shape.xyz").write_text("0 0 0\n")
     (tmp_path / "garbage.stl").write_bytes(b"\x00\x01garbage")
-    # all vertices on one line: fTetWild crashes (SIGSEGV) on it; that fails this input only
+    # all vertices on one line: named as such before the mesher (fTetWild crashes on it)
     (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 3 0 0\nf 1 2 3\nf 2 3 4\n")
     return {
         "missing.obj": (InputError, "no such file"),
@@ -157,7 +157,7 @@ def bad_inputs(tmp_path):
         "nan.obj": (InputError, "not all finite"),
         "shape.xyz": (InputError, "unknown mesh format"),
         "garbage.stl": (InputError, "no triangles"),
-        "flat.obj": (MeshingError, "crashed|no tets"),
+        "flat.obj": (InputError, "all vertices lie on one line"),
     }
 
 
