@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from physcomp.errors import InputError
-from physcomp.mesh.io import ensure_folder
+from physcomp.mesh.io import ensure_folder, existing_file
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -43,14 +43,9 @@ class InputLimits:
     zero-volume (degenerate) element: its deformation gradient cannot be inverted [-]."""
 
 
-def input_file(path: str | Path) -> Path:
-    """``path`` when it is an existing file, else an InputError saying what it is."""
-    path = Path(path)
-    if path.is_dir():
-        raise InputError(path, "is a directory, not a file")
-    if not path.is_file():
-        raise InputError(path, "no such file")
-    return path
+#: ``path`` when it is an existing file, else an InputError saying what it is (the readers'
+#: check, physcomp.mesh.io.existing_file).
+input_file = existing_file
 
 
 def input_folder(path: str | Path) -> Path:

@@ -40,7 +40,8 @@ def mesh_kind(path: str | Path) -> str:
     raise InputError(path, f"unknown mesh format {suffix or '(no suffix)'!r} (known: {known})")
 
 
-def _existing(path: str | Path) -> Path:
+def existing_file(path: str | Path) -> Path:
+    """``path`` when it is an existing file, else an InputError saying what it is."""
     path = Path(path)
     if path.is_dir():
         raise InputError(path, "is a directory, not a file")
@@ -127,7 +128,7 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     import trimesh
 
-    path = _existing(path)
+    path = existing_file(path)
     if mesh_kind(path) != "surface":
         raise InputError(path, "not a surface mesh format")
     try:
@@ -160,7 +161,7 @@ def read_veg(path: str | Path) -> tuple[TetMesh, dict | None]:
     Vertex order is kept exactly (1-based ids in the file, 0-based here), so index
     lists such as fixed.txt stay valid; tets are flipped where negatively oriented.
     """
-    path = _existing(path)
+    path = existing_file(path)
     lines = [ln.strip() for ln in path.read_text().splitlines()]
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     upper = [ln.upper() for ln in lines]
@@ -212,7 +213,7 @@ def read_tetmesh(path: str | Path) -> TetMesh:
 
     Only the tetra cells are used (the triangles of a .mesh or .msh are ignored).
     """
-    path = _existing(path)
+    path = existing_file(path)
     if mesh_kind(path) != "tets":
         raise InputError(path, "not a tet mesh format")
     if path.suffix.lower() == ".veg":
