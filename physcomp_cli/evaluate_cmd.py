@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from physcomp_cli.common import SetsOption, add_command, profile_help
+from physcomp_cli.common import BreakLockOption, JobsOption, SetsOption, add_command, profile_help
 from physcomp_cli.run_cmd import run_with_progress
 from pipelines.config import DEFAULT_PROFILE
 
@@ -27,8 +27,8 @@ def run_manifest_path(folder: Path) -> Path:
 
 def evaluate(
     source: Annotated[Path, typer.Argument(
-        exists=True, readable=True, metavar="MANIFEST|RUN", help="Manifest YAML (SPEC section "
-        "5), or the run folder of an earlier `physcomp run` (its manifest is reused).")],
+        metavar="MANIFEST|RUN", help="Manifest YAML (SPEC section 5), or the run folder of an "
+        "earlier `physcomp run` (its manifest is reused).")],
     out: Annotated[Optional[Path], typer.Option(
         "-o", "--out", help="Run folder; the tables and plots are written here (metrics.csv, "
         "metrics.h5, summary.*, ...). Default: RUN.")] = None,
@@ -37,12 +37,13 @@ def evaluate(
         "'ours' is evaluated only where OUT already holds one).")] = False,
     profile: Annotated[Optional[str], typer.Option(
         "--profile", help=profile_help("the manifest's, else " + DEFAULT_PROFILE))] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="Entries in parallel.")] = 1,
+    jobs: JobsOption = 1,
     shard: Annotated[Optional[str], typer.Option(
         "--shard", help="I/N: evaluate shard I of N (default: SLURM_ARRAY_TASK_ID/COUNT when "
         "set); merge the shards with `physcomp report`.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute even current results.")] = False,
     sets: SetsOption = None,
+    break_lock: BreakLockOption = False,
 ):
     """Evaluate the entries of MANIFEST into OUT: tetrahedralize where no tet mesh is cached,
     simulate baseline and ours under gravity, write metrics.csv, metrics.h5, the Table-1
@@ -52,13 +53,15 @@ def evaluate(
 
     if source.is_dir():
         manifest, out = run_manifest_path(source), out or source
+    elif not source.exists():
+        raise InputError(source, "no such file or folder")
     elif out is None:
         raise InputError(source, "give the output folder with -o OUT")
     else:
         manifest = source
     stages = ["tetrahedralize"] + (["optimize"] if optimize else []) + ["evaluate"]
     return run_with_progress(manifest, out, profile=profile, sets=sets, shard=shard,
-                             selected=stages, jobs=jobs, force=force)
+                             selected=stages, jobs=jobs, force=force, break_lock=break_lock)
 
 
 def register(app: typer.Typer) -> None:

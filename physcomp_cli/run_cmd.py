@@ -7,8 +7,8 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from physcomp_cli.common import (SetsOption, add_command, console, err_console, parse_sets,
-                                 profile_help)
+from physcomp_cli.common import (BreakLockOption, JobsOption, SetsOption, add_command, console,
+                                 err_console, parse_sets, profile_help)
 from physcomp_cli.report_cmd import describe_written
 from pipelines.backends import BACKENDS
 from pipelines.config import DEFAULT_PROFILE
@@ -57,11 +57,12 @@ class StageProgress:
                           f"{outcome.entry_id}: {stages}", markup=False, soft_wrap=True)
         for error in dict.fromkeys(outcome.errors.values()):    # a blocked stage repeats its cause
             console.print(f"{outcome.entry_id}: {error}", markup=False, soft_wrap=True)
+        for warning in outcome.warnings:
+            console.print(f"warning: {warning}", markup=False, soft_wrap=True)
 
 
 def run(
-    manifest: Annotated[Path, typer.Argument(
-        exists=True, dir_okay=False, readable=True, help="Manifest YAML (see docs/pipeline.md).")],
+    manifest: Annotated[Path, typer.Argument(help="Manifest YAML (see docs/pipeline.md).")],
     out: Annotated[Path, typer.Option(
         "-o", "--out", help="Run folder (created; reused to resume: finished stages are "
         "skipped).")],
@@ -70,9 +71,7 @@ def run(
         f"{','.join(s.name for s in STAGES)} (default: all).")] = None,
     profile: Annotated[Optional[str], typer.Option(
         "--profile", help=profile_help("the manifest's, else " + DEFAULT_PROFILE))] = None,
-    jobs: Annotated[int, typer.Option(
-        "--jobs", "-j", min=1, help="Entries in parallel (local processes; BLAS threads are "
-        "split among them).")] = 1,
+    jobs: JobsOption = 1,
     shard: Annotated[Optional[str], typer.Option(
         "--shard", help="I/N: run shard I of N (default: SLURM_ARRAY_TASK_ID/COUNT when "
         "set).")] = None,
@@ -83,13 +82,15 @@ def run(
         "--scheduler", help="Address of a dask.distributed scheduler (--backend dask).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute even current results.")] = False,
     sets: SetsOption = None,
+    break_lock: BreakLockOption = False,
 ):
     """Tetrahedralize, optimize and evaluate every entry of MANIFEST into OUT, then write
-    the tables and plots.  Exit code 1 when any entry failed (see OUT/run.log)."""
+    the tables and plots.  Exit code 1 when any entry failed or has a failed row (see
+    OUT/run.log); OUT is locked while the run lasts (a second writer is refused)."""
     selected = [s.strip() for s in stages.split(",") if s.strip()] if stages else None
     return run_with_progress(manifest, out, profile=profile, sets=sets, shard=shard,
                              selected=selected, jobs=jobs, backend=backend,
-                             scheduler=scheduler, force=force)
+                             scheduler=scheduler, force=force, break_lock=break_lock)
 
 
 def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
@@ -97,13 +98,18 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     """``physcomp run`` and ``physcomp evaluate``: the manifest's settings (the profile, the
     manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
     exit code 1 when an entry failed.  Returns the :class:`pipelines.run.RunSummary`."""
+    from pipelines.backends import check_backend
+    from pipelines.checks import input_file, writable_folder
     from pipelines.manifest import load_manifest
     from pipelines.run import STAGES as stages, run_manifest, run_settings   # (tests swap them)
     from pipelines.sharding import resolve_shard
 
-    loaded = load_manifest(manifest)
+    loaded = load_manifest(input_file(manifest))
     settings = run_settings(loaded, profile, parse_sets(sets))
     the_shard = resolve_shard(shard)
+    check_backend(options.get("backend", "loky"), options.get("jobs", 1),
+                  options.get("scheduler"))
+    writable_folder(out)
     with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries))) as bars:
         summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
     print_outcome(summary, out, the_shard)
@@ -112,10 +118,12 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
 
 def print_outcome(summary, out, the_shard) -> None:
     """The table (or the shard's next step) and the failures of a run; exit 1 if any failed."""
+    for warning in summary.warnings:
+        err_console.print(f"warning: {warning}", markup=False, soft_wrap=True)
     if summary.report:
         console.print((out / "summary.md").read_text(), markup=False, soft_wrap=True)
-        console.print(f"wrote {describe_written(summary.report)} into {out}", markup=False,
-                      soft_wrap=True)
+        console.print(f"wrote {describe_written(summary.report.written)} into {out}",
+                      markup=False, soft_wrap=True)
     elif the_shard.count > 1:
         console.print(f"shard {the_shard.index}/{the_shard.count} done; after all shards: "
                       f"physcomp report {out} ...", markup=False)

@@ -62,20 +62,26 @@ def map_unordered(func: Callable[[T], R], items: Iterable[T], *, backend: Backen
     decides and ``scheduler`` is its address (required).
     """
     items = list(items)
+    check_backend(backend, jobs, scheduler)
     if backend == "loky":
-        if jobs < 1:
-            raise ConfigError(f"--jobs {jobs}: expected at least 1")
         if jobs == 1 or len(items) <= 1:
             yield from map(func, items)
             return
         yield from _loky(func, items, jobs)
-    elif backend == "dask":
-        if not scheduler:
-            raise ConfigError("--backend dask needs --scheduler ADDRESS of a running "
-                              "dask.distributed scheduler (e.g. tcp://host:8786)")
-        yield from _dask(func, items, scheduler)
     else:
+        yield from _dask(func, items, scheduler)
+
+
+def check_backend(backend: str, jobs=1, scheduler: str | None = None) -> None:
+    """ConfigError unless ``backend`` is one of :data:`BACKENDS`, ``jobs`` (``--jobs``) an
+    integer >= 1 and, for dask, a ``scheduler`` address is given."""
+    if backend not in BACKENDS:
         raise ConfigError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError(f"--jobs {jobs}: expected an integer >= 1")
+    if backend == "dask" and not scheduler:
+        raise ConfigError("--backend dask needs --scheduler ADDRESS of a running "
+                          "dask.distributed scheduler (e.g. tcp://host:8786)")
 
 
 def _loky(func, items, jobs: int):

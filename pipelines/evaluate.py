@@ -94,8 +94,8 @@ def failed_variant(shape_id: str, method: str, variant: str, material: Material,
                    wall_s: float = 0.0, converged: bool | None = None) -> VariantEvaluation:
     """A ``failed`` row with a one-line error; metric columns stay empty."""
     row = _base_row(shape_id, method, variant, material, n_components, mesh)
-    row.update(error=error, wall_s=wall_s, converged=converged)
-    return VariantEvaluation(row=row)
+    row.update(error=error, converged=converged)
+    return VariantEvaluation(row=row, extra={"wall_s": wall_s})
 
 
 def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
@@ -134,9 +134,10 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     if bad:
         return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
     row = _base_row(shape_id, method, variant, material, n_components, rest)
-    row.update(metrics, status="ok", converged=True, wall_s=clock.total())
-    extra.update(iterations=result.iterations, rel_residual=result.rel_residual,
-                 linear_solver=result.linear_solver, warm_started=x0 is not None,
+    row.update(metrics, status="ok", converged=True)
+    extra.update(wall_s=clock.total(), iterations=result.iterations,
+                 rel_residual=result.rel_residual, linear_solver=result.linear_solver,
+                 warm_started=x0 is not None,
                  max_displacement_m=float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
                  **clock.timings)
     return VariantEvaluation(row=row, extra=extra, arrays=arrays)

@@ -2,31 +2,77 @@
 
 The evaluate stage of every entry leaves a one-shape ``metrics.h5`` in
 ``entries/<id>/evaluate/`` of its run folder.  The report reads them all
-(:func:`pipelines.tables.read_metrics_h5`), adds ``failed`` rows for the entries
-whose evaluate stage failed or was blocked (the error names the stage that
-failed), orders the shapes by their manifest position, and writes the outputs of
+(:func:`pipelines.tables.read_metrics_h5`, after checking each file against the
+digest in its stage record), adds ``failed`` rows for the entries whose evaluate
+stage failed, was blocked or never ran (the error names the stage that failed),
+orders the shapes by their manifest position, and writes the outputs of
 :func:`pipelines.tables.write_outputs`: ``metrics.h5``, ``metrics.csv``,
 ``summary.csv/.md/.tex``, ``fracture_curves.csv/.png`` and ``images/``, plus
-``report.json`` (which folders and entries went in).  Because the per-entry
-files and the ordering do not depend on how the manifest was sharded, the
-report of the shards equals the report of the unsharded run.
+``timings.csv`` (:mod:`pipelines.timings`) and ``report.json`` (which folders and
+entries went in, which failed, which are incomplete).  Because the per-entry files
+and the ordering do not depend on how the manifest was sharded, the report of the
+shards equals the report of the unsharded run.
+
+With a manifest the tables hold exactly its entries: an entry of the folders that
+is no longer in it is left out (its folder stays), one without a result gets
+``failed`` rows "not run".  Without one they hold every entry of the folders
+(``entries/<id>/entry.json``); an entry is **incomplete** when a stage has no
+record (an interrupted run) or its evaluation lacks a variant's row, and
+:attr:`Report.incomplete` names what is missing.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from physcomp.errors import ConfigError, InputError
 from physcomp.fem.material import Material
 from physcomp.mesh.io import write_text
-from pipelines.store import Store, StageRecord, to_json
+from pipelines.checks import input_folder, writable_folder
+from pipelines.lock import RunLock
+from pipelines.store import StageRecord, Store, to_json
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
+from pipelines.timings import STAGE_ORDER, write_timings
 
 #: The stage whose results the report collects.
 EVALUATE = "evaluate"
 VARIANTS = ("baseline", "ours")
+NOT_RUN = "not run (no result in the folders)"
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`write_report` wrote and found."""
+
+    written: dict
+    """{file name: path} of the files written."""
+    info: dict
+    """The content of report.json: folders, entries, entries_with_failures, not_run,
+    incomplete ({entry id: what is missing})."""
+    warnings: tuple[str, ...] = ()
+    """A stale lock taken over."""
+
+    @property
+    def incomplete(self) -> dict[str, list[str]]:
+        return self.info["incomplete"]
+
+    @property
+    def failed(self) -> list[str]:
+        """Entries with a failed row (a failed, blocked or missing evaluation included)."""
+        return self.info["entries_with_failures"]
+
+
+@dataclass(frozen=True)
+class _Found:
+    """One entry of the run folders: where, its evaluate record (None: none) and entry.json."""
+
+    folder: Path
+    record: StageRecord | None
+    entry: dict
 
 
 def _failed_rows(entry: dict, error: str) -> MetricsData:
@@ -46,64 +92,117 @@ def _entry_info(store: Store, entry_id: str) -> dict:
         raise InputError(path, "missing or unreadable entry description") from None
 
 
+def _scan(folders: Sequence[str | Path]) -> dict[str, _Found]:
+    """Every entry of the folders (an entry with an evaluate record in one folder wins over
+    one without); the same entry with different results in two folders is an error."""
+    found: dict[str, _Found] = {}
+    for folder in dict.fromkeys(Path(f).resolve() for f in folders):
+        if not (input_folder(folder) / "entries").is_dir():
+            raise InputError(folder, "not a physcomp run folder (no entries/ inside)")
+        store = Store(folder)
+        ids = {p.parent.name for p in folder.glob("entries/*/entry.json")}
+        ids |= {r.entry_id for r in store.records() if r.stage == EVALUATE}
+        for entry_id in sorted(ids):
+            record = store.load(entry_id, EVALUATE)
+            previous = found.get(entry_id)
+            if previous is not None and previous.record is not None and record is not None:
+                if (previous.record.status, previous.record.digest, previous.record.error) != \
+                        (record.status, record.digest, record.error):
+                    raise ConfigError(f"entry {entry_id!r} has different results in "
+                                      f"{previous.folder} and {folder}; report each run "
+                                      "separately")
+            if previous is None or (previous.record is None and record is not None):
+                found[entry_id] = _Found(folder, record, _entry_info(store, entry_id))
+    return found
+
+
+def _entry_data(entry_id: str, item: _Found) -> MetricsData:
+    """The rows of one entry: its metrics.h5 (checked against its record), else failed rows."""
+    if item.record is None:
+        return _failed_rows(item.entry, NOT_RUN)
+    if not item.record.ok:
+        return _failed_rows(item.entry, item.record.error)
+    store = Store(item.folder)
+    damage = store.damage(item.record) if item.record.digest else ""
+    if damage:
+        raise InputError(store.stage_dir(entry_id, EVALUATE), f"damaged result: {damage}; "
+                         "rerun `physcomp run` on the folder to recompute it")
+    return read_metrics_h5(store.stage_dir(entry_id, EVALUATE) / "metrics.h5")
+
+
+def _missing(item: _Found, entry_id: str, data: MetricsData) -> list[str]:
+    """What an entry of the folders lacks: stages without a record, variants without a row."""
+    store = Store(item.folder)
+    out = [stage for stage in STAGE_ORDER if store.load(entry_id, stage) is None]
+    if item.record is not None and item.record.ok:
+        rows = set(data.frame.loc[data.frame["shape_id"] == entry_id, "variant"])
+        out += [f"row {v}" for v in VARIANTS if v not in rows]
+    return out
+
+
 def collect(folders: Sequence[str | Path], manifest=None) -> tuple[MetricsData, dict]:
     """The merged MetricsData of the run folders, and a description of what went in.
 
-    ``manifest`` (a :class:`pipelines.manifest.Manifest`, optional): its entries
-    without a result in any folder get ``failed`` rows ("not run"), and shapes are
-    ordered by it.  An entry found in two folders with different results is an error.
+    ``manifest`` (a :class:`pipelines.manifest.Manifest`, optional): exactly its entries, in
+    its order; those without a result in any folder get ``failed`` rows ("not run"), and
+    entries of the folders not in it are left out.  Without it: every entry of the folders,
+    by the position recorded in its entry.json.  An entry found in two folders with
+    different results is an error.
     """
-    found: dict[str, tuple[Path, StageRecord, dict]] = {}
-    for folder in dict.fromkeys(Path(f).resolve() for f in folders):
-        if not (folder / "entries").is_dir():
-            raise InputError(folder, "not a physcomp run folder (no entries/ inside)")
-        store = Store(folder)
-        for record in store.records():
-            if record.stage != EVALUATE:
-                continue
-            if record.entry_id in found:
-                other, previous, _ = found[record.entry_id]
-                if (previous.status, previous.digest, previous.error) != \
-                        (record.status, record.digest, record.error):
-                    raise ConfigError(f"entry {record.entry_id!r} has different results in "
-                                      f"{other} and {folder}; report each run separately")
-                continue
-            found[record.entry_id] = (folder, record, _entry_info(store, record.entry_id))
-    order = {e["id"]: (e["index"], e["id"]) for _, _, e in found.values()}
-    missing = []
+    found = _scan(folders)
     if manifest is not None:
-        order = {e.id: (e.index, e.id) for e in manifest.entries}
-        missing = [e for e in manifest.entries if e.id not in found]
-    parts = []
-    for entry_id, (folder, record, entry) in found.items():
-        if record.ok:
-            data = read_metrics_h5(Store(folder).stage_dir(entry_id, EVALUATE) / "metrics.h5")
-        else:
-            data = _failed_rows(entry, record.error)
-        parts.append((order.get(entry_id, (len(order), entry_id)), data))
-    for entry in missing:
-        info = {"id": entry.id, "method": entry.method,
-                "material": {k: getattr(entry.material, k) for k in ("E", "nu", "rho", "name")}}
-        parts.append((order[entry.id], _failed_rows(info, "not run (no result in the folders)")))
-    parts.sort(key=lambda p: p[0])
-    data = merge([p[1] for p in parts])
+        order = [e.id for e in manifest.entries]
+        missing = {e.id: {"id": e.id, "method": e.method, "material": {
+            k: getattr(e.material, k) for k in ("E", "nu", "rho", "name")}}
+            for e in manifest.entries if e.id not in found}
+    else:
+        order = sorted(found, key=lambda i: (found[i].entry.get("index", len(found)), i))
+        missing = {}
+    parts, incomplete = [], {}
+    for entry_id in order:
+        if entry_id in missing:
+            parts.append(_failed_rows(missing[entry_id], NOT_RUN))
+            continue
+        data = _entry_data(entry_id, found[entry_id])
+        parts.append(data)
+        lacking = _missing(found[entry_id], entry_id, data)
+        if lacking:
+            incomplete[entry_id] = lacking
+    data = merge(parts)
     failed = sorted(data.frame.loc[data.frame["status"] != "ok", "shape_id"].unique())
     info = {"folders": [str(Path(f).resolve()) for f in folders],
             "entries": [sid for sid in dict.fromkeys(data.frame["shape_id"])],
-            "entries_with_failures": failed, "not_run": [e.id for e in missing]}
+            "entries_with_failures": failed, "not_run": list(missing),
+            "incomplete": incomplete}
     return data, info
 
 
-def write_report(folders: Sequence[str | Path], out: str | Path, manifest=None) -> dict:
-    """Merge ``folders`` (see :func:`collect`) and write the tables and plots into ``out``.
+def write_report(folders: Sequence[str | Path], out: str | Path, manifest=None, *,
+                 take_lock: bool = True, break_lock: bool = False) -> Report:
+    """Merge ``folders`` (see :func:`collect`) and write the tables, plots and timings.csv
+    into ``out``, holding its lock (unless ``take_lock`` is false: the caller holds it;
+    ``break_lock``: see :class:`pipelines.lock.RunLock`).
 
-    Returns {file name: path} of what was written.
+    Pictures in ``out/images/`` of shapes no longer in the tables are removed.
     """
+    out = writable_folder(out)
+    if not take_lock:
+        return _write(folders, out, manifest)
+    with RunLock(out, break_lock=break_lock) as lock:
+        return dataclasses.replace(_write(folders, out, manifest),
+                                   warnings=tuple(lock.warnings))
+
+
+def _write(folders, out: Path, manifest) -> Report:
     data, info = collect(folders, manifest)
     if data.frame.empty:
         raise InputError(folders[0], "no evaluated entry in the given folder(s)")
-    out = Path(out)
     written = write_outputs(out, data)
+    for stale in sorted((out / "images").glob("*.png")):
+        if f"images/{stale.name}" not in written:
+            stale.unlink()
+    entries = list(dict.fromkeys(zip(data.frame["shape_id"], data.frame["method"])))
+    written["timings.csv"] = write_timings(out / "timings.csv", folders, entries)
     write_text(out / "report.json", to_json(info))
     written["report.json"] = out / "report.json"
-    return written
+    return Report(written, info)

@@ -3,20 +3,30 @@
 Each entry runs all its stages in one task (:func:`run_entry`), so the backends
 (:mod:`pipelines.backends`) parallelize over entries.  Per stage the task
 
+0. before any stage of the entry runs, checks the inputs of every stage to run
+   (:attr:`Stage.check`: the target picture is read before optimizing); a bad one
+   fails its stage at once and no other stage of the entry is run;
 1. computes the stage's cache key from the content of its input files (the
    entry's mesh, image and fixed-vertex list, the digests of the upstream
    results) and the settings that affect it (:attr:`Stage.sections`,
    :attr:`Stage.entry_fields`);
-2. skips the stage when the store holds an ``ok`` record with that key (unless
-   ``force``); a failed stage is always retried;
+2. skips the stage when the store holds an ``ok`` record with that key whose
+   files are intact (:meth:`pipelines.store.Store.damage`; a damaged one is
+   recomputed with a warning) and whose rows all succeeded (unless ``force``); a
+   failed stage, or one with failed rows, is always retried;
 3. otherwise calls the stage function, which writes into a temporary folder
    that the store commits atomically, and records ``ok`` with the function's
    summary, or ``failed`` with the one-line error and the traceback.
 
 A failed stage blocks the stages that need it (recorded as failed with the
-upstream error, so stale results never survive), the other entries go on.  The
-stage table is an argument (dependency injection): the tests run the machinery
-with small stand-in stages, :data:`STAGES` holds the real ones.
+upstream error, so stale results never survive), the other entries go on.  A
+stage whose summary holds ``rows`` (evaluate) of which any is not ``ok`` counts
+as failed for the entry, the exit code and the counts, though its good rows are
+kept.  The stage table is an argument (dependency injection): the tests run the
+machinery with small stand-in stages, :data:`STAGES` holds the real ones.
+
+The run holds the run folder's lock (:mod:`pipelines.lock`) from start to end and
+writes the tables of exactly the manifest's entries.
 """
 
 from __future__ import annotations
@@ -25,6 +35,7 @@ import contextlib
 import dataclasses
 import functools
 import logging
+import os
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -32,9 +43,11 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from physcomp.errors import ConfigError, InputError, PhyscompError
-from physcomp.mesh.io import ensure_folder, write_text
+from physcomp.mesh.io import write_text
 from physcomp.settings import merge, to_dict
-from pipelines.backends import Backend, available_cpus, map_unordered
+from pipelines.backends import Backend, available_cpus, check_backend, map_unordered
+from pipelines.checks import writable_folder
+from pipelines.lock import LockSettings, RunLock
 from pipelines.manifest import Entry, Manifest
 from pipelines.provenance import describe_file, provenance
 from pipelines.sharding import Shard
@@ -82,6 +95,9 @@ class Stage:
     key_ignores: tuple[str, ...] = ()
     """``section.field`` settings left out of the key: they change how a result is computed
     (threads, time limits), not what it is."""
+    check: Callable[[Entry, Any], None] | None = None
+    """Cheap check of the stage's inputs (reads, no work), ``check(entry, settings)``, made
+    before any stage of the entry runs; raises on a bad input."""
 
 
 @dataclass(frozen=True)
@@ -93,9 +109,12 @@ class EntryOutcome:
     errors: dict[str, str] = field(default_factory=dict)
     tracebacks: dict[str, str] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    """One-line warnings (a damaged cached result recomputed)."""
 
     @property
     def failed(self) -> bool:
+        """A stage failed or was blocked, or has failed rows."""
         return any(s in (FAILED_NOW, BLOCKED) for s in self.stages.values())
 
 
@@ -107,13 +126,22 @@ class RunSummary:
     shard: Shard
     outcomes: tuple[EntryOutcome, ...]
     log_path: Path
-    report: dict | None = None
-    """What :func:`pipelines.report.write_report` wrote, when the run made the report."""
+    report: Any = None
+    """The :class:`pipelines.report.Report` written, when the run made the report."""
+    warnings: tuple[str, ...] = ()
+    """Warnings of the run as a whole (a stale lock taken over)."""
 
     @property
     def failed(self) -> list[str]:
-        """Ids of the entries with a failed or blocked stage."""
+        """Ids of the entries with a failed or blocked stage or a failed row."""
         return sorted(o.entry_id for o in self.outcomes if o.failed)
+
+
+def failed_rows(record: StageRecord) -> list[str]:
+    """``variant: error`` of each row of the record's summary (``rows``) that is not ok."""
+    rows = record.result.get("rows") or [] if record.ok else []
+    return [f"{row.get('variant', '?')}: {row.get('error') or row.get('status')}"
+            for row in rows if isinstance(row, Mapping) and row.get("status") != "ok"]
 
 
 def _describe(value: Any, key: str = "") -> Any:
@@ -152,15 +180,26 @@ def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Pat
     write_text(store.entry_dir(entry.id) / "entry.json", to_json(to_dict(entry)))
     done: dict[str, StageRecord] = {}
     outcome = EntryOutcome(entry.id, {})
+    chosen = {s.name: selected is None or s.name in selected for s in stages}
+    bad_inputs = _check_inputs([s for s in stages if chosen[s.name]], entry, settings)
+    halted = next(iter(bad_inputs.values()), None)
     for stage in stages:
-        chosen = selected is None or stage.name in selected
-        status, record = _stage_outcome(stage, entry, settings, store, done, chosen=chosen,
-                                        force=force and chosen)
+        status, record = _stage_outcome(
+            stage, entry, settings, store, done, outcome.warnings, chosen=chosen[stage.name],
+            force=force and chosen[stage.name], bad_input=bad_inputs.get(stage.name),
+            halted=halted)
+        ran = status in (RAN, FAILED_NOW)
+        rows = failed_rows(record) if record is not None else []
+        if rows:        # an ok stage with failed rows: failed for the entry, rows kept
+            status = FAILED_NOW
+            record = dataclasses.replace(record, error=f"{stage.name}: {len(rows)} of "
+                                         f"{len(record.result['rows'])} rows failed: "
+                                         + "; ".join(rows))
         outcome.stages[stage.name] = status
         if record is None:
             continue
         done[stage.name] = record
-        if status in (RAN, FAILED_NOW):
+        if ran:
             outcome.wall_s[stage.name] = record.wall_s
         if status in (FAILED_NOW, BLOCKED):
             outcome.errors[stage.name] = record.error
@@ -169,15 +208,37 @@ def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Pat
     return outcome
 
 
+def _check_inputs(stages: Sequence[Stage], entry: Entry, settings: Any) -> dict[str, str]:
+    """{stage: one-line error} of the stages whose :attr:`Stage.check` refuses the entry."""
+    out = {}
+    for stage in stages:
+        if stage.check is None:
+            continue
+        try:
+            stage.check(entry, settings)
+        except Exception as exc:  # noqa: BLE001 - a bad input fails its entry, not the batch
+            out[stage.name] = f"{stage.name}: {one_line(exc)}"
+    return out
+
+
 def _stage_outcome(stage: Stage, entry: Entry, settings: Any, store: Store,
-                   done: Mapping[str, StageRecord], *, chosen: bool,
-                   force: bool) -> tuple[str, StageRecord | None]:
+                   done: Mapping[str, StageRecord], warnings: list[str], *, chosen: bool,
+                   force: bool, bad_input: str | None = None,
+                   halted: str | None = None) -> tuple[str, StageRecord | None]:
     """One stage of one entry after the stages in ``done``: its outcome (ok, cached, failed,
-    blocked, not run) and its record (None when it has none in this run)."""
+    blocked, not run) and its record (None when it has none in this run).
+
+    ``bad_input``: the error of this stage's input check; ``halted``: the first such error
+    of the entry (no stage of the entry runs then, and only the checked stage's record is
+    replaced); ``warnings`` collects one-line warnings.
+    """
+    if bad_input is not None:
+        return FAILED_NOW, store.fail(StageRecord(entry.id, stage.name, FAILED, "",
+                                                  error=bad_input))
     missing = [n for n in stage.needs if n not in done or not done[n].ok]
-    if missing:
-        if not chosen:
-            return NOT_SELECTED, None
+    if missing and not chosen:
+        return NOT_SELECTED, None
+    if missing and halted is None:
         cause = done[missing[0]].error if missing[0] in done else \
             f"{missing[0]}: not run (no current result; add it to --stages)"
         return BLOCKED, store.fail(StageRecord(entry.id, stage.name, FAILED, "", error=cause))
@@ -189,19 +250,36 @@ def _stage_outcome(stage: Stage, entry: Entry, settings: Any, store: Store,
     else:
         key, input_error = cache_key(inputs), None
     old = store.load(entry.id, stage.name)
-    if old is not None and old.ok and old.key == key and input_error is None and not force:
+    if not missing and input_error is None and not force and \
+            _reusable(old, key, store, warnings, retry_rows=chosen):
         return CACHED, old
     if not chosen:
         return NOT_SELECTED, None
+    if halted is not None:        # not stored: the stage's old record stays as it was
+        return BLOCKED, StageRecord(entry.id, stage.name, FAILED, key, error=halted)
     record = _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error)
     return (RAN if record.ok else FAILED_NOW), record
+
+
+def _reusable(old: StageRecord | None, key: str, store: Store, warnings: list[str], *,
+              retry_rows: bool) -> bool:
+    """Whether the stored record ``old`` is a current result for ``key``: ok, same key,
+    files intact (a damaged one adds a warning) and, when ``retry_rows``, no failed rows."""
+    if old is None or not old.ok or old.key != key:
+        return False
+    damage = store.damage(old)
+    if damage:
+        warnings.append(f"entry {old.entry_id}: {old.stage}: the cached result is damaged "
+                        f"({damage}); recomputing it")
+        return False
+    return not (retry_rows and failed_rows(old))
 
 
 def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error) -> StageRecord:
     base = StageRecord(entry.id, stage.name, FAILED, key, inputs=inputs)
     if input_error is not None:
         return store.fail(dataclasses.replace(base, error=f"{stage.name}: {one_line(input_error)}"))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), _cpu_seconds()
     with store.workdir(entry.id, stage.name) as tmp:
         try:
             result = stage.func(StageCall(entry, settings, tmp, upstream, store))
@@ -210,9 +288,17 @@ def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error
             trace = "" if isinstance(exc, PhyscompError) else traceback.format_exc()
             return store.fail(dataclasses.replace(
                 base, error=f"{stage.name}: {one_line(exc)}", traceback=trace,
-                wall_s=time.perf_counter() - start))
+                wall_s=time.perf_counter() - start, cpu_s=_cpu_seconds() - cpu))
         return store.commit(dataclasses.replace(
-            base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start), tmp)
+            base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start,
+            cpu_s=_cpu_seconds() - cpu), tmp)
+
+
+def _cpu_seconds() -> float:
+    """CPU time [s] of this process (all its threads) and of the children it has waited for
+    (the mesher); under Dask with several task threads per worker it includes the others'."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
 
 
 def dispatch_order(entries: Sequence) -> list:
@@ -243,37 +329,39 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
                  shard: Shard = Shard(), jobs: int = 1, backend: Backend = "loky",
                  scheduler: str | None = None, force: bool = False,
                  progress: Callable[[EntryOutcome], None] | None = None,
-                 report: bool = True) -> RunSummary:
+                 report: bool = True, break_lock: bool = False,
+                 lock: LockSettings = LockSettings()) -> RunSummary:
     """Run the entries of ``shard`` of ``manifest`` into the run folder ``out``.
 
     ``progress`` is called with each entry's outcome as it finishes.  The report
-    (:func:`pipelines.report.write_report`) is written into ``out`` at the end
-    when ``report`` is true, the run covers the whole manifest and its last
-    stage ran; a shard leaves it to ``physcomp report``.
+    (:func:`pipelines.report.write_report`: the tables of the manifest's entries, and
+    ``timings.csv``) is written into ``out`` at the end when ``report`` is true, the run
+    covers the whole manifest and its last stage ran; a shard leaves it to ``physcomp
+    report`` and writes only its ``timings-shard-I-of-N.csv``.  The run holds the folder's
+    lock (:class:`pipelines.lock.RunLock`; ``break_lock`` takes over a live one) and
+    raises :class:`pipelines.lock.RunLocked` when another writer holds it.
     """
     stages = tuple(STAGES if stages is None else stages)
     names = [s.name for s in stages]
     if selected:
         check_stages(selected, names)
-    out = ensure_folder(out)
+    check_backend(backend, jobs, scheduler)
+    out = writable_folder(out)
     label = f"-{shard.label}" if shard.label else ""
-    log_path = out / f"run{label}.log"
     entries = shard.select(manifest.entries)
-    written = None
-    with _logging_to(log_path):
+    task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
+                             selected=frozenset(selected) if selected else None, force=force)
+    with RunLock(out, (shard.index, shard.count), break_lock=break_lock,
+                 settings=lock) as held, _logging_to(out / f"run{label}.log"):
+        for message in held.warnings:
+            log.warning("%s", message)
         started = time.time()
-        log.info("run %s: %d of %d entries (shard %d/%d), backend %s, jobs %d, %d cpus, into %s",
-                 manifest.path, len(entries), len(manifest.entries), shard.index, shard.count,
-                 backend, jobs, available_cpus(), out)
-        task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
-                                 selected=frozenset(selected) if selected else None, force=force)
-        outcomes = []
-        for outcome in map_unordered(task, dispatch_order(entries), backend=backend, jobs=jobs,
-                                     scheduler=scheduler):
-            _log_outcome(outcome)
-            outcomes.append(outcome)
-            if progress is not None:
-                progress(outcome)
+        log.info("run %s: %d of %d entries (shard %d/%d), backend %s, jobs %d, %d cpus, "
+                 "into %s", manifest.path, len(entries), len(manifest.entries), shard.index,
+                 shard.count, backend, jobs, available_cpus(), out)
+        outcomes = sorted(_run_entries(task, entries, backend=backend, jobs=jobs,
+                                       scheduler=scheduler, progress=progress),
+                          key=lambda o: o.entry_id)
         log.info("done: %d entries, %d failed, %.1f s", len(outcomes),
                  sum(o.failed for o in outcomes), time.time() - started)
         write_text(out / f"run{label}.json", to_json({
@@ -282,13 +370,33 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
             "started_at": started, "finished_at": time.time(),
             "entries": {o.entry_id: o.stages for o in outcomes},
             "provenance": provenance({"pipeline": settings}, {"manifest": manifest.path})}))
+        written = None
         if report and shard.count == 1 and (not selected or names[-1] in selected):
             from pipelines.report import write_report
 
-            written = write_report([out], out)
-            log.info("report written: %s", ", ".join(sorted(written)))
-    return RunSummary(out, shard, tuple(sorted(outcomes, key=lambda o: o.entry_id)), log_path,
-                      written)
+            written = write_report([out], out, manifest, take_lock=False)
+            log.info("report written: %s", ", ".join(sorted(written.written)))
+        else:
+            from pipelines.timings import write_timings
+
+            write_timings(out / f"timings{label}.csv", [out],
+                          [(e.id, e.method) for e in entries])
+    return RunSummary(out, shard, tuple(outcomes), out / f"run{label}.log", written,
+                      tuple(held.warnings))
+
+
+def _run_entries(task: Callable[[Entry], EntryOutcome], entries: Sequence[Entry], *,
+                 backend: Backend, jobs: int, scheduler: str | None,
+                 progress: Callable[[EntryOutcome], None] | None) -> list[EntryOutcome]:
+    """``task`` of every entry on the backend, largest first; logs each outcome."""
+    outcomes = []
+    for outcome in map_unordered(task, dispatch_order(entries), backend=backend, jobs=jobs,
+                                 scheduler=scheduler):
+        _log_outcome(outcome)
+        outcomes.append(outcome)
+        if progress is not None:
+            progress(outcome)
+    return outcomes
 
 
 def check_stages(selected: Sequence[str], names: Sequence[str]) -> None:
@@ -316,6 +424,8 @@ def _logging_to(path: Path):
 
 
 def _log_outcome(outcome: EntryOutcome) -> None:
+    for message in outcome.warnings:
+        log.warning("%s", message)
     parts = []
     for stage, status in outcome.stages.items():
         wall = outcome.wall_s.get(stage)
@@ -375,8 +485,11 @@ def _tetrahedralize(call: StageCall) -> dict:
     if settings.num_threads == 0:       # the worker's share of the cores, not the machine's
         settings = dataclasses.replace(settings, num_threads=worker_threads())
     path = entry.path if entry.rotation is None else _rotated_input(entry, call.outdir)
-    return tetrahedralize_file(path, call.outdir / "mesh.vtu", settings, up=entry.up,
-                               size_m=entry_size(entry, call.settings))
+    record = tetrahedralize_file(path, call.outdir / "mesh.vtu", settings, up=entry.up,
+                                 size_m=entry_size(entry, call.settings))
+    mesher = record["mesher"]
+    name = mesher.get("name") or ("passthrough" if mesher.get("remeshed") is False else "")
+    return {**record, "cost": {"n_tets": record["n_tets"], "mesher": name}}
 
 
 def _optimize(call: StageCall) -> dict:
@@ -384,9 +497,12 @@ def _optimize(call: StageCall) -> dict:
     from pipelines.optimize import optimize_file
 
     s = entry_settings(call.entry, call.settings)
-    return optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
-                         material=call.entry.material, scene=s.scene, settings=s.optimize,
-                         solver=s.solver)
+    summary = optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
+                            material=call.entry.material, scene=s.scene, settings=s.optimize,
+                            solver=s.solver)
+    iterations = summary.get("fp_iterations", 0) + summary.get("refine_iterations", 0)
+    return {**summary, "cost": {"n_tets": summary["n_tets"], "iterations": iterations,
+                                "newton_iterations": summary.get("newton_iterations")}}
 
 
 def _evaluate(call: StageCall) -> dict:
@@ -408,7 +524,27 @@ def _evaluate(call: StageCall) -> dict:
         shape.variants.append(failed_variant(entry.id, entry.method, OURS, entry.material,
                                              optimized.error, n_components=n_components))
     write_metrics_h5(call.outdir / "metrics.h5", from_evaluations([shape]))
-    return {"rows": [v.row for v in shape.variants]}
+    newton = [v.extra["iterations"] for v in shape.variants if "iterations" in v.extra]
+    return {"rows": [v.row for v in shape.variants],
+            "cost": {"n_tets": shape.variants[0].row.get("n_tets"),
+                     "newton_iterations": sum(newton) if newton else None}}
+
+
+def _check_evaluate(entry: Entry, settings: Any) -> None:
+    """The entry's target picture is readable and usable (before any stage works on it)."""
+    if entry.image is None:
+        return
+    from physcomp.metrics import load_target_image
+    from pipelines.checks import input_file
+
+    s = settings.evaluate
+    try:
+        load_target_image(input_file(entry.image), s.image_size, s.camera.margin,
+                          s.background_tol)
+    except PhyscompError as exc:
+        raise InputError(entry.image, f"target image: {getattr(exc, 'problem', exc)}") from None
+    except Exception as exc:  # noqa: BLE001 - whatever the image reader raises on a bad file
+        raise InputError(entry.image, f"target image: cannot read ({one_line(exc)})") from None
 
 
 STAGES: tuple[Stage, ...] = (
@@ -419,5 +555,5 @@ STAGES: tuple[Stage, ...] = (
           entry_fields=("material", "task", "scene"), needs=("tetrahedralize",)),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
           entry_fields=("id", "method", "path", "image", "material", "scene"),
-          needs=("tetrahedralize",), uses=("optimize",)),
+          needs=("tetrahedralize",), uses=("optimize",), check=_check_evaluate),
 )

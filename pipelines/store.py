@@ -15,9 +15,15 @@ that a later run would trust.
 A record's ``key`` is the SHA-256 of everything that determines the result (the
 content of the input files and the settings that affect the stage, see
 :func:`cache_key`); a re-run skips a stage whose record is ``ok`` with the same
-key.  Its ``digest`` hashes the files the stage wrote, so that a downstream key
-changes whenever an upstream result is recomputed with different content (the
-mesher is not deterministic).
+key and whose files are intact.  ``files`` holds the SHA-256 of every file the
+stage wrote and ``digest`` hashes them all (:func:`folder_digest`): a downstream
+key changes whenever an upstream result is recomputed with different content, and
+:meth:`Store.damage` finds a cached file that was changed, truncated or removed
+since it was recorded, so that the stage is recomputed instead of trusted.
+
+Folders and files are created with the permissions the umask gives (no 0700/0600
+temporary folders and files), so a run folder on a group's shared file system is
+readable by the group (umask 022) or writable by it (umask 002).
 """
 
 from __future__ import annotations
@@ -27,8 +33,8 @@ import dataclasses
 import hashlib
 import json
 import os
+import secrets
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,14 +60,25 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def file_digests(folder: str | Path) -> dict[str, str]:
+    """{relative POSIX name: SHA-256} of every file under ``folder``, sorted by name."""
+    folder = Path(folder)
+    return {path.relative_to(folder).as_posix(): file_digest(path)
+            for path in sorted(p for p in folder.rglob("*") if p.is_file())}
+
+
+def combined_digest(files: dict[str, str]) -> str:
+    """SHA-256 over the names and digests of :func:`file_digests`."""
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(name.encode())
+        h.update(files[name].encode())
+    return h.hexdigest()
+
+
 def folder_digest(folder: str | Path) -> str:
     """SHA-256 over the relative names and contents of every file under ``folder``."""
-    folder = Path(folder)
-    h = hashlib.sha256()
-    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
-        h.update(path.relative_to(folder).as_posix().encode())
-        h.update(file_digest(path).encode())
-    return h.hexdigest()
+    return combined_digest(file_digests(folder))
 
 
 def _json_default(obj: Any) -> Any:
@@ -106,8 +123,10 @@ class StageRecord:
     error: str = ""                  # one-line error ("" when ok)
     traceback: str = ""              # traceback of an unexpected error (not a PhyscompError)
     wall_s: float = 0.0              # wall time of the stage [s]
+    cpu_s: float = 0.0               # CPU time of the process running it and its children [s]
     finished_at: float = 0.0         # UNIX time the record was written [s]
     inputs: dict = field(default_factory=dict)    # what the key was computed from
+    files: dict = field(default_factory=dict)     # {relative name: SHA-256} of its output files
 
     @property
     def ok(self) -> bool:
@@ -150,7 +169,8 @@ class Store:
         parent = ensure_folder(self.entry_dir(entry_id))
         for stale in (*parent.glob(f".{stage}.*.tmp"), *parent.glob(f".{stage}.*.old")):
             shutil.rmtree(stale, ignore_errors=True)
-        tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{stage}.", suffix=".tmp"))
+        tmp = parent / f".{stage}.{secrets.token_hex(6)}.tmp"
+        tmp.mkdir()              # mode 0777 less the umask (tempfile.mkdtemp would give 0700)
         try:
             yield tmp
         finally:
@@ -171,8 +191,30 @@ class Store:
             shutil.rmtree(trash, ignore_errors=True)
         else:
             os.replace(workdir, final)
-        record = dataclasses.replace(record, digest=folder_digest(final))
+        files = file_digests(final)
+        record = dataclasses.replace(record, digest=combined_digest(files), files=files)
         return self._write(record)
+
+    def damage(self, record: StageRecord) -> str:
+        """What is wrong with the files of an ``ok`` record ("" when they are intact): a
+        file changed, truncated or removed since the record was written, or a stray one.
+        A record of an older format (no ``files``) is checked by its ``digest``."""
+        folder = self.stage_dir(record.entry_id, record.stage)
+        if not folder.is_dir():
+            return f"its output folder {folder} is missing"
+        found = file_digests(folder)
+        if not record.files:
+            return "" if combined_digest(found) == record.digest else \
+                f"its files in {folder} differ from the recorded digest"
+        changed = sorted(n for n in record.files if found.get(n) != record.files[n])
+        extra = sorted(set(found) - set(record.files))
+        if not changed and not extra:
+            return ""
+        name = (changed or extra)[0]
+        what = ("is missing" if name not in found else "is not the recorded file (sha256 "
+                "differs: changed or truncated)") if changed else "was not written by the stage"
+        more = len(changed) + len(extra) - 1
+        return f"{folder / name} {what}" + (f" (and {more} more)" if more else "")
 
     def fail(self, record: StageRecord) -> StageRecord:
         """Record a failed stage; its old outputs are removed."""

@@ -15,10 +15,13 @@ metrics.h5 layout (``format = "physcomp-metrics"``, ``format_version = 2``)::
     /<shape_id>/target_image     (H, W, 3) uint8, the image both variants are compared with
     /<shape_id>/<variant>/       attrs: every metrics.csv column that has a value, plus
                                  vw_mean/max von Mises [kPa], com_m, iterations, rel_residual,
-                                 max_displacement_m, per-step times *_s
+                                 max_displacement_m, wall_s and per-step times *_s [s]
         von_mises_pa (Z,) [Pa], fracture_rate (T,), fracture_thresholds_kpa (T,) [kPa],
         image (H, W, 3) uint8, mask (H, W) bool, static_vertices (N, 3) [m],
         support_polygon (K, 2) [m]       (datasets only for variants with status ok)
+
+Datasets are written without HDF5 time stamps (``track_times=False``): only the provenance
+and timing attributes differ between two identical runs.
 """
 
 from __future__ import annotations
@@ -33,10 +36,12 @@ import pandas as pd
 from physcomp.errors import ConfigError, InputError
 from physcomp.mesh.io import atomic_output, write_text
 
-#: The metrics.csv columns of SPEC section 5, in order.
+#: The metrics.csv columns of SPEC section 5, in order.  Nothing that depends on the machine
+#: or the time (wall times are in timings.csv, pipelines.timings), so two identical runs give
+#: identical tables.
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
                   "mean_von_mises_kpa", "standable", "stand_margin_m", "image_l1", "fracture_auc",
-                  "n_vertices", "n_tets", "E", "nu", "rho", "converged", "wall_s")
+                  "n_vertices", "n_tets", "E", "nu", "rho", "converged")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
@@ -144,7 +149,7 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
             shape.attrs["provenance"] = json.dumps(data.provenance.get(sid, {}), sort_keys=True)
             if sid in data.targets and "target_image" not in shape:
                 shape.create_dataset("target_image", data=_to_uint8(data.targets[sid]),
-                                     compression="gzip")
+                                     compression="gzip", track_times=False)
             group = shape.create_group(variant)
             scalars = {**{k: v for k, v in row.items() if v is not None},
                        **data.extra.get((sid, variant), {})}
@@ -152,7 +157,7 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
                 group.attrs[key] = value
             for name, array in data.arrays.get((sid, variant), {}).items():
                 array = _to_uint8(array) if name == "image" else np.asarray(array)
-                group.create_dataset(name, data=array,
+                group.create_dataset(name, data=array, track_times=False,
                                      compression="gzip" if array.size > 64 else None)
 
 

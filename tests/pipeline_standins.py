@@ -10,6 +10,7 @@ every stage down so that a test can kill a run mid-way.
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -82,10 +83,15 @@ def evaluate(call: StageCall) -> dict:
                    standable=bool(values.min() > 2), stand_margin_m=float(values.min()),
                    image_l1=float(values.std()), fracture_auc=float(values.max()),
                    n_vertices=int(values.size), n_tets=int(values.size), E=entry.material.E,
-                   nu=entry.material.nu, rho=entry.material.rho, converged=True, wall_s=0.0)
+                   nu=entry.material.nu, rho=entry.material.rho, converged=True)
+        if values.max() > 100:             # "failrows": every row fails, the stage does not
+            row.update(status="failed", error="static solve did not converge",
+                       mean_von_mises_kpa=None, standable=None, stand_margin_m=None,
+                       image_l1=None, fracture_auc=None, converged=False)
         rows.append(row)
-        arrays[(entry.id, variant)] = {"fracture_thresholds_kpa": thresholds,
-                                       "fracture_rate": np.exp(-thresholds / values.max())}
+        if row["status"] == "ok":
+            arrays[(entry.id, variant)] = {"fracture_thresholds_kpa": thresholds,
+                                           "fracture_rate": np.exp(-thresholds / values.max())}
     if opt is not None and not opt.ok:
         rows.append(dict(dict.fromkeys(METRIC_COLUMNS), shape_id=entry.id, method=entry.method,
                          variant="ours", status="failed", error=opt.error, E=entry.material.E,
@@ -109,8 +115,9 @@ STAGES = (
 def write_dataset(folder: Path, n: int = 6, bad: dict | None = None) -> Path:
     """``n`` number files and a manifest over them in ``folder``; returns the manifest path.
 
-    ``bad``: {index: "missing" | "corrupt" | "negative" | "crash"} makes those entries fail
-    ("crash" kills the process running it).
+    ``bad``: {index: "missing" | "corrupt" | "negative" | "crash" | "failrows"} makes those
+    entries fail ("crash" kills the process running it; "failrows" gives an evaluate stage
+    that succeeds with every row failed).
     """
     folder.mkdir(parents=True, exist_ok=True)
     bad = bad or {}
@@ -122,12 +129,30 @@ def write_dataset(folder: Path, n: int = 6, bad: dict | None = None) -> Path:
             (folder / name).write_text("this is not a mesh\n" if kind == "corrupt" else "crash\n")
         elif kind != "missing":
             sign = -1 if kind == "negative" else 1
-            np.savetxt(folder / name, sign * (np.arange(3) + i + 1.0))
+            np.savetxt(folder / name, sign * (np.arange(3) + i + 1.0 + 1000 * (kind == "failrows")))
         method = ("A", "B", "C")[i % 3]
         lines += [f"  - id: s{i}", f"    method: {method}", f"    path: {name}"]
     path = folder / "manifest.yaml"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def standin_process(manifest: Path, out: Path, delay_s: float) -> subprocess.Popen:
+    """A stand-in run of ``manifest`` into ``out`` in a child process (stderr piped)."""
+    here = Path(__file__).resolve()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here.parent),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, str(here), str(manifest), str(out), str(delay_s)],
+                            env=env, stderr=subprocess.PIPE)
+
+
+def wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Wait until ``path`` exists while ``proc`` runs (its stderr shown if it ended)."""
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, f"{path} did not appear"
+        time.sleep(0.05)
 
 
 if __name__ == "__main__":

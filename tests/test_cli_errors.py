@@ -1,12 +1,16 @@
 """Bad values reach the user as one line naming the problem, from every command.
 
 Each case drives a command through Typer (CliRunner) with a value the library refuses (a
-dataclass check, a missing file, a linear solver that is not installed, an unwritable
-output, ...): exit code != 0, exactly one line on stderr, no traceback.  The plain
+dataclass check, a range check, a missing file, a directory where a file is expected, a
+degenerate mesh, a linear solver that is not installed, an unwritable output, ...): exit
+code 1, exactly one line on stderr, no traceback, and before any work.  The plain
 functions the commands wrap raise the typed error (a PhyscompError subclass) themselves.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -21,11 +25,48 @@ from physcomp.mesh.tetmesh import box_mesh
 from physcomp_cli.app import app
 
 
+def _unwritable_folder(tmp_path):
+    """An existing folder this process cannot create files in (root ignores permission
+    bits: then sysfs, which refuses new files to everyone)."""
+    if os.geteuid() != 0:
+        folder = tmp_path / "readonly"
+        folder.mkdir()
+        folder.chmod(0o555)
+        return folder
+    return Path("/sys")
+
+
+def _surface(path, vertices):
+    """A tetrahedron's four faces over ``vertices`` (4, 3) as an .obj file."""
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in vertices]
+    path.write_text("\n".join(lines + ["f 1 3 2", "f 1 2 4", "f 1 4 3", "f 2 3 4"]) + "\n")
+
+
+def _degenerate_inputs(d):
+    """Meshes that name their problem: a tet of zero volume, absurd coordinates, surfaces on
+    one line, at one point, of 1e30 size, with a NaN."""
+    box = box_mesh()
+    bottom = np.flatnonzero(np.isclose(box.vertices[:, 2], box.vertices[:, 2].min()))[:4]
+    meshio.write(d / "zerovol.vtu", meshio.Mesh(box.vertices, [("tetra", np.vstack(
+        [box.tets, bottom]))]))
+    meshio.write(d / "huge.vtu", meshio.Mesh(box.vertices * 1e30, [("tetra", box.tets)]))
+    tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    _surface(d / "line.obj", [[t, 2 * t, 3 * t] for t in (0.0, 1.0, 2.0, 3.0)])
+    _surface(d / "point.obj", [[1.0, 2.0, 3.0]] * 4)
+    _surface(d / "huge.obj", tet * 1e30)
+    (d / "nan.obj").write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\n"
+                               "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+
+
 @pytest.fixture
 def files(tmp_path):
-    """A tet mesh, a manifest of it, a file where a folder is expected, a bad vertex list,
-    a run folder whose metrics file is corrupt, and a tet file naming missing vertices."""
+    """A tet mesh, a manifest of it, a file where a folder is expected, folders where files
+    are expected, a bad vertex list, a run folder whose metrics file is corrupt, a tet file
+    naming missing vertices, degenerate meshes and an unwritable folder (``ro``)."""
     write_vtu(tmp_path / "box.vtu", box_mesh())
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "dir.vtu").mkdir()
+    _degenerate_inputs(tmp_path)
     (tmp_path / "m.yaml").write_text("entries:\n  - {id: box, method: M, path: box.vtu}\n")
     (tmp_path / "afile").write_text("not a folder")
     (tmp_path / "fixed.txt").write_text("1\nx\n")
@@ -68,7 +109,56 @@ def no_cholmod(monkeypatch):
 def cases(d):
     """(arguments, text the error line must hold) for every command."""
     box, m = str(d / "box.vtu"), str(d / "m.yaml")
+    ro = str(_unwritable_folder(d))
+    adir, zero = str(d / "adir"), str(d / "zerovol.vtu")
     return [
+        (["tetrahedralize", adir, "-o", str(d / "t.vtu")], "adir: is a directory, not a file"),
+        (["tetrahedralize", box, "-o", str(d / "dir.vtu")], "dir.vtu: is a directory; give a file"),
+        (["tetrahedralize", box, "-o", f"{ro}/t.vtu"], "cannot write into the folder"),
+        (["tetrahedralize", box, "-o", str(d / "t.vtu"), "--flatten-base", "-0.01"], "flatten_base: expected a depth >= 0"),
+        (["tetrahedralize", str(d / "line.obj"), "-o", str(d / "t.vtu")], "line.obj: all vertices lie on one line"),
+        (["tetrahedralize", str(d / "point.obj"), "-o", str(d / "t.vtu")], "point.obj: all vertices are at one point"),
+        (["tetrahedralize", str(d / "huge.obj"), "-o", str(d / "t.vtu")], "huge.obj: coordinates up to 1e+30"),
+        (["tetrahedralize", str(d / "nan.obj"), "-o", str(d / "t.vtu")], "nan.obj: vertex coordinates are not all finite"),
+        (["tetrahedralize", zero, "-o", str(d / "t.vtu")], "zerovol.vtu: 1 of 49 tets have zero volume"),
+        (["simulate", zero, "-o", str(d / "s.vtu")], "zerovol.vtu: 1 of 49 tets have zero volume"),
+        (["simulate", str(d / "huge.vtu"), "-o", str(d / "s.vtu")], "huge.vtu: coordinates up to"),
+        (["simulate", adir, "-o", str(d / "s.vtu")], "adir: is a directory, not a file"),
+        (["simulate", box, "-o", f"{ro}/s.vtu"], "cannot write into the folder"),
+        (["simulate", box, "-o", str(d / "s.txt")], "the output must be a .vtu file"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--fixed", adir], "adir: is a directory"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--fix-below", "-0.01"], "fix_below must be >= 0"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--tol", "-1"], "solver.tol: expected a positive number"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--max-iter", "-1"], "solver.max_iter: expected an integer >= 1"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--set", "solver.tol=-1"], "solver.tol: expected a positive number"),
+        (["optimize", box, "-o", str(d / "o"), "--max-iter", "-1"], "optimize.max_iter: expected an integer >= 0"),
+        (["optimize", box, "-o", str(d / "o"), "--max-seconds", "0"], "optimize.max_seconds: expected a positive"),
+        (["optimize", box, "-o", str(d / "o"), "--set", "optimize.max_iter=-1"], "optimize.max_iter: expected an integer"),
+        (["optimize", box, "-o", str(d / "o"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
+        (["optimize", box, "-o", str(d / "o"), "--fix-below", "-0.01"], "fix_below must be >= 0"),
+        (["optimize", zero, "-o", str(d / "o")], "zerovol.vtu: 1 of 49 tets have zero volume"),
+        (["optimize", box, "-o", ro], "cannot write into the folder"),
+        (["optimize", box, "-o", str(d / "o"), "--target", adir], "adir: is a directory"),
+        (["evaluate", m, "-o", str(d / "r"), "--jobs", "0"], "--jobs 0: expected an integer >= 1"),
+        (["evaluate", m, "-o", ro], "cannot write into the folder"),
+        (["evaluate", str(d / "gone.yaml"), "-o", str(d / "r")], "gone.yaml: no such file or folder"),
+        (["evaluate", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
+        (["run", m, "-o", str(d / "r"), "--jobs", "-1"], "--jobs -1: expected an integer >= 1"),
+        (["run", adir, "-o", str(d / "r")], "adir: is a directory, not a file"),
+        (["run", str(d / "gone.yaml"), "-o", str(d / "r")], "gone.yaml: no such file"),
+        (["run", m, "-o", ro], "cannot write into the folder"),
+        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "solver.tol: expected a positive number"),
+        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=nan"], "solver.tol: expected a number, got nan"),
+        (["run", m, "-o", str(d / "r"), "--set", "optimize.max_iter=-1"], "optimize.max_iter: expected an integer >= 0"),
+        (["run", m, "-o", str(d / "r"), "--set", "tetrahedralize.num_threads=-1"], "tetrahedralize.num_threads: expected"),
+        (["report", str(d / "gone")], "gone: no such folder"),
+        (["report", str(d / "afile")], "afile: is a file, not a folder"),
+        (["report", str(d / "mixed"), "-o", ro], "cannot write into the folder"),
+        (["report", str(d / "mixed"), "--manifest", adir], "adir: is a directory"),
+        (["tradeoff", box, "-o", ro], "cannot write into the folder"),
+        (["tradeoff", adir, "-o", str(d / "tr")], "adir: is a directory"),
+        (["tradeoff", box, "-o", str(d / "tr"), "--iterations", "-1"], "iterations >= 0"),
+        (["tradeoff", box, "-o", str(d / "tr"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
         (["tetrahedralize", box, "-o", str(d / "t.vtu"), "--size-m", "-1"], "size_m: expected a positive"),
         (["tetrahedralize", box, "-o", str(d / "t.vtu"), "--up", "w"], "up: 'w' is not one of"),
         (["tetrahedralize", str(d / "gone.obj"), "-o", str(d / "t.vtu")], "gone.obj: no such file"),
@@ -116,7 +206,7 @@ def test_every_command_answers_a_bad_value_with_one_line(files, no_cholmod):
     for args, text in cases(files):
         result = runner.invoke(app, args)
         where = " ".join(args)
-        assert result.exit_code not in (0, None), where
+        assert result.exit_code == 1, f"{where}: {result.exit_code} {result.output}"
         assert result.exception is None or isinstance(result.exception, SystemExit), \
             f"{where}: {result.exception!r}"
         lines = result.stderr.strip().splitlines()

@@ -4,17 +4,12 @@ isolation, and the loky and Dask backends giving the same tables as a sequential
 from __future__ import annotations
 
 import dataclasses
-import os
 import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pipeline_standins import STAGES, StandinSettings, write_dataset
+from pipeline_standins import STAGES, StandinSettings, standin_process, wait_for, write_dataset
 from pipelines.manifest import load_manifest
 from pipelines.run import BLOCKED, CACHED, FAILED_NOW, NOT_SELECTED, RAN, run_manifest
 from pipelines.store import Store
@@ -104,10 +99,15 @@ def test_bad_entries_fail_alone_with_stage_and_error(tmp_path):
     got = statuses(summary)
     assert got["s0"] == got["s4"] == (RAN, RAN, RAN)
     assert got["s1"] == got["s2"] == (FAILED_NOW, BLOCKED, BLOCKED)
-    assert got["s3"] == (RAN, FAILED_NOW, RAN)       # evaluate still measures the baseline
+    # evaluate still measures the baseline; its failed ours row fails the stage and the entry
+    assert got["s3"] == (RAN, FAILED_NOW, FAILED_NOW)
+    outcome = {o.entry_id: o for o in summary.outcomes}["s3"]
+    assert outcome.errors["evaluate"] == ("evaluate: 1 of 2 rows failed: ours: optimize: "
+                                          "ValueError: negative values do not optimize")
     store = Store(out)
+    assert store.load("s3", "evaluate").ok              # its good baseline row is kept
     missing = store.load("s1", "tetrahedralize")
-    assert missing.status == "failed" and "shape1.txt: cannot read" in missing.error
+    assert missing.status == "failed" and "shape1.txt: no such file" in missing.error
     corrupt = store.load("s2", "tetrahedralize")
     assert corrupt.error == f"tetrahedralize: {tmp_path / 'data' / 'shape2.txt'}: " \
                             "not a list of numbers (corrupt mesh)"
@@ -135,24 +135,12 @@ def test_bad_entries_fail_alone_with_stage_and_error(tmp_path):
     assert retry["s0"] == (CACHED,) * 3 and retry["s1"] == (RAN,) * 3
 
 
-def _wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not path.exists():
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline, f"{path} did not appear"
-        time.sleep(0.05)
-
-
 def test_killed_run_resumes_without_recomputing_finished_entries(tmp_path):
     manifest = write_dataset(tmp_path / "data", n=5)
     out = tmp_path / "out"
-    script = Path(__file__).with_name("pipeline_standins.py")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(script.parent),
-                                                        os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, str(script), str(manifest), str(out), "0.3"],
-                            env=env, stderr=subprocess.PIPE)
+    proc = standin_process(manifest, out, 0.3)
     try:
-        _wait_for(Store(out).record_path("s0", "evaluate"), proc)
+        wait_for(Store(out).record_path("s0", "evaluate"), proc)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
@@ -263,7 +251,8 @@ def test_cli_run_and_report_exit_codes_and_outputs(tmp_path, monkeypatch):
                                     "--shard", f"{i}/2", "--set", "scale=3"])
         assert shard.exit_code == (1 if i == 1 else 0), shard.output
     rep = runner.invoke(app, ["report", str(tmp_path / "sh"), "-o", str(tmp_path / "rep")])
-    assert rep.exit_code == 0, rep.output
+    assert rep.exit_code == 1, rep.output                 # the report holds s3's failed rows
+    assert rep.stderr.strip() == "1 of 4 entries failed or incomplete; failed: s3"
     assert (tmp_path / "rep" / "summary.csv").read_text() == (out / "summary.csv").read_text()
     bad = runner.invoke(app, ["run", str(manifest), "-o", str(out), "--shard", "2/2"])
     assert bad.exit_code == 1 and "shard 2/2" in bad.output
