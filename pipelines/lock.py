@@ -192,9 +192,7 @@ class RunLock:
     def _link(self) -> bool:
         """Create the lock file holding :attr:`me` atomically; False when it exists."""
         private = self.folder / f".{self.path.name}.{secrets.token_hex(6)}"
-        fd = os.open(private, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "w") as f:
-            json.dump(self.me.__dict__, f)
+        self._write_new(private)
         try:
             os.link(private, self.path)
             return True
@@ -202,9 +200,21 @@ class RunLock:
             return False
         except OSError:
             # NFS may report an error for a link that was made (a retransmitted request).
-            return os.stat(private).st_nlink == 2
+            if os.stat(private).st_nlink == 2:
+                return True
         finally:
             os.unlink(private)
+        try:        # a file system without hard links: exclusive creation instead
+            self._write_new(self.path)
+            return True
+        except FileExistsError:
+            return False
+
+    def _write_new(self, path: Path) -> None:
+        """Create ``path`` (it must not exist) holding :attr:`me`."""
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        with os.fdopen(fd, "w") as f:
+            json.dump(self.me.__dict__, f)
 
     def _clear(self, path: Path) -> None:
         """Remove the conflicting lock ``path`` when it is stale (or --break-lock), else raise

@@ -36,7 +36,7 @@ from pipelines.checks import input_folder, writable_folder
 from pipelines.lock import RunLock
 from pipelines.store import StageRecord, Store, to_json
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
-from pipelines.timings import STAGE_ORDER, write_timings
+from pipelines.timings import stage_order, write_timings
 
 #: The stage whose results the report collects.
 EVALUATE = "evaluate"
@@ -133,7 +133,7 @@ def _entry_data(entry_id: str, item: _Found) -> MetricsData:
 def _missing(item: _Found, entry_id: str, data: MetricsData) -> list[str]:
     """What an entry of the folders lacks: stages without a record, variants without a row."""
     store = Store(item.folder)
-    out = [stage for stage in STAGE_ORDER if store.load(entry_id, stage) is None]
+    out = [stage for stage in stage_order() if store.load(entry_id, stage) is None]
     if item.record is not None and item.record.ok:
         rows = set(data.frame.loc[data.frame["shape_id"] == entry_id, "variant"])
         out += [f"row {v}" for v in VARIANTS if v not in rows]

@@ -36,8 +36,12 @@ from pipelines.store import StageRecord, Store
 COLUMNS = ("entry_id", "method", "stage", "status", "wall_s", "cpu_s", "iterations",
            "newton_iterations", "n_tets", "mesher", "finished_at")
 
-#: Stage order of the rows (stages not named here follow, by name).
-STAGE_ORDER = ("tetrahedralize", "optimize", "evaluate")
+
+def stage_order() -> tuple[str, ...]:
+    """The pipeline's stages in order (:data:`pipelines.run.STAGES`)."""
+    from pipelines.run import STAGES
+
+    return tuple(s.name for s in STAGES)
 
 
 def timing_row(record: StageRecord, method: str) -> dict:
@@ -73,7 +77,7 @@ def _entry_records(store: Store, entry_id: str) -> list[StageRecord]:
     records = [r for r in (store.load(entry_id, p.stem)
                            for p in store.entry_dir(entry_id).glob("*.json")
                            if p.name != "entry.json") if r is not None]
-    rank = {name: i for i, name in enumerate(STAGE_ORDER)}
+    rank = {name: i for i, name in enumerate(stage_order())}
     return sorted(records, key=lambda r: (rank.get(r.stage, len(rank)), r.stage))
 
 

@@ -129,3 +129,21 @@ def test_a_concurrent_second_run_is_refused_and_sigterm_releases(tmp_path, monke
     assert not (out / WHOLE).exists()
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(out)])
     assert again.exit_code == 0, again.output
+
+
+def test_a_run_interrupted_by_ctrl_c_releases_its_folder(tmp_path):
+    import dataclasses
+
+    from pipeline_standins import STAGES, StandinSettings, write_dataset
+    from pipelines.manifest import load_manifest
+    from pipelines.run import run_manifest
+
+    def interrupted(call):
+        raise KeyboardInterrupt
+
+    stages = (STAGES[0], dataclasses.replace(STAGES[1], func=interrupted), STAGES[2])
+    manifest = load_manifest(write_dataset(tmp_path / "data", n=2))
+    with pytest.raises(KeyboardInterrupt):
+        run_manifest(manifest, tmp_path / "out", StandinSettings(), stages=stages)
+    assert not (tmp_path / "out" / WHOLE).exists()
+    assert run_manifest(manifest, tmp_path / "out", StandinSettings(), stages=STAGES).failed == []
