@@ -148,3 +148,31 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]
     assert from_cli["solver"].tol == 1e-7
     assert from_cli["settings"].max_iter == (7 if sets else load_settings("fast").optimize.max_iter)
+
+
+def test_every_range_check_names_a_field_and_refuses_a_value_out_of_range():
+    """pipelines.config.RANGE_CHECKS: each rule names an existing numeric field (so a renamed
+    field fails here, not silently) whose default passes, and refuses a value just outside
+    its range, at profile load and in one shape's settings alike."""
+    import dataclasses
+    import re
+
+    from pipelines.config import RANGE_CHECKS, shape_settings
+
+    settings = load_settings("fast")
+    outside = {"a positive number": 0.0, "a positive number (inf: no limit)": -1.0,
+               "a number >= 0": -1e-9, "an integer >= 0": -1, "an integer >= 1": 0,
+               "a number in (0, 1)": 1.0, "a number in (0, 1]": 1.5, "a number in [0, 1]": -0.1}
+    for section, fields in RANGE_CHECKS.items():
+        names = {f.name for f in dataclasses.fields(getattr(settings, section))}
+        for name, expected in fields.items():
+            assert name in names, f"{section}.{name}"
+            bad = {section: {name: outside[expected]}}
+            with pytest.raises(ConfigError, match=re.escape(f"{section}.{name}: expected "
+                                                            f"{expected}, got")):
+                load_settings("fast", bad)
+            if section in ("solver", "optimize"):
+                with pytest.raises(ConfigError, match=rf"{section}\.{name}: expected"):
+                    shape_settings(settings, **{section: {name: outside[expected]}})
+    with pytest.raises(ConfigError, match=r"scene\.gravity\[2\]: expected a number, got nan"):
+        load_settings("fast", {"scene": {"gravity": [0.0, 0.0, float("nan")]}})
