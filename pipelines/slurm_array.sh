@@ -18,6 +18,10 @@
 #
 # (Arrays with a step, --array=0-15:2, are not supported: indices must be consecutive.)
 #
+# Each task holds OUT/run-shard-I-of-N.lock while it runs (released on scancel or the time
+# limit: SIGTERM).  A task lost with its node leaves the lock; its resubmission takes it over
+# once it is 15 min old (no heartbeat), or at once with --break-lock after OUT.
+#
 #SBATCH --job-name=physcomp
 #SBATCH --cpus-per-task=4
 #SBATCH --mem=8G
