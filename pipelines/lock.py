@@ -261,7 +261,7 @@ class RunLock:
         except FileNotFoundError:
             return "released"
         if age > self.settings.stale_after_s:
-            return f"not refreshed for {age:.0f} s (> lock.stale_after_s)"
+            return f"not refreshed for {age:.0f} s (> LockSettings.stale_after_s)"
         return None
 
     def _unlink_own(self) -> None:
