@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +40,11 @@ def mesh_kind(path: str | Path) -> str:
     raise InputError(path, f"unknown mesh format {suffix or '(no suffix)'!r} (known: {known})")
 
 
-def _existing(path: str | Path) -> Path:
+def existing_file(path: str | Path) -> Path:
+    """``path`` when it is an existing file, else an InputError saying what it is."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(path, "is a directory, not a file")
     if not path.is_file():
         raise InputError(path, "no such file")
     return path
@@ -74,14 +77,15 @@ def atomic_output(path: str | Path):
     flushed to disk (fsync) and it is renamed to ``path``, else it is removed.
 
     Every file physcomp writes goes through here, so a crash never leaves a half-written
-    file under a final name.  An OSError (folder not writable, disk full) is an InputError
-    naming ``path``.
+    file under a final name.  The file gets the permissions the umask (or the folder's
+    default ACL) gives a new file, as any other program's would (tempfile.mkstemp would
+    make it 0600).  An OSError (folder not writable, disk full) is an InputError naming
+    ``path``.
     """
     path = Path(path)
     ensure_folder(path.parent)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-        os.close(fd)
+        tmp = str(_new_file(path.parent, f".{path.stem}.", path.suffix))
     except OSError as exc:
         raise _unwritable(path, exc) from None
     try:
@@ -99,6 +103,17 @@ def atomic_output(path: str | Path):
             os.unlink(tmp)
 
 
+def _new_file(folder: Path, prefix: str, suffix: str) -> Path:
+    """A new empty file of a unique name in ``folder``, mode 0666 less the umask."""
+    while True:
+        candidate = folder / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            os.close(os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return candidate
+        except FileExistsError:
+            continue
+
+
 def write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through :func:`atomic_output`."""
     with atomic_output(path) as tmp:
@@ -113,7 +128,7 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     import trimesh
 
-    path = _existing(path)
+    path = existing_file(path)
     if mesh_kind(path) != "surface":
         raise InputError(path, "not a surface mesh format")
     try:
@@ -146,7 +161,7 @@ def read_veg(path: str | Path) -> tuple[TetMesh, dict | None]:
     Vertex order is kept exactly (1-based ids in the file, 0-based here), so index
     lists such as fixed.txt stay valid; tets are flipped where negatively oriented.
     """
-    path = _existing(path)
+    path = existing_file(path)
     lines = [ln.strip() for ln in path.read_text().splitlines()]
     lines = [ln for ln in lines if ln and not ln.startswith("#")]
     upper = [ln.upper() for ln in lines]
@@ -198,7 +213,7 @@ def read_tetmesh(path: str | Path) -> TetMesh:
 
     Only the tetra cells are used (the triangles of a .mesh or .msh are ignored).
     """
-    path = _existing(path)
+    path = existing_file(path)
     if mesh_kind(path) != "tets":
         raise InputError(path, "not a tet mesh format")
     if path.suffix.lower() == ".veg":
