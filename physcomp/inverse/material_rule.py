@@ -1,0 +1,85 @@
+"""The per-shape material rule (SPEC section 2; the paper: "E = 5e4 or 5e5, selected based on
+whether the shape would become overly soft").
+
+Of a list of candidate Young's moduli, a shape takes the softest at which its baseline static
+solve (the shape itself as the rest shape, under the scene built on it, as the evaluate stage
+solves it) converges and does not collapse: its RMS displacement stays below
+``max_sag`` (10 %) of the size, the longest side of the bounding box.  Softer candidates are
+tried first; every rejected one is listed with its reason, and the accepted one's baseline
+solve is returned, so that the stages after the rule need not solve it again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from physcomp.fem.material import Material
+from physcomp.fem.newton import solve_static
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.mesh.tetmesh import TetMesh
+
+DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
+"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
+
+MAX_SAG = 0.1
+"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
+for a candidate not to count as collapsing."""
+
+
+@dataclass(frozen=True, eq=False)
+class MaterialChoice:
+    """The material the rule took and why."""
+
+    material: Material
+    """The softest candidate that holds (the stiffest when none does)."""
+    held: bool
+    """Whether it holds (False: no candidate does; the stiffest is returned)."""
+    reason: str
+    """One line: why this E (e.g. 'softest of 5e+04, 5e+05 that holds: RMS sag 1.2 mm
+    (2.4 % of the size)')."""
+    rejected: tuple = ()
+    """(E [Pa], reason) of every softer candidate that did not hold."""
+    baseline: StaticResult | None = field(default=None, repr=False)
+    """The baseline static solve at ``material`` (x (N, 3) [m])."""
+    sag_rms_m: float = float("nan")
+    """RMS displacement of that solve [m] (inf where it did not converge)."""
+
+
+def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, nu: float = 0.45,
+                    rho: float = 1000.0, solver: SolverSettings = SolverSettings(),
+                    max_sag: float = MAX_SAG) -> MaterialChoice:
+    """The softest of ``candidates`` [Pa] at which the baseline solve of ``mesh`` (its vertices
+    the rest shape [m]) under ``scene`` converges with an RMS displacement below ``max_sag``
+    times the size; nu [-], rho [kg/m^3] as in :class:`~physcomp.fem.material.Material`."""
+    if not len(candidates):
+        raise ValueError("material rule: no candidate E given")
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    rejected, last = [], None
+    for E in sorted(float(e) for e in candidates):
+        material = Material(E=E, nu=nu, rho=rho)
+        fixed, ground = build_constraints(mesh, scene, E, "material rule")
+        res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
+        sag = _rms_move(res, mesh) if res.converged else float("inf")
+        if res.converged and sag < max_sag * size:
+            why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
+                   f"({100 * sag / size:.2g} % of the size)")
+            return MaterialChoice(material, True, why, tuple(rejected), res, sag)
+        why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
+               f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "
+               f"(limit {100 * max_sag:g} %)")
+        rejected.append((E, why))
+        last = (material, res, sag)
+    material, res, sag = last
+    return MaterialChoice(material, False, f"no candidate of {_list(candidates)} holds; the "
+                          f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag)
+
+
+def _rms_move(res: StaticResult, mesh: TetMesh) -> float:
+    return float(np.sqrt(np.mean(np.sum((res.x - mesh.vertices) ** 2, axis=1))))
+
+
+def _list(values) -> str:
+    return ", ".join(f"{float(v):.0e}" for v in sorted(values))
