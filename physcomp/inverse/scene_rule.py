@@ -1,0 +1,77 @@
+"""The scene built on a rest shape, exactly as the evaluate stage builds it.
+
+The evaluate stage simulates ``ours`` from the optimized rest shape X with the scene's own
+construction (:func:`physcomp.fem.scene.build_constraints` on X): the attachment band
+z < min z + fix_below of X, and the ground contact under X (its plane at min z of X, its
+sticking vertices those within the support tolerance of it).  The optimize stage must solve
+the same problem, or what was optimized is not what is evaluated: :class:`SceneRule` gives the
+static problem of a rest shape under that construction, and says whether a rest shape's
+construction is the one a problem was built with (inverse statics moves the rest shape, so the
+band can gain or lose vertices; the driver then solves again with the new construction).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from physcomp.fem.material import Material
+from physcomp.fem.newton import NewtonSolver
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings
+from physcomp.mesh.tetmesh import TetMesh
+
+
+class SceneRule:
+    """Static problems of rest shapes of one mesh under one scene; one Newton solver (one
+    symbolic factorization) per attachment, reused for every rest shape with it."""
+
+    def __init__(self, mesh: TetMesh, material: Material, scene: Scene,
+                 solver: SolverSettings = SolverSettings()):
+        self.mesh = mesh
+        self.material = material
+        self.scene = scene
+        self.settings = solver
+        self._problems: dict[bytes, StaticProblem] = {}
+        self._solvers: dict[bytes, NewtonSolver] = {}
+
+    def problem(self, X: np.ndarray) -> StaticProblem:
+        """The static problem of the stress-free rest shape X (N, 3) [m] under the scene
+        built on X (fixed vertices held where a solve's start has them: at X)."""
+        rest = self.mesh.with_vertices(X)
+        fixed, ground = build_constraints(rest, self.scene, self.material.E, "optimize")
+        key = np.packbits(fixed).tobytes()
+        if key not in self._problems:
+            self._problems[key] = StaticProblem.create(self.mesh, self.material, fixed,
+                                                       gravity=self.scene.gravity)
+        base = dataclasses.replace(self._problems[key], ground=ground)
+        return base.with_rest_positions(X)
+
+    def solver(self, problem: StaticProblem) -> NewtonSolver:
+        """The Newton solver of the problem's attachment (made once per attachment)."""
+        key = np.packbits(problem.fixed).tobytes()
+        if key not in self._solvers:
+            self._solvers[key] = NewtonSolver.for_problem(self._problems[key], self.settings)
+        return self._solvers[key]
+
+    def agrees(self, problem: StaticProblem, X: np.ndarray, tol: float) -> bool:
+        """Whether the scene built on X has the attachment and contact of ``problem``: the same
+        fixed and sticking vertices, the ground plane and anchors within ``tol`` [m]."""
+        other = self.problem(X)
+        if not np.array_equal(other.fixed, problem.fixed):
+            return False
+        a, b = problem.ground, other.ground
+        if a is None or b is None:
+            return a is b
+        return (np.array_equal(a.stick, b.stick) and abs(a.z0 - b.z0) <= tol
+                and bool(np.all(np.abs(a.anchor_xy - b.anchor_xy) <= tol)))
+
+
+def holding(fixed: np.ndarray, gravity=None) -> Scene:
+    """The scene that holds the vertices of the mask ``fixed`` (N,) bool and nothing else (no
+    attachment rule, no contact); gravity (3,) [m/s^2] default the scene's."""
+    extra = {} if gravity is None else {"gravity": tuple(gravity)}
+    return Scene(fix_below=None, fixed_vertices=tuple(int(i) for i in np.flatnonzero(fixed)),
+                 contact=False, **extra)
