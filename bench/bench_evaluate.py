@@ -25,6 +25,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.scene_rule import holding
 from physcomp.metrics import EvaluateSettings, image_l1
 from physcomp.metrics.render import frame_camera, render
 from pipelines.scenes import read_vertex_list
@@ -57,7 +58,7 @@ def main():
         fixed = np.zeros(base.n_vertices, dtype=bool)
         fixed[list(read_vertex_list(args.data / "fixed.txt"))] = True
         t0 = time.perf_counter()
-        opt = optimize_rest_shape(base, material, fixed, OptimizeSettings(task="match", max_iter=0))
+        opt = optimize_rest_shape(base, material, holding(fixed), OptimizeSettings(task="match"))
         ours = base.with_vertices(opt.X_rest)
         print(f"ours: optimized here in {time.perf_counter() - t0:.1f} s (not timed below), "
               f"stress-free static {opt.summary['final_rms_m']:.2e} m RMS from the target")

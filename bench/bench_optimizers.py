@@ -1,11 +1,12 @@
 """Optimizer comparison on the reference matching example (issue 4): loss versus wall time.
 
 Runs the Fp stage with each optimizer (gd = the reference's plain gradient steps, adam,
-lbfgs) under the same wall-time budget, then L-BFGS followed by the rest refinement, and the
-refinement alone (inverse statics, and Gauss-Newton through forward solves), each verified
+lbfgs; method fp) under the same wall-time budget, then L-BFGS followed by the rest refinement,
+the default (method inverse: inverse statics, the Fp stage only where it does not converge) and
+Gauss-Newton through forward solves alone, each verified
 by a cold stress-free solve of its rest shape; prints a table and writes
 bench/out/optimizers.csv and bench/out/optimizers.png (loss and RMS of the static shape
-versus time).  The "refinement only" row is the issue-4 target (under 20 s on 2 cores).
+versus time).  The default row is the issue-14 target (matching in seconds).
 
     python bench/bench_optimizers.py [--budget 60]
 
@@ -25,6 +26,7 @@ import pandas as pd
 from physcomp.fem.material import Material
 from physcomp.mesh.io import read_tetmesh
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.scene_rule import holding
 from pipelines.scenes import read_vertex_list
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,22 +45,21 @@ def main() -> int:
     fixed = np.zeros(mesh.n_vertices, bool)
     fixed[list(read_vertex_list(E547 / "fixed.txt"))] = True
     material = Material(E=5e5, nu=0.45, rho=1000)
+    fp = dict(task="match", method="fp", max_iter=100000, max_seconds=args.budget, refine=False,
+              verify_cold=False)
     runs = {
-        "gd (reference)": OptimizeSettings(task="match", optimizer="gd", max_iter=100000,
-                                           max_seconds=args.budget, refine=False, verify_cold=False),
-        "adam": OptimizeSettings(task="match", optimizer="adam", max_iter=100000,
-                                 max_seconds=args.budget, refine=False, verify_cold=False),
-        "lbfgs": OptimizeSettings(task="match", optimizer="lbfgs", max_iter=100000,
-                                  max_seconds=args.budget, refine=False, verify_cold=False),
-        "lbfgs 3 + refine": OptimizeSettings(task="match", max_iter=3),
-        "refinement only (inverse statics)": OptimizeSettings(task="match", max_iter=0),
+        "gd (reference)": OptimizeSettings(optimizer="gd", **fp),
+        "adam": OptimizeSettings(optimizer="adam", **fp),
+        "lbfgs": OptimizeSettings(optimizer="lbfgs", **fp),
+        "lbfgs 3 + refine": OptimizeSettings(task="match", method="fp", max_iter=3),
+        "default: inverse statics (Fp only where it fails)": OptimizeSettings(task="match"),
         "refinement only (gauss-newton)": OptimizeSettings(task="match", max_iter=0,
                                                            refine_method="gauss-newton"),
     }
     rows, table = [], []
     for name, settings in runs.items():
         t0 = time.perf_counter()
-        res = optimize_rest_shape(mesh, material, fixed, settings)
+        res = optimize_rest_shape(mesh, material, holding(fixed), settings)
         wall = time.perf_counter() - t0
         for h in res.history:
             rows.append({"optimizer": name, "phase": "fp", "wall_s": h["wall_s"], "loss": h["loss"],
@@ -69,7 +70,8 @@ def main() -> int:
             rows.append({"optimizer": name, "phase": "refine", "wall_s": offset + h["wall_s"],
                          "loss": 0.5 * len(mesh.vertices) * err ** 2, "rms_m": err})
         s = res.summary
-        table.append({"optimizer": name, "fp_iterations": s["fp_iterations"],
+        table.append({"optimizer": name, "status": s["optimize_status"],
+                      "fp_iterations": s["fp_iterations"],
                       "equilibrium_solves": s["equilibrium_solves"],
                       "fp_equilibrium_rms_m": s["fp_equilibrium_rms_m"],
                       "stress_free_rms_m": s["final_rms_m"], "stress_free_max_m": s["final_max_m"],

@@ -84,6 +84,7 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
     warm_up()
     from physcomp.mesh.io import read_tetmesh
     from physcomp.inverse import optimize_rest_shape
+    from physcomp.inverse.scene_rule import holding
     from physcomp.settings import replace
     from pipelines.config import load_settings
 
@@ -92,15 +93,18 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
     settings = replace(s.optimize, {"task": "match", "verify_cold": True,
                                     **({"max_iter": max_iter} if max_iter else {})})
     mesh = read_tetmesh(E547 / "reconstruct_res.veg")
-    res = optimize_rest_shape(mesh, E547_MATERIAL, e547_fixed(mesh.n_vertices), settings, s.solver)
+    res = optimize_rest_shape(mesh, E547_MATERIAL, holding(e547_fixed(mesh.n_vertices)), settings,
+                              s.solver)
     m = res.summary
+    fp_rms = m["fp_equilibrium_rms_m"]
     return {"n_tets": mesh.n_tets,
-            "figures": f"{profile} {settings.optimizer}, max_iter {settings.max_iter}: stress-free "
+            "figures": f"{profile} {settings.method}, max_iter {settings.max_iter}: stress-free "
                        f"static RMS {m['final_rms_m']:.2e} m / max {m['final_max_m']:.2e} m (from "
-                       f"{m['initial_rms_m']:.2e}), Fp-equilibrium RMS {m['fp_equilibrium_rms_m']:.2e} m, "
-                       f"{m['fp_iterations']} Fp + {m['refine_iterations']} refine its, "
-                       f"{m['equilibrium_solves']} equilibrium solves, {m['newton_iterations']} Newton "
-                       f"its, Fp stage {m['fp_seconds']:.1f} s ({m['stop_reason']})"}
+                       f"{m['initial_rms_m']:.2e}), {m['optimize_status']} by {m['method']}, "
+                       + (f"Fp-equilibrium RMS {fp_rms:.2e} m, " if fp_rms is not None else "")
+                       + f"{m['fp_iterations']} Fp + {m['refine_iterations']} refine its, "
+                       f"{m['equilibrium_solves']} equilibrium solves, Fp stage "
+                       f"{m['fp_seconds']:.1f} s ({m['stop_reason']}), times {m['timings_s']}"}
 
 
 def job_evaluate_e547() -> dict:

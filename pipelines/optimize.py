@@ -21,7 +21,7 @@ import pandas as pd
 
 from physcomp.errors import InputError
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
@@ -60,10 +60,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
-    fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
-    result = optimize_rest_shape(mesh, material, fixed, settings, solver, target=target,
-                                 gravity=scene.gravity, ground=ground,
-                                 contact_tol=scene.contact_tol, progress=progress)
+    result = optimize_rest_shape(mesh, material, scene, settings, solver, target=target,
+                                 progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     write_vtu(outdir / "rest.vtu", rest)
@@ -80,7 +78,7 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         "target": str(target_path) if target_path else None,
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
-        "n_fixed": int(fixed.sum()),
+        "n_fixed": int(fixed_mask(rest, scene, str(tet_path)).sum()),
         "provenance": provenance({"material": material, "scene": scene, "optimize": settings,
                                   "solver": solver}, {"input": tet_path, "target": target_path}),
     }

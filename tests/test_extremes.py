@@ -9,6 +9,7 @@ import pytest
 from physcomp.errors import ConfigError
 from physcomp.fem.material import Material
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.scene_rule import holding
 from physcomp.inverse import parameters as fp
 from physcomp.mesh.quality import min_dihedral_deg
 from physcomp.fem.scene import Scene, build_constraints
@@ -134,9 +135,11 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
     from physcomp.errors import NotConvergedError
 
     mesh = box_mesh(6, 1, 1, size=(0.6, 0.1, 0.1))
-    settings = OptimizeSettings(task="match", optimizer="gd", gd_step=5.0, max_iter=6, refine=refine)
+    settings = OptimizeSettings(task="match", method="fp", optimizer="gd", gd_step=5.0, max_iter=6,
+                                refine=refine)
     try:
-        res = optimize_rest_shape(mesh, Material(E=3e4), mesh.vertices[:, 0] < 1e-9, settings)
+        res = optimize_rest_shape(mesh, Material(E=3e4), holding(mesh.vertices[:, 0] < 1e-9),
+                                  settings)
     except NotConvergedError as exc:
         assert not refine and "invert" in str(exc)
         return

@@ -17,7 +17,8 @@ from physcomp.inverse import parameters as fp
 from physcomp.inverse.adjoint import (adjoint_solve, rest_matrix_sensitivity, rest_position_gradient,
                                       rest_position_jacobian)
 from physcomp.inverse.objective import FpEquilibria, FpObjective
-from physcomp.inverse.losses import StandTarget, match_loss, stand_loss
+from physcomp.inverse.losses import StandTarget, match_loss
+from physcomp.inverse.scene_rule import holding
 from physcomp.fem.energy import residual
 from physcomp.fem.newton import NewtonSolver, solve_static
 from physcomp.fem.problem import StaticProblem
@@ -41,7 +42,9 @@ def test_fp_gradient_matches_central_differences(task):
     settings = OptimizeSettings(task=task, w_reg=1e-3, w_stand=10.0)
     problem = StaticProblem.create(mesh, material, fixed)
     target = mesh.vertices + 0.01 * RNG.standard_normal(mesh.vertices.shape)
-    stand = StandTarget(c=np.array([0.05, 0.08]), safe_margin=1.0) if task != "match" else None
+    # A support polygon the centre of mass lies outside of: the standing penalty is active.
+    polygon = np.array([[0.3, 0.0], [0.4, 0.0], [0.4, 0.1], [0.3, 0.1]])
+    stand = StandTarget(polygon, safe_margin=0.02) if task != "match" else None
     obj = FpObjective(FpEquilibria(NewtonSolver.for_problem(problem, TIGHT), problem, 40), target,
                       settings, fp.element_laplacian(mesh.tets), stand)
     p = fp.identity_params(mesh.n_tets) + 0.05 * RNG.standard_normal((mesh.n_tets, 6))
@@ -86,27 +89,6 @@ def test_rest_position_gradient_and_jacobian_by_finite_differences():
     np.testing.assert_allclose(N @ dfree, fd_force, rtol=1e-5, atol=1e-6 * np.abs(fd_force).max())
 
 
-def test_stand_loss_derivatives():
-    """dL/dx and dL/dm (element masses) of the standing loss by central differences."""
-    x = RNG.standard_normal((10, 3))
-    tets = np.array([RNG.permutation(10)[:4] for _ in range(7)])
-    m = RNG.uniform(0.5, 2.0, 7)
-    t = StandTarget(c=np.array([0.1, -0.2]), safe_margin=0.0)
-    val, dx, dm = stand_loss(x, tets, m, t)
-    h = 1e-7
-    for v in range(10):
-        for i in range(3):
-            e = np.zeros_like(x)
-            e[v, i] = h
-            fd = (stand_loss(x + e, tets, m, t)[0] - stand_loss(x - e, tets, m, t)[0]) / (2 * h)
-            assert np.isclose(dx[v, i], fd, atol=1e-8)
-    for k in range(7):
-        em = np.zeros_like(m)
-        em[k] = h
-        fd = (stand_loss(x, tets, m + em, t)[0] - stand_loss(x, tets, m - em, t)[0]) / (2 * h)
-        assert np.isclose(dm[k], fd, atol=1e-8)
-
-
 def test_eigenvalue_floor_keeps_fp_positive_definite():
     p = fp.identity_params(50) + 2.0 * RNG.standard_normal((50, 6))
     q, changed = fp.eigenvalue_floor(p, 1e-5)
@@ -118,9 +100,9 @@ def test_eigenvalue_floor_keeps_fp_positive_definite():
 @pytest.mark.parametrize("optimizer", ["lbfgs", "adam", "gd"])
 def test_optimizers_lower_the_matching_loss(optimizer):
     mesh, fixed, material = soft_beam()
-    settings = OptimizeSettings(task="match", optimizer=optimizer, max_iter=15, refine=False,
-                                adam_lr=2e-3, gd_step=0.02)
-    res = optimize_rest_shape(mesh, material, fixed, settings)
+    settings = OptimizeSettings(task="match", method="fp", optimizer=optimizer, max_iter=15,
+                                refine=False, adam_lr=2e-3, gd_step=0.02)
+    res = optimize_rest_shape(mesh, material, holding(fixed), settings)
     losses = [h["loss"] for h in res.history]
     assert losses[-1] < 0.8 * losses[0]
     assert np.linalg.eigvalsh(fp.to_matrix(res.p)).min() >= settings.eig_floor * (1 - 1e-9)
@@ -132,8 +114,9 @@ def test_soft_cantilever_optimized_to_match_ends_straight():
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
     material = Material(E=5e5)
-    res = optimize_rest_shape(mesh, material, fixed, OptimizeSettings(task="match", max_iter=20))
+    res = optimize_rest_shape(mesh, material, holding(fixed), OptimizeSettings(task="match"))
     assert res.summary["initial_rms_m"] > 0.05
+    assert res.summary["optimize_status"] == "converged" and res.summary["fp_iterations"] == 0
     assert res.summary["verified_cold"]
     assert res.summary["final_max_m"] < 1e-6
     assert res.summary["min_rest_volume_ratio"] > 0.5
@@ -169,18 +152,19 @@ def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
 def test_optimize_falls_back_to_gauss_newton_when_inverse_statics_fails(monkeypatch):
     """An inverse-statics run that does not converge hands over to Gauss-Newton, whose rows
     follow in the history."""
-    from physcomp.inverse import driver
+    from physcomp.inverse import realize
 
     mesh = box_mesh(6, 1, 1, size=(0.3, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
-    real = driver.inverse_rest_positions
-    monkeypatch.setattr(driver, "inverse_rest_positions",
+    real = realize.inverse_rest_positions
+    monkeypatch.setattr(realize, "inverse_rest_positions",
                         lambda *a: real(*a[:-1], dataclasses.replace(a[-1], refine_max_iter=1)))
-    res = optimize_rest_shape(mesh, Material(E=5e5), fixed,
+    res = optimize_rest_shape(mesh, Material(E=5e5), holding(fixed),
                               OptimizeSettings(task="match", max_iter=0, refine_rms_tol=1e-10))
     methods = [h["method"] for h in res.refine_history]
     assert methods[0] == "inverse" and methods[-1] == "gauss-newton"
     assert res.summary["final_max_m"] < 1e-6
+    assert res.summary["method"] == "gauss-newton" and res.summary["optimize_status"] == "converged"
 
 
 def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
@@ -211,25 +195,26 @@ def test_an_fp_with_an_unstable_equilibrium_is_rejected(monkeypatch):
 
 
 def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
-    """Task both: when the refined (exactly matching) static shape would not stand but the Fp
-    stage's does, the Fp stage's rest shape is kept, and the summary says why."""
-    from physcomp.inverse import driver
+    """Method fp, task both: when the refined (exactly matching) static shape would not stand
+    but the Fp stage's does, the Fp stage's rest shape is kept, and the summary says why."""
+    from physcomp.inverse import paper
+    from physcomp.inverse.standing import Verdict
 
     mesh, fixed, material = soft_beam()
     target = mesh.vertices
-    # Stand-in margins: the target itself "does not stand", any sagged shape does.
-    monkeypatch.setattr(driver, "margin",
-                        lambda problem, x, tol: -1.0 if np.abs(x - target).max() < 1e-6 else 1.0)
-    res = optimize_rest_shape(mesh, material, fixed, OptimizeSettings(task="both", max_iter=2))
+    # Stand-in verdicts: the target itself "does not stand", any sagged shape does.
+    monkeypatch.setattr(paper, "verdict_of", lambda stage, X, x: Verdict(
+        -1.0 if np.abs(x - target).max() < 1e-6 else 1.0, True, 0.0))
+    res = optimize_rest_shape(mesh, material, holding(fixed),
+                              OptimizeSettings(task="both", method="fp", max_iter=2))
     assert res.summary["refine"].startswith("refinement dropped")
-    np.testing.assert_array_equal(res.X_rest, res.X_fp_rest)
-    assert res.summary["stand_margin_m"] == 1.0
+    assert res.summary["method"] == "fp" and res.summary["final_rms_m"] > 1e-4
 
 
 def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
-    """Where the target is out of reach, a refinement ending farther from it than the Fp
-    stage's stress-free shape is not used."""
-    from physcomp.inverse import driver
+    """Method fp: where the target is out of reach, a refinement ending farther from it than
+    the Fp stage's stress-free shape is not used."""
+    from physcomp.inverse import realize
     from physcomp.inverse.rest_shape import RefineResult
 
     mesh, fixed, material = soft_beam()
@@ -238,11 +223,12 @@ def test_a_refinement_that_does_not_get_closer_is_dropped(monkeypatch):
         return RefineResult(X + 0.01, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
                             "no refinement step lowered the error")
 
-    monkeypatch.setattr(driver, "refine_rest_positions", worse)
-    res = optimize_rest_shape(mesh, material, fixed,
-                              OptimizeSettings(task="match", max_iter=2, refine_method="gauss-newton"))
+    monkeypatch.setattr(realize, "refine_rest_positions", worse)
+    settings = OptimizeSettings(task="match", method="fp", max_iter=2, refine_method="gauss-newton",
+                                verify_cold=False)
+    res = optimize_rest_shape(mesh, material, holding(fixed), settings)
     assert "did not get closer" in res.summary["refine"]
-    np.testing.assert_array_equal(res.X_rest, res.X_fp_rest)
+    assert res.summary["method"] == "fp"
     assert res.summary["final_rms_m"] < 1.0
 
 
@@ -253,39 +239,40 @@ def leaning_column():
     return mesh.with_vertices(V)
 
 
-def test_stand_task_makes_a_leaning_column_standable():
+def test_fp_method_makes_a_leaning_column_standable():
+    """Method fp (the paper's), task stand: the standing penalty moves the centre of mass
+    inside the support polygon."""
     from physcomp.metrics.standability import stand_margin, support_polygon
 
     mesh = leaning_column()
     fixed = mesh.vertices[:, 2] < 1e-9
-    res = optimize_rest_shape(mesh, Material(E=1e8), fixed, OptimizeSettings(task="stand", max_iter=50))
+    res = optimize_rest_shape(mesh, Material(E=1e8), holding(fixed),
+                              OptimizeSettings(task="stand", method="fp", max_iter=50))
     margins = [h["stand_margin_m"] for h in res.history]
     assert margins[0] < 0 < margins[-1]
-    assert margins[-1] > margins[0]
     masses = StaticProblem.create(mesh.with_vertices(res.X_rest), Material(E=1e8), fixed).masses
     com = masses @ res.x_static / masses.sum()
     assert stand_margin(com[:2], support_polygon(res.x_static, 1e-3)) > 0
+    assert res.summary["optimize_status"] == "converged"
 
 
-def test_switching_the_standing_term_builds_a_new_objective_and_optimizer(monkeypatch):
-    """Task both: the standing term is on until the shape stands with the safe margin, and
-    each switch starts a new objective with fixed terms and an optimizer without the old
-    one's memory (no curvature pairs from another function)."""
-    from physcomp.inverse import driver
+def test_the_standing_penalty_keeps_one_optimizer(monkeypatch):
+    """Method fp, task both: the standing term is a penalty that vanishes once the shape
+    stands safely, so the objective never changes and the optimizer is built once (no
+    restart per switch: the term used to be switched on and off, and chattered)."""
+    from physcomp.inverse import fp_stage
 
     built = []
-    real = driver.make_optimizer
-    monkeypatch.setattr(driver, "make_optimizer",
-                        lambda settings, objective, project, p: built.append(objective.stand)
+    real = fp_stage.make_optimizer
+    monkeypatch.setattr(fp_stage, "make_optimizer",
+                        lambda settings, objective, project, p: built.append(objective)
                         or real(settings, objective, project, p))
     mesh = leaning_column()
-    res = optimize_rest_shape(mesh, Material(E=1e8), mesh.vertices[:, 2] < 1e-9,
-                              OptimizeSettings(task="both", max_iter=6, refine=False))
-    safe = built[0].safe_margin
-    on = [h["stand_margin_m"] < safe for h in res.history]
-    switches = sum(a != b for a, b in zip(on, on[1:]))
-    assert switches >= 1 and len(built) == 1 + switches
-    assert [b is not None for b in built] == [True] + [o for a, o in zip(on, on[1:]) if a != o]
+    res = optimize_rest_shape(mesh, Material(E=1e8), holding(mesh.vertices[:, 2] < 1e-9),
+                              OptimizeSettings(task="both", method="fp", max_iter=6, refine=False))
+    margins = [h["stand_margin_m"] for h in res.history]
+    assert margins[-1] > margins[0]
+    assert len(built) == 1 + res.summary["fp_restarts"]
 
 
 def test_optimize_command_outputs_and_resimulation(tmp_path):
@@ -315,3 +302,65 @@ def test_optimize_command_outputs_and_resimulation(tmp_path):
     assert np.abs(again - static).max() < 1e-7
     header = (out / "history.csv").read_text().splitlines()[0].split(",")
     assert header[:4] == ["phase", "method", "iteration", "loss"] and "grad_norm" in header and "wall_s" in header
+
+
+def test_optimize_status_budget_stalled_dropped(monkeypatch):
+    """A search that runs out of iterations says 'budget'; one whose steps stop lowering the
+    error says 'stalled'; one that ends farther from the target than the baseline is dropped
+    for the baseline ('dropped')."""
+    from physcomp.inverse import realize
+    from physcomp.inverse.rest_shape import RefineResult
+
+    mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
+    scene = holding(mesh.vertices[:, 0] < 1e-9)
+    material = Material(E=5e5)
+    tight = OptimizeSettings(task="match", max_iter=0, refine_max_iter=1)
+    s = optimize_rest_shape(mesh, material, scene, tight).summary
+    assert s["optimize_status"] == "budget" and s["final_rms_m"] < s["initial_rms_m"]
+    assert "iteration budget" in s["optimize_reason"]
+
+    real = realize.refine_rest_positions
+
+    def stuck(*args):
+        r = real(*args)
+        return dataclasses.replace(r, message="no refinement step lowered the error")
+
+    monkeypatch.setattr(realize, "refine_rest_positions", stuck)
+    s = optimize_rest_shape(mesh, material, scene, tight).summary
+    assert s["optimize_status"] == "stalled"
+
+    def astray(solver, problem, target, X, x, settings):
+        return RefineResult(X, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
+                            "no refinement step lowered the error")
+
+    monkeypatch.setattr(realize, "refine_rest_positions", astray)
+    monkeypatch.setattr(realize, "verify_rest", lambda stage, X, warm: (warm, None))
+    res = optimize_rest_shape(mesh, material, scene, tight)
+    assert res.summary["optimize_status"] == "dropped" and res.summary["method"] == "baseline"
+    np.testing.assert_array_equal(res.X_rest, mesh.vertices)
+
+
+def test_a_stalled_line_search_restarts_with_shorter_steps():
+    """An objective that fails (its static solve, say) for any step longer than 2e-7: L-BFGS
+    from its first step of 3e-2 finds no decrease within its 12 halvings (down to 1.5e-5),
+    and neither does the first restart (3e-3, down to 1.5e-6); the second (3e-4) does."""
+    from physcomp.inverse.fp_stage import FpTask, _Stepper
+
+    start = fp.identity_params(3)                # Fp = I: the eigenvalue floor leaves it
+    target = start + 0.5
+
+    def objective(p):
+        d = p - target
+        if np.abs(p - start).max() > 2e-7:
+            return np.inf, np.zeros_like(p)
+        return float(np.sum(d * d)), 2 * d
+
+    settings = OptimizeSettings(lbfgs_restarts=2)
+    task = FpTask(None, None, None, None, settings, np.inf, 1e-3)
+    stepper = _Stepper(task, objective, start)
+    step = stepper.next(start)
+    assert step is not None and stepper.restarts == 2
+    assert np.abs(step.p - start).max() <= 2e-7 and step.J < objective(start)[0]
+    none = _Stepper(task.__class__(None, None, None, None, OptimizeSettings(lbfgs_restarts=0),
+                                   np.inf, 1e-3), objective, start)
+    assert none.next(start) is None and none.restarts == 0

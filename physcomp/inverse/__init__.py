@@ -9,13 +9,21 @@
 - :mod:`.objective`: the Fp objective J(p) (equilibrium solve + adjoint gradient), with
   fixed terms.
 - :mod:`.optimizers`: gradient descent (the reference's), Adam, and L-BFGS, as generators.
+- :mod:`.fp_stage`: the Fp loop (stopping rules, restarts of a stalled line search) and the
+  rest shape of an Fp; :mod:`.paper`: method fp, the paper's optimization then refinement.
 - :mod:`.rest_shape`: the rest shape recovered from Fp and the refinement over rest positions
   (inverse statics, Gauss-Newton) that closes the gap left by an incompatible Fp.
-- :mod:`.settings`: :class:`OptimizeSettings`.
-- :mod:`.driver`: :func:`optimize_rest_shape`, the whole stage.
+- :mod:`.scene_rule`: the scene built on a rest shape as the evaluate stage builds it.
+- :mod:`.levers`, :mod:`.standing`: deformations that make a shape stand, and the search for
+  the nearest one that does by both verdicts (support polygon, rigid-body test).
+- :mod:`.realize`: a goal shape's rest shape (inverse statics, fallbacks) and its verification.
+- :mod:`.material_rule`: the per-shape choice of E (the softest candidate that holds).
+- :mod:`.settings`: :class:`OptimizeSettings`, :class:`StandSettings`.
+- :mod:`.driver`: :func:`optimize_rest_shape`, the whole stage; :mod:`.outcome`,
+  :mod:`.summary`: what it chose and its summary.
 """
 
 from physcomp.inverse.driver import OptimizeResult, optimize_rest_shape
-from physcomp.inverse.settings import OptimizeSettings
+from physcomp.inverse.settings import OptimizeSettings, StandSettings
 
-__all__ = ["OptimizeResult", "OptimizeSettings", "optimize_rest_shape"]
+__all__ = ["OptimizeResult", "OptimizeSettings", "StandSettings", "optimize_rest_shape"]

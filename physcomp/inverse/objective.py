@@ -2,10 +2,10 @@
 
 Every evaluation solves the static equilibrium under the plastic field p exactly (warm-started
 from the last converged one: :class:`FpEquilibria`) and gets the gradient from one adjoint
-solve (:mod:`physcomp.inverse.adjoint`).  An :class:`FpObjective` has fixed terms: which ones
-are on is decided when it is built, so an optimizer's curvature pairs and line-search
-reference always belong to one function; the driver builds a new objective (and a new
-optimizer) when the standing term is switched on or off.
+solve (:mod:`physcomp.inverse.adjoint`).  An :class:`FpObjective` has fixed terms, decided
+when it is built; the standing term is an exterior penalty that vanishes once the shape stands
+with the safe margin (:func:`physcomp.inverse.losses.stand_loss`), so an optimizer's curvature
+pairs and line-search reference always belong to one function.
 """
 
 from __future__ import annotations
@@ -60,6 +60,14 @@ class FpEquilibria:
         self.failed = 0
         self._last: FpState | None = None
 
+    def seed(self, p: np.ndarray, result: StaticResult) -> None:
+        """Remember ``result`` as the equilibrium under p (Z, 6) (solved elsewhere, e.g. the
+        baseline solve for Fp = I), so that asking for p costs nothing."""
+        if result.converged:
+            self.x = result.x
+        problem = self.base.with_rest(rest_data(fp.to_matrix(p) @ self.Dm))
+        self._last = FpState(p.copy(), problem, result)
+
     def at(self, p: np.ndarray) -> FpState:
         """The static equilibrium under p (Z, 6)."""
         if self._last is not None and np.array_equal(self._last.p, p):
@@ -99,8 +107,8 @@ def fp_terms(state: FpState, target: np.ndarray, stand: losses.StandTarget | Non
 class FpObjective:
     """J(p) with its gradient (Z, 6), for the optimizers (``evaluate(p) -> (J, g)``).
 
-    The matching term is on for the tasks match and both; the standing term is on when
-    ``stand`` (its target) is given.  A failed evaluation (the static solve does not converge,
+    The matching term is on for the tasks match and both; the standing penalty when ``stand``
+    (its target) is given.  A failed evaluation (the static solve does not converge,
     or its equilibrium is unstable) returns (inf, 0), so the optimizer shortens its step.
     """
 

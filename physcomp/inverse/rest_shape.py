@@ -45,6 +45,10 @@ def rest_from_fp(solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarra
     return solver.solve(problem, X_init, with_gravity=False)
 
 
+ITERATION_BUDGET = "iteration budget reached"
+"""The message of a refinement that stopped on its iteration budget."""
+
+
 @dataclass(frozen=True, eq=False)
 class RefineResult:
     """Outcome of the rest-position refinement."""
@@ -58,6 +62,11 @@ class RefineResult:
     """Accepted steps (the history has one row more: the start)."""
     history: list = field(default_factory=list)
     message: str = ""
+
+    @property
+    def out_of_iterations(self) -> bool:
+        """It stopped on its iteration budget, not for want of a step that helps."""
+        return not self.converged and self.message.endswith(ITERATION_BUDGET)
 
 
 def rms(a: np.ndarray, b: np.ndarray) -> float:
@@ -125,7 +134,7 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
         return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces")
     (g, r, current), X = start, X.copy()
     history = [_row(t0, iteration=0, gap_m=g)]
-    message = "iteration budget reached"
+    message = ITERATION_BUDGET
     for it in range(1, settings.refine_max_iter + 1):
         if g <= settings.refine_rms_tol:
             break
@@ -136,7 +145,7 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
             break
         t, X, (g, r, current) = step
         history.append(_row(t0, iteration=it, gap_m=g, step=t))
-    res = solver.solve(current, target, tol=settings.refine_solve_tol)
+    res = _confirm(solver, current, target, settings)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
     converged = res.converged and err <= settings.refine_rms_tol
@@ -146,6 +155,21 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
                    f"it ends {err:.3g} m RMS away" if res.converged else
                    f"static solve failed: {res.message}")
     return RefineResult(X, res.x, converged, len(history) - 1, history, message)
+
+
+def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
+             settings: OptimizeSettings) -> StaticResult:
+    """The static solve from the target that confirms it is a stable equilibrium: to
+    ``refine_solve_tol`` in at most ``confirm_newton_cap`` iterations; a solve whose residual
+    stalls at its round-off floor above that tolerance but below the solver's own counts as
+    converged where the equilibrium is stable (its exact matrix factors)."""
+    res = solver.solve(problem, target, tol=settings.refine_solve_tol,
+                       max_iter=settings.confirm_newton_cap)
+    if (not res.converged and res.rel_residual <= solver.settings.tol
+            and solver.is_stable(problem, res.x)):
+        res = dataclasses.replace(res, converged=True, message=f"converged to the round-off "
+                                  f"floor (relative residual {res.rel_residual:.2g})")
+    return res
 
 
 def _closer(solver, problem, target, x, below, tol, X_try, t):
@@ -176,7 +200,7 @@ def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: 
         return RefineResult(X, res.x, False, 0, [], f"static solve of the start failed: {res.message}")
     x, err = res.x, rms(res.x, target)
     history = [_row(t0, iteration=0, rms_m=err, newton_iterations=res.iterations)]
-    message = "iteration budget reached"
+    message = ITERATION_BUDGET
     for it in range(1, settings.refine_max_iter + 1):
         if err <= settings.refine_rms_tol:
             break

@@ -1,9 +1,66 @@
-"""Settings of the optimize stage (SPEC section 3): one frozen dataclass."""
+"""Settings of the optimize stage (SPEC section 3): :class:`OptimizeSettings`, with the standing
+search's :class:`StandSettings` as its section ``stand``."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+from physcomp.metrics.rigid import RigidSettings
+
+
+@dataclass(frozen=True)
+class StandSettings:
+    """The nearest standing shape (tasks both and stand: physcomp.inverse.standing). Lengths
+    relative to the shape's size (the longest side of its bounding box, size_m)."""
+
+    safe_margin: float = 0.02
+    """Safe margin of the centre of mass inside the support polygon, as a fraction of the
+    size [-] (1 mm at 5 cm): a verdict that mesh noise cannot flip."""
+    max_change: float = 0.05
+    """Allowed change of the shape to make it stand: RMS vertex distance from the target, as
+    a fraction of the size [-]; beyond it the shape 'cannot stand'."""
+    levers: tuple[str, ...] = ("feet", "squash", "lean", "squash+lean")
+    """Lever families tried when the target does not stand (physcomp.inverse.levers): lower
+    the feet, squash-flatten the sole, lean by a uniform horizontal body force; a band lever
+    followed by the lean ('squash+lean', 'feet+lean') is tried only where no single lever
+    stands within the allowed change."""
+    heights: tuple[float, ...] = (0.02, 0.04, 0.06, 0.08, 0.1)
+    """Band heights h of the feet and squash levers, as fractions of the size [-], tried from
+    the smallest up."""
+    feet_zone: float = 3.0
+    """Feet: vertices above zmin + feet_zone h stay where they are; the zone below is solved
+    elastically [-]."""
+    squash_zone: float = 2.0
+    """Squash: vertices above zmin + squash_zone h stay where they are [-]."""
+    squash_gaps: tuple[float, ...] = (0.1, 0.5)
+    """Squash: thickness of the flattened band, as a fraction of the support tolerance
+    (scene.contact_tol) [-], the next tried where a tet inverts; below 1 every vertex of the
+    band touches the ground, and the thinner the flatter the sole the rigid-body test rests
+    on (a sole sloping by the band's thickness over its width tips a 5 cm shape over)."""
+    lean_aim: float = 1.25
+    """Lean: the centre of mass is moved to this multiple of the safe margin inside [-] (the
+    rest shape's masses differ slightly from the candidate's)."""
+    lean_tol: float = 0.1
+    """Lean: stop when the centre of mass is this fraction of the safe margin from the aim [-]."""
+    lean_max_iter: int = 8
+    """Lean: iterations (static solves) of the root finding on the acceleration."""
+    rigid: RigidSettings = field(default_factory=RigidSettings)
+    """The rigid-body standing test of the candidates; keep it equal to evaluate.rigid, so
+    that the optimized shape is judged as the evaluate stage will judge it."""
+
+    def __post_init__(self):
+        if not (self.safe_margin >= 0 and self.max_change >= 0):
+            raise ValueError("stand: safe_margin and max_change must be >= 0")
+        known = {"feet", "squash", "lean", "feet+lean", "squash+lean"}
+        unknown = set(self.levers) - known
+        if unknown:
+            raise ValueError(f"stand: unknown lever(s) {', '.join(sorted(unknown))} "
+                             f"(known: {', '.join(sorted(known))})")
+        if not all(h > 0 for h in self.heights):
+            raise ValueError("stand: heights must be > 0")
+        if not self.squash_gaps or not all(0 < g for g in self.squash_gaps):
+            raise ValueError("stand: squash_gaps must be > 0 (at least one)")
 
 
 @dataclass(frozen=True)
@@ -11,13 +68,37 @@ class OptimizeSettings:
     """Rest-shape optimization settings (SPEC section 3; reference values noted)."""
 
     task: Literal["match", "stand", "both"] = "both"
-    """match: static shape = target; stand: centre of mass over the support; both: weighted sum."""
+    """match: the rest shape whose static shape is the target; both: the same for the shape
+    nearest the target that stands with the safe margin (the target itself where it does);
+    stand: the rest shape nearest the target whose static shape stands, sag allowed."""
+    method: Literal["inverse", "fp"] = "inverse"
+    """inverse: the goal shape (the target, or its nearest standing deformation) and inverse
+    statics for its rest shape, the Fp optimization only where that does not converge; fp:
+    the paper's Fp optimization with the standing penalty, then the refinement."""
     optimizer: Literal["lbfgs", "adam", "gd"] = "lbfgs"
     """Fp optimizer: L-BFGS (fewest equilibrium solves), Adam, or plain gradient steps (reference)."""
     max_iter: int = 100
     """Fp iteration budget (reference: 2000 for matching, 1000 for standing)."""
     max_seconds: float = 600.0
-    """Wall-time budget of the Fp stage [s]."""
+    """Wall-time budget of the whole stage for one shape [s]: the standing candidates and the
+    Fp iterations stop when it is spent (optimize_status 'budget')."""
+    lbfgs_restarts: int = 2
+    """Restarts of an optimizer whose line search found no decrease (from the last iterate,
+    ten times shorter steps each) before the Fp stage stops as stalled."""
+    solve_baseline: bool = True
+    """Solve the baseline (the initial shape taken as the rest shape) for the summary's
+    'before' figures also where the task does not need it (matching that converges without
+    the Fp stage); false saves one forward solve."""
+    scene_rounds: int = 3
+    """Inverse statics is solved again (at most this many times in all) while the scene built
+    on its rest shape (attachment band, ground contact: as the evaluate stage builds it) is not
+    the one it was solved with."""
+    verify_rms_tol: float = 1.0e-5
+    """The verified static shape counts as the goal when it lies within this fraction of the
+    size (RMS) of it [-] (5e-7 m at 5 cm): the scene built on the rest shape may hold a vertex
+    at the attachment band's edge where the rest shape has it, a few micrometres off the goal."""
+    stand: StandSettings = field(default_factory=StandSettings)
+    """The nearest standing shape: safe margin, allowed change, levers (tasks both, stand)."""
     gd_step: float = 0.2
     """Gradient-descent step on Fp (the reference's value)."""
     adam_lr: float = 1.0e-3
@@ -59,11 +140,9 @@ class OptimizeSettings:
     """Lower bound of the Fp eigenvalues after every update (reference: 1e-5)."""
     move_tol: float = 1.0e-7
     """Stop when no static vertex moves more than this between iterations [m] (reference)."""
-    stand_safety: float = 0.5
-    """The standing term is active until the margin reaches this fraction of the support
-    polygon centroid's margin [-] (the support polygon takes the scene's contact_tol)."""
     refine: bool = True
-    """Refine the rest positions after the Fp stage (match task, or both once standing)."""
+    """Refine the rest positions after the Fp stage (method fp: match task, or both once
+    standing); method inverse always solves for the rest positions."""
     refine_method: Literal["inverse", "gauss-newton"] = "inverse"
     """Refinement: Newton on the rest positions with the target as the equilibrium (inverse
     statics; Gauss-Newton takes over from its result when it does not converge), or only
@@ -79,6 +158,9 @@ class OptimizeSettings:
     refine_solve_tol: float = 1.0e-9
     """Relative residual tolerance of the refinement's static solves (tighter than the
     solver's, so the equilibrium error stays below the RMS being driven down) [-]."""
+    confirm_newton_cap: int = 10
+    """Newton iterations of the static solve from the target that confirms the equilibrium
+    inverse statics found (from there it needs 1-3)."""
     verify_cold: bool = True
     """Judge the result by a cold static solve of the final rest shape taken stress-free
     (started from the rest shape itself, as `physcomp simulate rest.vtu` does) rather than

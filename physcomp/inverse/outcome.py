@@ -1,0 +1,67 @@
+"""What the optimize stage chose and the baseline it compares with."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from physcomp.errors import NotConvergedError
+from physcomp.fem.static import StaticResult
+from physcomp.inverse.realize import Realized, Stage
+from physcomp.inverse.standing import Candidate, StandingChoice, Verdict, verdict
+from physcomp.metrics.standability import tet_masses
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """The chosen result and why: what :func:`physcomp.inverse.summary.summarize` reports."""
+
+    final: Realized
+    status: str
+    reason: str
+    chosen: Candidate | None = None
+    """The lever candidate realized (standing tasks)."""
+    search: StandingChoice | None = None
+    attempts: list = field(default_factory=list)
+    """One line per candidate realized and rejected."""
+
+
+class Baseline:
+    """The baseline: X_init taken as the rest shape, solved (once, when first asked) under the
+    scene built on it, as the evaluate stage solves it."""
+
+    def __init__(self, stage: Stage, given: StaticResult | None):
+        self.stage = stage
+        self.result = given
+
+    def get(self) -> StaticResult:
+        if self.result is None:
+            t = time.perf_counter()
+            X = self.stage.mesh.vertices
+            problem = self.stage.rule.problem(X)
+            self.result = self.stage.rule.solver(problem).solve(problem, X)
+            self.stage.clock("baseline", t)
+        if not self.result.converged:
+            raise NotConvergedError(f"the baseline static solve did not converge "
+                                    f"({self.result.message}); the material may be too soft to "
+                                    "hold the shape's own weight")
+        return self.result
+
+    def realized(self) -> Realized:
+        x = self.get().x
+        return Realized(x, self.stage.mesh.vertices, x, True, "baseline",
+                        "the initial shape, unchanged", self.result)
+
+    def verdict(self) -> Verdict:
+        return verdict_of(self.stage, self.stage.mesh.vertices, self.get().x)
+
+
+def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
+    """Both standing verdicts of the static shape x of the rest shape X (its masses)."""
+    masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
+    return verdict(x, stage.mesh.tets, masses, stage.settings.stand, stage.scene.contact_tol,
+                   stage.scene.gravity)
+
+

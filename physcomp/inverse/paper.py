@@ -1,0 +1,89 @@
+"""Method ``fp``: the paper's optimization of the plastic field, then the refinement.
+
+The Fp stage (:mod:`physcomp.inverse.fp_stage`) minimizes the matching loss (tasks match,
+both) plus the standing penalty (tasks stand, both; support polygon of the baseline's static
+shape, the safe margin of the settings) from Fp = I, warm-started with the baseline solve.
+Its rest shape is solved without gravity.  The refinement over rest positions (inverse
+statics with the scene built on the rest shape, as in method inverse) follows for the task
+match, and for both where the Fp stage's shape stands with the safe margin; it is dropped
+where it would topple what the Fp stage made stand, or end farther from the target.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from physcomp.errors import NotConvergedError
+from physcomp.inverse.outcome import Baseline, Outcome, verdict_of
+from physcomp.inverse.fp_stage import FpTask, fp_optimize, fp_rest
+from physcomp.inverse.losses import stand_target
+from physcomp.inverse.realize import Realized, Stage, refine, verify_rest
+from physcomp.inverse.rest_shape import rms
+
+
+def optimize(stage: Stage, base: Baseline, progress) -> Outcome:
+    """The Fp stage, its rest shape, the refinement where it applies, and the choice."""
+    s, T = stage.settings, stage.target
+    b = base.get()
+    stand = None
+    if s.task != "match":
+        stand = stand_target(b.x, stage.scene.contact_tol, s.stand.safe_margin * stage.size)
+    problem = stage.rule.problem(stage.mesh.vertices)
+    task = FpTask(stage.rule.solver(problem), problem, T, stand, s, stage.deadline,
+                  stage.scene.contact_tol)
+    t = time.perf_counter()
+    out = fp_optimize(task, initial=b, progress=progress)
+    rest = fp_rest(task, out.state)
+    stage.clock("fp", t)
+    if not rest.valid:
+        raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
+                                f"inverting a tet ({rest.result.message}); lower the step")
+    X = rest.result.x
+    x, verify = verify_rest(stage, X, _stress_free(stage, X, out.state.result.x))
+    fp_result = Realized(T, X, x, rms(x, T) <= s.verify_rms_tol * stage.size, "fp", out.stop,
+                         verify, [], out)
+    v = verdict_of(stage, X, x)
+    refine = s.refine and (s.task == "match" or (s.task == "both" and v.stands(stand.safe_margin)))
+    chosen, note = fp_result, "not refined"
+    if refine:
+        chosen, note = _refined(stage, fp_result, v)
+    status = "converged" if (chosen.converged or out.status == "converged") else out.status
+    return Outcome(chosen, status, f"Fp stage: {out.stop}; refinement: {note}")
+
+
+def _stress_free(stage: Stage, X: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """The static shape of X taken stress-free, warm-started from ``start`` (N, 3)."""
+    problem = stage.rule.problem(X)
+    res = stage.rule.solver(problem).solve(problem, np.where(problem.fixed[:, None], X, start))
+    if not res.converged:
+        raise NotConvergedError(f"the Fp rest shape could not be taken stress-free ({res.message})")
+    return res.x
+
+
+def _refined(stage: Stage, fp_result: Realized, fp_verdict) -> tuple[Realized, str]:
+    """The refinement from the Fp rest shape, unless it ends farther from the target or
+    topples what the Fp stage made stand."""
+    T = stage.target
+    t = time.perf_counter()
+    ref, method, rounds = refine(stage, T, fp_result.X)
+    stage.clock("inverse", t)
+    if not ref.history:
+        return fp_result, f"failed: {ref.message}"
+    x, verify = verify_rest(stage, ref.X, ref.x)
+    refined = Realized(T, ref.X, x, rms(x, T) <= stage.settings.verify_rms_tol * stage.size,
+                       method, ref.message, verify, ref.history, fp_result.fp, rounds,
+                       ref.iterations if method == "inverse statics" else 0)
+    dropped = None
+    if rms(x, T) > rms(fp_result.x, T):
+        dropped = f"refinement dropped: {ref.message}, and it did not get closer"
+    elif stage.settings.task == "both" and fp_verdict.stands(0.0):
+        v = verdict_of(stage, ref.X, x)
+        if not v.stands(0.0):
+            dropped = (f"refinement dropped: {ref.message}, but its static shape does not "
+                       f"stand (margin {v.margin:.3g} m)")
+    if dropped:
+        return dataclasses.replace(fp_result, message=dropped, history=ref.history), dropped
+    return refined, ref.message

@@ -1,0 +1,216 @@
+"""From a goal shape G (N, 3) to the rest shape whose stress-free static equilibrium is G.
+
+1. Inverse statics (:func:`physcomp.inverse.rest_shape.inverse_rest_positions`) from X = G,
+   under the scene built on the rest shape as the evaluate stage builds it
+   (:class:`~physcomp.inverse.scene_rule.SceneRule`); where the scene built on the result is
+   not the one it was solved with (the attachment band gained or lost a vertex), solved again
+   with that one, at most ``scene_rounds`` times.  Converges in 2-5 Newton steps where it does.
+2. Where it does not: Gauss-Newton steps through forward solves from its end, and then the
+   paper's Fp optimization towards G (:mod:`physcomp.inverse.fp_stage`) followed by the same
+   refinement from the Fp rest shape, within the stage's iteration and time budgets; the
+   closest of these is kept.
+3. Verification: the rest shape simulated stress-free from itself (cold), under the scene
+   built on it, as ``physcomp simulate rest.vtu`` and the evaluate stage do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from physcomp.errors import NotConvergedError
+from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene
+from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.inverse.fp_stage import FpOutcome, FpTask, fp_optimize, fp_rest
+from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
+                                         refine_rest_positions, rms, tag_history)
+from physcomp.inverse.scene_rule import SceneRule
+from physcomp.inverse.settings import OptimizeSettings
+from physcomp.mesh.tetmesh import TetMesh
+
+
+@dataclass(frozen=True, eq=False)
+class Stage:
+    """The inputs every step of the optimize stage reads, and its stopwatch."""
+
+    mesh: TetMesh
+    """The initial rest shape X_init (its vertices) and the connectivity."""
+    material: Material
+    scene: Scene
+    settings: OptimizeSettings
+    solver: SolverSettings
+    rule: SceneRule
+    target: np.ndarray
+    """The target T (N, 3) [m]."""
+    t0: float
+    timings: dict = field(default_factory=dict)
+    """Seconds spent per part ('baseline', 'levers', 'inverse', 'fp', 'verify')."""
+
+    @property
+    def size(self) -> float:
+        """Longest side of the target's bounding box [m]."""
+        return float(np.ptp(self.target, axis=0).max())
+
+    @property
+    def deadline(self) -> float:
+        return self.t0 + self.settings.max_seconds
+
+    def out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline
+
+    def clock(self, part: str, since: float) -> None:
+        """Add the time since ``since`` to ``part``."""
+        self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - since
+
+
+@dataclass(frozen=True, eq=False)
+class Realized:
+    """A rest shape for a goal, verified."""
+
+    goal: np.ndarray
+    """G (N, 3) [m]."""
+    X: np.ndarray
+    """The rest shape (N, 3) [m]."""
+    x: np.ndarray
+    """Its verified static shape (N, 3) [m]."""
+    converged: bool
+    """x lies within ``verify_rms_tol`` of the size of G (RMS)."""
+    method: str
+    """What found X: 'inverse statics', 'gauss-newton', 'fp', or 'baseline' (X = X_init)."""
+    message: str
+    """How the rest-shape search ended (one line)."""
+    verify: StaticResult | None = None
+    """The cold verification solve (None: not verified cold)."""
+    history: list = field(default_factory=list)
+    """The refinement's rows (with their method)."""
+    fp: FpOutcome | None = None
+    """The Fp stage, where it ran."""
+    scene_rounds: int = 0
+    inverse_iterations: int = 0
+    out_of_budget: bool = False
+    """It stopped short on an iteration or time budget (not for want of a step that helps)."""
+
+
+def realize(stage: Stage, goal: np.ndarray,
+            progress: Callable[[dict], None] | None = None) -> Realized:
+    """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring)."""
+    t = time.perf_counter()
+    ref, method, rounds = refine(stage, goal, goal.copy())
+    inverse_its = ref.iterations if method == "inverse statics" else 0
+    stage.clock("inverse", t)
+    fp = None
+    if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
+        fp_ref, fp = _fp_fallback(stage, goal, progress)
+        if fp_ref is not None and _closer(fp_ref, ref, goal):
+            ref, method = fp_ref, "fp"
+    if not ref.history:
+        raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
+    return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
+
+
+def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:
+    """Whether a's static shape is closer to the goal than b's (b without a history: none)."""
+    return not b.history or rms(a.x, goal) < rms(b.x, goal)
+
+
+def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult, str, int]:
+    """The rest positions for ``goal`` from X (N, 3): inverse statics with the scene built on
+    the rest shape, Gauss-Newton from its end where it does not converge (``refine_method``
+    gauss-newton: Gauss-Newton alone).  Returns (result, the method that ended it, rounds)."""
+    if stage.settings.refine_method == "gauss-newton":
+        problem = stage.rule.problem(X)
+        return _gauss_newton(stage, problem, goal, np.where(problem.fixed[:, None], goal, X)), \
+            "gauss-newton", 1
+    ref, problem, rounds = inverse_with_scene(stage, goal, X)
+    if ref.converged:
+        return ref, "inverse statics", rounds
+    gn = _gauss_newton(stage, problem, goal, ref.X, ref.x if _confirmed(ref) else None)
+    return RefineResult(gn.X, gn.x, gn.converged, gn.iterations, ref.history + gn.history,
+                        f"inverse statics: {ref.message}; gauss-newton: {gn.message}"), \
+        "gauss-newton", rounds
+
+
+def _confirmed(ref: RefineResult) -> bool:
+    """Whether inverse statics ended with a converged static solve (its x is usable)."""
+    return bool(ref.history) and ref.history[-1].get("rms_m", np.inf) < np.inf
+
+
+def inverse_with_scene(stage: Stage, goal: np.ndarray, X: np.ndarray):
+    """Inverse statics for ``goal`` from X (N, 3), with the scene built on the rest shape,
+    solved again while that scene changes: (RefineResult, the problem of its last round,
+    rounds).  The vertices the scene on X holds start on the goal (held vertices do not
+    move); one it holds only from a later round on stays where that round's X has it."""
+    s, rows = stage.settings, []
+    problem = stage.rule.problem(X)
+    X = np.where(problem.fixed[:, None], goal, X)
+    for rounds in range(1, s.scene_rounds + 1):
+        # After the first round a vertex that the scene on X newly holds stays where X has it
+        # (moved onto the goal it could leave the band again: a band edge between X and G),
+        # so the equilibrium sought has it there too.
+        problem = stage.rule.problem(X)
+        held = np.where(problem.fixed[:, None], X, goal)
+        ref = tag_history(inverse_rest_positions(stage.rule.solver(problem), problem, held, X, s),
+                          "inverse")
+        rows += ref.history
+        if not ref.converged or stage.rule.agrees(problem, ref.X, s.refine_rms_tol):
+            break
+        X = ref.X
+    return dataclasses.replace(ref, history=rows), problem, rounds
+
+
+def _gauss_newton(stage: Stage, problem, goal: np.ndarray, X: np.ndarray,
+                  x: np.ndarray | None = None) -> RefineResult:
+    """Gauss-Newton through forward solves from X (static shape x, default: solved from the
+    goal)."""
+    return tag_history(refine_rest_positions(stage.rule.solver(problem), problem, goal, X, x,
+                                             stage.settings), "gauss-newton")
+
+
+def _fp_fallback(stage: Stage, goal: np.ndarray, progress) -> tuple[RefineResult | None, FpOutcome]:
+    """The Fp stage towards the goal from X_init, then inverse statics (and Gauss-Newton)
+    from its rest shape: (that refinement, or None where the Fp rest shape is not valid;
+    the Fp outcome)."""
+    t = time.perf_counter()
+    problem = stage.rule.problem(stage.mesh.vertices)
+    task = FpTask(stage.rule.solver(problem), problem, goal, None,
+                  dataclasses.replace(stage.settings, task="match"), stage.deadline,
+                  stage.scene.contact_tol)
+    out = fp_optimize(task, progress=progress)
+    rest = fp_rest(task, out.state)
+    stage.clock("fp", t)
+    if not rest.valid:
+        return None, out
+    t = time.perf_counter()
+    ref, _, _ = refine(stage, goal, rest.result.x)
+    stage.clock("inverse", t)
+    return ref, out
+
+
+def _verified(stage: Stage, goal, ref: RefineResult, method: str, fp, rounds: int,
+              inverse_its: int) -> Realized:
+    x, verify = verify_rest(stage, ref.X, ref.x)
+    converged = rms(x, goal) <= stage.settings.verify_rms_tol * stage.size
+    budget = stage.out_of_time() or (fp.status == "budget" if fp is not None
+                                     else ref.out_of_iterations)
+    return Realized(goal, ref.X, x, converged, method, ref.message, verify, ref.history, fp,
+                    rounds, inverse_its, budget)
+
+
+def verify_rest(stage: Stage, X: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray, StaticResult | None]:
+    """(the static shape of X taken stress-free, the cold solve or None): the cold solve from
+    X under the scene built on X (``verify_cold``), else ``warm``, the refinement's own."""
+    if not stage.settings.verify_cold:
+        return warm, None
+    t = time.perf_counter()
+    problem = stage.rule.problem(X)
+    res = stage.rule.solver(problem).solve(problem, X)
+    stage.clock("verify", t)
+    if not res.converged:
+        raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
+                                f"converge ({res.message})")
+    return res.x, res

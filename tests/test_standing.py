@@ -1,0 +1,275 @@
+"""Standing by design: each lever on analytic shapes, the search, the statuses, the material rule."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene
+from physcomp.fem.static import SolverSettings
+from physcomp.inverse import OptimizeSettings, StandSettings, optimize_rest_shape
+from physcomp.inverse.losses import StandTarget, margin_gradient, stand_loss
+from physcomp.inverse.material_rule import choose_material
+from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest_standing
+from physcomp.mesh.tetmesh import TetMesh, box_mesh
+from physcomp.metrics.standability import standability, tet_masses
+
+SCENE = Scene(contact=True)          # the profiles' scene: attachment band and ground contact
+MATERIAL = Material(E=5e5, nu=0.45, rho=1000.0)
+
+
+def carve(mesh: TetMesh, keep) -> TetMesh:
+    """The tets of ``mesh`` whose centroid satisfies keep(c (Z, 3)) -> (Z,) bool, with the
+    unused vertices dropped."""
+    tets = mesh.tets[keep(mesh.vertices[mesh.tets].mean(axis=1))]
+    used, inverse = np.unique(tets, return_inverse=True)
+    return TetMesh(mesh.vertices[used], inverse.reshape(tets.shape))
+
+
+def leaning_column(shear: float = 0.3) -> TetMesh:
+    """A 1 x 1 x 5 cm column bent over by x += shear z^2 / 5 cm: its centre of mass lies
+    outside its 1 cm base.  (11 layers: no vertex on the attachment band's edge.)"""
+    mesh = box_mesh(2, 2, 11, size=(0.01, 0.01, 0.05))
+    V = mesh.vertices - np.array([0.005, 0.005, 0.0])
+    V[:, 0] += shear * V[:, 2] ** 2 / 0.05
+    return mesh.with_vertices(V)
+
+
+def table_with_a_short_leg() -> TetMesh:
+    """A 5 x 3 cm table top on four 4 mm legs, its top overhanging past the front right leg
+    (centre of mass towards it); that leg is 2 mm short."""
+    mesh = box_mesh(25, 15, 10, size=(0.05, 0.03, 0.02))
+
+    def keep(c):
+        legs = np.zeros(len(c), bool)
+        for x0 in (0.0, 0.03):
+            for y0 in (0.0, 0.026):
+                leg = (c[:, 0] > x0) & (c[:, 0] < x0 + 0.004) & (c[:, 1] > y0) & (c[:, 1] < y0 + 0.004)
+                if (x0, y0) == (0.03, 0.0):
+                    leg &= c[:, 2] > 0.002                    # the short one
+                legs |= leg
+        return (c[:, 2] > 0.016) | legs
+
+    return carve(mesh, keep)
+
+
+def cube_on_a_corner() -> TetMesh:
+    """A 3 cm cube turned so that its main diagonal is vertical: it touches the ground at one
+    corner only (a point support)."""
+    mesh = box_mesh(8, 8, 8, size=(0.03, 0.03, 0.03))
+    d = np.ones(3) / np.sqrt(3)
+    e1 = np.array([1.0, -1.0, 0.0]) / np.sqrt(2)
+    R = np.stack([e1, np.cross(d, e1), d])      # rows: new x, y, z axes
+    V = mesh.vertices @ R.T
+    return mesh.with_vertices(V - np.array([0.0, 0.0, V[:, 2].min()]))
+
+
+def context(mesh: TetMesh, levers, **stand) -> StandContext:
+    return StandContext(mesh, mesh.vertices, MATERIAL, SCENE,
+                        StandSettings(levers=levers, **stand), SolverSettings())
+
+
+def test_the_lean_makes_a_leaning_column_stand():
+    mesh = leaning_column()
+    ctx = context(mesh, ("lean",))
+    choice = nearest_standing(ctx)
+    none = choice.tried[0]
+    assert none.verdict.margin < 0 and not none.verdict.dynamic
+    assert choice.feasible and choice.feasible[0].deformation.lever == "lean"
+    best = choice.feasible[0]
+    assert best.verdict.margin >= ctx.safe and best.verdict.dynamic
+    # The lean moves the top, not the base, and inverts nothing.
+    base = mesh.vertices[:, 2] < 1e-9
+    np.testing.assert_allclose(best.deformation.shape[base], mesh.vertices[base])
+    assert TetMesh(best.deformation.shape, mesh.tets).volumes().min() > 0
+
+
+def test_lowering_the_feet_gives_the_short_leg_back_its_ground():
+    mesh = table_with_a_short_leg()
+    ctx = context(mesh, ("feet",))
+    choice = nearest_standing(ctx)
+    assert choice.tried[0].verdict.margin < 0
+    assert choice.feasible and choice.feasible[0].deformation.lever == "feet"
+    best = choice.feasible[0]
+    assert best.verdict.margin >= ctx.safe and best.verdict.dynamic
+    # All four legs touch the ground: a support of four corners.
+    poly = standability(best.deformation.shape, mesh.tets,
+                        tet_masses(best.deformation.shape, mesh.tets, 1000.0))["support_polygon"]
+    assert len(poly) >= 4
+
+
+def test_squashing_the_sole_stands_a_cube_on_its_corner():
+    mesh = cube_on_a_corner()
+    ctx = context(mesh, ("squash",))
+    choice = nearest_standing(ctx)
+    assert choice.tried[0].verdict.margin <= 0        # one contact point: no area
+    best = choice.feasible[0]
+    assert best.deformation.lever == "squash" and best.verdict.dynamic
+    assert best.verdict.margin >= ctx.safe
+    # Squashed within the band only; everything above zmin + squash_zone h stays.
+    h = best.deformation.height_m
+    above = mesh.vertices[:, 2] > ctx.settings.squash_zone * h
+    np.testing.assert_allclose(best.deformation.shape[above], mesh.vertices[above])
+
+
+def test_a_shape_that_cannot_stand_within_the_allowed_change_says_so():
+    mesh = leaning_column()
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=1e-4))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
+    s = res.summary
+    assert s["optimize_status"] == "cannot_stand"
+    assert s["optimize_reason"].startswith("cannot stand") and "exceeds the allowed" in s["optimize_reason"]
+    assert s["stand_margin_m"] < 0 and s["lever"] == ""
+    # The best matching result is returned: its static shape is the target.
+    assert s["change_rms_m"] == 0 and s["final_rms_m"] < 1e-7
+    assert s["final_rms_m"] < s["initial_rms_m"]
+
+
+def test_both_task_realizes_the_lever_and_the_evaluators_scene_confirms_it():
+    """Task both on the leaning column: the lean is chosen, its rest shape found by inverse
+    statics, and the cold stress-free solve of that rest shape (scene built on it) stands."""
+    from physcomp.fem.newton import solve_static
+    from physcomp.fem.scene import build_constraints
+
+    mesh = leaning_column()
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="both"))
+    s = res.summary
+    assert s["optimize_status"] == "converged" and s["lever"] == "lean"
+    assert s["standable"] and s["standable_dynamic"] and s["stand_margin_m"] >= s["safe_margin_m"]
+    assert s["goal_rms_m"] < 1e-8 and 0 < s["change_rms_m"] <= 0.05 * 0.05
+    rest = mesh.with_vertices(res.X_rest)
+    fixed, ground = build_constraints(rest, SCENE, MATERIAL.E)
+    again = solve_static(rest, MATERIAL, fixed, ground=ground)
+    assert np.abs(again.x - res.x_static).max() < 1e-9
+
+
+def test_a_vertex_on_the_band_edge_is_held_where_the_rest_shape_has_it():
+    """A column with a vertex layer exactly on the attachment band's edge (z = 5 mm): the rest
+    shape moves some of them into the band, where the evaluate stage holds them, so inverse
+    statics is solved again with them held there; the verified static shape then misses the
+    target only there, by micrometres."""
+    mesh = box_mesh(2, 2, 10, size=(0.01, 0.01, 0.05))
+    V = mesh.vertices.copy()
+    V[:, 0] += 0.3 * V[:, 2] ** 2 / 0.05
+    mesh = mesh.with_vertices(V)
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="match"))
+    s = res.summary
+    assert s["scene_rounds"] == 2 and s["optimize_status"] == "converged"
+    assert 0 < s["final_rms_m"] < 1e-6
+
+
+def test_a_target_that_stands_is_matched_unchanged():
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="both"))
+    s = res.summary
+    assert s["optimize_status"] == "converged" and s["lever"] == "none"
+    assert s["change_rms_m"] == 0 and s["final_rms_m"] < 1e-9
+    assert [c["lever"] for c in s["candidates"]] == ["none"]
+
+
+def test_the_stand_task_keeps_a_standing_baseline_as_it_is():
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="stand"))
+    assert res.summary["optimize_status"] == "converged" and res.summary["method"] == "baseline"
+    np.testing.assert_array_equal(res.X_rest, mesh.vertices)
+
+
+def test_the_baseline_is_kept_where_only_it_stands(monkeypatch):
+    """The target cannot stand, its sagged baseline does: ours is never worse than the
+    baseline, so the baseline is returned ('dropped')."""
+    from physcomp.inverse import outcome
+
+    mesh = leaning_column()
+    real = outcome.verdict
+
+    def only_the_baseline(x, tets, masses, settings, tol, gravity):
+        v = real(x, tets, masses, settings, tol, gravity)
+        sagged = np.abs(x - mesh.vertices).max() > 1e-7
+        return dataclasses.replace(v, margin=1.0 if sagged else -1.0, dynamic=sagged)
+
+    monkeypatch.setattr(outcome, "verdict", only_the_baseline)
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
+    assert res.summary["optimize_status"] == "dropped"
+    np.testing.assert_array_equal(res.X_rest, mesh.vertices)
+
+
+def test_nearest_inner_point_of_a_square():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    np.testing.assert_allclose(nearest_inner_point(np.array([0.5, 0.5]), square, 0.1), [0.5, 0.5])
+    np.testing.assert_allclose(nearest_inner_point(np.array([2.0, 0.5]), square, 0.1), [0.9, 0.5])
+    np.testing.assert_allclose(nearest_inner_point(np.array([2.0, 2.0]), square, 0.1), [0.9, 0.9])
+    assert nearest_inner_point(np.array([2.0, 2.0]), square, 0.6) is None
+    assert nearest_inner_point(np.array([2.0, 2.0]), square[:2], 0.0) is None
+
+
+@pytest.mark.parametrize("p", [[0.3, 0.45], [1.7, 0.4], [1.4, 1.6], [-0.2, -0.3]])
+def test_margin_gradient_by_finite_differences(p):
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    p = np.array(p)
+    m, g = margin_gradient(p, square)
+    h = 1e-7
+    fd = [(margin_gradient(p + h * e, square)[0] - margin_gradient(p - h * e, square)[0]) / (2 * h)
+          for e in np.eye(2)]
+    np.testing.assert_allclose(g, fd, atol=1e-6)
+
+
+def test_stand_penalty_derivatives_and_its_zero_inside():
+    """dL/dx and dL/dm of the one-sided standing penalty by central differences; zero once
+    the centre of mass is safely inside."""
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((10, 3))
+    tets = np.array([rng.permutation(10)[:4] for _ in range(7)])
+    m = rng.uniform(0.5, 2.0, 7)
+    poly = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]])   # the CoM lies outside
+    t = StandTarget(poly, safe_margin=0.2)
+    val, dx, dm = stand_loss(x, tets, m, t)
+    assert val > 0
+    h = 1e-7
+    for v in range(10):
+        for i in range(3):
+            e = np.zeros_like(x)
+            e[v, i] = h
+            fd = (stand_loss(x + e, tets, m, t)[0] - stand_loss(x - e, tets, m, t)[0]) / (2 * h)
+            assert np.isclose(dx[v, i], fd, atol=1e-8)
+    for k in range(7):
+        em = np.zeros_like(m)
+        em[k] = h
+        fd = (stand_loss(x, tets, m + em, t)[0] - stand_loss(x, tets, m - em, t)[0]) / (2 * h)
+        assert np.isclose(dm[k], fd, atol=1e-8)
+    com = (m @ x[tets].mean(axis=1)) / m.sum()
+    around = StandTarget(np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]]) + com[:2], 1.0)
+    val, dx, dm = stand_loss(x, tets, m, around)
+    assert val == 0.0 and not np.any(dx) and not np.any(dm)
+
+
+def soft_cantilever() -> TetMesh:
+    return box_mesh(10, 1, 1, size=(0.05, 0.005, 0.005))
+
+
+def test_material_rule_takes_the_softest_candidate_that_holds():
+    """A short block holds at 5e4: the softest candidate is taken, no other is tried."""
+    mesh = box_mesh(2, 2, 2, size=(0.02, 0.02, 0.02))
+    choice = choose_material(mesh, Scene(), candidates=[5e5, 5e4])
+    assert choice.held and choice.material.E == 5e4 and choice.rejected == ()
+    assert choice.baseline.converged and choice.sag_rms_m < 0.1 * 0.02
+    assert "softest of" in choice.reason
+
+
+def test_material_rule_rejects_a_candidate_that_collapses():
+    """A thin cantilever held at one end collapses at 1e4 (it sags far over 10 % of its
+    length) and holds at 5e8: the rule takes 5e8 and says why 1e4 was rejected."""
+    mesh = soft_cantilever()
+    scene = Scene(fix_below=None, fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))
+    choice = choose_material(mesh, scene, candidates=[1e4, 5e8])
+    assert choice.held and choice.material.E == 5e8
+    (E, why), = choice.rejected
+    assert E == 1e4 and ("collapses" in why or "did not converge" in why)
+    # The returned baseline solve is the one at the E taken.
+    assert np.sqrt(np.mean(np.sum((choice.baseline.x - mesh.vertices) ** 2, axis=1))) == \
+        pytest.approx(choice.sag_rms_m)
+    none = choose_material(mesh, scene, candidates=[1e4])
+    assert not none.held and none.material.E == 1e4 and "no candidate" in none.reason
