@@ -108,9 +108,9 @@ def acceptance(df: pd.DataFrame) -> list[str]:
     lines = [f"ours standable by both verdicts: {int(both.sum())} of {len(df)} "
              f"({100 * both.mean():.0f} %; target >= 90 %)",
              f"standable as baseline and not as ours: "
-             f"{', '.join(df.shape[base & ~both]) or 'none'}",
+             f"{', '.join(df['shape'][base & ~both]) or 'none'}",
              f"no standing change, ours image L1 > baseline's: "
-             f"{', '.join(df.shape[unchanged & (df.ours_l1 > df.base_l1)]) or 'none'}"]
+             f"{', '.join(df['shape'][unchanged & (df.ours_l1 > df.base_l1)]) or 'none'}"]
     for _, r in df[~both].iterrows():
         lines.append(f"does not stand: {r['shape']}: margin {r.ours_margin_mm:.2f} mm, "
                      f"rigid-body {'stands' if r.ours_dyn else 'topples'}: {r.reason}")

@@ -255,12 +255,12 @@ def test_material_rule_takes_the_softest_candidate_that_holds():
     mesh = box_mesh(2, 2, 2, size=(0.02, 0.02, 0.02))
     choice = choose_material(mesh, Scene(), candidates=[5e5, 5e4])
     assert choice.held and choice.material.E == 5e4 and choice.rejected == ()
-    assert choice.baseline.converged and choice.sag_rms_m < 0.1 * 0.02
+    assert choice.baseline.converged and choice.sag_rms_m < 0.15 * 0.02
     assert "softest of" in choice.reason
 
 
 def test_material_rule_rejects_a_candidate_that_collapses():
-    """A thin cantilever held at one end collapses at 1e4 (it sags far over 10 % of its
+    """A thin cantilever held at one end collapses at 1e4 (it sags far over 15 % of its
     length) and holds at 5e8: the rule takes 5e8 and says why 1e4 was rejected."""
     mesh = soft_cantilever()
     scene = Scene(fix_below=None, fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))

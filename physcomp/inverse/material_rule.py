@@ -4,7 +4,7 @@ whether the shape would become overly soft").
 Of a list of candidate Young's moduli, a shape takes the softest at which its baseline static
 solve (the shape itself as the rest shape, under the scene built on it, as the evaluate stage
 solves it) converges and does not collapse: its RMS displacement stays below
-``max_sag`` (10 %) of the size, the longest side of the bounding box.  Softer candidates are
+``max_sag`` (15 %) of the size, the longest side of the bounding box.  Softer candidates are
 tried first; every rejected one is listed with its reason, and the accepted one's baseline
 solve is returned, so that the stages after the rule need not solve it again.
 """
@@ -24,9 +24,12 @@ from physcomp.mesh.tetmesh import TetMesh
 DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
 """Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
 
-MAX_SAG = 0.1
+MAX_SAG = 0.15
 """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-for a candidate not to count as collapsing."""
+for a candidate not to count as collapsing.  The reference's own matching example (e547, at
+its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
+(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
+between 10 and 40 %."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,7 +68,8 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
         sag = _rms_move(res, mesh) if res.converged else float("inf")
         if res.converged and sag < max_sag * size:
             why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
-                   f"({100 * sag / size:.2g} % of the size)")
+                   f"({100 * sag / size:.2g} % of the size)"
+                   + "".join(f"; {e:.0e} rejected: {r}" for e, r in rejected))
             return MaterialChoice(material, True, why, tuple(rejected), res, sag)
         why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
                f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "

@@ -76,9 +76,15 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
 
 def _rest_step(problem: StaticProblem, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """dX (N, 3) solving N dX = rhs (free DOFs), N = d f_net/dX at positions x (sparse LU:
-    N is not symmetric)."""
+    N is not symmetric, but its pattern is, and its diagonal dominates: SuperLU's symmetric
+    mode, half the fill of its default, with the default where that finds no pivot)."""
     N = problem.assemble(rest_position_jacobian(problem, x)).tocsc()
-    return problem.scatter(spla.splu(N).solve(rhs))
+    try:
+        lu = spla.splu(N, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
+                       options={"SymmetricMode": True})
+    except RuntimeError:            # a zero pivot on the diagonal: pivot freely
+        lu = spla.splu(N)
+    return problem.scatter(lu.solve(rhs))
 
 
 def _halved_step(X, dX, tets, v_start, settings: OptimizeSettings, trial):

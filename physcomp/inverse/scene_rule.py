@@ -36,10 +36,19 @@ class SceneRule:
         self.settings = solver
         self._problems: dict[bytes, StaticProblem] = {}
         self._solvers: dict[bytes, NewtonSolver] = {}
+        self._last: tuple[np.ndarray, StaticProblem] | None = None
 
     def problem(self, X: np.ndarray) -> StaticProblem:
         """The static problem of the stress-free rest shape X (N, 3) [m] under the scene
-        built on X (fixed vertices held where a solve's start has them: at X)."""
+        built on X (fixed vertices held where a solve's start has them: at X).  The last one
+        is remembered: asking again for the same X costs nothing."""
+        if self._last is not None and np.array_equal(self._last[0], X):
+            return self._last[1]
+        problem = self._build(X)
+        self._last = (np.array(X, copy=True), problem)
+        return problem
+
+    def _build(self, X: np.ndarray) -> StaticProblem:
         rest = self.mesh.with_vertices(X)
         fixed, ground = build_constraints(rest, self.scene, self.material.E, "optimize")
         key = np.packbits(fixed).tobytes()
