@@ -15,11 +15,14 @@ profiles:
     solver:
       tol: 1.0e-5
     optimize:
-      max_iter: 10          # Fp iterations (the standing task needs them; matching alone is
-                            # served by the refinement: `--max-iter 0`)
+      max_iter: 10          # Fp iterations: only where inverse statics does not converge
+                            # (the fallback), or with method fp
       refine_max_iter: 8    # inverse-statics steps over the rest positions (e547: 4 to a
-                            # 2e-13 m gap), then as many Gauss-Newton steps if it fails
-      verify_cold: false    # the evaluate stage re-simulates the rest shape anyway
+                            # 2e-13 m gap; 2-5 on the shared meshes), then as many
+                            # Gauss-Newton steps if it fails
+      verify_cold: false    # the evaluate stage re-simulates the rest shape anyway; the
+                            # standing candidates are then judged on the static solve that
+                            # confirms inverse statics (from the goal shape)
     evaluate:
       image_size: 256
   paper:       # the paper's tolerances and image size; L-BFGS instead of 1000 gradient steps

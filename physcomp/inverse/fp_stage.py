@@ -84,8 +84,9 @@ def fp_optimize(task: FpTask, initial: StaticResult | None = None,
         equilibria.seed(p0, initial)
     state = equilibria.at(p0)
     if not state.result.converged:
-        raise NotConvergedError(f"the initial static solve did not converge ({state.result.message}); "
-                                "the material may be too soft to hold the shape's own weight")
+        raise NotConvergedError(f"the initial static solve did not converge "
+                                f"({state.result.message}); the material may be too soft to "
+                                "hold the shape's own weight")
     L = fp.element_laplacian(task.problem.mesh.tets)
     objective = FpObjective(equilibria, task.target, s, L, task.stand)
     J, g = objective(state.p)

@@ -58,8 +58,8 @@ def _nearest_boundary_point(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
         return poly[0]
     a, b = (poly[:1], poly[1:]) if len(poly) == 2 else (poly, np.roll(poly, -1, axis=0))
     ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300),
-                0.0, 1.0)
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / length2, 0.0, 1.0)
     closest = a + t[:, None] * ab
     return closest[np.argmin(np.linalg.norm(closest - p, axis=1))]
 

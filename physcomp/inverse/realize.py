@@ -201,7 +201,8 @@ def _verified(stage: Stage, goal, ref: RefineResult, method: str, fp, rounds: in
                     rounds, inverse_its, budget)
 
 
-def verify_rest(stage: Stage, X: np.ndarray, warm: np.ndarray) -> tuple[np.ndarray, StaticResult | None]:
+def verify_rest(stage: Stage, X: np.ndarray,
+                warm: np.ndarray) -> tuple[np.ndarray, StaticResult | None]:
     """(the static shape of X taken stress-free, the cold solve or None): the cold solve from
     X under the scene built on X (``verify_cold``), else ``warm``, the refinement's own."""
     if not stage.settings.verify_cold:

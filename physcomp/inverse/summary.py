@@ -53,6 +53,7 @@ def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict
         "min_rest_volume_ratio": float((signed_volumes(r.X, mesh.tets) / mesh.volumes()).min()),
         "verified_cold": r.verify is not None,
         "verify_newton_iterations": r.verify.iterations if r.verify is not None else None,
+        "newton_iterations": _newton_iterations(stage, baseline, r),
         "timings_s": dict(stage.timings),
         "wall_s": time.perf_counter() - stage.t0,
     }
@@ -77,6 +78,17 @@ def _standing(stage: Stage, out: Outcome) -> dict:
     }
 
 
+def _newton_iterations(stage: Stage, baseline: StaticResult | None, r) -> int:
+    """Newton iterations of the stage's static solves: the Fp equilibria, the refinement's,
+    the verification and the baseline where this stage solved it (not the lever search's)."""
+    n = sum(int(h.get("newton_iterations") or 0) for h in r.history)
+    n += r.fp.equilibria.newton_iterations if r.fp is not None else 0
+    n += r.verify.iterations if r.verify is not None and r.method != "baseline" else 0
+    if baseline is not None and "baseline" in stage.timings:
+        n += baseline.iterations
+    return n
+
+
 def _baseline(stage: Stage, baseline: StaticResult | None) -> dict:
     if baseline is None:
         return {"baseline_margin_m": None, "baseline_standable_dynamic": None}
@@ -94,7 +106,7 @@ def _fp(fp, T: np.ndarray) -> dict:
         "fp_restarts": fp.restarts if fp is not None else 0,
         "fp_status": fp.status if fp is not None else None,
         "equilibrium_solves": eq.solves if eq is not None else 0,
-        "newton_iterations": eq.newton_iterations if eq is not None else 0,
+        "fp_newton_iterations": eq.newton_iterations if eq is not None else 0,
         "failed_solves": eq.failed if eq is not None else 0,
         "fp_seconds": fp.seconds if fp is not None else 0.0,
         "fp_equilibrium_rms_m": rms(x_fp, T) if x_fp is not None else None,
