@@ -6,8 +6,10 @@ OUTDIR/rest.stl     the rest shape's boundary surface
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
                     estimate of it), equilibrium solves, Newton iterations, wall time
-OUTDIR/summary.json final losses, times, converged flags and the ``provenance`` (settings,
-                    input digests, versions, host: pipelines.provenance)
+OUTDIR/summary.json optimize_status and its reason, the lever and change, both standing
+                    verdicts of target, baseline and result, losses, times
+                    (physcomp.inverse.summary) and the ``provenance`` (settings, input
+                    digests, versions, host: pipelines.provenance)
 summary.json is written last: its presence marks a complete result.
 """
 
@@ -25,6 +27,7 @@ from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.material_rule import MaterialChoice
 from physcomp.mesh.io import ensure_folder, read_tetmesh, write_surface, write_text, write_vtu
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
@@ -47,9 +50,15 @@ def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:
 def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Material = Material(),
                   scene: Scene = Scene(), settings: OptimizeSettings = OptimizeSettings(),
                   solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
+                  material_choice: MaterialChoice | None = None,
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
-    names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary."""
+    names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary.
+
+    ``material_choice``: the material rule's choice for this mesh and scene
+    (:func:`physcomp.inverse.material_rule.choose_material`); its material replaces
+    ``material``, its baseline solve is reused, and the summary records ``E_reason`` and
+    ``E_held``."""
     outdir = ensure_folder(outdir)
     check_solver(solver)
     mesh = read_tetmesh(tet_path)
@@ -60,8 +69,11 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
+    baseline = None
+    if material_choice is not None:
+        material, baseline = material_choice.material, material_choice.baseline
     result = optimize_rest_shape(mesh, material, scene, settings, solver, target=target,
-                                 progress=progress)
+                                 baseline=baseline, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     write_vtu(outdir / "rest.vtu", rest)
@@ -79,6 +91,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
         "n_fixed": int(fixed_mask(rest, scene, str(tet_path)).sum()),
+        **({"E_reason": material_choice.reason, "E_held": material_choice.held}
+           if material_choice is not None else {}),
         "provenance": provenance({"material": material, "scene": scene, "optimize": settings,
                                   "solver": solver}, {"input": tet_path, "target": target_path}),
     }

@@ -364,3 +364,36 @@ def test_a_stalled_line_search_restarts_with_shorter_steps():
     none = _Stepper(task.__class__(None, None, None, None, OptimizeSettings(lbfgs_restarts=0),
                                    np.inf, 1e-3), objective, start)
     assert none.next(start) is None and none.restarts == 0
+
+
+def test_the_fp_stage_takes_over_where_the_refinement_falls_short():
+    """Method inverse: where inverse statics and Gauss-Newton run out of steps, the Fp stage
+    runs towards the goal (then the same refinement from its rest shape), within max_iter."""
+    mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
+    scene = holding(mesh.vertices[:, 0] < 1e-9)
+    settings = OptimizeSettings(task="match", max_iter=3, refine_max_iter=1)
+    res = optimize_rest_shape(mesh, Material(E=5e5), scene, settings)
+    s = res.summary
+    assert 1 <= s["fp_iterations"] <= 3 and len(res.history) == s["fp_iterations"] + 1
+    assert s["optimize_status"] in ("budget", "converged")
+    assert s["final_rms_m"] < s["initial_rms_m"]
+    assert s["fp_equilibrium_rms_m"] is not None and s["timings_s"]["fp"] > 0
+
+
+def test_optimize_file_takes_the_material_rules_choice(tmp_path):
+    """The rule's material and baseline solve are used, and its reason recorded."""
+    from physcomp.fem.scene import Scene
+    from physcomp.inverse.material_rule import choose_material
+    from pipelines.optimize import optimize_file
+
+    mesh = box_mesh(2, 2, 3, size=(0.02, 0.02, 0.03))
+    write_vtu(tmp_path / "box.vtu", mesh)
+    scene = Scene(contact=True)
+    choice = choose_material(mesh, scene)
+    s = optimize_file(tmp_path / "box.vtu", tmp_path / "opt", scene=scene,
+                      settings=OptimizeSettings(task="both"), material_choice=choice)
+    assert s["E"] == choice.material.E == 5e4 and s["E_held"] and "softest" in s["E_reason"]
+    assert s["optimize_status"] == "converged" and s["lever"] == "none"
+    assert "baseline" not in s["timings_s"]          # the rule's solve was reused
+    saved = json.loads((tmp_path / "opt" / "summary.json").read_text())
+    assert saved["optimize_status"] == "converged"

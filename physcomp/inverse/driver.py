@@ -28,6 +28,7 @@ best matching result is returned).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -94,6 +95,7 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
             out = match(stage, base, progress)
         else:
             out = stand(stage, base, progress)
+        out = never_worse(stage, base, out)
         if settings.solve_baseline:
             base.get()
         r = out.final
@@ -102,6 +104,26 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
                               p=fp.state.p if fp else None, x_fp=fp.state.result.x if fp else None,
                               history=fp.history if fp else [], refine_history=r.history,
                               summary=summarize(stage, base.result, out))
+
+
+def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
+    """``out``, or the baseline ('dropped') where the result is farther from the target than
+    the baseline's static shape and stands no better (rank: stands with the safe margin,
+    stands, topples)."""
+    r, T = out.final, stage.target
+    if r.method == "baseline" or rms(r.x, T) <= stage.settings.verify_rms_tol * stage.size:
+        return out
+    b = base.get()
+    if rms(r.x, T) <= rms(b.x, T):
+        return out
+    safe = stage.settings.stand.safe_margin * stage.size
+    rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731
+    if rank(verdict_of(stage, r.X, r.x)) > rank(base.verdict()):
+        return out
+    kept = dataclasses.replace(base.realized(), fp=r.fp)      # what the Fp stage did, if it ran
+    return Outcome(kept, "dropped", f"{out.reason}; that result is farther from the target "
+                   "than the baseline and stands no better: the baseline is returned", None,
+                   out.search, out.attempts)
 
 
 def match(stage: Stage, base: Baseline, progress, goal: np.ndarray | None = None) -> Outcome:

@@ -3,7 +3,8 @@
 The Fp stage (:mod:`physcomp.inverse.fp_stage`) minimizes the matching loss (tasks match,
 both) plus the standing penalty (tasks stand, both; support polygon of the baseline's static
 shape, the safe margin of the settings) from Fp = I, warm-started with the baseline solve.
-Its rest shape is solved without gravity.  The refinement over rest positions (inverse
+Its rest shape is solved without gravity (where that inverts a tet, the rest shape of the Fp
+stage's equilibrium is found by inverse statics instead).  The refinement over rest positions (inverse
 statics with the scene built on the rest shape, as in method inverse) follows for the task
 match, and for both where the Fp stage's shape stands with the safe margin; it is dropped
 where it would topple what the Fp stage made stand, or end farther from the target.
@@ -16,11 +17,10 @@ import time
 
 import numpy as np
 
-from physcomp.errors import NotConvergedError
 from physcomp.inverse.outcome import Baseline, Outcome, verdict_of
 from physcomp.inverse.fp_stage import FpTask, fp_optimize, fp_rest
 from physcomp.inverse.losses import stand_target
-from physcomp.inverse.realize import Realized, Stage, refine, verify_rest
+from physcomp.inverse.realize import Realized, Stage, realize, refine, verify_rest
 from physcomp.inverse.rest_shape import rms
 
 
@@ -38,11 +38,16 @@ def optimize(stage: Stage, base: Baseline, progress) -> Outcome:
     out = fp_optimize(task, initial=b, progress=progress)
     rest = fp_rest(task, out.state)
     stage.clock("fp", t)
-    if not rest.valid:
-        raise NotConvergedError("the rest shape of the optimized Fp could not be solved without "
-                                f"inverting a tet ({rest.result.message}); lower the step")
+    x = _stress_free(stage, rest.result.x, out.state.result.x) if rest.valid else None
+    if x is None:
+        # No usable Fp rest shape: the rest shape of the Fp stage's equilibrium instead.
+        r = dataclasses.replace(realize(stage, out.state.result.x), fp=out)
+        return Outcome(r, "converged" if r.converged else out.status,
+                       f"Fp stage: {out.stop}; its rest shape inverts a tet or has no "
+                       f"stress-free equilibrium: the rest shape of its equilibrium by "
+                       f"{r.method} ({r.message})")
     X = rest.result.x
-    x, verify = verify_rest(stage, X, _stress_free(stage, X, out.state.result.x))
+    x, verify = verify_rest(stage, X, x)
     fp_result = Realized(T, X, x, rms(x, T) <= s.verify_rms_tol * stage.size, "fp", out.stop,
                          verify, [], out)
     v = verdict_of(stage, X, x)
@@ -54,13 +59,12 @@ def optimize(stage: Stage, base: Baseline, progress) -> Outcome:
     return Outcome(chosen, status, f"Fp stage: {out.stop}; refinement: {note}")
 
 
-def _stress_free(stage: Stage, X: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """The static shape of X taken stress-free, warm-started from ``start`` (N, 3)."""
+def _stress_free(stage: Stage, X: np.ndarray, start: np.ndarray) -> np.ndarray | None:
+    """The static shape of X taken stress-free, warm-started from ``start`` (N, 3); None
+    where that solve does not converge."""
     problem = stage.rule.problem(X)
     res = stage.rule.solver(problem).solve(problem, np.where(problem.fixed[:, None], X, start))
-    if not res.converged:
-        raise NotConvergedError(f"the Fp rest shape could not be taken stress-free ({res.message})")
-    return res.x
+    return res.x if res.converged else None
 
 
 def _refined(stage: Stage, fp_result: Realized, fp_verdict) -> tuple[Realized, str]:

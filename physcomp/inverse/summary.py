@@ -40,6 +40,7 @@ def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict
         "final_rms_m": rms(r.x, T),
         "final_max_m": _max_distance(r.x, T),
         "goal_rms_m": rms(r.x, r.goal),
+        "rest_change_rms_m": rms(r.X, mesh.vertices),
         "stand_margin_m": v.margin,
         "standable": bool(v.margin > 0),
         "standable_dynamic": v.dynamic,
