@@ -142,15 +142,14 @@ def match(stage: Stage, base: Baseline, progress, goal: np.ndarray | None = None
 
 def stand(stage: Stage, base: Baseline, progress) -> Outcome:
     """Tasks both and stand: the nearest standing goal, realized (module docstring)."""
-    t = time.perf_counter()
     S = stage.target if stage.settings.task == "both" else base.get().x
-    ctx = StandContext(stage.mesh, S, stage.material, stage.scene, stage.settings.stand,
-                       stage.solver)
-    search = nearest_standing(ctx)
-    feasible = list(search.feasible)
-    if stage.settings.task == "both" and search.tried[0] not in feasible:
-        feasible = _with_baseline(ctx, base, feasible)
-    stage.clock("levers", t)
+    with stage.timed("levers"):
+        ctx = StandContext(stage.mesh, S, stage.material, stage.scene, stage.settings.stand,
+                           stage.solver)
+        search = nearest_standing(ctx)
+        feasible = list(search.feasible)
+        if stage.settings.task == "both" and search.tried[0] not in feasible:
+            feasible = _with_baseline(ctx, base, feasible)
     attempts = []
     for cand in feasible:
         if stage.out_of_time():

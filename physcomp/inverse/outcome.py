@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,11 +37,10 @@ class Baseline:
 
     def get(self) -> StaticResult:
         if self.result is None:
-            t = time.perf_counter()
-            X = self.stage.mesh.vertices
-            problem = self.stage.rule.problem(X)
-            self.result = self.stage.rule.solver(problem).solve(problem, X)
-            self.stage.clock("baseline", t)
+            with self.stage.timed("baseline"):
+                X = self.stage.mesh.vertices
+                problem = self.stage.rule.problem(X)
+                self.result = self.stage.rule.solver(problem).solve(problem, X)
         if not self.result.converged:
             raise NotConvergedError(f"the baseline static solve did not converge "
                                     f"({self.result.message}); the material may be too soft to "

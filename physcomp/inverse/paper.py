@@ -13,7 +13,6 @@ where it would topple what the Fp stage made stand, or end farther from the targ
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 
@@ -34,10 +33,9 @@ def optimize(stage: Stage, base: Baseline, progress) -> Outcome:
     problem = stage.rule.problem(stage.mesh.vertices)
     task = FpTask(stage.rule.solver(problem), problem, T, stand, s, stage.deadline,
                   stage.scene.contact_tol)
-    t = time.perf_counter()
-    out = fp_optimize(task, initial=b, progress=progress)
-    rest = fp_rest(task, out.state)
-    stage.clock("fp", t)
+    with stage.timed("fp"):
+        out = fp_optimize(task, initial=b, progress=progress)
+        rest = fp_rest(task, out.state)
     x = _stress_free(stage, rest.result.x, out.state.result.x) if rest.valid else None
     if x is None:
         # No usable Fp rest shape: the rest shape of the Fp stage's equilibrium instead.
@@ -71,9 +69,8 @@ def _refined(stage: Stage, fp_result: Realized, fp_verdict) -> tuple[Realized, s
     """The refinement from the Fp rest shape, unless it ends farther from the target or
     topples what the Fp stage made stand."""
     T = stage.target
-    t = time.perf_counter()
-    ref, method, rounds = refine(stage, T, fp_result.X)
-    stage.clock("inverse", t)
+    with stage.timed("inverse"):
+        ref, method, rounds = refine(stage, T, fp_result.X)
     if not ref.history:
         return fp_result, f"failed: {ref.message}"
     x, verify = verify_rest(stage, ref.X, ref.x)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -49,7 +50,9 @@ class Stage:
     """The target T (N, 3) [m]."""
     t0: float
     timings: dict = field(default_factory=dict)
-    """Seconds spent per part ('baseline', 'levers', 'inverse', 'fp', 'verify')."""
+    """Wall seconds spent per part ('baseline', 'levers', 'inverse', 'fp', 'verify')."""
+    cpu_timings: dict = field(default_factory=dict)
+    """CPU seconds (this process) per part."""
 
     @property
     def size(self) -> float:
@@ -63,9 +66,15 @@ class Stage:
     def out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
 
-    def clock(self, part: str, since: float) -> None:
-        """Add the time since ``since`` to ``part``."""
-        self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - since
+    @contextmanager
+    def timed(self, part: str):
+        """Add the wall and CPU time of the block to ``part``."""
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            self.timings[part] = self.timings.get(part, 0.0) + time.perf_counter() - wall
+            self.cpu_timings[part] = self.cpu_timings.get(part, 0.0) + time.process_time() - cpu
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,10 +108,9 @@ class Realized:
 def realize(stage: Stage, goal: np.ndarray,
             progress: Callable[[dict], None] | None = None) -> Realized:
     """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring)."""
-    t = time.perf_counter()
-    ref, method, rounds = refine(stage, goal, goal.copy())
+    with stage.timed("inverse"):
+        ref, method, rounds = refine(stage, goal, goal.copy())
     inverse_its = ref.iterations if method == "inverse statics" else 0
-    stage.clock("inverse", t)
     fp = None
     if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
         fp_ref, fp = _fp_fallback(stage, goal, progress)
@@ -175,19 +183,17 @@ def _fp_fallback(stage: Stage, goal: np.ndarray, progress) -> tuple[RefineResult
     """The Fp stage towards the goal from X_init, then inverse statics (and Gauss-Newton)
     from its rest shape: (that refinement, or None where the Fp rest shape is not valid;
     the Fp outcome)."""
-    t = time.perf_counter()
-    problem = stage.rule.problem(stage.mesh.vertices)
-    task = FpTask(stage.rule.solver(problem), problem, goal, None,
-                  dataclasses.replace(stage.settings, task="match"), stage.deadline,
-                  stage.scene.contact_tol)
-    out = fp_optimize(task, progress=progress)
-    rest = fp_rest(task, out.state)
-    stage.clock("fp", t)
+    with stage.timed("fp"):
+        problem = stage.rule.problem(stage.mesh.vertices)
+        task = FpTask(stage.rule.solver(problem), problem, goal, None,
+                      dataclasses.replace(stage.settings, task="match"), stage.deadline,
+                      stage.scene.contact_tol)
+        out = fp_optimize(task, progress=progress)
+        rest = fp_rest(task, out.state)
     if not rest.valid:
         return None, out
-    t = time.perf_counter()
-    ref, _, _ = refine(stage, goal, rest.result.x)
-    stage.clock("inverse", t)
+    with stage.timed("inverse"):
+        ref, _, _ = refine(stage, goal, rest.result.x)
     return ref, out
 
 
@@ -207,10 +213,9 @@ def verify_rest(stage: Stage, X: np.ndarray,
     X under the scene built on X (``verify_cold``), else ``warm``, the refinement's own."""
     if not stage.settings.verify_cold:
         return warm, None
-    t = time.perf_counter()
-    problem = stage.rule.problem(X)
-    res = stage.rule.solver(problem).solve(problem, X)
-    stage.clock("verify", t)
+    with stage.timed("verify"):
+        problem = stage.rule.problem(X)
+        res = stage.rule.solver(problem).solve(problem, X)
     if not res.converged:
         raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
                                 f"converge ({res.message})")

@@ -56,6 +56,7 @@ def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict
         "verify_newton_iterations": r.verify.iterations if r.verify is not None else None,
         "newton_iterations": _newton_iterations(stage, baseline, r),
         "timings_s": dict(stage.timings),
+        "cpu_timings_s": dict(stage.cpu_timings),
         "wall_s": time.perf_counter() - stage.t0,
     }
 
