@@ -273,3 +273,14 @@ def test_material_rule_rejects_a_candidate_that_collapses():
         pytest.approx(choice.sag_rms_m)
     none = choose_material(mesh, scene, candidates=[1e4])
     assert not none.held and none.material.E == 1e4 and "no candidate" in none.reason
+
+
+def test_a_shape_that_stands_below_the_safe_margin_is_thin():
+    """A block whose support cannot give the (here absurd) safe margin of half its size: it
+    stands by both verdicts, below the margin, with no lever to try: 'thin', matched."""
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), safe_margin=0.5))
+    s = optimize_rest_shape(mesh, MATERIAL, SCENE, settings).summary
+    assert s["optimize_status"] == "thin" and s["optimize_reason"].startswith("stands below")
+    assert 0 < s["stand_margin_m"] < s["safe_margin_m"] and s["standable_dynamic"]
+    assert s["final_rms_m"] < 1e-9
