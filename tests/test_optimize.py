@@ -333,8 +333,12 @@ def test_optimize_status_budget_stalled_dropped(monkeypatch):
         return RefineResult(X, target + 1.0, False, 1, [{"iteration": 0, "rms_m": 1.0}],
                             "no refinement step lowered the error")
 
+    from physcomp.inverse import driver
+    from physcomp.inverse.standing import Verdict
+
     monkeypatch.setattr(realize, "refine_rest_positions", astray)
     monkeypatch.setattr(realize, "verify_rest", lambda stage, X, warm: (warm, None))
+    monkeypatch.setattr(driver, "verdict_of", lambda stage, X, x: Verdict(-1.0, False, 90.0))
     res = optimize_rest_shape(mesh, material, scene, tight)
     assert res.summary["optimize_status"] == "dropped" and res.summary["method"] == "baseline"
     np.testing.assert_array_equal(res.X_rest, mesh.vertices)

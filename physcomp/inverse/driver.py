@@ -126,16 +126,12 @@ def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
                    out.search, out.attempts)
 
 
-def match(stage: Stage, base: Baseline, progress, goal: np.ndarray | None = None) -> Outcome:
-    """The rest shape for the target (or ``goal``); the baseline instead where that search
-    ends farther from the target than the baseline's static shape."""
-    r = realize(stage, stage.target if goal is None else goal, progress)
+def match(stage: Stage, base: Baseline, progress) -> Outcome:
+    """The rest shape for the target (:func:`never_worse` then drops it for the baseline
+    where it ends farther from the target)."""
+    r = realize(stage, stage.target, progress)
     if r.converged:
         return Outcome(r, "converged", "the verified static shape is the goal")
-    b = base.get()
-    if rms(r.x, stage.target) >= rms(b.x, stage.target):
-        return Outcome(base.realized(), "dropped", f"the rest-shape search ({r.message}) ended "
-                       "no closer to the target than the baseline; the baseline is returned")
     return Outcome(r, "budget" if r.out_of_budget else "stalled", f"the verified static shape is "
                    f"{rms(r.x, r.goal):.3g} m RMS from the goal: {r.message}")
 
