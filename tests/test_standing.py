@@ -284,3 +284,15 @@ def test_a_shape_that_stands_below_the_safe_margin_is_thin():
     assert s["optimize_status"] == "thin" and s["optimize_reason"].startswith("stands below")
     assert 0 < s["stand_margin_m"] < s["safe_margin_m"] and s["standable_dynamic"]
     assert s["final_rms_m"] < 1e-9
+
+
+def test_the_stand_task_changes_the_rest_shape_by_the_lever_only():
+    """Task stand on the leaning column: the lean deforms the baseline's static shape (sag
+    allowed), and the rest shape found is X_init changed by about as much, not the sag too."""
+    mesh = leaning_column()
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="stand"))
+    s = res.summary
+    assert s["optimize_status"] == "converged" and s["lever"] == "lean"
+    assert s["standable"] and s["standable_dynamic"]
+    lever_change = min(c["change_rms_m"] for c in s["candidates"] if c["lever"] == "lean")
+    assert abs(s["rest_change_rms_m"] - lever_change) < 0.2 * lever_change

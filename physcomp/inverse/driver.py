@@ -182,7 +182,14 @@ def _realize_candidate(stage: Stage, base: Baseline, cand: Candidate, progress) 
     """X for the candidate's shape: the baseline itself for the baseline's own static shape
     (or task stand's unchanged one), else inverse statics."""
     lever = cand.deformation.lever
-    if lever == "baseline" or (lever == "none" and stage.settings.task == "stand"):
+    if stage.settings.task == "stand":
+        if lever == "none":
+            return base.realized()
+        # The lever changed the baseline's static shape: start from X_init changed alike, so
+        # that the rest shape found is the one nearest X_init.
+        start = stage.mesh.vertices + (cand.deformation.shape - base.get().x)
+        return realize(stage, cand.deformation.shape, progress, start)
+    if lever == "baseline":
         return base.realized()
     return realize(stage, cand.deformation.shape, progress)
 

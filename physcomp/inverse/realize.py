@@ -105,11 +105,14 @@ class Realized:
     """It stopped short on an iteration or time budget (not for want of a step that helps)."""
 
 
-def realize(stage: Stage, goal: np.ndarray,
-            progress: Callable[[dict], None] | None = None) -> Realized:
-    """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring)."""
+def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | None = None,
+            start: np.ndarray | None = None) -> Realized:
+    """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring),
+    inverse statics started from ``start`` (N, 3) (default: the goal itself).  A static shape
+    can have more than one stress-free rest shape where the sag is large (wheat_spike at E
+    5e4 sags 8 % of its size): the start picks the one near it."""
     with stage.timed("inverse"):
-        ref, method, rounds = refine(stage, goal, goal.copy())
+        ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
     inverse_its = ref.iterations if method == "inverse statics" else 0
     fp = None
     if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
