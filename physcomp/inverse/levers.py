@@ -2,7 +2,8 @@
 
 Each lever prescribes the positions of some vertices and solves the rest of a zone
 elastically (a static solve without gravity, S the rest shape, the prescribed and the anchor
-vertices held), so the candidate is smooth and inverts no tet where the solve converges:
+vertices held), so the candidate is smooth; one whose solve does not converge or that
+inverts a tet is marked not ok (the stable Neo-Hookean energy allows inverted equilibria):
 
 * :func:`lower_feet`: the vertices within a band ``h`` of the bottom, split into connected
   components ("feet"), each foot translated down until its lowest vertex is on the ground
