@@ -168,7 +168,7 @@ RANGE_CHECKS: dict[str, dict[str, str]] = {
         "max_step": "a positive number", "trial_newton_cap": "an integer >= 1",
         "w_match": "a number >= 0", "w_stand": "a number >= 0", "w_reg": "a number >= 0",
         "eig_floor": "a number in (0, 1)", "move_tol": "a number >= 0",
-        "stand_safety": "a number in [0, 1]",
+
         "refine_max_iter": "an integer >= 0", "refine_rms_tol": "a number >= 0",
         "min_volume_ratio": "a number in (0, 1)", "refine_solve_tol": "a positive number",
     },

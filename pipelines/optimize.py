@@ -6,8 +6,10 @@ OUTDIR/rest.stl     the rest shape's boundary surface
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
                     estimate of it), equilibrium solves, Newton iterations, wall time
-OUTDIR/summary.json final losses, times, converged flags and the ``provenance`` (settings,
-                    input digests, versions, host: pipelines.provenance)
+OUTDIR/summary.json optimize_status and its reason, the lever and change, both standing
+                    verdicts of target, baseline and result, losses, times
+                    (physcomp.inverse.summary) and the ``provenance`` (settings, input
+                    digests, versions, host: pipelines.provenance)
 summary.json is written last: its presence marks a complete result.
 """
 
@@ -21,10 +23,11 @@ import pandas as pd
 
 from physcomp.errors import InputError
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.material_rule import MaterialChoice
 from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
@@ -48,12 +51,16 @@ def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:
 def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Material = Material(),
                   scene: Scene = Scene(), settings: OptimizeSettings = OptimizeSettings(),
                   solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
+                  material_choice: MaterialChoice | None = None,
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
     names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary.
 
-    Everything that can be checked is checked before optimizing: OUTDIR writable, the
-    meshes readable and not degenerate, the solver usable."""
+    ``material_choice``: the material rule's choice for this mesh and scene
+    (:func:`physcomp.inverse.material_rule.choose_material`); its material replaces
+    ``material``, its baseline solve is reused, and the summary records ``E_reason`` and
+    ``E_held``.  Everything that can be checked is checked before optimizing: OUTDIR
+    writable, the meshes readable and not degenerate, the solver usable."""
     outdir = writable_folder(outdir)
     check_solver(solver)
     mesh = read_tetmesh(tet_path)
@@ -66,10 +73,11 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
-    fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
-    result = optimize_rest_shape(mesh, material, fixed, settings, solver, target=target,
-                                 gravity=scene.gravity, ground=ground,
-                                 contact_tol=scene.contact_tol, progress=progress)
+    baseline = None
+    if material_choice is not None:
+        material, baseline = material_choice.material, material_choice.baseline
+    result = optimize_rest_shape(mesh, material, scene, settings, solver, target=target,
+                                 baseline=baseline, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     write_vtu(outdir / "rest.vtu", rest)
@@ -86,7 +94,9 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         "target": str(target_path) if target_path else None,
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
-        "n_fixed": int(fixed.sum()),
+        "n_fixed": int(fixed_mask(rest, scene, str(tet_path)).sum()),
+        **({"E_reason": material_choice.reason, "E_held": material_choice.held}
+           if material_choice is not None else {}),
         "provenance": provenance({"material": material, "scene": scene, "optimize": settings,
                                   "solver": solver}, {"input": tet_path, "target": target_path}),
     }

@@ -45,6 +45,10 @@ def rest_from_fp(solver: NewtonSolver, problem: StaticProblem, X_init: np.ndarra
     return solver.solve(problem, X_init, with_gravity=False)
 
 
+ITERATION_BUDGET = "iteration budget reached"
+"""The message of a refinement that stopped on its iteration budget."""
+
+
 @dataclass(frozen=True, eq=False)
 class RefineResult:
     """Outcome of the rest-position refinement."""
@@ -59,6 +63,11 @@ class RefineResult:
     history: list = field(default_factory=list)
     message: str = ""
 
+    @property
+    def out_of_iterations(self) -> bool:
+        """It stopped on its iteration budget, not for want of a step that helps."""
+        return not self.converged and self.message.endswith(ITERATION_BUDGET)
+
 
 def rms(a: np.ndarray, b: np.ndarray) -> float:
     """Root mean square vertex distance [m] of (N, 3) arrays."""
@@ -67,9 +76,15 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
 
 def _rest_step(problem: StaticProblem, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """dX (N, 3) solving N dX = rhs (free DOFs), N = d f_net/dX at positions x (sparse LU:
-    N is not symmetric)."""
+    N is not symmetric, but its pattern is, and its diagonal dominates: SuperLU's symmetric
+    mode, half the fill of its default, with the default where that finds no pivot)."""
     N = problem.assemble(rest_position_jacobian(problem, x)).tocsc()
-    return problem.scatter(spla.splu(N).solve(rhs))
+    try:
+        lu = spla.splu(N, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.01,
+                       options={"SymmetricMode": True})
+    except RuntimeError:            # a zero pivot on the diagonal: pivot freely
+        lu = spla.splu(N)
+    return problem.scatter(lu.solve(rhs))
 
 
 def _halved_step(X, dX, tets, v_start, settings: OptimizeSettings, trial):
@@ -125,7 +140,7 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
         return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces")
     (g, r, current), X = start, X.copy()
     history = [_row(t0, iteration=0, gap_m=g)]
-    message = "iteration budget reached"
+    message = ITERATION_BUDGET
     for it in range(1, settings.refine_max_iter + 1):
         if g <= settings.refine_rms_tol:
             break
@@ -136,7 +151,7 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
             break
         t, X, (g, r, current) = step
         history.append(_row(t0, iteration=it, gap_m=g, step=t))
-    res = solver.solve(current, target, tol=settings.refine_solve_tol)
+    res = _confirm(solver, current, target, settings)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
     converged = res.converged and err <= settings.refine_rms_tol
@@ -146,6 +161,21 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
                    f"it ends {err:.3g} m RMS away" if res.converged else
                    f"static solve failed: {res.message}")
     return RefineResult(X, res.x, converged, len(history) - 1, history, message)
+
+
+def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
+             settings: OptimizeSettings) -> StaticResult:
+    """The static solve from the target that confirms it is a stable equilibrium: to
+    ``refine_solve_tol`` in at most ``confirm_newton_cap`` iterations; a solve whose residual
+    stalls at its round-off floor above that tolerance but below the solver's own counts as
+    converged where the equilibrium is stable (its exact matrix factors)."""
+    res = solver.solve(problem, target, tol=settings.refine_solve_tol,
+                       max_iter=settings.confirm_newton_cap)
+    if (not res.converged and res.rel_residual <= solver.settings.tol
+            and solver.is_stable(problem, res.x)):
+        res = dataclasses.replace(res, converged=True, message=f"converged to the round-off "
+                                  f"floor (relative residual {res.rel_residual:.2g})")
+    return res
 
 
 def _closer(solver, problem, target, x, below, tol, X_try, t):
@@ -176,7 +206,7 @@ def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: 
         return RefineResult(X, res.x, False, 0, [], f"static solve of the start failed: {res.message}")
     x, err = res.x, rms(res.x, target)
     history = [_row(t0, iteration=0, rms_m=err, newton_iterations=res.iterations)]
-    message = "iteration budget reached"
+    message = ITERATION_BUDGET
     for it in range(1, settings.refine_max_iter + 1):
         if err <= settings.refine_rms_tol:
             break
