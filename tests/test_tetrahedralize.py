@@ -1,7 +1,12 @@
-"""The tetrahedralize stage: fTetWild on constructed surfaces, pass-through, CLI and errors."""
+"""The tetrahedralize stage: the deterministic mesher and fTetWild on constructed surfaces,
+boundary distances on analytic shapes, determinism across processes, pass-through, CLI, errors."""
 
 import json
+import os
 import re
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,14 +18,16 @@ from conftest import box_mesh
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh import surface
 from physcomp.errors import ConfigError, InputError, MeshingError
-from physcomp.mesh.quality import cell_components
-from physcomp.mesh.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_ftetwild,
+from physcomp.mesh.quality import cell_components, directed_hausdorff, hausdorff_distance
+from physcomp.mesh.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_mesher,
                                           tetrahedralize_surface)
 from physcomp_cli.app import app
 from pipelines.tetrahedralize import tetrahedralize_file
 
 FAST = load_profile("fast")
+FTETWILD = load_profile("fast", {"mesher": "ftetwild"})
 TOL = 1e-9
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def assert_normalized(mesh, size=1.0):
@@ -49,25 +56,28 @@ def test_profiles_load_and_validate():
     assert load_profile("fast", {"time_limit_s": 5.0}).time_limit_s == 5.0
 
 
-def test_open_sphere_is_capped():
+@pytest.mark.parametrize("settings", [FAST, FTETWILD], ids=["gmsh", "ftetwild"])
+def test_open_sphere_is_capped(settings):
     v, f = sphere_with_hole()
-    mesh, info = tetrahedralize_surface(v, f, FAST)
+    mesh, info = tetrahedralize_surface(v, f, settings)
     assert_normalized(mesh)
+    assert info["name"] == settings.mesher and info["fallback_reason"] is None
     assert info["num_threads"] >= 1
     assert info["n_sheet_faces"] < 0.02 * len(f)  # at most the rim of the hole is sheet-like
     # a unit-diameter ball: 4/3 pi 0.5^3 = 0.524 m^3, the polyhedron a little less
     assert mesh.volumes().sum() == pytest.approx(0.52, rel=0.05)
 
 
-def test_two_pieces_kept_or_largest():
+@pytest.mark.parametrize("settings", [FAST, FTETWILD], ids=["gmsh", "ftetwild"])
+def test_two_pieces_kept_or_largest(settings):
     a = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     b = trimesh.creation.icosphere(2, radius=0.3)
     v = np.concatenate([a.vertices, np.asarray(b.vertices) + [3.0, 0, 0]])
     f = np.concatenate([a.faces, np.asarray(b.faces) + len(a.vertices)])
-    both, _ = tetrahedralize_surface(v, f, FAST, keep_all_components=True)
+    both, _ = tetrahedralize_surface(v, f, settings, keep_all_components=True)
     assert cell_components(both.tets, both.n_vertices)[0] == 2
     assert_normalized(both)
-    one, _ = tetrahedralize_surface(v, f, FAST)
+    one, _ = tetrahedralize_surface(v, f, settings)
     assert cell_components(one.tets, one.n_vertices)[0] == 1
     assert one.volumes().sum() == pytest.approx(1.0, rel=1e-3)  # the cube, already 1 m
 
@@ -86,13 +96,15 @@ def test_zero_thickness_sheet_becomes_a_thin_solid():
     assert 0.5 * area * FAST.min_thickness < volume < 2 * area * FAST.min_thickness
     v[:, 2] = 0.0  # flat and not thickened, fTetWild keeps nothing: an error, not a silent drop
     with pytest.raises(MeshingError, match="no tets"):
-        tetrahedralize_surface(v, f, load_profile("fast", {"min_thickness": 0.0}))
+        tetrahedralize_surface(v, f, load_profile("fast", {"min_thickness": 0.0,
+                                                           "mesher": "ftetwild"}))
 
 
 def test_time_limit_fails_the_input_only():
     v, f = sphere_with_hole()
-    with pytest.raises(MeshingError, match="time limit"):
-        run_ftetwild(v, f, load_profile("fast", {"time_limit_s": 0.05}), 1)
+    for mesher in ("gmsh", "ftetwild"):
+        with pytest.raises(MeshingError, match="time limit"):
+            run_mesher(mesher, v, f, load_profile("fast", {"time_limit_s": 0.05}), 1)
 
 
 def test_flatten_base_gives_a_flat_bottom():
@@ -207,3 +219,103 @@ def test_real_meshes_fast_profile(shared_data, tmp_path, name):
         src = mesh_io.read_tetmesh(shared_data / "meshes" / name)
         np.testing.assert_array_equal(out.tets, src.tets)
         np.testing.assert_allclose(out.vertices, surface.normalize(src.vertices), atol=1e-12)
+
+
+# -- the deterministic mesher: boundary distances on analytic shapes, determinism ----------------
+
+def boundary_distances(mesh, v, f):
+    """(output -> input, input -> output) sampled Hausdorff distances over the output's bbox
+    diagonal; v, f the input normalized like the output (size 1)."""
+    diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    bf = mesh.boundary_faces()
+    return (directed_hausdorff(mesh.vertices, bf, v, f, 20_000) / diag,
+            directed_hausdorff(v, f, mesh.vertices, bf, 20_000) / diag)
+
+
+def thin_rod(radius=0.02, length=1.0):
+    m = trimesh.creation.cylinder(radius=radius, height=length, sections=16)
+    return np.asarray(m.vertices) @ surface.up_rotation("x").T, np.asarray(m.faces)
+
+
+ANALYTIC = {
+    "sphere": lambda: (np.asarray(trimesh.creation.icosphere(3).vertices),
+                       np.asarray(trimesh.creation.icosphere(3).faces)),
+    "box": lambda: (np.asarray(trimesh.creation.box(extents=(1.0, 0.6, 0.4)).vertices),
+                    np.asarray(trimesh.creation.box(extents=(1.0, 0.6, 0.4)).faces)),
+    "thin plate": lambda: (np.asarray(trimesh.creation.box(extents=(1.0, 0.8, 0.02)).vertices),
+                           np.asarray(trimesh.creation.box(extents=(1.0, 0.8, 0.02)).faces)),
+    "thin rod": thin_rod,
+}
+
+
+@pytest.mark.parametrize("name", list(ANALYTIC))
+def test_boundary_of_closed_analytic_shapes_within_one_percent(name):
+    v, f = ANALYTIC[name]()
+    mesh, info = tetrahedralize_surface(v, f, FAST)
+    assert info["name"] == "gmsh" and info["route"] == "direct"
+    assert_normalized(mesh)
+    out_in, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    assert max(out_in, in_out) < 0.01, (out_in, in_out)
+    volume = abs(float(trimesh.Trimesh(surface.normalize(v), f).volume))
+    # a rod 4 % of the diagonal wide keeps a polygonal cross-section within the Hausdorff bound
+    assert mesh.volumes().sum() == pytest.approx(volume, rel=0.15 if name == "thin rod" else 0.03)
+
+
+def test_open_and_self_overlapping_input_takes_the_isosurface_and_keeps_a_thin_rod():
+    """A closed box with a thin open rod poking through one face: not a manifold, so the
+    winding-number isosurface repairs it; the rod (thinner than a fast-profile cell) is kept."""
+    bv, bf = ANALYTIC["box"]()
+    rv, rf = thin_rod(radius=0.004, length=1.6)
+    keep = np.abs(rv[rf].mean(axis=1)[:, 0]) < 0.79  # no end caps: an open tube
+    v = np.concatenate([bv, rv + [0.3, 0.0, 0.0]])
+    f = np.concatenate([bf, rf[keep] + len(bv)])
+    mesh, info = tetrahedralize_surface(v, f, FAST, keep_all_components=True)
+    assert info["route"] == "isosurface" and info["missed_samples"] > 0
+    assert_normalized(mesh)
+    _, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    assert in_out < 0.01
+    assert np.ptp(mesh.vertices[:, 0]) == pytest.approx(1.0, abs=1e-9)  # the rod sets the length
+    assert cell_components(mesh.tets, mesh.n_vertices)[0] == 1
+
+
+def test_open_sphere_one_sided_distance_and_capped_hole():
+    v, f = sphere_with_hole()
+    mesh, info = tetrahedralize_surface(v, f, FAST)
+    assert info["holes_capped"] == 1
+    out_in, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    assert in_out < 0.01
+    assert out_in > 0.01  # the cap: far from any input face, allowed for open inputs
+
+
+def test_no_inverted_tets_and_gmsh_settings_change_the_mesh():
+    v, f = ANALYTIC["sphere"]()
+    coarse, _ = tetrahedralize_surface(v, f, FAST)
+    fine, _ = tetrahedralize_surface(v, f, load_profile("paper"))
+    for mesh in (coarse, fine):
+        assert np.all(mesh.volumes() > 0)
+    assert fine.n_tets > 2 * coarse.n_tets
+
+
+DETERMINISM = """
+import hashlib, sys, numpy as np, trimesh
+from physcomp.mesh.tetrahedralize import load_profile, tetrahedralize_surface
+s = trimesh.creation.icosphere(3)
+keep = np.asarray(s.triangles_center)[:, 2] < 0.8
+v = np.concatenate([np.asarray(s.vertices), np.asarray(s.vertices) * 0.3 + [1.2, 0, 0]])
+f = np.concatenate([np.asarray(s.faces)[keep], np.asarray(s.faces) + len(s.vertices)])
+mesh, info = tetrahedralize_surface(v, f, load_profile("fast", {"num_threads": int(sys.argv[1])}),
+                                    keep_all_components=True)
+print(info["name"], info["route"], hashlib.sha256(mesh.vertices.tobytes() + mesh.tets.tobytes()).hexdigest())
+"""
+
+
+def test_same_input_gives_byte_identical_meshes_in_fresh_processes():
+    """An open sphere plus a separate small ball (isosurface route): the same bytes in
+    fresh processes, with one thread and with two."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("IGL_NUM_THREADS", None)
+    runs = [subprocess.run([sys.executable, "-c", DETERMINISM, str(n)], capture_output=True,
+                           text=True, env=env, cwd=ROOT, check=True).stdout.split()
+            for n in (1, 1, 2)]
+    assert runs[0][:2] == ["gmsh", "isosurface"]
+    assert runs[0] == runs[1] == runs[2]

@@ -295,3 +295,27 @@ def thicken_sheets(vertices: np.ndarray, faces: np.ndarray, sheet: np.ndarray,
     v = np.concatenate([vertices, top, bottom])
     f = np.concatenate([rest, sf + n, sf[:, ::-1] + 2 * n, stitch])
     return remove_unreferenced(v, f)
+
+
+def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Close every simple hole of a consistently oriented surface with a fan of triangles.
+
+    A hole is a loop of boundary edges (edges used by one face) whose vertices each have
+    one outgoing boundary edge; it is capped by triangles from each of its edges to a new
+    vertex at the loop's centroid, oriented like the surface. Surfaces whose boundary is
+    not made of such loops are returned unchanged. The caps may cut the surface where a
+    hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
+    """
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.sort(directed, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    a, b = directed[counts[inverse.ravel()] == 1].T
+    if len(a) == 0 or len(np.unique(a)) != len(a) or not np.array_equal(np.sort(a), np.sort(b)):
+        return vertices, faces, 0
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(vertices),) * 2)
+    labels = connected_components(graph, directed=False)[1][a]
+    loops, loop_of_edge = np.unique(labels, return_inverse=True)
+    centre = np.stack([np.bincount(loop_of_edge, weights=vertices[a, k]) for k in range(3)], 1)
+    centre /= np.bincount(loop_of_edge)[:, None]
+    cap = np.stack([b, a, len(vertices) + loop_of_edge], axis=1)
+    return np.concatenate([vertices, centre]), np.concatenate([faces, cap]), int(len(loops))

@@ -1,47 +1,84 @@
-"""Tetrahedralization of repaired surfaces with fTetWild (PyPI ``pytetwild``).
+"""Tetrahedralization of repaired surfaces: a deterministic default, fTetWild as fallback.
 
-fTetWild meshes the space whose generalized winding number exceeds 1/2, which
-makes it robust to open, non-manifold, self-intersecting and multi-piece input.
-It runs in a separate Python process with a time limit, so a crash or a hang
-fails only that input, with a :class:`~physcomp.errors.MeshingError`.
+The default mesher (``mesher: gmsh``, physcomp.mesh.tasks) gives the same tet mesh for
+the same input and settings in every process: the surface is made closed and free of
+self-intersections (kept as it is when it already is; else the isosurface of its
+generalized winding number, physcomp.mesh.implicit), remeshed with MMG (well-shaped
+triangles within a Hausdorff distance of the input) and filled with gmsh. fTetWild
+(PyPI ``pytetwild``, not deterministic from run to run) is the fallback when that
+fails, or the mesher by setting. Each runs in a child process with a time and memory
+limit that dies with its parent (physcomp.mesh.child), so a crash or a hang fails only
+that input, with a :class:`~physcomp.errors.MeshingError`.
 
-Two fTetWild settings are RELATIVE to the diagonal of the input's bounding box:
-``edge_length_fac`` (target edge length) and ``epsilon`` (envelope: how far the
-output boundary may stray from the input). The resolution profiles fast, paper
-and fine in ``configs/tetrahedralize.yaml`` set them (docs/tetrahedralize.md has
-the measured speed/accuracy trade).
+The meshers see the surface in the unit frame (longest bounding-box side 1): no setting
+depends on the absolute size. ``edge_length_fac`` (target edge length) and ``epsilon``
+(how far the boundary may stray from the input) are RELATIVE to the bounding-box
+diagonal; the resolution profiles fast, paper and fine in
+``configs/tetrahedralize.yaml`` set them (docs/tetrahedralize.md has the measured trade).
 """
 
 from __future__ import annotations
 
-import json
 import os
-import resource
-import subprocess
-import sys
-import tempfile
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from physcomp import settings as settings_mod
 from physcomp.mesh import surface
 from physcomp.errors import ConfigError, MeshingError
+from physcomp.mesh.child import ChildResult, run_task
 from physcomp.mesh.quality import cell_components
 from physcomp.mesh.tetmesh import TetMesh
+
+MESHERS = ("gmsh", "ftetwild")
 
 
 @dataclass(frozen=True)
 class TetrahedralizeSettings:
     """How a surface becomes a tet mesh; the defaults are the ``paper`` profile."""
 
+    mesher: str = "gmsh"
+    """``gmsh`` (deterministic: winding-number repair, MMG remeshing, gmsh) or ``ftetwild``."""
+    fallback: bool = True
+    """When the ``gmsh`` mesher fails, try fTetWild (recorded as the mesher that was used)."""
     edge_length_fac: float = 0.05
-    """fTetWild target edge length, relative to the bounding-box diagonal (-)."""
-    epsilon: float = 2e-3
-    """fTetWild envelope: max distance of the output boundary from the input, relative to the
-    bounding-box diagonal (-)."""
+    """Target edge length of the boundary (and fTetWild's), relative to the bounding-box
+    diagonal (-); edges get shorter where the surface curves, down to ``min_edge_ratio``
+    of it."""
+    epsilon: float = 4e-3
+    """Max distance of the output boundary from the (repaired) input, relative to the
+    bounding-box diagonal (-): MMG's Hausdorff bound, fTetWild's envelope."""
+    min_edge_ratio: float = 0.02
+    """Shortest boundary edge over ``edge_length_fac`` (-): small enough for thin parts."""
+    max_error_ratio: float = 1.5
+    """The remeshed boundary is verified (sampled symmetric Hausdorff distance) to lie
+    within this times ``epsilon`` of the surface it remeshes; else it is remeshed with half
+    the target, up to ``remesh_attempts`` times (-)."""
+    remesh_attempts: int = 3
+    """Remeshings tried to meet the verified bound (the last one is kept)."""
+    refill_hausd_ratio: float = 0.25
+    """When gmsh rejects a remeshed surface (MMG made a narrow part self-intersect), it is
+    remeshed once more with the Hausdorff target times this (-)."""
+    size_grading: float = 1.5
+    """Max ratio of the sizes of neighbouring boundary edges (-)."""
+    interior_edge_fac: float = 0.1
+    """Largest interior tet edge, relative to the bounding-box diagonal (-); sizes grow
+    from the boundary's towards it."""
+    ridge_angle_deg: float = 45.0
+    """Keep edges of the input surface sharper than this as ridges when remeshing [deg]
+    (0 off); isosurfaces are remeshed without (their staircase would count as ridges)."""
+    optimize_netgen: bool = True
+    """Run Netgen's tet optimizer after gmsh's (better min dihedral, about 2x the time)."""
+    grid_cells: int = 256
+    """Isosurface repair: cells along the longest side (-)."""
+    max_grid_cells: float = 1.0e6
+    """Isosurface repair: bound on the work, the surface area over the squared cell size
+    (about the number of cells marching cubes visits); a larger surface gets larger cells."""
+    thin_miss_cells: float = 1.0
+    """Isosurface repair: an input sample farther than this many cells from the
+    isosurface marks a lost thin part, restored as a tube of radius ``min_thickness``/2."""
     stop_energy: float = 10.0
     """fTetWild stops optimizing when the max conformal AMIPS energy falls below this (-)."""
     num_opt_iter: int = 80
@@ -57,17 +94,31 @@ class TetrahedralizeSettings:
     sheet_probe: float = 1e-4
     """Probe distance from a face for the sheet test, relative to the longest side (-)."""
     num_threads: int = 0
-    """Mesher threads; 0 takes the allocation (SLURM_CPUS_PER_TASK, else the CPU affinity)."""
-    time_limit_s: float = 1800.0
-    """Wall-clock limit of one mesher run [s]; past it the input fails with MeshingError."""
+    """Mesher threads (fTetWild, and libigl's point queries; gmsh and MMG use one); 0 takes
+    the allocation (SLURM_CPUS_PER_TASK, else the CPU affinity). The ``gmsh`` mesher's
+    result does not depend on it."""
+    time_limit_s: float = 600.0
+    """Wall-clock limit of one mesher run [s]; past it the run fails with MeshingError."""
+    memory_limit_gb: float = 8.0
+    """Address-space limit of the mesher process [GiB]; 0 = none."""
 
     def __post_init__(self):
-        if not 0 < self.edge_length_fac <= 1:
-            raise ValueError("edge_length_fac must be in (0, 1]")
-        if not 0 < self.epsilon < 1:
-            raise ValueError("epsilon must be in (0, 1)")
+        if self.mesher not in MESHERS:
+            raise ValueError(f"mesher must be one of {', '.join(MESHERS)}")
+        if not 0 < self.edge_length_fac <= 1 or not 0 < self.interior_edge_fac <= 1:
+            raise ValueError("edge_length_fac and interior_edge_fac must be in (0, 1]")
+        if not 0 < self.epsilon < 1 or not 0 < self.min_edge_ratio <= 1:
+            raise ValueError("epsilon must be in (0, 1) and min_edge_ratio in (0, 1]")
+        if self.size_grading <= 1 or self.grid_cells < 8 or self.max_grid_cells <= 0:
+            raise ValueError("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
         if self.min_thickness < 0 or self.sheet_samples < 1 or self.time_limit_s <= 0:
             raise ValueError("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
+        if self.memory_limit_gb < 0 or self.thin_miss_cells <= 0:
+            raise ValueError("memory_limit_gb >= 0 and thin_miss_cells > 0 needed")
+        if self.max_error_ratio < 1 or self.remesh_attempts < 1:
+            raise ValueError("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
+        if not 0 < self.refill_hausd_ratio <= 1:
+            raise ValueError("refill_hausd_ratio must be in (0, 1]")
 
 
 PROFILES = ("fast", "paper", "fine")
@@ -93,56 +144,70 @@ def allocated_threads() -> int:
     return len(os.sched_getaffinity(0))
 
 
-def _mesher_main(argv: list[str]) -> int:
-    """Child process entry: ``python -m physcomp.mesh.tetrahedralize IN.npz OUT.npz KWARGS_JSON``."""
-    import pytetwild
+def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.ndarray,
+                   num_threads: int) -> dict:
+    """The task options of ``mesher`` for a surface in the unit frame (absolute there)."""
+    if mesher == "ftetwild":
+        return dict(edge_length_fac=settings.edge_length_fac, epsilon=settings.epsilon,
+                    stop_energy=settings.stop_energy, num_opt_iter=settings.num_opt_iter,
+                    coarsen=settings.coarsen, num_threads=num_threads, quiet=True)
+    diag = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    hmax = settings.edge_length_fac * diag
+    return dict(hmax=hmax, hmin=settings.min_edge_ratio * hmax, hausd=settings.epsilon * diag,
+                hgrad=settings.size_grading, size_max=settings.interior_edge_fac * diag,
+                ridge_angle_deg=settings.ridge_angle_deg, optimize_netgen=settings.optimize_netgen,
+                cell=1.0 / settings.grid_cells, max_cells=settings.max_grid_cells,
+                tube=settings.min_thickness / 2, miss_tol_cells=settings.thin_miss_cells,
+                max_error=settings.max_error_ratio * settings.epsilon * diag,
+                remesh_attempts=settings.remesh_attempts,
+                refill_hausd_ratio=settings.refill_hausd_ratio)
 
-    data = np.load(argv[0])
-    v, t = pytetwild.tetrahedralize(data["vertices"], data["faces"].astype(np.int32),
-                                    **json.loads(argv[2]))
-    np.savez(argv[1], vertices=np.asarray(v, dtype=np.float64), tets=np.asarray(t, dtype=np.int64))
-    return 0
 
+def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
+               settings: TetrahedralizeSettings, num_threads: int) -> ChildResult:
+    """One mesher on a surface (V (N, 3), F (M, 3)) in its child process.
 
-def run_ftetwild(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings,
-                 num_threads: int) -> tuple[np.ndarray, np.ndarray]:
-    """fTetWild on a surface (V (N, 3), F (M, 3)) in a child Python process with a time limit.
-
-    Returns the raw output (vertices (N', 3), tets (Z, 4), as fTetWild orients them).
-    MeshingError when the mesher fails, crashes or passes ``settings.time_limit_s``
-    (the child is killed). A plain subprocess, so callers need no ``__main__`` guard.
+    The surface is moved to the unit frame and the result back. Returns the child's
+    result with arrays vertices (N', 3) and tets (Z, 4) as the mesher orients them.
+    MeshingError when it fails, crashes or passes the time or memory limit.
     """
-    kwargs = dict(edge_length_fac=settings.edge_length_fac, epsilon=settings.epsilon,
-                  stop_energy=settings.stop_energy, num_opt_iter=settings.num_opt_iter,
-                  coarsen=settings.coarsen, num_threads=num_threads, quiet=True)
-    with tempfile.TemporaryDirectory(prefix="physcomp-ftetwild-") as tmp:
-        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
-        np.savez(src, vertices=vertices, faces=faces)
-        # The child finds this physcomp even where it is not installed.
-        root = str(Path(__file__).resolve().parents[2])
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(
-            p for p in (root, os.environ.get("PYTHONPATH")) if p)}
-        try:
-            proc = subprocess.run([sys.executable, "-m", "physcomp.mesh.tetrahedralize", str(src),
-                                   str(dst), json.dumps(kwargs)], capture_output=True, text=True,
-                                  timeout=settings.time_limit_s, env=env, cwd=tmp)  # fTetWild writes scratch files to its cwd
-        except subprocess.TimeoutExpired:
-            raise MeshingError(f"fTetWild passed its time limit of {settings.time_limit_s:g} s") \
-                from None
-        if proc.returncode != 0:
-            last = (proc.stderr.strip().splitlines() or ["no message"])[-1]
-            if proc.returncode < 0:
-                raise MeshingError(f"fTetWild crashed (signal {-proc.returncode})")
-            raise MeshingError(f"fTetWild failed: {last}")
-        with np.load(dst) as out:
-            return out["vertices"], out["tets"]
+    lo = vertices.min(axis=0)
+    length = float(np.ptp(vertices, axis=0).max())
+    unit = (vertices - lo) / length
+    os.environ.setdefault("IGL_NUM_THREADS", str(num_threads))
+    result = run_task(mesher, {"vertices": unit, "faces": np.asarray(faces, dtype=np.int64)},
+                      mesher_options(mesher, settings, unit, num_threads),
+                      time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb)
+    result.arrays["vertices"] = result.arrays["vertices"] * length + lo
+    return result
+
+
+def mesh_with_fallback(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings,
+                       num_threads: int) -> tuple[ChildResult, dict]:
+    """The configured mesher, then fTetWild if it fails and ``fallback`` is on.
+
+    Returns (result, record) with record: name (the mesher that made the mesh),
+    fallback_reason (the default's error, or None) and the task's details.
+    """
+    try:
+        result = run_mesher(settings.mesher, vertices, faces, settings, num_threads)
+        return result, {"name": settings.mesher, "fallback_reason": None, **result.info}
+    except MeshingError as exc:
+        if not settings.fallback or settings.mesher == "ftetwild":
+            raise
+        reason = str(exc)
+    try:
+        result = run_mesher("ftetwild", vertices, faces, settings, num_threads)
+    except MeshingError as exc:
+        raise MeshingError(f"{reason}; fallback ftetwild: {exc}") from None
+    return result, {"name": "ftetwild", "fallback_reason": reason, **result.info}
 
 
 def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings, *,
                     up: str = "z", normalize: bool = True, size_m: float = 1.0,
                     keep_all_components: bool = False,
                     flatten_base: float | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
-    """The surface fTetWild gets: pieces kept and turned outward, z up, normalized, base
+    """The surface the mesher gets: pieces kept and turned outward, z up, normalized, base
     flattened, thin pieces inflated, sheets thickened.
 
     vertices (N, 3) welded, faces (M, 3). ``flatten_base`` is a depth in metres of
@@ -202,8 +267,9 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            flatten_base: float | None = None) -> tuple[TetMesh, dict]:
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
 
-    Returns (mesh, info): info holds what :func:`prepare_surface` did, the thread
-    count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
+    Returns (mesh, info): info holds what :func:`prepare_surface` did, which mesher made
+    the mesh (``name``; ``fallback_reason`` when the default failed) and its details, the
+    thread count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
     """
     t0 = time.perf_counter()
     v, f, info = prepare_surface(vertices, faces, settings, up=up, normalize=normalize,
@@ -211,14 +277,12 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                                  flatten_base=flatten_base)
     t1 = time.perf_counter()
     threads = settings.num_threads or allocated_threads()
-    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    tv, tt = run_ftetwild(v, f, settings, threads)
-    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t2 = time.perf_counter()
-    mesh = finish_tetmesh(tv, tt, normalize=normalize, size_m=size_m)
+    result, record = mesh_with_fallback(v, f, settings, threads)
+    mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], normalize=normalize,
+                          size_m=size_m)
     # CPU time of the mesher process: a measure of its cost that a busy machine does not inflate
-    cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
-    info.update(num_threads=threads, prepare_s=t1 - t0, mesher_s=t2 - t1, mesher_cpu_s=cpu)
+    info.update(record, num_threads=threads, prepare_s=t1 - t0, mesher_s=result.wall_s,
+                mesher_cpu_s=result.cpu_s)
     return mesh, info
 
 
@@ -234,7 +298,3 @@ def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, siz
             tets = tets[labels == np.argmax(volume)]
     vertices = mesh.vertices @ surface.up_rotation(up).T
     return finish_tetmesh(vertices, tets, normalize=normalize, size_m=size_m)
-
-
-if __name__ == "__main__":
-    sys.exit(_mesher_main(sys.argv[1:]))

@@ -1,0 +1,178 @@
+"""A closed, non-self-intersecting surface for any input: an isosurface of the winding number.
+
+Inputs may be open (scans with holes), non-manifold, self-intersecting or in
+overlapping pieces. Their solid is the space where the generalized winding number w
+exceeds 1/2, as for fTetWild. The field
+
+    s(p) = -d(p) where w(p) > 1/2, else +d(p),   clipped to +-band,
+
+with d the distance to the input triangles, has that solid's boundary as its zero
+set; across a hole it jumps from +d to -d, which caps the hole. Marching cubes
+extract the zero set on the finest cells of an octree, refined only where the zero set
+can pass: cells that can reach the surface (a corner distance below the cell
+diagonal), with a sign change, or with w near 1/2 (hole caps). Marching cubes give a
+closed, oriented 2-manifold without self-intersections, which a constrained mesher
+needs. Everything is deterministic: w (libigl's fast winding number) and d (an AABB
+tree) are evaluated point by point.
+
+Parts thinner than a cell can fall between the grid points and vanish. Every input
+sample farther than ``miss_tol`` from the extracted surface marks such a part; the
+solid is then extended by a tube of radius ``tube`` around those samples (at least a
+cell, so that the grid sees it) and extracted again (:func:`solid_surface`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from physcomp.mesh.quality import sample_surface
+
+#: Corner offsets of a cube in the order libigl's marching cubes expects.
+CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                    [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
+
+
+class _Field:
+    """Point values of the clipped signed field (see the module docstring)."""
+
+    def __init__(self, vertices, faces, band, tubes=None):
+        import igl
+
+        self.v, self.f, self.band = vertices, faces, band
+        self.tree = igl.AABB()
+        self.tree.init(vertices, faces)
+        self.tubes = None if tubes is None else (cKDTree(tubes[0]), tubes[1])
+
+    def __call__(self, points):
+        """(s (P,), distance to the zero set's sources (P,), w (P,)) at points (P, 3)."""
+        import igl
+
+        w = igl.fast_winding_number(self.v, self.f, points)
+        d = np.sqrt(self.tree.squared_distance(self.v, self.f, points)[0])
+        s = np.where(w > 0.5, -d, d)
+        near = d
+        if self.tubes is not None:
+            tree, radius = self.tubes
+            dt = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
+            s, near = np.minimum(s, dt), np.minimum(near, np.abs(dt))
+        return np.clip(s, -self.band, self.band), near, w
+
+
+class _Cache:
+    """Field values at integer grid points (keys), computed once each."""
+
+    def __init__(self, field, origin, cell, shape):
+        self.field, self.origin, self.cell, self.shape = field, origin, cell, shape
+        self.keys = np.zeros(0, dtype=np.int64)
+        self.values = np.zeros((0, 3))
+
+    def key(self, ijk):
+        return (ijk[..., 0] * self.shape[1] + ijk[..., 1]) * self.shape[2] + ijk[..., 2]
+
+    def point(self, keys):
+        n1, n2 = self.shape[1], self.shape[2]
+        ijk = np.stack([keys // (n1 * n2), (keys // n2) % n1, keys % n2], axis=-1)
+        return self.origin + self.cell * ijk
+
+    def lookup(self, keys):
+        """Values (K, 3) = (s, near, w) at the grid points ``keys`` (K,), computing new ones."""
+        unique, inverse = np.unique(keys, return_inverse=True)
+        at = np.searchsorted(self.keys, unique)
+        known = np.append(self.keys, -1)[np.minimum(at, len(self.keys))] == unique
+        new = unique[~known]
+        if len(new):
+            self.keys = np.concatenate([self.keys, new])
+            self.values = np.concatenate([self.values, np.stack(self.field(self.point(new)), 1)])
+            order = np.argsort(self.keys, kind="stable")
+            self.keys, self.values = self.keys[order], self.values[order]
+        return self.values[np.searchsorted(self.keys, unique)][inverse.ravel()]
+
+
+def _flags(values, diagonal, margin):
+    """Per cell (C,): a sign change, the surface within ``diagonal``, w near 1/2 (values (C, 8, 3))."""
+    s, near, w = values[..., 0], values[..., 1], values[..., 2]
+    mixed = (s < 0).any(axis=1) & (s >= 0).any(axis=1)
+    return mixed, near.min(axis=1) <= diagonal, np.abs(w - 0.5).min(axis=1) < margin
+
+
+def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = 4,
+               band: float = 2.0, margin: float = 0.25,
+               tubes: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The zero set of the clipped winding-number-signed distance of a triangle soup.
+
+    vertices (N, 3), faces (M, 3); ``cell`` is the finest cell size (vertex units),
+    ``levels`` the octree depth below the coarsest cells (2**levels cells), ``band``
+    the clipping in cells and ``margin`` how close to 1/2 a corner's w must come for
+    its cell to be refined as a possible hole cap. ``tubes`` (points (K, 3), radius)
+    adds the union of balls of that radius around the points to the solid. Returns an
+    outward-oriented closed surface (V (N', 3), F (M', 3)).
+    """
+    import igl
+
+    faces = np.asarray(faces, dtype=np.int64)
+    coarse = 2**levels
+    lo = vertices.min(axis=0) - 2 * cell
+    n0 = np.ceil((vertices.max(axis=0) + 2 * cell - lo) / (coarse * cell)).astype(np.int64)
+    cache = _Cache(_Field(vertices, faces, band * cell, tubes), lo, cell, n0 * coarse + 1)
+    cells = np.stack(np.meshgrid(*(np.arange(n) for n in n0), indexing="ij"), -1).reshape(-1, 3)
+    cells = cells * coarse
+    step = coarse
+    while True:
+        corners = cells[:, None, :] + CORNERS * step
+        values = cache.lookup(cache.key(corners).ravel()).reshape(-1, 8, 3)
+        mixed, close, cap = _flags(values, step * cell * np.sqrt(3), margin)
+        if step == 1:
+            cells = cells[mixed]
+            break
+        keep = mixed | close | cap
+        cells, values = cells[keep], values[keep]
+        # A child holds one corner of its parent: it can reach the surface only if that
+        # corner is within the child's diagonal; caps (w near 1/2) are refined whole.
+        step //= 2
+        whole = (cap | (mixed & ~close))[keep]
+        child = (values[..., 1] <= step * cell * np.sqrt(3)) | whole[:, None]
+        cells = (cells[:, None, :] + CORNERS * step)[child]
+    keys = cache.key(cells[:, None, :] + CORNERS)
+    unique, inverse = np.unique(keys, return_inverse=True)
+    s = cache.lookup(unique)[:, 0]
+    s[s == 0] = 1e-9 * cell  # no vertex exactly on a grid point: no degenerate triangle
+    v, f, _ = igl.marching_cubes(s, cache.point(unique), inverse.reshape(-1, 8), 0.0)
+    return _outward(v, np.asarray(f, dtype=np.int64))
+
+
+def _outward(vertices, faces):
+    """Faces reversed if the surface encloses negative volume."""
+    t = vertices[faces]
+    volume = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum()
+    return vertices, (faces if volume >= 0 else faces[:, ::-1].copy())
+
+
+def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Exact distance (P,) from points (P, 3) to a triangle surface (AABB tree)."""
+    import igl
+
+    tree = igl.AABB()
+    faces = np.asarray(faces, dtype=np.int64)
+    tree.init(vertices, faces)
+    return np.sqrt(tree.squared_distance(vertices, faces, points)[0])
+
+
+def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube: float,
+                  miss_tol: float, max_samples: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`isosurface` with the thin parts it loses restored as tubes of radius ``tube``.
+
+    The input is sampled (area-uniform, about one sample per cell face, at most
+    ``max_samples``, plus its vertices; seeded); samples farther than ``miss_tol`` from
+    the first isosurface are the lost parts. Returns (V, F, number of such samples).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    v, f = isosurface(vertices, faces, cell)
+    area = float(np.linalg.norm(np.cross(*(vertices[faces[:, k]] - vertices[faces[:, 0]]
+                                            for k in (1, 2))), axis=1).sum() / 2)
+    samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
+    missed = samples[surface_distances(samples, v, f) > miss_tol]
+    if len(missed) == 0:
+        return v, f, 0
+    v, f = isosurface(vertices, faces, cell, tubes=(missed, max(tube, cell)))
+    return v, f, int(len(missed))

@@ -1,0 +1,161 @@
+"""The mesher tasks that run in the child process (physcomp.mesh.child).
+
+Each task takes arrays ``vertices`` (N, 3) and ``faces`` (M, 3) of a surface in the
+unit frame (longest bounding-box side 1, so that no setting depends on the size) and
+JSON options in that frame, and returns ({"vertices", "tets"}, info).
+
+- ``gmsh`` (the default, deterministic): the surface is made closed and free of
+  self-intersections, remeshed with MMG and filled with gmsh. A surface that is a
+  closed, consistently oriented 2-manifold, or becomes one when its simple holes are
+  capped, is remeshed as it is (route ``direct``: the input's thin parts and sharp
+  features are kept); any other surface, or one on which gmsh fails (it
+  self-intersects), is replaced by the winding-number isosurface of
+  physcomp.mesh.implicit first (route ``isosurface``).
+- ``ftetwild``: fTetWild (pytetwild), not deterministic from run to run.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from physcomp.errors import MeshingError
+
+
+def is_closed_manifold(faces: np.ndarray) -> bool:
+    """Every edge used by exactly two faces, traversed in opposite directions (F (M, 3)).
+
+    That makes the surface closed and consistently oriented; faces with a repeated
+    vertex fail the test. Self-intersections are not detected here (gmsh finds them).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0 or np.any(faces[:, [0, 1, 2]] == faces[:, [1, 2, 0]]):
+        return False
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    unique, counts = np.unique(directed, axis=0, return_counts=True)
+    if np.any(counts != 1):  # an edge traversed twice the same way
+        return False
+    _, undirected = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    return bool(np.all(undirected == 2))
+
+
+def sampled_hausdorff(va, fa, vb, fb, n_samples: int = 50_000) -> float:
+    """Symmetric Hausdorff distance between two surfaces from seeded area-uniform samples
+    plus the vertices, with exact point-to-triangle distances (AABB trees)."""
+    from physcomp.mesh.implicit import surface_distances
+    from physcomp.mesh.quality import sample_surface
+
+    return max(float(surface_distances(sample_surface(va, fa, n_samples, 0), vb, fb).max()),
+               float(surface_distances(sample_surface(vb, fb, n_samples, 1), va, fa).max()))
+
+
+def remesh_checked(vertices, faces, options, ridge_angle_deg):
+    """MMG remeshing whose result is verified: within ``max_error`` of the input (sampled),
+    else remeshed with half the Hausdorff target, up to ``remesh_attempts`` times.
+
+    MMG's ``hausd`` is a target, not a bound (it can cut a sharp beak by twice it).
+    Returns (V, F, measured error, attempts).
+    """
+    from physcomp.mesh.volume import remesh_surface
+
+    hausd = options["hausd"]
+    for attempt in range(1, options["remesh_attempts"] + 1):
+        sv, sf = remesh_surface(vertices, faces, hmax=options["hmax"], hmin=options["hmin"],
+                                hausd=hausd, hgrad=options["hgrad"],
+                                ridge_angle_deg=ridge_angle_deg)
+        error = sampled_hausdorff(sv, sf, vertices, faces)
+        if error <= options["max_error"]:
+            break
+        hausd /= 2
+    return sv, sf, error, attempt
+
+
+def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
+    """Boundary surfaces to try in turn, lazily: (V, F, details) each.
+
+    MMG can make a thin or narrow part self-intersect, so when gmsh rejects its surface
+    it is remeshed closer to the input (``refill_hausd_ratio`` times the Hausdorff
+    target). An input known to be free of self-intersections (an isosurface) ends with
+    libigl's intersection-blocking quadric decimation to MMG's face count.
+    """
+    sv, sf, error, attempts = remesh_checked(vertices, faces, options, ridge_angle_deg)
+    yield sv, sf, {"surface": "mmgs", "remesh_error": error, "remesh_attempts": attempts}
+    finer = {**options, "hausd": options["hausd"] * options["refill_hausd_ratio"]}
+    sv2, sf2, error, attempts = remesh_checked(vertices, faces, finer, ridge_angle_deg)
+    yield sv2, sf2, {"surface": "mmgs-finer", "remesh_error": error, "remesh_attempts": attempts}
+    if intersection_free:
+        import igl
+
+        qv, qf = igl.qslim(vertices, np.asarray(faces, dtype=np.int32), len(sf), True)[:2]
+        qf = np.asarray(qf, dtype=np.int64)
+        yield qv, qf, {"surface": "qslim", "remesh_error": sampled_hausdorff(qv, qf, vertices, faces),
+                       "remesh_attempts": 1}
+
+
+def _fill(vertices, faces, options, ridge_angle_deg, intersection_free=False):
+    """Remesh a closed surface and fill it with gmsh: (V, T, details), trying the
+    surfaces of :func:`_candidates` until gmsh accepts one (its last error otherwise)."""
+    from physcomp.mesh.volume import tetrahedralize_closed
+
+    for sv, sf, details in _candidates(vertices, faces, options, ridge_angle_deg,
+                                       intersection_free):
+        try:
+            tv, tt = tetrahedralize_closed(sv, sf, size_max=options["size_max"],
+                                           optimize_netgen=options["optimize_netgen"])
+        except MeshingError as exc:
+            error = exc
+            continue
+        return tv, tt, {**details, "surface_faces": int(len(sf))}
+    raise error
+
+
+def grid_cell(vertices: np.ndarray, faces: np.ndarray, cell: float, max_cells: float) -> float:
+    """The isosurface cell size: ``cell``, enlarged so that about area / cell**2 (the
+    number of finest cells near the surface, which sets the work) stays below
+    ``max_cells``."""
+    t = vertices[faces]
+    area = float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2)
+    return max(cell, float(np.sqrt(area / max_cells)))
+
+
+def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
+    """The deterministic mesher (module docstring); info: route, holes capped, why the
+    direct route was left, isosurface cell, restored thin-part samples, surface faces,
+    the remeshed surface's measured distance from the surface it remeshed, step times [s]."""
+    from physcomp.mesh.implicit import solid_surface
+    from physcomp.mesh.surface import cap_holes
+
+    v, f = arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64)
+    info = {"route": "direct", "holes_capped": 0, "direct_failed": None, "cell": None,
+            "missed_samples": 0}
+    t0 = time.perf_counter()
+    cv, cf, holes = (v, f, 0) if is_closed_manifold(f) else cap_holes(v, f)
+    if is_closed_manifold(cf):
+        try:
+            tv, tt, details = _fill(cv, cf, options, options["ridge_angle_deg"])
+            info.update(details, holes_capped=holes, fill_s=time.perf_counter() - t0)
+            return {"vertices": tv, "tets": tt}, info
+        except MeshingError as exc:
+            info["direct_failed"] = str(exc)
+    cell = grid_cell(v, f, options["cell"], options["max_cells"])
+    sv, sf, missed = solid_surface(v, f, cell, tube=options["tube"],
+                                   miss_tol=options["miss_tol_cells"] * cell)
+    t1 = time.perf_counter()
+    tv, tt, details = _fill(sv, sf, options, 0.0, intersection_free=True)
+    info.update(details, route="isosurface", cell=cell, missed_samples=missed,
+                isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)
+    return {"vertices": tv, "tets": tt}, info
+
+
+def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
+    """fTetWild on the surface; ``options`` are pytetwild.tetrahedralize's keywords."""
+    import pytetwild
+
+    v, t = pytetwild.tetrahedralize(arrays["vertices"], arrays["faces"].astype(np.int32),
+                                    **options)
+    return {"vertices": np.asarray(v, dtype=np.float64), "tets": np.asarray(t, dtype=np.int64)}, {}
+
+
+#: Task name -> function(arrays, options) -> (arrays, info).
+TASKS = {"gmsh": gmsh_task, "ftetwild": ftetwild_task}
