@@ -1,24 +1,31 @@
-"""Tetrahedralize every mesh of ../shared/data/meshes at one profile and check the acceptance.
+"""Tetrahedralize every shared mesh (../shared/data/meshes and e547's boundary) at one profile
+and check the acceptance.
 
     python bench/bench_tetrahedralize.py [--resolution paper] [--only NAME ...] [--keep DIR]
     python bench/bench_tetrahedralize.py --resolution fast --files OTHER.obj ...
+    python bench/bench_tetrahedralize.py --mesher ftetwild --only spot.obj
     python bench/bench_tetrahedralize.py --keep-all-components --only WheatSpike.obj
 
-Prints one row per mesh: raw components, vertices, tets, min dihedral angle [deg],
-volume kept (tet volume over the divergence-theorem volume of the normalized,
-largest-component input surface; '-' where that surface is open), the sampled
-Hausdorff distance between the output boundary and that input surface as a
-percentage of the output's bounding-box diagonal (symmetric, and the input-to-output
-part alone: the symmetric one also counts the caps fTetWild puts over holes), and the
-wall time of the stage and the CPU time of the mesher process (wall time on a shared
-machine grows with its load; CPU time much less).
+Prints one row per mesh: the mesher that made it (and its route: direct or isosurface),
+raw components, vertices, tets, min dihedral angle [deg], volume kept (tet volume over
+the divergence-theorem volume of the normalized, largest-component input surface; '-'
+where that surface is open), the sampled Hausdorff distance between the output boundary
+and that input surface as a percentage of the output's bounding-box diagonal (symmetric,
+and the input-to-output part alone: the symmetric one also counts the caps put over
+holes), the wall time of the stage and its CPU time (this process plus the mesher
+process; wall time on a shared machine grows with its load, CPU time much less).
 Acceptance per mesh: no tet of zero or negative volume, longest side 1 and min z 0
-within 1e-9, Hausdorff below 1% of the diagonal. Exit code 1 when a mesh fails.
+within 1e-9, boundary within 1% of the diagonal (symmetric for a closed input,
+input-to-output for an open one, whose holes any solid must cap) and a stage wall time
+of at most --max-wall seconds. The load average is printed before and after.
+Exit code 1 when a mesh fails.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import sys
 import tempfile
 import time
@@ -33,18 +40,20 @@ from physcomp.mesh.quality import directed_hausdorff
 from physcomp.mesh.tetrahedralize import load_profile
 from pipelines.tetrahedralize import tetrahedralize_file
 
-MESHES = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "meshes"
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+MESHES = DATA / "meshes"
+E547_BOUNDARY = DATA / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d" / "inverse_opt_init.obj"
 TOL = 1e-9
 MAX_HAUSDORFF = 0.01  # of the bbox diagonal
 
 
 COLUMNS = [  # (title, key of the bench_one row, format)
-    ("file", "file", "s"), ("raw components", "components", "d"), ("vertices", "vertices", "d"),
+    ("file", "file", "s"), ("mesher", "mesher", "s"), ("raw components", "components", "d"),
+    ("vertices", "vertices", "d"),
     ("tets", "tets", "d"), ("min dihedral (deg)", "min_dihedral", ".1f"),
     ("volume kept", "volume_kept", ".3f"), ("Hausdorff/diag (%)", "hausdorff_pct", ".3f"),
     ("input->output (%)", "in_to_out_pct", ".3f"), ("wall s", "wall_s", ".1f"),
-    ("mesher CPU s", "cpu_s", ".1f"), ("sheet faces", "sheet_faces", "d"),
-    ("inflated faces", "inflated_faces", "d"), ("acceptance", "acceptance", "s"),
+    ("CPU s", "cpu_s", ".1f"), ("acceptance", "acceptance", "s"),
 ]
 
 
@@ -61,11 +70,26 @@ def reference_surface(path: Path, keep_all: bool = False) -> tuple[np.ndarray, n
     return surface.normalize(v), f, closed
 
 
-def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False) -> dict:
-    t0 = time.perf_counter()
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and its finished children [s]."""
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def mesher_label(rec: dict) -> str:
+    info = rec["mesher"]
+    if not info.get("remeshed"):
+        return "passed through"
+    label = info["name"] + (f" ({info['route']})" if info.get("route") else "")
+    return label + (" [fallback]" if info.get("fallback_reason") else "")
+
+
+def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
+              max_wall: float = 30.0) -> dict:
+    t0, c0 = time.perf_counter(), cpu_seconds()
     out = out_dir / f"{path.stem}.vtu"
     rec = tetrahedralize_file(path, out, settings, keep_all_components=keep_all)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     mesh = mesh_io.read_tetmesh(out)
     v_ref, f_ref, closed = reference_surface(path, keep_all)
     diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
@@ -79,17 +103,16 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False) -> di
         "positive tets": bool(np.all(mesh.volumes() > 0)),
         "longest side 1": abs(extent.max() - 1.0) < TOL,
         "min z 0": abs(mesh.vertices[:, 2].min()) < TOL,
-        "hausdorff < 1%": hd < MAX_HAUSDORFF,
+        "boundary < 1%": (hd if closed else in_to_out) < MAX_HAUSDORFF,
+        f"wall <= {max_wall:g} s": wall <= max_wall,
     }
     return {
-        "file": path.name, "components": rec["n_components"], "vertices": mesh.n_vertices,
+        "file": path.name, "mesher": mesher_label(rec), "components": rec["n_components"],
+        "vertices": mesh.n_vertices,
         "tets": mesh.n_tets, "min_dihedral": rec["min_dihedral_deg"],
         "volume_kept": rec["volume_m3"] / ref_volume if closed else None,
         "hausdorff_pct": 100 * hd, "in_to_out_pct": 100 * in_to_out, "wall_s": wall,
-        "cpu_s": rec["timings_s"].get("mesher_cpu", 0.0),
-        "sheet_faces": rec["mesher"].get("n_sheet_faces", 0),
-        "inflated_faces": rec["mesher"].get("n_inflated_faces", 0),
-        "failed": [k for k, ok in checks.items() if not ok],
+        "cpu_s": cpu, "failed": [k for k, ok in checks.items() if not ok],
     }
 
 
@@ -103,17 +126,24 @@ def main(argv=None) -> int:
                         "profile's)")
     parser.add_argument("--keep-all-components", action="store_true",
                         help="mesh (and compare with) every piece, not only the largest")
+    parser.add_argument("--mesher", choices=("gmsh", "ftetwild"), help="override the mesher")
+    parser.add_argument("--max-wall", type=float, default=30.0,
+                        help="acceptance: stage wall time per mesh [s]")
     args = parser.parse_args(argv)
     if not args.files and not MESHES.is_dir():
         print(f"skipped: no test meshes at {MESHES}")
         return 0
-    settings = load_profile(args.resolution, None if args.time_limit is None else
-                            {"time_limit_s": args.time_limit})
+    overrides = {k: v for k, v in (("time_limit_s", args.time_limit), ("mesher", args.mesher))
+                 if v is not None}
+    settings = load_profile(args.resolution, overrides)
     paths = args.files or sorted(p for p in MESHES.iterdir() if p.suffix.lower()
                                  in mesh_io.SURFACE_SUFFIXES + mesh_io.TET_SUFFIXES)
+    if not args.files and E547_BOUNDARY.is_file():
+        paths.append(E547_BOUNDARY)
     if args.only:
         paths = [p for p in paths if p.name in args.only]
     print(f"profile {args.resolution}: {settings}")
+    print(f"load average before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs")
     print("| " + " | ".join(title for title, _, _ in COLUMNS) + " |")
     print("|" + "|".join("---:" if i else "---" for i in range(len(COLUMNS))) + "|")
     failures = 0
@@ -121,7 +151,7 @@ def main(argv=None) -> int:
         out_dir = args.keep or Path(tmp)
         for path in paths:
             try:
-                r = bench_one(path, settings, out_dir, args.keep_all_components)
+                r = bench_one(path, settings, out_dir, args.keep_all_components, args.max_wall)
             except PhyscompError as exc:
                 failures += 1
                 print(f"| {path.name} | failed: {exc} |", flush=True)
@@ -130,6 +160,7 @@ def main(argv=None) -> int:
             r["acceptance"] = "ok" if not r["failed"] else "FAIL: " + ", ".join(r["failed"])
             cells = ("-" if r[key] is None else format(r[key], fmt) for _, key, fmt in COLUMNS)
             print("| " + " | ".join(cells) + " |", flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f} (1 min)")
     print(f"{len(paths) - failures} of {len(paths)} meshes pass")
     return 1 if failures else 0
 

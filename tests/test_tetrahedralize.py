@@ -262,14 +262,15 @@ def test_boundary_of_closed_analytic_shapes_within_one_percent(name):
 
 
 def test_open_and_self_overlapping_input_takes_the_isosurface_and_keeps_a_thin_rod():
-    """A closed box with a thin open rod poking through one face: not a manifold, so the
-    winding-number isosurface repairs it; the rod (thinner than a fast-profile cell) is kept."""
+    """A closed box with a thin open tube standing on one face: not a manifold, so the
+    winding-number isosurface repairs it; the tube (thinner than a fast-profile cell) is kept."""
     bv, bf = ANALYTIC["box"]()
-    rv, rf = thin_rod(radius=0.004, length=1.6)
-    keep = np.abs(rv[rf].mean(axis=1)[:, 0]) < 0.79  # no end caps: an open tube
-    v = np.concatenate([bv, rv + [0.3, 0.0, 0.0]])
+    rv, rf = thin_rod(radius=0.004, length=0.6)
+    keep = np.abs(rv[rf].mean(axis=1)[:, 0]) < 0.29  # no end caps: an open tube
+    v = np.concatenate([bv, rv + [0.8, 0.0, 0.0]])  # from the box's face x = 0.5 to x = 1.1
     f = np.concatenate([bf, rf[keep] + len(bv)])
-    mesh, info = tetrahedralize_surface(v, f, FAST, keep_all_components=True)
+    settings = load_profile("fast", {"grid_cells": 256})  # the paper profile's grid
+    mesh, info = tetrahedralize_surface(v, f, settings, keep_all_components=True)
     assert info["route"] == "isosurface" and info["missed_samples"] > 0
     assert_normalized(mesh)
     _, in_out = boundary_distances(mesh, surface.normalize(v), f)

@@ -4,10 +4,10 @@ Inputs may be open (scans with holes), non-manifold, self-intersecting or in
 overlapping pieces. Their solid is the space where the generalized winding number w
 exceeds 1/2, as for fTetWild. The field
 
-    s(p) = -d(p) where w(p) > 1/2, else +d(p),   clipped to +-band,
+    s(p) = -d(p) where w(p) > 1/2, else +d(p),   minus an offset, clipped to +-band,
 
-with d the distance to the input triangles, has that solid's boundary as its zero
-set; across a hole it jumps from +d to -d, which caps the hole. Marching cubes
+with d the distance to the input triangles, has that solid's boundary, grown by the
+offset (half a cell), as its zero set; across a hole it jumps from +d to -d, which caps the hole. Marching cubes
 extract the zero set on the finest cells of an octree, refined only where the zero set
 can pass: cells that can reach the surface (a corner distance below the cell
 diagonal), with a sign change, or with w near 1/2 (hole caps). Marching cubes give a
@@ -28,6 +28,10 @@ from scipy.spatial import cKDTree
 
 from physcomp.mesh.quality import sample_surface
 
+#: Grid origin offset, in cells (an irrational fraction).
+GRID_SHIFT = 0.5 * (np.sqrt(5.0) - 1.0)
+#: Field values closer to 0 than this many cells are moved to it (keeping their sign).
+SNAP = 0.01
 #: Corner offsets of a cube in the order libigl's marching cubes expects.
 CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                     [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
@@ -36,10 +40,10 @@ CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
 class _Field:
     """Point values of the clipped signed field (see the module docstring)."""
 
-    def __init__(self, vertices, faces, band, tubes=None):
+    def __init__(self, vertices, faces, band, offset, tubes=None):
         import igl
 
-        self.v, self.f, self.band = vertices, faces, band
+        self.v, self.f, self.band, self.offset = vertices, faces, band, offset
         self.tree = igl.AABB()
         self.tree.init(vertices, faces)
         self.tubes = None if tubes is None else (cKDTree(tubes[0]), tubes[1])
@@ -50,8 +54,8 @@ class _Field:
 
         w = igl.fast_winding_number(self.v, self.f, points)
         d = np.sqrt(self.tree.squared_distance(self.v, self.f, points)[0])
-        s = np.where(w > 0.5, -d, d)
-        near = d
+        s = np.where(w > 0.5, -d, d) - self.offset
+        near = np.abs(d - self.offset)
         if self.tubes is not None:
             tree, radius = self.tubes
             dt = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
@@ -97,14 +101,17 @@ def _flags(values, diagonal, margin):
 
 
 def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = 4,
-               band: float = 2.0, margin: float = 0.25,
+               band: float = 2.0, margin: float = 0.25, offset: float = 0.0,
                tubes: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The zero set of the clipped winding-number-signed distance of a triangle soup.
 
     vertices (N, 3), faces (M, 3); ``cell`` is the finest cell size (vertex units),
     ``levels`` the octree depth below the coarsest cells (2**levels cells), ``band``
     the clipping in cells and ``margin`` how close to 1/2 a corner's w must come for
-    its cell to be refined as a possible hole cap. ``tubes`` (points (K, 3), radius)
+    its cell to be refined as a possible hole cap. The solid is grown by ``offset``
+    cells: every part is then at least twice that thick and gaps narrower than that are
+    closed, so the surface has no two sheets closer than about a cell, which remeshing
+    could make cross. ``tubes`` (points (K, 3), radius)
     adds the union of balls of that radius around the points to the solid. Returns an
     outward-oriented closed surface (V (N', 3), F (M', 3)).
     """
@@ -112,9 +119,11 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
 
     faces = np.asarray(faces, dtype=np.int64)
     coarse = 2**levels
-    lo = vertices.min(axis=0) - 2 * cell
+    # A grid origin off any round number, so that axis-aligned faces do not lie on grid planes.
+    lo = vertices.min(axis=0) - (2 + GRID_SHIFT) * cell
     n0 = np.ceil((vertices.max(axis=0) + 2 * cell - lo) / (coarse * cell)).astype(np.int64)
-    cache = _Cache(_Field(vertices, faces, band * cell, tubes), lo, cell, n0 * coarse + 1)
+    cache = _Cache(_Field(vertices, faces, band * cell, offset * cell, tubes), lo, cell,
+                   n0 * coarse + 1)
     cells = np.stack(np.meshgrid(*(np.arange(n) for n in n0), indexing="ij"), -1).reshape(-1, 3)
     cells = cells * coarse
     step = coarse
@@ -136,7 +145,8 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     keys = cache.key(cells[:, None, :] + CORNERS)
     unique, inverse = np.unique(keys, return_inverse=True)
     s = cache.lookup(unique)[:, 0]
-    s[s == 0] = 1e-9 * cell  # no vertex exactly on a grid point: no degenerate triangle
+    # Crossings at least 1 % of an edge away from grid points: no (nearly) degenerate triangle.
+    s = np.where(np.abs(s) < SNAP * cell, np.where(s < 0, -SNAP, SNAP) * cell, s)
     v, f, _ = igl.marching_cubes(s, cache.point(unique), inverse.reshape(-1, 8), 0.0)
     return _outward(v, np.asarray(f, dtype=np.int64))
 
@@ -159,20 +169,24 @@ def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarra
 
 
 def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube: float,
-                  miss_tol: float, max_samples: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
+                  miss_tol: float, offset: float = 0.0,
+                  max_samples: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
     """:func:`isosurface` with the thin parts it loses restored as tubes of radius ``tube``.
 
     The input is sampled (area-uniform, about one sample per cell face, at most
     ``max_samples``, plus its vertices; seeded); samples farther than ``miss_tol`` from
-    the first isosurface are the lost parts. Returns (V, F, number of such samples).
+    the first isosurface are the lost parts, and with the samples within two cells of
+    them they get tubes. Returns (V, F, number of samples with tubes).
     """
     faces = np.asarray(faces, dtype=np.int64)
-    v, f = isosurface(vertices, faces, cell)
+    v, f = isosurface(vertices, faces, cell, offset=offset)
     area = float(np.linalg.norm(np.cross(*(vertices[faces[:, k]] - vertices[faces[:, 0]]
                                             for k in (1, 2))), axis=1).sum() / 2)
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
-    missed = samples[surface_distances(samples, v, f) > miss_tol]
-    if len(missed) == 0:
+    lost = surface_distances(samples, v, f) > miss_tol
+    if not lost.any():
         return v, f, 0
-    v, f = isosurface(vertices, faces, cell, tubes=(missed, max(tube, cell)))
+    # The samples next to a lost part too, so that its tube reaches the part that was kept.
+    missed = samples[cKDTree(samples[lost]).query(samples, distance_upper_bound=2 * cell)[0] < np.inf]
+    v, f = isosurface(vertices, faces, cell, offset=offset, tubes=(missed, max(tube, cell)))
     return v, f, int(len(missed))

@@ -63,7 +63,8 @@ def remesh_checked(vertices, faces, options, ridge_angle_deg):
     for attempt in range(1, options["remesh_attempts"] + 1):
         sv, sf = remesh_surface(vertices, faces, hmax=options["hmax"], hmin=options["hmin"],
                                 hausd=hausd, hgrad=options["hgrad"],
-                                ridge_angle_deg=ridge_angle_deg)
+                                ridge_angle_deg=ridge_angle_deg, thin_ratio=options["thin_ratio"],
+                                thin_floor=options.get("thin_floor", 0.1 * options["hmin"]))
         error = sampled_hausdorff(sv, sf, vertices, faces)
         if error <= options["max_error"]:
             break
@@ -72,42 +73,57 @@ def remesh_checked(vertices, faces, options, ridge_angle_deg):
 
 
 def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
-    """Boundary surfaces to try in turn, lazily: (V, F, details) each.
+    """Builders of the boundary surfaces to try in turn: functions () -> (V, F, details).
 
-    MMG can make a thin or narrow part self-intersect, so when gmsh rejects its surface
-    it is remeshed closer to the input (``refill_hausd_ratio`` times the Hausdorff
-    target). An input known to be free of self-intersections (an isosurface) ends with
-    libigl's intersection-blocking quadric decimation to MMG's face count.
+    MMG can fail or make a thin or narrow part self-intersect, so the next one remeshes
+    closer to the input (``refill_hausd_ratio`` times the Hausdorff target). An input
+    known to be free of self-intersections (an isosurface) ends with libigl's
+    intersection-blocking quadric decimation to the face count of the first MMG result;
+    any other with the input surface itself.
     """
-    sv, sf, error, attempts = remesh_checked(vertices, faces, options, ridge_angle_deg)
-    yield sv, sf, {"surface": "mmgs", "remesh_error": error, "remesh_attempts": attempts}
-    finer = {**options, "hausd": options["hausd"] * options["refill_hausd_ratio"]}
-    sv2, sf2, error, attempts = remesh_checked(vertices, faces, finer, ridge_angle_deg)
-    yield sv2, sf2, {"surface": "mmgs-finer", "remesh_error": error, "remesh_attempts": attempts}
-    if intersection_free:
+    def mmgs(scale, name):
+        tried = {**options, "hausd": options["hausd"] * scale}
+        sv, sf, error, attempts = remesh_checked(vertices, faces, tried, ridge_angle_deg)
+        counts.append(len(sf))
+        return sv, sf, {"surface": name, "remesh_error": error, "remesh_attempts": attempts}
+
+    counts = []
+
+    def qslim():
         import igl
 
-        qv, qf = igl.qslim(vertices, np.asarray(faces, dtype=np.int32), len(sf), True)[:2]
+        target = min(len(faces), counts[0] if counts else len(faces) // 8)
+        qv, qf = igl.qslim(vertices, np.asarray(faces, dtype=np.int32), target, True)[:2]
         qf = np.asarray(qf, dtype=np.int64)
-        yield qv, qf, {"surface": "qslim", "remesh_error": sampled_hausdorff(qv, qf, vertices, faces),
-                       "remesh_attempts": 1}
+        return qv, qf, {"surface": "qslim", "remesh_attempts": 1,
+                        "remesh_error": sampled_hausdorff(qv, qf, vertices, faces)}
+
+    yield lambda: mmgs(1.0, "mmgs")
+    yield lambda: mmgs(options["refill_hausd_ratio"], "mmgs-finer")
+    if intersection_free:
+        yield qslim
+    else:  # the input itself: exact, if not well shaped
+        yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
+                                         "remesh_attempts": 0})
 
 
 def _fill(vertices, faces, options, ridge_angle_deg, intersection_free=False):
     """Remesh a closed surface and fill it with gmsh: (V, T, details), trying the
-    surfaces of :func:`_candidates` until gmsh accepts one (its last error otherwise)."""
+    surfaces of :func:`_candidates` until one is made and accepted by gmsh (else a
+    MeshingError listing every attempt's error)."""
     from physcomp.mesh.volume import tetrahedralize_closed
 
-    for sv, sf, details in _candidates(vertices, faces, options, ridge_angle_deg,
-                                       intersection_free):
+    errors = []
+    for build in _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
         try:
+            sv, sf, details = build()
             tv, tt = tetrahedralize_closed(sv, sf, size_max=options["size_max"],
                                            optimize_netgen=options["optimize_netgen"])
         except MeshingError as exc:
-            error = exc
+            errors.append(str(exc))
             continue
         return tv, tt, {**details, "surface_faces": int(len(sf))}
-    raise error
+    raise MeshingError("; ".join(errors))
 
 
 def grid_cell(vertices: np.ndarray, faces: np.ndarray, cell: float, max_cells: float) -> float:
@@ -140,21 +156,40 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
             info["direct_failed"] = str(exc)
     cell = grid_cell(v, f, options["cell"], options["max_cells"])
     sv, sf, missed = solid_surface(v, f, cell, tube=options["tube"],
-                                   miss_tol=options["miss_tol_cells"] * cell)
+                                   miss_tol=options["miss_tol_cells"] * cell,
+                                   offset=options["offset_cells"])
     t1 = time.perf_counter()
-    tv, tt, details = _fill(sv, sf, options, 0.0, intersection_free=True)
+    tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell}, 0.0, intersection_free=True)
     info.update(details, route="isosurface", cell=cell, missed_samples=missed,
                 isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)
     return {"vertices": tv, "tets": tt}, info
 
 
+def is_edge_manifold(faces: np.ndarray) -> bool:
+    """No edge used by more than two faces (F (M, 3)); boundary edges allowed."""
+    edges = np.sort(np.asarray(faces)[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    return bool(np.unique(edges, axis=0, return_counts=True)[1].max() <= 2)
+
+
 def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
-    """fTetWild on the surface; ``options`` are pytetwild.tetrahedralize's keywords."""
+    """fTetWild on the surface; ``options`` are pytetwild.tetrahedralize's keywords plus
+    ``max_faces``: an edge-manifold input with more faces is first decimated to that many
+    (libigl's qslim), which bounds fTetWild's input simplification, the step that took
+    minutes on the 69k-face bunny scan (docs/tetrahedralize.md)."""
     import pytetwild
 
-    v, t = pytetwild.tetrahedralize(arrays["vertices"], arrays["faces"].astype(np.int32),
-                                    **options)
-    return {"vertices": np.asarray(v, dtype=np.float64), "tets": np.asarray(t, dtype=np.int64)}, {}
+    options = dict(options)
+    max_faces = options.pop("max_faces")
+    v, f = arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64)
+    decimated = len(f) > max_faces and is_edge_manifold(f)
+    if decimated:
+        import igl
+
+        v, f = igl.qslim(v, f.astype(np.int32), max_faces, False)[:2]
+    tv, tt = pytetwild.tetrahedralize(np.asarray(v, dtype=np.float64),
+                                      np.asarray(f, dtype=np.int32), **options)
+    return ({"vertices": np.asarray(tv, dtype=np.float64), "tets": np.asarray(tt, dtype=np.int64)},
+            {"decimated_to": int(len(f)) if decimated else None})
 
 
 #: Task name -> function(arrays, options) -> (arrays, info).

@@ -50,8 +50,9 @@ class TetrahedralizeSettings:
     epsilon: float = 4e-3
     """Max distance of the output boundary from the (repaired) input, relative to the
     bounding-box diagonal (-): MMG's Hausdorff bound, fTetWild's envelope."""
-    min_edge_ratio: float = 0.02
-    """Shortest boundary edge over ``edge_length_fac`` (-): small enough for thin parts."""
+    min_edge_ratio: float = 0.1
+    """Shortest boundary edge over ``edge_length_fac`` (-); shorter ones let MMG fold
+    sharp tips of isosurfaces."""
     max_error_ratio: float = 1.5
     """The remeshed boundary is verified (sampled symmetric Hausdorff distance) to lie
     within this times ``epsilon`` of the surface it remeshes; else it is remeshed with half
@@ -64,8 +65,12 @@ class TetrahedralizeSettings:
     size_grading: float = 1.5
     """Max ratio of the sizes of neighbouring boundary edges (-)."""
     interior_edge_fac: float = 0.1
-    """Largest interior tet edge, relative to the bounding-box diagonal (-); sizes grow
-    from the boundary's towards it."""
+    """Interior tet edge length, relative to the bounding-box diagonal (-); gmsh grades
+    from the boundary's sizes to it."""
+    thin_hausd_ratio: float = 0.125
+    """Thin parts keep their cross-section and narrow gaps stay open: where the surface is
+    locally thinner, or closer to another part, than epsilon / this, its Hausdorff target
+    shrinks (in halvings) to this times the local thickness or gap (-); 0 off."""
     ridge_angle_deg: float = 45.0
     """Keep edges of the input surface sharper than this as ridges when remeshing [deg]
     (0 off); isosurfaces are remeshed without (their staircase would count as ridges)."""
@@ -76,6 +81,10 @@ class TetrahedralizeSettings:
     max_grid_cells: float = 1.0e6
     """Isosurface repair: bound on the work, the surface area over the squared cell size
     (about the number of cells marching cubes visits); a larger surface gets larger cells."""
+    grid_offset_cells: float = 0.0
+    """Isosurface repair: the solid is grown by this many cells, so that every part is at
+    least twice that thick and narrower gaps close (remeshing cannot make two close sheets
+    cross then), at the price of that much more volume (-)."""
     thin_miss_cells: float = 1.0
     """Isosurface repair: an input sample farther than this many cells from the
     isosurface marks a lost thin part, restored as a tube of radius ``min_thickness``/2."""
@@ -85,6 +94,9 @@ class TetrahedralizeSettings:
     """fTetWild's maximum number of mesh-improvement passes."""
     coarsen: bool = False
     """Let fTetWild coarsen the result as far as quality allows."""
+    ftetwild_max_faces: int = 20000
+    """Bound on fTetWild's work: an (edge-manifold) input with more faces is decimated to
+    this many first (qslim); its input simplification otherwise took minutes on a dense scan."""
     min_thickness: float = 0.005
     """Thickness given to zero-thickness sheets and to closed pieces of smaller mean thickness
     (2 volume / area), relative to the longest bounding-box side of the prepared surface (-);
@@ -150,7 +162,8 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
     if mesher == "ftetwild":
         return dict(edge_length_fac=settings.edge_length_fac, epsilon=settings.epsilon,
                     stop_energy=settings.stop_energy, num_opt_iter=settings.num_opt_iter,
-                    coarsen=settings.coarsen, num_threads=num_threads, quiet=True)
+                    coarsen=settings.coarsen, num_threads=num_threads, quiet=True,
+                    max_faces=settings.ftetwild_max_faces)
     diag = float(np.linalg.norm(np.ptp(vertices, axis=0)))
     hmax = settings.edge_length_fac * diag
     return dict(hmax=hmax, hmin=settings.min_edge_ratio * hmax, hausd=settings.epsilon * diag,
@@ -158,9 +171,11 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
                 ridge_angle_deg=settings.ridge_angle_deg, optimize_netgen=settings.optimize_netgen,
                 cell=1.0 / settings.grid_cells, max_cells=settings.max_grid_cells,
                 tube=settings.min_thickness / 2, miss_tol_cells=settings.thin_miss_cells,
+                offset_cells=settings.grid_offset_cells,
                 max_error=settings.max_error_ratio * settings.epsilon * diag,
                 remesh_attempts=settings.remesh_attempts,
-                refill_hausd_ratio=settings.refill_hausd_ratio)
+                refill_hausd_ratio=settings.refill_hausd_ratio,
+                thin_ratio=settings.thin_hausd_ratio)
 
 
 def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,

@@ -16,20 +16,70 @@ import numpy as np
 from physcomp.errors import MeshingError
 
 
+def face_clearance(vertices: np.ndarray, faces: np.ndarray, floor: float) -> np.ndarray:
+    """Local thickness or gap (M,) at each face of a closed outward surface: the distance
+    from its centroid along its normal, inward and outward, to the next face hit (the
+    smaller of the two; inf where neither hits).
+
+    Thin parts (inward) and narrow gaps between parts (outward) are where remeshing must
+    stay close, or it changes the cross-section or makes the parts intersect. The rays
+    start ``floor`` (vertex units) off the face, so that creases smaller than that (a
+    marching-cubes staircase, a small fold) do not count.
+    """
+    import igl
+
+    t = vertices[faces]
+    normal = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = normal / np.where(length > 0, length, 1.0)
+    tree = igl.AABB()
+    tree.init(vertices, faces)
+    out = np.full(len(faces), np.inf)
+    for side in (-1.0, 1.0):
+        direction = side * normal
+        hit, dist, _ = tree.intersect_ray_first(vertices, faces,
+                                                t.mean(axis=1) + floor * direction, direction)
+        out = np.minimum(out, np.where(hit >= 0, dist + floor, np.inf))
+    return out
+
+
+def local_hausdorff_levels(thickness: np.ndarray, hausd: float, ratio: float,
+                           levels: int = 3) -> np.ndarray:
+    """Level k (M,) per face: its Hausdorff target is hausd / 2**k, the coarsest with
+    hausd / 2**k <= ratio * thickness (at most ``levels``), so that a thin part keeps
+    its cross-section, and a narrow gap its width, to within ``ratio`` of it."""
+    with np.errstate(divide="ignore"):
+        k = np.ceil(np.log2(hausd / np.maximum(ratio * thickness, 1e-300)))
+    return np.clip(k, 0, levels).astype(np.int64)
+
+
 def remesh_surface(vertices: np.ndarray, faces: np.ndarray, *, hmax: float, hmin: float,
-                   hausd: float, hgrad: float, ridge_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
+                   hausd: float, hgrad: float, ridge_angle_deg: float,
+                   thin_ratio: float = 0.0, thin_floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Isotropic remeshing of a closed surface (V (N, 3), F (M, 3)) with MMG (mmgs).
 
     Edge lengths between ``hmin`` and ``hmax``, refined where the surface curves so that
     it stays within ``hausd`` of the input (all in vertex units); neighbouring sizes
     differ by at most the ratio ``hgrad``. Edges sharper than ``ridge_angle_deg`` are
-    kept as ridges (0: no ridge detection, for smooth or marching-cubes surfaces).
+    kept as ridges (0: no ridge detection, for smooth or marching-cubes surfaces). With
+    ``thin_ratio`` > 0, faces of thin parts and narrow gaps get the finer local target of
+    :func:`local_hausdorff_levels` (from :func:`face_clearance` with ``thin_floor``),
+    with ``hmin`` divided alike.
     """
     import mmgpy
 
     mesh = mmgpy.MmgMeshS(np.ascontiguousarray(vertices, dtype=np.float64),
                           np.ascontiguousarray(faces, dtype=np.int32))
-    options = dict(hmax=hmax, hmin=hmin, hausd=hausd, hgrad=hgrad, verbose=-1)
+    smallest = hmin
+    if thin_ratio > 0:
+        level = local_hausdorff_levels(face_clearance(vertices, faces, thin_floor), hausd,
+                                       thin_ratio)
+        mesh.set_triangles(np.ascontiguousarray(faces, dtype=np.int32), level + 1)
+        mesh.set_local_parameters([dict(type="triangle", ref=int(k) + 1, hmin=hmin / 2**int(k),
+                                        hmax=hmax, hausd=hausd / 2**int(k))
+                                   for k in np.unique(level)])
+        smallest = hmin / 2**int(level.max())  # the global bounds must admit the local ones
+    options = dict(hmax=hmax, hmin=smallest, hausd=hausd, hgrad=hgrad, verbose=-1)
     if ridge_angle_deg > 0:
         options["ar"] = ridge_angle_deg
     else:
@@ -46,8 +96,8 @@ def tetrahedralize_closed(vertices: np.ndarray, faces: np.ndarray, *, size_max: 
                           optimize_netgen: bool) -> tuple[np.ndarray, np.ndarray]:
     """Tets (V' (N', 3), T (Z, 4)) filling a closed surface whose triangles they keep.
 
-    gmsh's Delaunay 3D (one thread) with interior sizes up to ``size_max`` (vertex
-    units; sizes grow from the boundary's), then its tet optimizer and, with
+    gmsh's Delaunay 3D (one thread) with interior sizes ``size_max`` (vertex units; the
+    boundary's sizes are not carried inwards), then its tet optimizer and, with
     ``optimize_netgen``, Netgen's. MeshingError when the surface is not a valid
     boundary (gmsh's message: open, or self-intersecting).
     """
@@ -57,6 +107,7 @@ def tetrahedralize_closed(vertices: np.ndarray, faces: np.ndarray, *, size_max: 
     try:
         for name, value in (("General.Terminal", 0), ("General.NumThreads", 1),
                             ("Mesh.Algorithm3D", 1), ("Mesh.MeshSizeMax", size_max),
+                            ("Mesh.MeshSizeExtendFromBoundary", 0),
                             ("Mesh.Optimize", 1), ("Mesh.OptimizeNetgen", int(optimize_netgen))):
             gmsh.option.setNumber(name, value)
         gmsh.model.add("physcomp")
