@@ -2,7 +2,9 @@
 
 The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
 done: input path and sha256, the raw component count ``n_components`` (SPEC 4.1),
-counts, min dihedral angle, volume, settings, options, timings and versions.
+counts, min dihedral angle, volume, settings, options, which mesher made the mesh
+(``mesher_name``: gmsh, ftetwild or passthrough; ``mesher`` holds the details, with
+``fallback_reason`` when the default failed), timings and versions.
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     ``keep_all_components``), turned z-up (``up`` names the file's up axis),
     normalized to a longest side of ``size_m`` [m] (unless ``normalize`` is False),
     its bottom ``flatten_base`` metres clipped flat, thin parts thickened, and meshed
-    with fTetWild. A tet mesh is passed through (largest piece, z-up, normalized);
+    with the configured mesher (the deterministic ``gmsh`` one by default, fTetWild as
+    its fallback). A tet mesh is passed through (largest piece, z-up, normalized);
     with ``flatten_base`` its boundary is re-meshed instead. Raises InputError
     (bad file) or MeshingError (mesher failure), each naming ``input_path``.
     """
@@ -101,10 +104,12 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
         "bbox_extent_m": np.ptp(mesh.vertices, axis=0).tolist(),
         "options": options,
         "settings": to_dict(settings),
+        "mesher_name": info.get("name", "passthrough"),
         "mesher": info,
         "timings_s": timings,
         "physcomp_version": physcomp.__version__,
-        "pytetwild_version": _pytetwild_version(),
+        "pytetwild_version": _version("pytetwild"),
+        "mesher_versions": {name: _version(name) for name in ("gmsh", "mmgpy", "libigl")},
     }
     mesh_io.write_vtu(out_vtu, mesh)
     timings["total"] = time.perf_counter() - t0
@@ -113,10 +118,10 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     return record
 
 
-def _pytetwild_version() -> str:
+def _version(package: str) -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        return version("pytetwild")
+        return version(package)
     except PackageNotFoundError:
         return "unknown"

@@ -2,12 +2,14 @@
 # Install physcomp into ./.venv on a fresh machine (Debian/Ubuntu, Python >= 3.10).
 # CHOLMOD (scikit-sparse) needs SuiteSparse headers and OpenBLAS from the system; when they cannot
 # be installed (no root, no apt) physcomp falls back to scipy's sparse solver automatically.
+# The gmsh wheel (the default mesher) links the system's X11/GL client libraries.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
-  if ! dpkg -s libsuitesparse-dev libopenblas0-pthread >/dev/null 2>&1; then
-    apt-get update -qq && apt-get install -y -qq libsuitesparse-dev libopenblas0-pthread >/dev/null
+  PKGS="libsuitesparse-dev libopenblas0-pthread libglu1-mesa libxcursor1 libxft2 libxinerama1 libgomp1"
+  if ! dpkg -s $PKGS >/dev/null 2>&1; then
+    apt-get update -qq && apt-get install -y -qq $PKGS >/dev/null
   fi
 fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv

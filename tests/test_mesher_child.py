@@ -13,10 +13,11 @@ import trimesh
 
 from physcomp.errors import MeshingError
 from physcomp.mesh.child import run_task
+from physcomp.mesh.tetrahedralize import load_profile, mesher_options
 
 ROOT = Path(__file__).resolve().parents[1]
 SLOW_FTETWILD = dict(edge_length_fac=0.01, epsilon=2e-4, stop_energy=10.0, num_opt_iter=80,
-                     coarsen=False, num_threads=1, quiet=True)
+                     coarsen=False, num_threads=1, quiet=True, max_faces=100_000)
 
 
 def sphere(subdivisions=4):
@@ -25,12 +26,9 @@ def sphere(subdivisions=4):
 
 
 def test_a_task_runs_and_reports_its_cost():
-    out = run_task("gmsh", sphere(2), dict(hmax=0.3, hmin=0.03, hausd=0.01, hgrad=1.5,
-                                           size_max=0.5, ridge_angle_deg=45.0,
-                                           optimize_netgen=False, cell=0.05, max_cells=1e5,
-                                           tube=0.01, miss_tol_cells=1.0, max_error=0.05,
-                                           remesh_attempts=1),
-                   time_limit_s=120, memory_limit_gb=8)
+    arrays = sphere(2)
+    options = mesher_options("gmsh", load_profile("fast"), arrays["vertices"], 1)
+    out = run_task("gmsh", arrays, options, time_limit_s=120, memory_limit_gb=8)
     assert out.arrays["tets"].shape[1] == 4 and len(out.arrays["tets"]) > 10
     assert out.info["route"] == "direct"
     assert out.cpu_s > 0 and out.wall_s > 0

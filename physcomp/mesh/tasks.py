@@ -75,19 +75,21 @@ def remesh_checked(vertices, faces, options, ridge_angle_deg):
 def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
     """Builders of the boundary surfaces to try in turn: functions () -> (V, F, details).
 
-    MMG can fail or make a thin or narrow part self-intersect, so the next one remeshes
-    closer to the input (``refill_hausd_ratio`` times the Hausdorff target). An input
-    known to be free of self-intersections (an isosurface) ends with libigl's
-    intersection-blocking quadric decimation to the face count of the first MMG result;
-    any other with the input surface itself.
+    MMG can fail, or fold a sharp tip or a narrow part so that the surface
+    self-intersects (gmsh then refuses it); which variant avoids that varies from shape
+    to shape, so several are tried, in this order: as configured; with ridge detection
+    at ``fallback_ridge_deg``; closer to the input (``refill_hausd_ratio`` times the
+    Hausdorff target); without the thin-part targets. An input known to be free of
+    self-intersections (an isosurface) ends with libigl's intersection-blocking quadric
+    decimation to the face count of the first MMG result; any other with the input itself.
     """
-    def mmgs(scale, name):
-        tried = {**options, "hausd": options["hausd"] * scale}
-        sv, sf, error, attempts = remesh_checked(vertices, faces, tried, ridge_angle_deg)
+    counts = []
+
+    def mmgs(name, ridge=ridge_angle_deg, **changes):
+        tried = {**options, **changes}
+        sv, sf, error, attempts = remesh_checked(vertices, faces, tried, ridge)
         counts.append(len(sf))
         return sv, sf, {"surface": name, "remesh_error": error, "remesh_attempts": attempts}
-
-    counts = []
 
     def qslim():
         import igl
@@ -98,13 +100,17 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
         return qv, qf, {"surface": "qslim", "remesh_attempts": 1,
                         "remesh_error": sampled_hausdorff(qv, qf, vertices, faces)}
 
-    yield lambda: mmgs(1.0, "mmgs")
-    yield lambda: mmgs(options["refill_hausd_ratio"], "mmgs-finer")
-    if intersection_free:
-        yield qslim
-    else:  # the input itself: exact, if not well shaped
+    yield lambda: mmgs("mmgs")
+    if not intersection_free:  # the input itself: exact, if not well shaped
         yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
                                          "remesh_attempts": 0})
+        return  # an input gmsh refuses intersects itself: the isosurface route takes over
+    if ridge_angle_deg == 0:
+        yield lambda: mmgs("mmgs-ridges", ridge=options["fallback_ridge_deg"])
+    yield lambda: mmgs("mmgs-finer", hausd=options["hausd"] * options["refill_hausd_ratio"])
+    if options["thin_ratio"] > 0:
+        yield lambda: mmgs("mmgs-uniform", thin_ratio=0.0)
+    yield qslim
 
 
 def _fill(vertices, faces, options, ridge_angle_deg, intersection_free=False):
