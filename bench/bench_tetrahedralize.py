@@ -14,10 +14,13 @@ and that input surface as a percentage of the output's bounding-box diagonal (sy
 and the input-to-output part alone: the symmetric one also counts the caps put over
 holes), the wall time of the stage and its CPU time (this process plus the mesher
 process; wall time on a shared machine grows with its load, CPU time much less).
-Acceptance per mesh: no tet of zero or negative volume, longest side 1 and min z 0
-within 1e-9, boundary within 1% of the diagonal (symmetric for a closed input,
-input-to-output for an open one, whose holes any solid must cap) and a stage wall time
-of at most --max-wall seconds. The load average is printed before and after.
+A third distance leaves out the input samples that lie inside the input's own solid
+(winding number above 1/2 on both sides: parts covered by others, self-intersections),
+which no solid can have on its boundary: from the boundary of the input's solid to the
+output. Acceptance per mesh: no tet of zero or negative volume, longest side 1 and min z
+0 within 1e-9, boundary within 1% of the diagonal (symmetric for a closed input; for an
+open one, whose holes any solid must cap, from the boundary of the input's solid to the
+output) and a stage wall time of at most --max-wall seconds. The load average is printed before and after.
 Exit code 1 when a mesh fails.
 """
 
@@ -36,7 +39,8 @@ import numpy as np
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh import surface
 from physcomp.errors import PhyscompError
-from physcomp.mesh.quality import directed_hausdorff
+from physcomp.mesh.implicit import surface_distances
+from physcomp.mesh.quality import directed_hausdorff, sample_surface
 from physcomp.mesh.tetrahedralize import load_profile
 from pipelines.tetrahedralize import tetrahedralize_file
 
@@ -52,7 +56,8 @@ COLUMNS = [  # (title, key of the bench_one row, format)
     ("vertices", "vertices", "d"),
     ("tets", "tets", "d"), ("min dihedral (deg)", "min_dihedral", ".1f"),
     ("volume kept", "volume_kept", ".3f"), ("Hausdorff/diag (%)", "hausdorff_pct", ".3f"),
-    ("input->output (%)", "in_to_out_pct", ".3f"), ("wall s", "wall_s", ".1f"),
+    ("input->output (%)", "in_to_out_pct", ".3f"),
+    ("input solid's boundary->output (%)", "solid_to_out_pct", ".3f"), ("wall s", "wall_s", ".1f"),
     ("CPU s", "cpu_s", ".1f"), ("acceptance", "acceptance", "s"),
 ]
 
@@ -68,6 +73,30 @@ def reference_surface(path: Path, keep_all: bool = False) -> tuple[np.ndarray, n
     edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     closed = bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
     return surface.normalize(v), f, closed
+
+
+def boundary_to_output(v_ref, f_ref, v_out, f_out, n_samples=100_000, probe=1e-4) -> float:
+    """Max distance from the boundary of the input's solid to the output boundary.
+
+    Input samples (area-uniform plus vertices) with winding number above 1/2 on both
+    sides (probed at ``probe`` times the size along the nearest face's normal) lie inside
+    the input's own solid (a part covered by another, a self-intersection): no solid can
+    have them on its boundary, so they are left out.
+    """
+    import igl
+
+    f_ref = np.asarray(f_ref, dtype=np.int64)
+    points = sample_surface(v_ref, f_ref, n_samples)
+    tree = igl.AABB()
+    tree.init(v_ref, f_ref)
+    face = tree.squared_distance(v_ref, f_ref, points)[1]
+    t = v_ref[f_ref[face]]
+    normal = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    step = probe * float(np.ptp(v_ref, axis=0).max())
+    w = [igl.fast_winding_number(v_ref, f_ref, points + side * step * normal) for side in (1, -1)]
+    boundary = np.minimum(*w) < 0.5
+    return float(surface_distances(points[boundary], v_out, f_out).max())
 
 
 def cpu_seconds() -> float:
@@ -96,6 +125,7 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
     out_to_in = directed_hausdorff(mesh.vertices, mesh.boundary_faces(), v_ref, f_ref) / diag
     in_to_out = directed_hausdorff(v_ref, f_ref, mesh.vertices, mesh.boundary_faces()) / diag
     hd = max(out_to_in, in_to_out)
+    solid_to_out = boundary_to_output(v_ref, f_ref, mesh.vertices, mesh.boundary_faces()) / diag
     ref_volume = abs(float(np.einsum("ij,ij->i", v_ref[f_ref[:, 0]],
                                      np.cross(v_ref[f_ref[:, 1]], v_ref[f_ref[:, 2]])).sum() / 6))
     extent = np.ptp(mesh.vertices, axis=0)
@@ -103,7 +133,7 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
         "positive tets": bool(np.all(mesh.volumes() > 0)),
         "longest side 1": abs(extent.max() - 1.0) < TOL,
         "min z 0": abs(mesh.vertices[:, 2].min()) < TOL,
-        "boundary < 1%": (hd if closed else in_to_out) < MAX_HAUSDORFF,
+        "boundary < 1%": (hd if closed else solid_to_out) < MAX_HAUSDORFF,
         f"wall <= {max_wall:g} s": wall <= max_wall,
     }
     return {
@@ -111,7 +141,8 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
         "vertices": mesh.n_vertices,
         "tets": mesh.n_tets, "min_dihedral": rec["min_dihedral_deg"],
         "volume_kept": rec["volume_m3"] / ref_volume if closed else None,
-        "hausdorff_pct": 100 * hd, "in_to_out_pct": 100 * in_to_out, "wall_s": wall,
+        "hausdorff_pct": 100 * hd, "in_to_out_pct": 100 * in_to_out,
+        "solid_to_out_pct": 100 * solid_to_out, "wall_s": wall,
         "cpu_s": cpu, "failed": [k for k, ok in checks.items() if not ok],
     }
 

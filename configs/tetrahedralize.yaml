@@ -19,7 +19,6 @@ profiles:
     interior_edge_fac: 0.15
     grid_cells: 128
     min_thickness: 0.012
-    optimize_netgen: false
     num_opt_iter: 40
   paper:
     edge_length_fac: 0.05

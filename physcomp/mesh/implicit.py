@@ -16,9 +16,10 @@ needs. Everything is deterministic: w (libigl's fast winding number) and d (an A
 tree) are evaluated point by point.
 
 Parts thinner than a cell can fall between the grid points and vanish. Every input
-sample farther than ``miss_tol`` from the extracted surface marks such a part; the
-solid is then extended by a tube of radius ``tube`` around those samples (at least a
-cell, so that the grid sees it) and extracted again (:func:`solid_surface`).
+sample outside the extracted surface and farther than ``miss_tol`` from it marks such a
+part; the solid is then extended by a tube of radius ``tube`` around those samples (at
+least a cell, so that the grid sees it) and extracted again (:func:`solid_surface`).
+Slits and cavities narrower than a cell are closed by the grid.
 """
 
 from __future__ import annotations
@@ -174,16 +175,22 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     """:func:`isosurface` with the thin parts it loses restored as tubes of radius ``tube``.
 
     The input is sampled (area-uniform, about one sample per cell face, at most
-    ``max_samples``, plus its vertices; seeded); samples farther than ``miss_tol`` from
-    the first isosurface are the lost parts, and with the samples within two cells of
-    them they get tubes. Returns (V, F, number of samples with tubes).
+    ``max_samples``, plus its vertices; seeded); samples outside the first isosurface and
+    farther than ``miss_tol`` from it are the lost parts, and with the samples within two
+    cells of them they get tubes. Slits and cavities narrower than a cell stay closed.
+    Returns (V, F, number of samples with tubes).
     """
     faces = np.asarray(faces, dtype=np.int64)
     v, f = isosurface(vertices, faces, cell, offset=offset)
     area = float(np.linalg.norm(np.cross(*(vertices[faces[:, k]] - vertices[faces[:, 0]]
                                             for k in (1, 2))), axis=1).sum() / 2)
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
+    import igl
+
     lost = surface_distances(samples, v, f) > miss_tol
+    # Lost parts lie outside the isosurface; far samples inside it are walls of a slit or
+    # cavity narrower than a cell, which the grid closed and a tube would not reopen.
+    lost[lost] = igl.fast_winding_number(v, f, samples[lost]) < 0.5
     if not lost.any():
         return v, f, 0
     # The samples next to a lost part too, so that its tube reaches the part that was kept.

@@ -5,12 +5,12 @@ unit frame (longest bounding-box side 1, so that no setting depends on the size)
 JSON options in that frame, and returns ({"vertices", "tets"}, info).
 
 - ``gmsh`` (the default, deterministic): the surface is made closed and free of
-  self-intersections, remeshed with MMG and filled with gmsh. A surface that is a
-  closed, consistently oriented 2-manifold, or becomes one when its simple holes are
-  capped, is remeshed as it is (route ``direct``: the input's thin parts and sharp
-  features are kept); any other surface, or one on which gmsh fails (it
-  self-intersects), is replaced by the winding-number isosurface of
-  physcomp.mesh.implicit first (route ``isosurface``).
+  self-intersections, remeshed with MMG and filled with gmsh. A surface in one piece
+  that is a closed, consistently oriented 2-manifold, or becomes one when its simple
+  holes are capped, is remeshed as it is (route ``direct``: the input's thin parts and
+  sharp features are kept); any other surface (several pieces, which may overlap or
+  touch), or one on which gmsh fails (it self-intersects), is replaced by the
+  winding-number isosurface of physcomp.mesh.implicit first (route ``isosurface``).
 - ``ftetwild``: fTetWild (pytetwild), not deterministic from run to run.
 """
 
@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from physcomp.errors import MeshingError
+from physcomp.mesh.quality import cell_components
 
 
 def is_closed_manifold(faces: np.ndarray) -> bool:
@@ -76,12 +77,14 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
     """Builders of the boundary surfaces to try in turn: functions () -> (V, F, details).
 
     MMG can fail, or fold a sharp tip or a narrow part so that the surface
-    self-intersects (gmsh then refuses it); which variant avoids that varies from shape
-    to shape, so several are tried, in this order: as configured; with ridge detection
-    at ``fallback_ridge_deg``; closer to the input (``refill_hausd_ratio`` times the
-    Hausdorff target); without the thin-part targets. An input known to be free of
-    self-intersections (an isosurface) ends with libigl's intersection-blocking quadric
-    decimation to the face count of the first MMG result; any other with the input itself.
+    self-intersects (gmsh then refuses it). A closed input is remeshed as configured,
+    then taken as it is (exact, if not well shaped); if gmsh refuses that too, the input
+    intersects itself and the isosurface route takes over. On an isosurface (free of
+    self-intersections) which MMG variant works varies from shape to shape, so several
+    are tried in this order: as configured (ridges at ``iso_ridge_deg``); without ridge
+    detection; closer to the input (``refill_hausd_ratio`` times the Hausdorff target);
+    without the thin-part targets; and last libigl's intersection-blocking quadric
+    decimation to the face count of the first MMG result.
     """
     counts = []
 
@@ -105,8 +108,8 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
         yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
                                          "remesh_attempts": 0})
         return  # an input gmsh refuses intersects itself: the isosurface route takes over
-    if ridge_angle_deg == 0:
-        yield lambda: mmgs("mmgs-ridges", ridge=options["fallback_ridge_deg"])
+    if ridge_angle_deg > 0:
+        yield lambda: mmgs("mmgs-smooth", ridge=0.0)
     yield lambda: mmgs("mmgs-finer", hausd=options["hausd"] * options["refill_hausd_ratio"])
     if options["thin_ratio"] > 0:
         yield lambda: mmgs("mmgs-uniform", thin_ratio=0.0)
@@ -153,7 +156,8 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
             "missed_samples": 0}
     t0 = time.perf_counter()
     cv, cf, holes = (v, f, 0) if is_closed_manifold(f) else cap_holes(v, f)
-    if is_closed_manifold(cf):
+    # Several pieces may overlap or touch: their union is the isosurface's job.
+    if is_closed_manifold(cf) and cell_components(cf, len(cv))[0] == 1:
         try:
             tv, tt, details = _fill(cv, cf, options, options["ridge_angle_deg"])
             info.update(details, holes_capped=holes, fill_s=time.perf_counter() - t0)
@@ -165,7 +169,8 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
                                    miss_tol=options["miss_tol_cells"] * cell,
                                    offset=options["offset_cells"])
     t1 = time.perf_counter()
-    tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell}, 0.0, intersection_free=True)
+    tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell}, options["iso_ridge_deg"],
+                            intersection_free=True)
     info.update(details, route="isosurface", cell=cell, missed_samples=missed,
                 isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)
     return {"vertices": tv, "tets": tt}, info

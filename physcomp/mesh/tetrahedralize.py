@@ -59,9 +59,9 @@ class TetrahedralizeSettings:
     the target, up to ``remesh_attempts`` times (-)."""
     remesh_attempts: int = 3
     """Remeshings tried to meet the verified bound (the last one is kept)."""
-    fallback_ridge_deg: float = 45.0
-    """Ridge angle of the remeshing retried on an isosurface that MMG made self-intersect
-    (isosurfaces are first remeshed without ridge detection) [deg]."""
+    iso_ridge_deg: float = 45.0
+    """Ridge angle when remeshing an isosurface [deg]; retried without ridges (0) when
+    MMG makes it self-intersect."""
     refill_hausd_ratio: float = 0.25
     """When gmsh rejects a remeshed isosurface (MMG made a narrow part self-intersect), it
     is remeshed again with the Hausdorff target times this (-)."""
@@ -178,7 +178,7 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
                 max_error=settings.max_error_ratio * settings.epsilon * diag,
                 remesh_attempts=settings.remesh_attempts,
                 refill_hausd_ratio=settings.refill_hausd_ratio,
-                fallback_ridge_deg=settings.fallback_ridge_deg,
+                iso_ridge_deg=settings.iso_ridge_deg,
                 thin_ratio=settings.thin_hausd_ratio)
 
 
