@@ -81,10 +81,10 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
     then taken as it is (exact, if not well shaped); if gmsh refuses that too, the input
     intersects itself and the isosurface route takes over. On an isosurface (free of
     self-intersections) which MMG variant works varies from shape to shape, so several
-    are tried in this order: as configured (ridges at ``iso_ridge_deg``); without ridge
-    detection; closer to the input (``refill_hausd_ratio`` times the Hausdorff target);
-    without the thin-part targets; and last libigl's intersection-blocking quadric
-    decimation to the face count of the first MMG result.
+    are tried in this order: as configured (ridges at ``iso_ridge_deg``) and without
+    ridge detection, each at the Hausdorff target and closer to the input
+    (``refill_hausd_ratio`` times it); without the thin-part targets; and last libigl's
+    intersection-blocking quadric decimation to the face count of the first MMG result.
     """
     counts = []
 
@@ -108,11 +108,12 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
         yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
                                          "remesh_attempts": 0})
         return  # an input gmsh refuses intersects itself: the isosurface route takes over
-    if ridge_angle_deg > 0:
-        yield lambda: mmgs("mmgs-smooth", ridge=0.0)
-    yield lambda: mmgs("mmgs-finer", hausd=options["hausd"] * options["refill_hausd_ratio"])
+    finer = options["hausd"] * options["refill_hausd_ratio"]
+    yield lambda: mmgs("mmgs-smooth", ridge=0.0)
+    yield lambda: mmgs("mmgs-finer", hausd=finer)
+    yield lambda: mmgs("mmgs-finer-smooth", ridge=0.0, hausd=finer)
     if options["thin_ratio"] > 0:
-        yield lambda: mmgs("mmgs-uniform", thin_ratio=0.0)
+        yield lambda: mmgs("mmgs-uniform", ridge=0.0, thin_ratio=0.0)
     yield qslim
 
 
