@@ -28,6 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from physcomp.mesh.quality import sample_surface
+from physcomp.mesh.surface import face_areas
 
 #: Grid origin offset, in cells (an irrational fraction).
 GRID_SHIFT = 0.5 * (np.sqrt(5.0) - 1.0)
@@ -182,8 +183,7 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     """
     faces = np.asarray(faces, dtype=np.int64)
     v, f = isosurface(vertices, faces, cell, offset=offset)
-    area = float(np.linalg.norm(np.cross(*(vertices[faces[:, k]] - vertices[faces[:, 0]]
-                                            for k in (1, 2))), axis=1).sum() / 2)
+    area = float(face_areas(vertices, faces).sum())
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
     import igl
 

@@ -140,9 +140,9 @@ def grid_cell(vertices: np.ndarray, faces: np.ndarray, cell: float, max_cells: f
     """The isosurface cell size: ``cell``, enlarged so that about area / cell**2 (the
     number of finest cells near the surface, which sets the work) stays below
     ``max_cells``."""
-    t = vertices[faces]
-    area = float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum() / 2)
-    return max(cell, float(np.sqrt(area / max_cells)))
+    from physcomp.mesh.surface import face_areas
+
+    return max(cell, float(np.sqrt(face_areas(vertices, faces).sum() / max_cells)))
 
 
 def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
