@@ -56,9 +56,10 @@ class ChildResult:
 
 
 def run_task(task: str, arrays: dict, options: dict, *, time_limit_s: float,
-             memory_limit_gb: float) -> ChildResult:
+             memory_limit_gb: float, threads: int = 0) -> ChildResult:
     """Run ``task`` on ``arrays`` (name -> ndarray) with ``options`` (JSON) in a child process.
 
+    ``threads`` > 0 caps libigl's worker threads in the child (IGL_NUM_THREADS).
     MeshingError when the child fails (its last stderr line), crashes (signal), runs out
     of memory (``memory_limit_gb`` GiB of address space, 0 = unlimited) or passes
     ``time_limit_s`` wall seconds (then its whole process group is killed).
@@ -69,6 +70,8 @@ def run_task(task: str, arrays: dict, options: dict, *, time_limit_s: float,
         root = str(Path(__file__).resolve().parents[2])  # the child finds this physcomp
         env = {**os.environ, PARENT_ENV: str(os.getpid()), "PYTHONPATH": os.pathsep.join(
             p for p in (root, os.environ.get("PYTHONPATH")) if p)}
+        if threads > 0:
+            env["IGL_NUM_THREADS"] = str(threads)
         cmd = [sys.executable, "-m", "physcomp.mesh.child", task, str(src), str(dst),
                json.dumps({"options": options, "memory_limit_gb": memory_limit_gb})]
         cpu0, t0 = _children_cpu(), time.perf_counter()

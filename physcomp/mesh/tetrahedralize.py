@@ -193,10 +193,10 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
     lo = vertices.min(axis=0)
     length = float(np.ptp(vertices, axis=0).max())
     unit = (vertices - lo) / length
-    os.environ.setdefault("IGL_NUM_THREADS", str(num_threads))
     result = run_task(mesher, {"vertices": unit, "faces": np.asarray(faces, dtype=np.int64)},
                       mesher_options(mesher, settings, unit, num_threads),
-                      time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb)
+                      time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb,
+                      threads=num_threads)
     result.arrays["vertices"] = result.arrays["vertices"] * length + lo
     return result
 
