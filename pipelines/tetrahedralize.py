@@ -2,9 +2,10 @@
 
 The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
 done: the input, the raw component count ``n_components`` (SPEC 4.1), counts, min
-dihedral angle, volume, what the mesher did, timings and the ``provenance``
-(:func:`pipelines.provenance.provenance`: settings and options, the input's
-sha256, versions, host).
+dihedral angle, volume, which mesher made the mesh (``mesher_name``: gmsh, ftetwild or
+passthrough; ``mesher`` holds the details, with ``fallback_reason`` when the default
+failed), timings and the ``provenance`` (:func:`pipelines.provenance.provenance`:
+settings and options, the input's sha256, versions, host).
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     ``keep_all_components``), turned z-up (``up`` names the file's up axis),
     normalized to a longest side of ``size_m`` [m] (unless ``normalize`` is False),
     its bottom ``flatten_base`` metres clipped flat, thin parts thickened, and meshed
-    with fTetWild. A tet mesh is passed through (largest piece, z-up, normalized);
+    with the configured mesher (the deterministic ``gmsh`` one by default, fTetWild as
+    its fallback). A tet mesh is passed through (largest piece, z-up, normalized);
     with ``flatten_base`` its boundary is re-meshed instead. Raises InputError
     (bad file, degenerate geometry, unwritable output) or MeshingError (mesher
     failure), each naming the file, before any meshing where it can.
@@ -70,6 +72,7 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
         "n_components": source.n_components,
         **source.counts,
         **mesh_figures(mesh),
+        "mesher_name": info["name"],
         "mesher": info,
         "timings_s": timings,
         "provenance": provenance({"tetrahedralize": settings, "options": options},
@@ -113,12 +116,13 @@ def read_input(path: Path) -> InputMesh:
 def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
                 options: dict) -> tuple[TetMesh, dict]:
     """The stage's tet mesh of ``source`` and what the mesher did: a tet mesh is passed
-    through unless its base is flattened, anything else is meshed by fTetWild."""
+    through unless its base is flattened, anything else is meshed (gmsh, or its fTetWild
+    fallback)."""
     try:
         if source.kind == "tets" and options["flatten_base"] is None:
             mesh = prepare_tetmesh(source.tets, **{k: options[k] for k in (
                 "up", "normalize", "size_m", "keep_all_components")})
-            return mesh, {"remeshed": False}
+            return mesh, {"name": "passthrough", "remeshed": False}
         vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
         mesh, info = tetrahedralize_surface(vertices, faces, settings, **options)
         return mesh, {**info, "remeshed": True}
