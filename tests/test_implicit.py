@@ -41,7 +41,7 @@ def test_thin_rod_lost_by_the_grid_is_restored_as_a_tube():
     f = np.concatenate([np.asarray(box.faces), np.asarray(rod.faces) + len(box.vertices)])
     plain = implicit.isosurface(v, f, CELL)
     assert plain[0][:, 0].max() < 0.3  # the grid does not see the rod
-    sv, sf, missed = implicit.solid_surface(v, f, CELL, tube=0.0, miss_tol=CELL)
-    assert missed > 0 and is_closed_manifold(sf)
+    sv, sf, restored = implicit.solid_surface(v, f, CELL, tube=0.0, miss_tol=CELL)
+    assert restored["tubes"] > 0 and is_closed_manifold(sf)
     assert sv[:, 0].max() > 0.84  # the rod's end, 0.85, within the tube radius (a cell)
     assert directed_hausdorff(v, f, sv, sf, 20_000) < 1.5 * CELL

@@ -42,13 +42,14 @@ CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
 class _Field:
     """Point values of the clipped signed field (see the module docstring)."""
 
-    def __init__(self, vertices, faces, band, offset, tubes=None):
+    def __init__(self, vertices, faces, band, offset, tubes=None, carve=None):
         import igl
 
         self.v, self.f, self.band, self.offset = vertices, faces, band, offset
         self.tree = igl.AABB()
         self.tree.init(vertices, faces)
         self.tubes = None if tubes is None else (cKDTree(tubes[0]), tubes[1])
+        self.carve = None if carve is None else (cKDTree(carve[0]), carve[1])
 
     def __call__(self, points):
         """(s (P,), distance to the zero set's sources (P,), w (P,)) at points (P, 3)."""
@@ -62,6 +63,10 @@ class _Field:
             tree, radius = self.tubes
             dt = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
             s, near = np.minimum(s, dt), np.minimum(near, np.abs(dt))
+        if self.carve is not None:  # balls removed from the solid
+            tree, radius = self.carve
+            dc = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
+            s, near = np.maximum(s, -dc), np.minimum(near, np.abs(dc))
         return np.clip(s, -self.band, self.band), near, w
 
 
@@ -104,7 +109,8 @@ def _flags(values, diagonal, margin):
 
 def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = 4,
                band: float = 2.0, margin: float = 0.25, offset: float = 0.0,
-               tubes: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+               tubes: tuple[np.ndarray, float] | None = None,
+               carve: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The zero set of the clipped winding-number-signed distance of a triangle soup.
 
     vertices (N, 3), faces (M, 3); ``cell`` is the finest cell size (vertex units),
@@ -114,7 +120,8 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     cells: every part is then at least twice that thick and gaps narrower than that are
     closed, so the surface has no two sheets closer than about a cell, which remeshing
     could make cross. ``tubes`` (points (K, 3), radius)
-    adds the union of balls of that radius around the points to the solid. Returns an
+    adds the union of balls of that radius around the points to the solid, ``carve``
+    (points, radius) removes such balls from it (after the tubes). Returns an
     outward-oriented closed surface (V (N', 3), F (M', 3)).
     """
     import igl
@@ -124,7 +131,7 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     # A grid origin off any round number, so that axis-aligned faces do not lie on grid planes.
     lo = vertices.min(axis=0) - (2 + GRID_SHIFT) * cell
     n0 = np.ceil((vertices.max(axis=0) + 2 * cell - lo) / (coarse * cell)).astype(np.int64)
-    cache = _Cache(_Field(vertices, faces, band * cell, offset * cell, tubes), lo, cell,
+    cache = _Cache(_Field(vertices, faces, band * cell, offset * cell, tubes, carve), lo, cell,
                    n0 * coarse + 1)
     cells = np.stack(np.meshgrid(*(np.arange(n) for n in n0), indexing="ij"), -1).reshape(-1, 3)
     cells = cells * coarse
@@ -170,30 +177,68 @@ def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarra
     return np.sqrt(tree.squared_distance(vertices, faces, points)[0])
 
 
+def open_sided(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
+               probe: float) -> np.ndarray:
+    """Mask (P,): on at least one side of each point (on the surface), ``probe`` along its
+    nearest face's normal, the surface's winding number is below 1/2: the point lies on
+    the boundary of the surface's solid, not inside it (a part covered by another)."""
+    import igl
+
+    tree = igl.AABB()
+    tree.init(vertices, faces)
+    t = vertices[faces[tree.squared_distance(vertices, faces, points)[1]]]
+    normal = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    w = [igl.fast_winding_number(vertices, faces, points + side * probe * normal)
+         for side in (1.0, -1.0)]
+    return np.minimum(*w) < 0.5
+
+
+def _with_neighbours(samples: np.ndarray, marked: np.ndarray, radius: float,
+                     allowed: np.ndarray | None = None) -> np.ndarray:
+    """The marked samples and those within ``radius`` of one (only ``allowed`` ones, if given)."""
+    near = cKDTree(samples[marked]).query(samples, distance_upper_bound=radius)[0] < np.inf
+    return samples[near if allowed is None else near & allowed]
+
+
 def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube: float,
-                  miss_tol: float, offset: float = 0.0,
-                  max_samples: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, int]:
-    """:func:`isosurface` with the thin parts it loses restored as tubes of radius ``tube``.
+                  miss_tol: float, offset: float = 0.0, carve: float = 1.0,
+                  max_samples: int = 1_000_000) -> tuple[np.ndarray, np.ndarray, dict]:
+    """:func:`isosurface` with the thin parts and narrow slits it loses restored.
 
     The input is sampled (area-uniform, about one sample per cell face, at most
-    ``max_samples``, plus its vertices; seeded); samples outside the first isosurface and
-    farther than ``miss_tol`` from it are the lost parts, and with the samples within two
-    cells of them they get tubes. Slits and cavities narrower than a cell stay closed.
-    Returns (V, F, number of samples with tubes).
+    ``max_samples``, plus its vertices; seeded). Samples farther than ``miss_tol`` from
+    the first isosurface are lost: outside it, a part thinner than a cell, which gets
+    tubes of radius ``tube`` (at least a cell, so that the grid sees it); inside it and
+    on the boundary of the input's solid (:func:`open_sided`), the wall of a slit or
+    cavity narrower than a cell that the grid closed, which is carved open by balls of
+    ``carve`` cells around those samples. The samples within two cells of lost ones get
+    the same, so that a tube reaches the part that was kept and a slit its mouth. Samples
+    inside the input's own solid (covered parts) are left. Returns (V, F, {"tubes": number
+    of tube samples, "carved": number of carved samples}).
     """
+    import igl
+
     faces = np.asarray(faces, dtype=np.int64)
     v, f = isosurface(vertices, faces, cell, offset=offset)
     area = float(face_areas(vertices, faces).sum())
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
-    import igl
-
-    lost = surface_distances(samples, v, f) > miss_tol
-    # Lost parts lie outside the isosurface; far samples inside it are walls of a slit or
-    # cavity narrower than a cell, which the grid closed and a tube would not reopen.
-    lost[lost] = igl.fast_winding_number(v, f, samples[lost]) < 0.5
-    if not lost.any():
-        return v, f, 0
-    # The samples next to a lost part too, so that its tube reaches the part that was kept.
-    missed = samples[cKDTree(samples[lost]).query(samples, distance_upper_bound=2 * cell)[0] < np.inf]
-    v, f = isosurface(vertices, faces, cell, offset=offset, tubes=(missed, max(tube, cell)))
-    return v, f, int(len(missed))
+    far = surface_distances(samples, v, f) > miss_tol
+    inside = np.zeros(len(samples), dtype=bool)
+    inside[far] = igl.fast_winding_number(v, f, samples[far]) >= 0.5
+    wall = np.zeros(len(samples), dtype=bool)
+    wall[inside] = open_sided(vertices, faces, samples[inside], SNAP * cell)
+    lost = far & ~inside
+    counts = {"tubes": 0, "carved": 0}
+    if not (lost.any() or wall.any()):
+        return v, f, counts
+    tubes = carved = None
+    if lost.any():
+        tubes = (_with_neighbours(samples, lost, 2 * cell), max(tube, cell))
+        counts["tubes"] = int(len(tubes[0]))
+    if wall.any():
+        near = _with_neighbours(samples, wall, 2 * cell)
+        carved = (near[open_sided(vertices, faces, near, SNAP * cell)], carve * cell)
+        counts["carved"] = int(len(carved[0]))
+    v, f = isosurface(vertices, faces, cell, offset=offset, tubes=tubes, carve=carved)
+    return v, f, counts

@@ -318,3 +318,59 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     centre /= np.bincount(loop_of_edge)[:, None]
     cap = np.stack([b, a, len(vertices) + loop_of_edge], axis=1)
     return np.concatenate([vertices, centre]), np.concatenate([faces, cap]), int(len(loops))
+
+
+def _edge_ids(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(edge id (M, 3) of each face's edges (f0 f1, f1 f2, f2 f0), unique edges (E, 2))."""
+    a, b = faces, np.roll(faces, -1, axis=1)
+    key = np.minimum(a, b) * n_vertices + np.maximum(a, b)
+    unique, inverse = np.unique(key.ravel(), return_inverse=True)
+    return inverse.reshape(faces.shape), np.stack([unique // n_vertices, unique % n_vertices], 1)
+
+
+def _bisection_edges(vertices, faces, eid, edges, max_length):
+    """Per face its longest edge (M,) and the edges to bisect in this round (mask (E,)):
+    every edge longer than ``max_length``, closed under "a face with a marked edge marks
+    its longest" (Rivara), of which those that are the longest of all their faces."""
+    length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    rank = np.empty(len(edges), dtype=np.int64)
+    rank[np.lexsort((np.arange(len(edges)), length))] = np.arange(len(edges))  # ties by id
+    local = np.argmax(rank[eid], axis=1)
+    longest = eid[np.arange(len(faces)), local]
+    mark = length > max_length
+    while True:
+        grown = mark.copy()
+        grown[longest[mark[eid].any(axis=1)]] = True
+        if np.array_equal(grown, mark):
+            break
+        mark = grown
+    as_longest = np.bincount(longest, minlength=len(edges))
+    return local, mark & (as_longest == np.bincount(eid.ravel(), minlength=len(edges)))
+
+
+def split_long_edges(vertices: np.ndarray, faces: np.ndarray, max_length: float,
+                     max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Longest-edge bisection (Rivara) of a triangle surface until no edge is longer than
+    ``max_length`` (vertex units) or another round would pass ``max_faces`` faces.
+
+    New vertices are edge midpoints, so the geometry, closedness and orientation are
+    unchanged; each round splits the edges that are the longest of all their faces, so
+    every face is split across at most one edge and the result stays conforming. A
+    remesher whose size field lives on the input vertices, or which interpolates between
+    them, needs a few per target edge (MMG on a coarse input bulges out of its faces).
+    Returns (V (N', 3), F (M', 3)).
+    """
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    while True:
+        eid, edges = _edge_ids(f, len(v))
+        local, split = _bisection_edges(v, f, eid, edges, max_length)
+        at = np.flatnonzero(split[eid[np.arange(len(f)), local]])
+        if len(at) == 0 or len(f) + len(at) > max_faces:
+            return v, f
+        new = np.full(len(edges), -1, dtype=np.int64)
+        new[split] = len(v) + np.arange(split.sum())
+        v = np.concatenate([v, v[edges[split]].mean(axis=1)])
+        k = local[at]
+        a, b, c = (f[at, (k + s) % 3] for s in range(3))
+        m = new[eid[at, k]]
+        f = np.concatenate([np.delete(f, at, axis=0), np.stack([a, m, c], 1), np.stack([m, b, c], 1)])

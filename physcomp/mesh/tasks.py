@@ -51,48 +51,26 @@ def sampled_hausdorff(va, fa, vb, fb, n_samples: int = 50_000) -> float:
                float(surface_distances(sample_surface(vb, fb, n_samples, 1), va, fa).max()))
 
 
-def remesh_checked(vertices, faces, options, ridge_angle_deg):
-    """MMG remeshing whose result is verified: within ``max_error`` of the input (sampled),
-    else remeshed with half the Hausdorff target, up to ``remesh_attempts`` times.
-
-    MMG's ``hausd`` is a target, not a bound (it can cut a sharp beak by twice it).
-    Returns (V, F, measured error, attempts).
-    """
-    from physcomp.mesh.volume import remesh_surface
-
-    hausd = options["hausd"]
-    for attempt in range(1, options["remesh_attempts"] + 1):
-        sv, sf = remesh_surface(vertices, faces, hmax=options["hmax"], hmin=options["hmin"],
-                                hausd=hausd, hgrad=options["hgrad"],
-                                ridge_angle_deg=ridge_angle_deg, thin_ratio=options["thin_ratio"],
-                                thin_floor=options.get("thin_floor", 0.1 * options["hmin"]))
-        error = sampled_hausdorff(sv, sf, vertices, faces)
-        if error <= options["max_error"]:
-            break
-        hausd /= 2
-    return sv, sf, error, attempt
-
-
-def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
+def _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
     """Builders of the boundary surfaces to try in turn: functions () -> (V, F, details).
 
-    MMG can fail, or fold a sharp tip or a narrow part so that the surface
-    self-intersects (gmsh then refuses it). A closed input is remeshed as configured,
-    then taken as it is (exact, if not well shaped); if gmsh refuses that too, the input
-    intersects itself and the isosurface route takes over. On an isosurface (free of
-    self-intersections) which MMG variant works varies from shape to shape, so several
-    are tried in this order: as configured (ridges at ``iso_ridge_deg``) and without
-    ridge detection, each at the Hausdorff target and closer to the input
-    (``refill_hausd_ratio`` times it); without the thin-part targets; and last libigl's
-    intersection-blocking quadric decimation to the face count of the first MMG result.
+    First the verified MMG remeshing (physcomp.mesh.remesh). gmsh can still refuse it
+    (a crossing the sampled check missed, a coplanar overlap): a closed input is then
+    taken as it is (exact, if not well shaped; it was checked free of crossings); on an
+    isosurface MMG without ridges (if they were on), MMG closer to it
+    (``refill_hausd_ratio`` times the target) and last libigl's intersection-blocking
+    quadric decimation to the face count of the first MMG result.
     """
+    from physcomp.mesh.remesh import remesh_verified
+
     counts = []
 
+    factor = options["iso_refine_hausd_factor"] if isosurface else 1.0
+
     def mmgs(name, ridge=ridge_angle_deg, **changes):
-        tried = {**options, **changes}
-        sv, sf, error, attempts = remesh_checked(vertices, faces, tried, ridge)
+        sv, sf, details = remesh_verified(vertices, faces, {**options, **changes}, ridge, factor)
         counts.append(len(sf))
-        return sv, sf, {"surface": name, "remesh_error": error, "remesh_attempts": attempts}
+        return sv, sf, {"surface": name, **details}
 
     def qslim():
         import igl
@@ -104,27 +82,24 @@ def _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
                         "remesh_error": sampled_hausdorff(qv, qf, vertices, faces)}
 
     yield lambda: mmgs("mmgs")
-    if not intersection_free:  # the input itself: exact, if not well shaped
+    if not isosurface:  # the input itself: exact, if not well shaped
         yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
                                          "remesh_attempts": 0})
-        return  # an input gmsh refuses intersects itself: the isosurface route takes over
-    finer = options["hausd"] * options["refill_hausd_ratio"]
-    yield lambda: mmgs("mmgs-smooth", ridge=0.0)
-    yield lambda: mmgs("mmgs-finer", hausd=finer)
-    yield lambda: mmgs("mmgs-finer-smooth", ridge=0.0, hausd=finer)
-    if options["thin_ratio"] > 0:
-        yield lambda: mmgs("mmgs-uniform", ridge=0.0, thin_ratio=0.0)
+        return
+    if ridge_angle_deg > 0:
+        yield lambda: mmgs("mmgs-smooth", ridge=0.0)
+    yield lambda: mmgs("mmgs-finer", hausd=options["hausd"] * options["refill_hausd_ratio"])
     yield qslim
 
 
-def _fill(vertices, faces, options, ridge_angle_deg, intersection_free=False):
+def _fill(vertices, faces, options, ridge_angle_deg, isosurface=False):
     """Remesh a closed surface and fill it with gmsh: (V, T, details), trying the
     surfaces of :func:`_candidates` until one is made and accepted by gmsh (else a
     MeshingError listing every attempt's error)."""
     from physcomp.mesh.volume import tetrahedralize_closed
 
     errors = []
-    for build in _candidates(vertices, faces, options, ridge_angle_deg, intersection_free):
+    for build in _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
         try:
             sv, sf, details = build()
             tv, tt = tetrahedralize_closed(sv, sf, size_max=options["size_max"],
@@ -145,20 +120,37 @@ def grid_cell(vertices: np.ndarray, faces: np.ndarray, cell: float, max_cells: f
     return max(cell, float(np.sqrt(face_areas(vertices, faces).sum() / max_cells)))
 
 
+def direct_surface(vertices: np.ndarray, faces: np.ndarray) -> tuple[tuple | None, str | None]:
+    """The input as a closed surface for the direct route: ((V, F, holes capped), None), or
+    (None, why not): several pieces (their union is the isosurface's job), not a closed
+    oriented 2-manifold after capping simple holes, or crossing itself."""
+    from physcomp.mesh.intersect import self_intersecting_faces
+    from physcomp.mesh.surface import cap_holes
+
+    cv, cf, holes = (vertices, faces, 0) if is_closed_manifold(faces) else cap_holes(vertices, faces)
+    if not is_closed_manifold(cf):
+        return None, "not a closed 2-manifold after capping its simple holes"
+    if cell_components(cf, len(cv))[0] != 1:
+        return None, "in several pieces"
+    crossing = int(self_intersecting_faces(cv, cf).sum())
+    if crossing:
+        return None, f"{crossing} faces cross another (capped holes included)"
+    return (cv, cf, holes), None
+
+
 def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     """The deterministic mesher (module docstring); info: route, holes capped, why the
     direct route was left, isosurface cell, restored thin-part samples, surface faces,
     the remeshed surface's measured distance from the surface it remeshed, step times [s]."""
     from physcomp.mesh.implicit import solid_surface
-    from physcomp.mesh.surface import cap_holes
 
     v, f = arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64)
     info = {"route": "direct", "holes_capped": 0, "direct_failed": None, "cell": None,
-            "missed_samples": 0}
+            "missed_samples": 0, "carved_samples": 0}
     t0 = time.perf_counter()
-    cv, cf, holes = (v, f, 0) if is_closed_manifold(f) else cap_holes(v, f)
-    # Several pieces may overlap or touch: their union is the isosurface's job.
-    if is_closed_manifold(cf) and cell_components(cf, len(cv))[0] == 1:
+    closed, info["direct_failed"] = direct_surface(v, f)
+    if closed is not None:
+        cv, cf, holes = closed
         try:
             tv, tt, details = _fill(cv, cf, options, options["ridge_angle_deg"])
             info.update(details, holes_capped=holes, fill_s=time.perf_counter() - t0)
@@ -166,13 +158,14 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
         except MeshingError as exc:
             info["direct_failed"] = str(exc)
     cell = grid_cell(v, f, options["cell"], options["max_cells"])
-    sv, sf, missed = solid_surface(v, f, cell, tube=options["tube"],
-                                   miss_tol=options["miss_tol_cells"] * cell,
-                                   offset=options["offset_cells"])
+    sv, sf, restored = solid_surface(v, f, cell, tube=options["tube"],
+                                     miss_tol=options["miss_tol_cells"] * cell,
+                                     offset=options["offset_cells"], carve=options["carve_cells"])
     t1 = time.perf_counter()
     tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell}, options["iso_ridge_deg"],
-                            intersection_free=True)
-    info.update(details, route="isosurface", cell=cell, missed_samples=missed,
+                            isosurface=True)
+    info.update(details, route="isosurface", cell=cell, missed_samples=restored["tubes"],
+                carved_samples=restored["carved"],
                 isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)
     return {"vertices": tv, "tets": tt}, info
 

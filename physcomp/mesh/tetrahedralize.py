@@ -54,14 +54,31 @@ class TetrahedralizeSettings:
     """Shortest boundary edge over ``edge_length_fac`` (-); shorter ones let MMG fold
     sharp tips of isosurfaces."""
     max_error_ratio: float = 1.5
-    """The remeshed boundary is verified (sampled symmetric Hausdorff distance) to lie
-    within this times ``epsilon`` of the surface it remeshes; else it is remeshed with half
-    the target, up to ``remesh_attempts`` times (-)."""
-    remesh_attempts: int = 3
-    """Remeshings tried to meet the verified bound (the last one is kept)."""
+    """The remeshed boundary is verified (sampled, both ways) to lie within this times
+    ``epsilon`` of the surface it remeshes; where it does not, it is remeshed finer
+    there (physcomp.mesh.remesh) (-)."""
+    remesh_attempts: int = 4
+    """Remeshings tried to pass the check (the last one is kept)."""
+    split_edge_ratio: float = 0.5
+    """Input edges longer than this times the target edge length are bisected before
+    remeshing (exact; MMG bulges out of coarse faces) (-)."""
+    split_max_faces: int = 200_000
+    """Bound on that bisection: it stops before the surface has more faces."""
+    max_surface_faces: int = 60_000
+    """Bound on the remeshing work: no refinement whose predicted triangle count passes
+    this (the unit frame; about 2-3 tets per boundary triangle)."""
+    refine_min_ratio: float = 0.125
+    """Where the check fails, edges are refined down to this times the smallest edge
+    (``min_edge_ratio`` x ``edge_length_fac``) (-)."""
+    iso_refine_hausd_factor: float = 4.0
+    """In the refined remeshings of an isosurface, MMG's Hausdorff target is raised by this
+    factor, so that its curvature sizing with the lowered smallest edge does not refine
+    the whole surface to its cell-sized bumps; the given sizes and the check bound the
+    result instead (-)."""
     iso_ridge_deg: float = 45.0
     """Ridge angle when remeshing an isosurface [deg]; retried without ridges (0) when
-    MMG makes it self-intersect."""
+    gmsh refuses the result. Without ridges MMG rounds a box's edges beyond the check's
+    bound on the isosurface route (a box with a rod: 1.08 % against 0.68 % with them)."""
     refill_hausd_ratio: float = 0.25
     """When gmsh rejects a remeshed isosurface (MMG made a narrow part self-intersect), it
     is remeshed again with the Hausdorff target times this (-)."""
@@ -72,8 +89,11 @@ class TetrahedralizeSettings:
     from the boundary's sizes to it."""
     thin_hausd_ratio: float = 0.125
     """Thin parts keep their cross-section and narrow gaps stay open: where the surface is
-    locally thinner, or closer to another part, than epsilon / this, its Hausdorff target
-    shrinks (in halvings) to this times the local thickness or gap (-); 0 off."""
+    locally thinner, or closer to another part, than epsilon / this, the remeshing must
+    stay within this times the local thickness or gap (-); 0 off."""
+    thin_edge_ratio: float = 4.0
+    """Boundary edges on thin parts at most this times the local thickness or gap (-);
+    longer edges across a thin part leave only flat tets to fill it; 0 off."""
     ridge_angle_deg: float = 45.0
     """Keep edges of the input surface sharper than this as ridges when remeshing [deg]
     (0 off); isosurfaces are remeshed without (their staircase would count as ridges)."""
@@ -91,6 +111,10 @@ class TetrahedralizeSettings:
     thin_miss_cells: float = 1.0
     """Isosurface repair: an input sample farther than this many cells from the
     isosurface marks a lost thin part, restored as a tube of radius ``min_thickness``/2."""
+    carve_cells: float = 1.0
+    """Isosurface repair: the walls of a slit or cavity narrower than a cell, which the grid
+    closes, are carved open by balls of this many cells around the input samples on them
+    (they move by about that much) (-)."""
     stop_energy: float = 10.0
     """fTetWild stops optimizing when the max conformal AMIPS energy falls below this (-)."""
     num_opt_iter: int = 80
@@ -128,10 +152,17 @@ class TetrahedralizeSettings:
             raise ValueError("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
         if self.min_thickness < 0 or self.sheet_samples < 1 or self.time_limit_s <= 0:
             raise ValueError("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
-        if self.memory_limit_gb < 0 or self.thin_miss_cells <= 0:
-            raise ValueError("memory_limit_gb >= 0 and thin_miss_cells > 0 needed")
+        if self.memory_limit_gb < 0 or self.thin_miss_cells <= 0 or self.carve_cells <= 0:
+            raise ValueError("memory_limit_gb >= 0, thin_miss_cells > 0 and carve_cells > 0 needed")
         if self.max_error_ratio < 1 or self.remesh_attempts < 1:
             raise ValueError("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
+        if self.split_edge_ratio <= 0 or self.split_max_faces < 1 or self.max_surface_faces < 1:
+            raise ValueError("split_edge_ratio > 0, split_max_faces >= 1 and "
+                             "max_surface_faces >= 1 needed")
+        if not 0 < self.refine_min_ratio <= 1 or self.iso_refine_hausd_factor < 1:
+            raise ValueError("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
+        if self.thin_hausd_ratio < 0 or self.thin_edge_ratio < 0:
+            raise ValueError("thin_hausd_ratio and thin_edge_ratio must be >= 0")
         if not 0 < self.refill_hausd_ratio <= 1:
             raise ValueError("refill_hausd_ratio must be in (0, 1]")
 
@@ -174,12 +205,18 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
                 ridge_angle_deg=settings.ridge_angle_deg, optimize_netgen=settings.optimize_netgen,
                 cell=1.0 / settings.grid_cells, max_cells=settings.max_grid_cells,
                 tube=settings.min_thickness / 2, miss_tol_cells=settings.thin_miss_cells,
-                offset_cells=settings.grid_offset_cells,
+                offset_cells=settings.grid_offset_cells, carve_cells=settings.carve_cells,
                 max_error=settings.max_error_ratio * settings.epsilon * diag,
                 remesh_attempts=settings.remesh_attempts,
                 refill_hausd_ratio=settings.refill_hausd_ratio,
                 iso_ridge_deg=settings.iso_ridge_deg,
-                thin_ratio=settings.thin_hausd_ratio)
+                thin_ratio=settings.thin_hausd_ratio, thin_edge_ratio=settings.thin_edge_ratio,
+                thin_floor=0.1 * settings.min_edge_ratio * hmax,
+                refine_min_ratio=settings.refine_min_ratio,
+                iso_refine_hausd_factor=settings.iso_refine_hausd_factor,
+                split_length=settings.split_edge_ratio * hmax,
+                split_max_faces=settings.split_max_faces,
+                max_surface_faces=settings.max_surface_faces)
 
 
 def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,

@@ -43,43 +43,25 @@ def face_clearance(vertices: np.ndarray, faces: np.ndarray, floor: float) -> np.
     return out
 
 
-def local_hausdorff_levels(thickness: np.ndarray, hausd: float, ratio: float,
-                           levels: int = 3) -> np.ndarray:
-    """Level k (M,) per face: its Hausdorff target is hausd / 2**k, the coarsest with
-    hausd / 2**k <= ratio * thickness (at most ``levels``), so that a thin part keeps
-    its cross-section, and a narrow gap its width, to within ``ratio`` of it."""
-    with np.errstate(divide="ignore"):
-        k = np.ceil(np.log2(hausd / np.maximum(ratio * thickness, 1e-300)))
-    return np.clip(k, 0, levels).astype(np.int64)
-
-
 def remesh_surface(vertices: np.ndarray, faces: np.ndarray, *, hmax: float, hmin: float,
                    hausd: float, hgrad: float, ridge_angle_deg: float,
-                   thin_ratio: float = 0.0, thin_floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                   sizes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Isotropic remeshing of a closed surface (V (N, 3), F (M, 3)) with MMG (mmgs).
 
     Edge lengths between ``hmin`` and ``hmax``, refined where the surface curves so that
     it stays within ``hausd`` of the input (all in vertex units); neighbouring sizes
     differ by at most the ratio ``hgrad``. Edges sharper than ``ridge_angle_deg`` are
-    kept as ridges (0: no ridge detection, for smooth or marching-cubes surfaces). With
-    ``thin_ratio`` > 0, faces of thin parts and narrow gaps get the finer local target of
-    :func:`local_hausdorff_levels` (from :func:`face_clearance` with ``thin_floor``),
-    with ``hmin`` divided alike.
+    kept as ridges (0: no ridge detection, for smooth or marching-cubes surfaces).
+    ``sizes`` (N,) are target edge lengths at the input vertices (MMG's isotropic
+    metric, clipped to [hmin, hmax] and combined with the curvature sizes).
     """
     import mmgpy
 
     mesh = mmgpy.MmgMeshS(np.ascontiguousarray(vertices, dtype=np.float64),
                           np.ascontiguousarray(faces, dtype=np.int32))
-    smallest = hmin
-    if thin_ratio > 0:
-        level = local_hausdorff_levels(face_clearance(vertices, faces, thin_floor), hausd,
-                                       thin_ratio)
-        mesh.set_triangles(np.ascontiguousarray(faces, dtype=np.int32), level + 1)
-        mesh.set_local_parameters([dict(type="triangle", ref=int(k) + 1, hmin=hmin / 2**int(k),
-                                        hmax=hmax, hausd=hausd / 2**int(k))
-                                   for k in np.unique(level)])
-        smallest = hmin / 2**int(level.max())  # the global bounds must admit the local ones
-    options = dict(hmax=hmax, hmin=smallest, hausd=hausd, hgrad=hgrad, verbose=-1)
+    if sizes is not None:
+        mesh.set_field("metric", np.ascontiguousarray(sizes, dtype=np.float64)[:, None])
+    options = dict(hmax=hmax, hmin=hmin, hausd=hausd, hgrad=hgrad, verbose=-1)
     if ridge_angle_deg > 0:
         options["ar"] = ridge_angle_deg
     else:
