@@ -7,9 +7,9 @@ import pytest
 
 from physcomp.fem import neohookean as nh
 from physcomp.fem.elements import (deformation_gradient, element_forces, element_hessians, elastic_energy,
-                                   project_psd, rest_data, rest_matrices, rest_matrix_gradient)
+                                   rest_data, rest_matrices, rest_matrix_gradient)
 from physcomp.fem.material import Material, lame
-from physcomp.fem.energy import potential, residual
+from physcomp.fem.energy import potential, residual, stiffness
 from physcomp.fem.newton import NewtonSolver, solve_static
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.static import SolverSettings
@@ -117,16 +117,62 @@ def test_hessian_of_inverted_element():
                                atol=1e-6 * np.abs(hess).max())
 
 
+def dP_dF(F):
+    """The explicit 9x9 dP/dF (Z, 9, 9) from the numpy directional derivative."""
+    M = np.zeros((len(F), 9, 9))
+    for k in range(9):
+        dF = np.zeros_like(F)
+        dF.reshape(len(F), 9)[:, k] = 1.0
+        M[:, :, k] = nh.piola_differential(F, dF, MU, LAM).reshape(len(F), 9)
+    return M
+
+
+def test_analytic_eigensystem_of_dP_dF():
+    """The closed-form eigenpairs (twist, flip, scaling) rebuild dP/dF to round-off and are
+    orthonormal, for ordinary, inverted, flat, collapsed and repeated-singular-value F."""
+    from physcomp.fem.eigensystem import eigensystem, workspace
+
+    lam_s, alpha = nh.stable_params(MU, LAM)
+    special = np.array([np.eye(3), np.diag([1.0, 1.0, 0.0]), np.zeros((3, 3)),
+                        np.diag([2.0, 1.0, -0.5]), np.outer([1.0, 2.0, 3.0], [0.1, 0.3, -1.0])])
+    F = np.concatenate([random_F(20), random_F(20, inverted=True), special])
+    M = dP_dF(F)
+    ws = workspace()
+    for z in range(len(F)):
+        lam, modes = np.empty(9), np.empty((9, 3, 3))
+        eigensystem(F[z], MU, lam_s, alpha, lam, modes, ws)
+        Q = modes.reshape(9, 9)
+        np.testing.assert_allclose(Q @ Q.T, np.eye(9), atol=1e-12)
+        np.testing.assert_allclose(Q.T @ np.diag(lam) @ Q, M[z], atol=1e-12 * np.abs(M[z]).max())
+
+
 def test_psd_projection():
+    """The projected element Hessian is G^T [dP/dF]_+ G W with dP/dF clamped by numpy's eigh
+    (the analytic eigensystem gives the same), positive semi-definite, and the exact Hessian
+    wherever that already is.  The clamp of the whole 12x12 block by eigh (the projection of
+    earlier versions) agrees with it exactly there too; elsewhere both are PSD but differ (they
+    clamp in different metrics)."""
     X, x = random_elements(30)
-    x *= 1.8
+    x[:20] *= 1.8                                   # stretched: indefinite
+    Q0, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
+    x[20:] = X[20:] @ (Q0 * np.sign(np.linalg.det(Q0))).T   # rotated rest: semi-definite
     rest, F = _element_energy(X, x)
     K = element_hessians(F, rest, MU, LAM)
-    Kp = project_psd(K)
-    assert np.linalg.eigvalsh(Kp).min() > -1e-9 * np.abs(K).max()
-    w = np.linalg.eigvalsh(K)
-    ok = w.min(axis=1) >= 0
-    np.testing.assert_allclose(Kp[ok], K[ok], atol=1e-9 * np.abs(K).max())
+    Kp = element_hessians(F, rest, MU, LAM, project=True)
+    w, Q = np.linalg.eigh(dP_dF(F))
+    M_plus = np.einsum("zij,zj,zkj->zik", Q, np.maximum(w, 0.0), Q)
+    B = np.einsum("rs,zac->zrcas", np.eye(3), rest.G).reshape(len(F), 9, 12)   # vec F = B x_e
+    reference = rest.W[:, None, None] * np.einsum("zfi,zfg,zgj->zij", B, M_plus, B)
+    scale = np.abs(K).max()
+    np.testing.assert_allclose(Kp, reference, atol=1e-10 * scale)
+    assert np.linalg.eigvalsh(Kp).min() > -1e-9 * scale
+    wK, QK = np.linalg.eigh(K)
+    eigh_clamp = np.einsum("zij,zj,zkj->zik", QK, np.maximum(wK, 0.0), QK)
+    ok = wK.min(axis=1) >= -1e-12 * scale
+    assert 0 < ok.sum() < len(F)
+    np.testing.assert_allclose(Kp[ok], K[ok], atol=1e-9 * scale)
+    np.testing.assert_allclose(eigh_clamp[ok], K[ok], atol=1e-9 * scale)
+    assert np.abs(Kp[~ok] - K[~ok]).max() > 1e-6 * scale
 
 
 def test_rest_matrix_gradient_by_finite_differences():
@@ -297,32 +343,88 @@ def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monke
     mesh = box_mesh(16, 2, 2, size=(0.8, 0.04, 0.04))
     fixed = mesh.vertices[:, 0] < 1e-9
     problem = StaticProblem.create(mesh, Material(E=1e6, nu=0.45), fixed)
-    solver = NewtonSolver.for_problem(problem)
+    straight = SolverSettings(rotation_aware=False)      # takes watchdog steps on this beam
+    solver = NewtonSolver.for_problem(problem, straight)
     calls = []
-    real = solver.is_stable
-    monkeypatch.setattr(solver, "is_stable", lambda pb, x: bool(calls.append(1)) and real(pb, x))
+    real = solver._ends_stable
+    monkeypatch.setattr(solver, "_ends_stable", lambda *a: bool(calls.append(1)) and real(*a))
     res = solver.solve(problem)
     assert calls and res.converged and "unstable equilibrium" in res.message
-    monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed, SolverSettings(watchdog=0))
+    monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed,
+                            SolverSettings(watchdog=0, rotation_aware=False))
     assert np.abs(res.x - monotone.x).max() < 1e-9
     assert res.iterations > monotone.iterations
 
 
-def test_compiled_energy_and_forces_match_the_formulas():
-    """physcomp.fem.kernels (the Newton loop's compiled form) agrees with physcomp.fem.neohookean."""
-    from physcomp.fem import kernels
-    from physcomp.fem.neohookean import stable_params
+def test_stability_is_tested_only_where_the_last_step_was_not_exact(monkeypatch):
+    """A watchdog solve whose last Newton matrix was the exact one (positive definite) needs
+    no factorization at its end point (a factorization there, as for an adjoint solve, then
+    serves every solve at that state)."""
+    from physcomp.fem import linsolve
 
+    mesh = box_mesh(16, 2, 2, size=(0.8, 0.04, 0.04))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    problem = StaticProblem.create(mesh, Material(E=1e6, nu=0.45), fixed)
+    solver = NewtonSolver.for_problem(problem, SolverSettings(rotation_aware=False))
+    factorizations = []
+    real = linsolve.SymmetricSolver.factorize
+    monkeypatch.setattr(linsolve.SymmetricSolver, "factorize",
+                        lambda self, A: factorizations.append(1) or real(self, A))
+    stable = []
+    monkeypatch.setattr(solver, "is_stable", lambda pb, x: stable.append(1) or True)
+    res = solver.solve(problem)
+    assert res.converged and res.iterations > 5 and res.projected_iterations == 0
+    assert not stable and len(factorizations) == res.iterations
+    n = len(factorizations)
+    monkeypatch.undo()
+    rhs = RNG.standard_normal(problem.pattern.n_free)
+    solver.solve_tangent(problem, res.x, rhs)            # a new state: one factorization
+    monkeypatch.setattr(linsolve.SymmetricSolver, "factorize",
+                        lambda self, A: factorizations.append(1) or real(self, A))
+    a = solver.solve_tangent(problem, res.x, rhs)        # the same state: none
+    assert len(factorizations) == n
+    np.testing.assert_allclose(stiffness(problem, res.x) @ a, rhs, rtol=1e-8, atol=1e-10)
+
+
+def test_compiled_energy_and_forces_match_the_formulas():
+    """The Newton loop's compiled energy and forces (physcomp.fem.kernels, in terms of the
+    displacement gradient) agree with the formulas of physcomp.fem.neohookean, with and
+    without a plastic field."""
     mesh = box_mesh(2, 2, 2)
     x = mesh.vertices + 0.1 * RNG.standard_normal(mesh.vertices.shape)
-    rest = rest_data(rest_matrices(mesh.vertices, mesh.tets, random_spd(mesh.n_tets)))
-    F = deformation_gradient(x[mesh.tets], rest.G)
-    lam_s, alpha = stable_params(MU, LAM)
-    e = kernels.elastic_energy(x, mesh.tets, rest.G, rest.W, MU, lam_s, alpha)
-    assert e == pytest.approx(elastic_energy(F, rest, MU, LAM), rel=1e-12)
-    f = kernels.element_forces(x, mesh.tets, rest.G, rest.W, MU, lam_s, alpha,
-                               np.empty((mesh.n_tets, 4, 3)))
-    np.testing.assert_allclose(f, element_forces(F, rest, MU, LAM), rtol=1e-11, atol=1e-12)
+    free = np.zeros(mesh.n_vertices, bool)
+    for Fp in (None, random_spd(mesh.n_tets)):
+        pb = StaticProblem.create(mesh, Material(E=1.0e5, nu=0.45), free, Fp=Fp)
+        F = deformation_gradient(x[mesh.tets], pb.rest.G)
+        assert potential(pb, x, with_gravity=False) == pytest.approx(
+            elastic_energy(F, pb.rest, MU, LAM), rel=1e-12)
+        fe = element_forces(F, pb.rest, MU, LAM)
+        np.testing.assert_allclose(residual(pb, x, with_gravity=False), pb.pattern.vector(fe),
+                                   rtol=1e-11, atol=1e-12 * np.abs(fe).max())
+
+
+def test_energy_and_forces_keep_their_precision_at_tiny_strains():
+    """At strains of 1e-12 (E 1e12 Pa under self weight) the energy and forces computed from
+    the displacement are those of linear elasticity, mu |sym H|^2 + lam/2 (tr H)^2 and its
+    gradient, to 1e-9, while the form in F has lost every digit of them."""
+    mesh = box_mesh(2, 2, 2, size=(1e-3, 1e-3, 1e-3))
+    free = np.zeros(mesh.n_vertices, bool)
+    pb = StaticProblem.create(mesh, Material(E=1.0e5, nu=0.45), free)
+    u = 1e-15 * RNG.standard_normal(mesh.vertices.shape)            # strain ~ 1e-12
+    H = np.einsum("zar,zac->zrc", u[mesh.tets], pb.rest.G)
+    S = 0.5 * (H + np.swapaxes(H, 1, 2))
+    tr = np.einsum("zii->z", H)
+    linear = float(pb.rest.W @ (MU * np.einsum("zij,zij->z", S, S) + 0.5 * LAM * tr ** 2))
+    from physcomp.fem.energy import displacement_potential, displacement_residual
+
+    assert displacement_potential(pb, u, with_gravity=False) == pytest.approx(linear, rel=1e-9)
+    stress = 2 * MU * S + LAM * tr[:, None, None] * np.eye(3)
+    f_lin = pb.pattern.vector(pb.rest.W[:, None, None] * np.einsum("zrc,zac->zar", stress, pb.rest.G))
+    np.testing.assert_allclose(displacement_residual(pb, u, with_gravity=False), f_lin,
+                               rtol=0, atol=1e-9 * np.abs(f_lin).max())
+    F_form = elastic_energy(deformation_gradient((mesh.vertices + u)[mesh.tets], pb.rest.G),
+                            pb.rest, MU, LAM)
+    assert abs(F_form - linear) > 10 * abs(linear)
 
 
 @pytest.mark.parametrize("backend", ["scipy", "cholmod"])

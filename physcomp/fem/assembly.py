@@ -2,8 +2,13 @@
 
 Degrees of freedom are numbered 3 v + r (vertex v, coordinate r).  Fixed (Dirichlet) DOFs are
 eliminated: the pattern holds only free-free couplings, and vectors are gathered to the free
-DOFs.  Building the pattern (a sort of Z * 144 keys) happens once; every refill is one
-``np.bincount`` over the stored positions.
+DOFs.  Building the pattern (a sort of Z * 144 keys) happens once; every refill is one pass
+of a compiled scatter over the stored positions.
+
+The matrix is symmetric, so its CSR arrays are also its CSC arrays, and a Cholesky solver
+needs one triangle only: the pattern also keeps the lower triangle in CSC form (the entries
+of CSR row j from column j on are CSC column j of the lower triangle), which CHOLMOD takes
+as it is, with half the entries to fill.
 """
 
 from __future__ import annotations
@@ -44,10 +49,13 @@ class FreeDofPattern:
         self._slots[keep] = slot.ravel()
         self._slots = self._slots.reshape(len(tets), 144)
         r, c = np.divmod(uniq, self.n_free)
-        self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(np.int64)
-        self.indices = c.astype(np.int64)
+        # the index type scipy and CHOLMOD use for this size (no conversion at every wrap)
+        self._index = np.int32 if self.nnz < 2 ** 31 - 1 else np.int64
+        self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(self._index)
+        self.indices = c.astype(self._index)
         # data index of each diagonal entry (every free DOF has one, from its own element)
         self._diag = np.searchsorted(uniq, np.arange(self.n_free) * (self.n_free + 1))
+        self._lower = self._lower_triangle()
         vkeep = self.elem_local.ravel() >= 0
         self._vkeep = np.flatnonzero(vkeep)
         self._vslot = self.elem_local.ravel()[self._vkeep]
@@ -60,6 +68,35 @@ class FreeDofPattern:
         if diagonal is not None:
             data[self._diag] += diagonal
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
+
+    def _lower_triangle(self) -> dict:
+        """Index arrays of the lower triangle in CSC form, and its slots (Z, 144)."""
+        row = np.repeat(np.arange(self.n_free), np.diff(self.indptr))
+        keep = self.indices >= row                  # CSR row j, columns >= j
+        where = np.full(self.nnz, -1, dtype=np.int64)
+        where[keep] = np.arange(int(keep.sum()))
+        slots = np.where(self._slots >= 0, where[self._slots], -1)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=self.n_free))])
+        return {"indptr": indptr.astype(self._index), "indices": self.indices[keep].copy(),
+                "slots": slots, "nnz": int(keep.sum()), "diag": where[self._diag]}
+
+    def slots(self, lower: bool = False) -> tuple[np.ndarray, int]:
+        """(slots (Z, 144), nnz) of the full matrix, or of its lower triangle: where each
+        element-block entry is summed in the data array (-1: not stored)."""
+        return ((self._lower["slots"], self._lower["nnz"]) if lower
+                else (self._slots, self.nnz))
+
+    def wrap(self, data: np.ndarray, diagonal: np.ndarray | None = None,
+             lower: bool = False) -> sp.csc_matrix:
+        """The free-DOF matrix (n_free, n_free) of a data array filled at :meth:`slots`
+        (+ ``diagonal`` (n_free,), added in place), as CSC: the full symmetric matrix, or its
+        lower triangle.  No copy, no conversion."""
+        if diagonal is not None:
+            data[self._lower["diag"] if lower else self._diag] += diagonal
+        if lower:
+            return sp.csc_matrix((data, self._lower["indices"], self._lower["indptr"]),
+                                 shape=(self.n_free, self.n_free))
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n_free, self.n_free))
 
     def vector(self, fe: np.ndarray) -> np.ndarray:
         """Element vectors fe (Z, 4, 3) summed into the free DOFs (n_free,)."""

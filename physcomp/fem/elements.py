@@ -70,23 +70,20 @@ def element_forces(F: np.ndarray, rest: ElementRest, mu: float, lam: float) -> n
     return rest.W[:, None, None] * np.einsum("zrc,zac->zar", P, rest.G)
 
 
-def element_hessians(F: np.ndarray, rest: ElementRest, mu: float, lam: float) -> np.ndarray:
-    """Exact element Hessians d^2E/dx_e^2 (Z, 12, 12) [N/m].
+def element_hessians(F: np.ndarray, rest: ElementRest, mu: float, lam: float,
+                     project: bool = False) -> np.ndarray:
+    """Element Hessians d^2E/dx_e^2 (Z, 12, 12) [N/m]: exact, or (``project``) with dP/dF
+    projected to positive semi-definite, which makes each block positive semi-definite and
+    leaves the blocks that already are unchanged (:mod:`physcomp.fem.eigensystem`).
 
-    Uses the structure of dP/dF = mu I + lam' cof (x) cof + lam' (J - alpha) d^2J/dF^2:
-    the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).  The loop is
-    compiled (physcomp.fem.kernels).
+    The exact form uses the structure of dP/dF = mu I + lam' cof (x) cof + lam' (J - alpha)
+    d^2J/dF^2: the last term contracts to -[F (g_a x g_b)]_x per vertex pair (a, b).  The
+    loops are compiled (physcomp.fem.kernels).
     """
     lam_s, alpha = nh.stable_params(mu, lam)
     out = np.empty((len(F), 12, 12))
-    return hessian_blocks(np.ascontiguousarray(F), rest.G, rest.W, rest.GG, rest.cross,
-                          mu, lam_s, alpha, out)
-
-
-def project_psd(K: np.ndarray, floor: float = 0.0) -> np.ndarray:
-    """Each symmetric (12, 12) block with its negative eigenvalues clamped to ``floor``."""
-    w, Q = np.linalg.eigh(K)
-    return np.einsum("zij,zj,zkj->zik", Q, np.maximum(w, floor), Q)
+    return hessian_blocks(np.ascontiguousarray(F, dtype=np.float64), rest.G, rest.W, rest.GG,
+                          rest.cross, mu, lam_s, alpha, project, out)
 
 
 def rest_matrix_gradient(F: np.ndarray, rest: ElementRest, adjoint_e: np.ndarray,

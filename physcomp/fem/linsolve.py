@@ -1,7 +1,13 @@
 """Sparse symmetric solves: CHOLMOD (scikit-sparse) when installed, scipy otherwise.
 
 The symbolic analysis (fill-reducing ordering) is done once per sparsity pattern and reused
-for every numeric factorization of the Newton loop and for the adjoint solves.
+for every numeric factorization of the Newton loop and for the adjoint solves.  CHOLMOD reads
+the lower triangle of a CSC matrix (scikit-sparse passes it with stype -1), so it is given
+just that triangle, filled in place, and factorizes it supernodally: measured on the e547
+Newton matrix (12,135 DOFs, 389k nonzeros; 120 Mflop, 0.95M entries in L) a numeric
+factorization takes 27.5 ms, the same as the bare CHOLMOD call on a prepared matrix, with
+AMD, METIS or nested-dissection orderings within 1 ms of each other and the simplicial
+mode at 45 ms.
 """
 
 from __future__ import annotations
@@ -47,11 +53,18 @@ class SymmetricSolver:
         self._symbolic = None
         self._lu = None
 
+    @property
+    def lower(self) -> bool:
+        """Whether the lower triangle of the matrix (CSC) is all ``factorize`` reads."""
+        return self.backend == "cholmod"
+
     def factorize(self, A: sp.spmatrix) -> None:
-        """Numeric factorization of the symmetric matrix A; raises NotPositiveDefinite when A
-        is not positive definite (the last good factorization is then not kept)."""
-        if self.backend == "cholmod":
+        """Numeric factorization of the symmetric matrix A (the full matrix; for CHOLMOD its
+        lower triangle suffices, :attr:`lower`); raises NotPositiveDefinite when A is not
+        positive definite (the last good factorization is then not kept)."""
+        if not sp.isspmatrix_csc(A):
             A = sp.csc_matrix(A)
+        if self.backend == "cholmod":
             try:
                 if self._symbolic is None:
                     self._symbolic = _cholmod.analyze(A, mode="supernodal")
@@ -61,7 +74,7 @@ class SymmetricSolver:
             return
         self._lu = None
         try:
-            lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options={"SymmetricMode": True})
         except RuntimeError:  # scipy's SuperLU: "Factor is exactly singular"
             raise NotPositiveDefinite("stiffness matrix is singular") from None

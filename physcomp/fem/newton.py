@@ -4,10 +4,14 @@ Solves f_int(x; R) = f_ext for the free vertices of a :class:`~physcomp.fem.prob
 by minimizing its total potential Pi (:mod:`physcomp.fem.energy`).  Each iteration factorizes
 the Newton matrix K(x) (exact Hessian, PSD-projected where it is not positive definite:
 :mod:`physcomp.fem.factorization`), solves K d = -r for the direction, and steps along it under
-the watchdog line search (:mod:`physcomp.fem.linesearch`).  Converged when
-|r_free| < tol * |f_gravity| (norm over all DOFs).  A solve that took watchdog steps checks that
-it ended on a stable equilibrium (the exact matrix factors as positive definite); one that
-ended on a saddle is solved again with the monotone search.
+the watchdog line search (:mod:`physcomp.fem.linesearch`), on the rotation-aware path of the
+step where that is the better one.  Converged when |r_free| < tol * |f_gravity| (norm over
+all DOFs).  The iteration works on the displacements u = x - X from the problem's reference
+positions, so that a stiff material's displacement of 1e-12 of the object's size keeps its
+digits.  A solve that took watchdog steps must end on a stable equilibrium: where its last
+step came from a factorization of the exact Newton matrix (positive definite, next to the
+end point) that holds; otherwise the exact matrix at the end point is factorized, and a solve
+that ended on a saddle is solved again with the monotone search.
 
 :class:`NewtonSolver` owns the iteration and the factorization state of one free-DOF pattern,
 so the problems derived from one another by ``with_rest`` (a plastic Fp, refined rest
@@ -24,9 +28,11 @@ from functools import partial
 import numpy as np
 
 from physcomp.errors import NotPositiveDefinite
+from physcomp.fem import kernels
 from physcomp.fem.assembly import FreeDofPattern
 from physcomp.fem.contact import GroundContact
-from physcomp.fem.energy import deformation_gradients, potential, residual
+from physcomp.fem.energy import (deformation_gradients, displacement_potential,
+                                 displacement_residual)
 from physcomp.fem.factorization import StiffnessFactorization
 from physcomp.fem.linesearch import Direction, Iterate, LineSearch, Watchdog
 from physcomp.fem.linsolve import blas_threads
@@ -46,6 +52,8 @@ class _Progress:
     """Relative residual |r| / |f_gravity| of every iterate."""
     iterations: int = 0
     projected: int = 0
+    last_exact: bool = False
+    """Whether the latest Newton step came from the exact (positive definite) matrix."""
 
 
 class NewtonSolver:
@@ -110,12 +118,13 @@ class NewtonSolver:
         max_iter = s.max_iter if max_iter is None else max_iter
         log = _Progress(time.perf_counter())
         self.factorization.reset_timings()
-        x = np.array(problem.mesh.vertices if x0 is None else x0, dtype=np.float64, copy=True)
-        r = residual(problem, x, with_gravity)
+        u = (np.zeros_like(problem.reference) if x0 is None
+             else np.asarray(x0, dtype=np.float64) - problem.reference)
+        r = displacement_residual(problem, u, with_gravity)
         log.history.append(np.linalg.norm(r) / problem.gravity_norm)
         if not np.all(np.isfinite(r)):
-            return self._result(x, False, log, "non-finite forces at the start"), False
-        cur = Iterate(x, potential(problem, x, with_gravity), r)
+            return self._result(problem, u, False, log, "non-finite forces at the start"), False
+        cur = Iterate(u, displacement_potential(problem, u, with_gravity), r)
         if s.model != "nonlinear" and log.history[-1] > tol:
             linear = self._linear_solution(problem, cur, log, with_gravity)
             if linear is not None:
@@ -123,48 +132,63 @@ class NewtonSolver:
         cur, message, nonmonotone = self._iterate(problem, cur, log, with_gravity, tol,
                                                   max_iter, watchdog)
         converged = log.history[-1] <= tol and np.isfinite(log.history[-1])
-        unstable = converged and nonmonotone and not self.is_stable(problem, cur.x)
+        unstable = converged and nonmonotone and not self._ends_stable(problem, cur.u, log)
         if unstable:
             converged, message = False, "unstable equilibrium (saddle of the potential)"
         elif converged:
             message = f"converged in {log.iterations} iterations"
-        return self._result(cur.x, converged, log, message), unstable
+        return self._result(problem, cur.u, converged, log, message), unstable
+
+    def _ends_stable(self, problem: StaticProblem, u: np.ndarray, log: _Progress) -> bool:
+        """Whether the converged state u is a stable equilibrium.  Where the last step came
+        from the exact matrix, factorized as positive definite one Newton step away (so
+        within the quadratic range of u), it is: a saddle's negative curvature would have
+        made that matrix indefinite too; otherwise the exact matrix at u decides."""
+        return log.last_exact or self.is_stable(problem, problem.reference + u)
 
     def _iterate(self, problem, cur, log, with_gravity, tol, max_iter,
                  watchdog) -> tuple[Iterate, str, bool]:
         """Newton steps from ``cur`` while the residual is above tol: (the last iterate, why
         the iteration stopped early or '', whether any watchdog step was taken)."""
-        search = LineSearch(partial(potential, problem, with_gravity=with_gravity), self.settings)
+        search = LineSearch(partial(displacement_potential, problem, with_gravity=with_gravity),
+                            self.settings)
         watch = Watchdog(watchdog)
         while log.history[-1] > tol:
             if log.iterations >= max_iter:
                 return cur, f"no convergence in {max_iter} iterations", watch.used
             try:
-                log.projected += not self.factorization.factorize(problem, cur.x)
+                log.last_exact = self.factorization.factorize_displacement(problem, cur.u)
             except NotPositiveDefinite as exc:
                 return cur, str(exc), watch.used
+            log.projected += not log.last_exact
             log.iterations += 1
-            origin, point = watch.step(cur, self._direction(problem, cur.r), search)
+            d, pi_first = search.first_trial(cur, self._direction(problem, cur))
+            origin, point = watch.step(cur, d, search, pi_first)
             if point is None:
                 return origin, "line search failed to decrease the potential", watch.used
-            cur = Iterate(point[0], point[1], residual(problem, point[0], with_gravity))
+            cur = Iterate(point[0], point[1], displacement_residual(problem, point[0], with_gravity))
             log.history.append(np.linalg.norm(cur.r) / problem.gravity_norm)
             if not np.isfinite(log.history[-1]):
                 return cur, "the solve produced non-finite forces", watch.used
         return cur, "", watch.used
 
-    def _direction(self, problem: StaticProblem, r: np.ndarray) -> Direction:
+    def _direction(self, problem: StaticProblem, cur: Iterate) -> Direction:
         """Newton direction from the current factorization, its first trial length (capped at
-        ``max_step_ratio`` of the mesh size) and the slope r . d; steepest descent where the
-        direction is not one of descent (numerically indefinite)."""
-        d = -self.factorization.solve(r)
-        slope = float(r @ d)
+        ``max_step_ratio`` of the mesh size), the slope r . d and (``rotation_aware``) its local
+        rotations; steepest descent where the direction is not one of descent (numerically
+        indefinite)."""
+        d = -self.factorization.solve(cur.r)
+        slope = float(cur.r @ d)
         if slope >= 0:
-            d, slope = -r, -float(r @ r)
+            d, slope = -cur.r, -float(cur.r @ cur.r)
         step = problem.scatter(d)
         longest = float(np.sqrt((step ** 2).sum(axis=1)).max())
         t = min(1.0, self.settings.max_step_ratio * problem.size / longest) if longest > 0 else 1.0
-        return Direction(step, t, slope)
+        omega = None
+        if self.settings.rotation_aware and longest > 0:
+            omega = kernels.vertex_rotations(problem.reference + cur.u, step, problem.mesh.tets,
+                                             self.settings.rotation_smoothing)
+        return Direction(step, t, slope, omega)
 
     def _linear_solution(self, problem, cur: Iterate, log: _Progress, with_gravity) -> StaticResult | None:
         """Linear elasticity about cur (one factorization): the full first Newton step.
@@ -173,21 +197,23 @@ class NewtonSolver:
         limit; None means 'auto' falls back to Newton.
         """
         try:
-            self.factorization.factorize(problem, cur.x, allow_projection=False)
+            self.factorization.factorize_displacement(problem, cur.u, allow_projection=False)
         except NotPositiveDefinite:
             return None
-        x_lin = cur.x + problem.scatter(-self.factorization.solve(cur.r))
-        strain = max_green_strain(deformation_gradients(problem, x_lin))
+        u_lin = cur.u + problem.scatter(-self.factorization.solve(cur.r))
+        strain = max_green_strain(deformation_gradients(problem, problem.reference + u_lin))
         if self.settings.model == "auto" and strain > self.settings.linear_strain_limit:
             return None
-        res = np.linalg.norm(residual(problem, x_lin, with_gravity)) / problem.gravity_norm
+        res = np.linalg.norm(displacement_residual(problem, u_lin, with_gravity)) / problem.gravity_norm
         return dataclasses.replace(
-            self._result(x_lin, True, log, f"linear elasticity (largest strain {strain:.1e})"),
+            self._result(problem, u_lin, True, log,
+                         f"linear elasticity (largest strain {strain:.1e})"),
             iterations=1, rel_residual=float(res), residual_history=np.array(log.history + [res]),
             model="linear", max_strain=strain)
 
-    def _result(self, x, converged, log: _Progress, message: str) -> StaticResult:
-        return StaticResult(x=x, converged=bool(converged), iterations=log.iterations,
+    def _result(self, problem, u, converged, log: _Progress, message: str) -> StaticResult:
+        return StaticResult(x=problem.reference + u, converged=bool(converged),
+                            iterations=log.iterations,
                             rel_residual=float(log.history[-1]),
                             residual_history=np.array(log.history),
                             linear_solver=self.factorization.backend,

@@ -100,6 +100,21 @@ class StaticProblem:
         """The same problem with the stress-free rest shape X (N, 3) [m] (R = edge matrices)."""
         return self.with_rest(rest_data(rest_matrices(X, self.mesh.tets)))
 
+    @property
+    def reference(self) -> np.ndarray:
+        """The reference positions X (N, 3) [m] (the mesh vertices) that displacements
+        u = x - X are measured from: the Newton iteration works on u, which keeps its relative
+        precision when it is 1e-12 of X (a rigid material)."""
+        return self.mesh.vertices
+
+    @cached_property
+    def strain_offset(self) -> np.ndarray:
+        """H0 = F(X) - I (Z, 3, 3) [-]: the displacement gradient of the reference positions
+        against the rest data (0 up to rounding when the rest shape is the mesh itself)."""
+        X, tets = self.mesh.vertices, self.mesh.tets
+        edges = X[tets[:, 1:]] - X[tets[:, :1]]                            # (Z, 3, 3): a, r
+        return np.einsum("zar,zac->zrc", edges, self.rest.G[:, 1:]) - np.eye(3)
+
     @cached_property
     def size(self) -> float:
         """Bounding-box diagonal of the mesh vertices [m] (1 for a degenerate mesh)."""

@@ -59,6 +59,33 @@ class SolverSettings:
     psd_shift: float = 1.0e-8
     """Diagonal shift of a PSD-projected Newton matrix that is still singular (a floppy part
     or a mechanism), relative to its largest diagonal entry [-]."""
+    rotation_aware: bool = True
+    """Newton steps may follow the local rotation of each vertex's neighbourhood instead of
+    its tangent (physcomp.fem.linesearch.Direction), where that gives the lower potential at
+    the first trial; false: straight steps only.  e547: 11 Newton iterations instead of 22
+    (docs/physics.md)."""
+    rotation_smoothing: int = 1
+    """Passes of vertex -> element -> vertex averaging of the local rotations of a step
+    (physcomp.fem.kernels.vertex_rotations) [-]."""
+
+    def __post_init__(self):
+        checks = (("tol", self.tol > 0, "> 0"), ("max_iter", self.max_iter >= 0, ">= 0"),
+                  ("armijo", 0 < self.armijo < 1, "in (0, 1)"),
+                  ("backtrack", 0 < self.backtrack < 1, "in (0, 1)"),
+                  ("min_step", 0 < self.min_step <= 1, "in (0, 1]"),
+                  ("max_extend", self.max_extend >= 0, ">= 0"),
+                  ("watchdog", self.watchdog >= 0, ">= 0"),
+                  ("linear_strain_limit", self.linear_strain_limit > 0, "> 0"),
+                  ("max_step_ratio", self.max_step_ratio > 0, "> 0"),
+                  ("tiny_slope", self.tiny_slope >= 0, ">= 0"),
+                  ("psd_shift", self.psd_shift > 0, "> 0"),
+                  ("rotation_smoothing", self.rotation_smoothing >= 0, ">= 0"),
+                  ("blas_threads", self.blas_threads is None or self.blas_threads >= 1,
+                   ">= 1 or null"))
+        for name, ok, bound in checks:
+            value = getattr(self, name)
+            if not ok or (isinstance(value, float) and not np.isfinite(value)):
+                raise ValueError(f"{name} must be {bound}, got {value!r}")
 
 
 @dataclass(frozen=True, eq=False)
