@@ -54,8 +54,7 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
     res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
     if not res.converged:
         raise NotConvergedError(f"{tet_path}: static solve did not converge: {res.message} "
-                                f"(relative residual {res.rel_residual:.2e} > tol {solver.tol:g}); "
-                                "the material may be too soft to hold its own weight")
+                                f"(relative residual {res.rel_residual:.2e} > tol {solver.tol:g})")
     vm = von_mises(mesh, res.x, material)
     summary = static_summary(mesh, res, vm, fixed)
     summary.update(input=str(tet_path), provenance=provenance(

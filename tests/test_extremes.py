@@ -54,6 +54,56 @@ def test_youngs_modulus_range(E):
         assert res.converged
 
 
+@pytest.mark.parametrize("E", [1e9, 1e11, 1e12])
+@pytest.mark.parametrize("L", [1e-3, 0.05, 100.0])
+def test_stiff_to_rigid_columns_converge_to_bar_theory(E, L):
+    """Stiff to rigid materials at any size (issue 12 item 8): a nu = 0 column of height L
+    [m] under its own weight converges with the nonlinear model and settles by
+    rho g L^2 / (2 E), down to 5e-15 m (1 mm at 1e12 Pa, a strain of 1e-11).  Before the
+    energy and forces were computed from the displacement, the residual of such a solve
+    stalled at 1e-5 to 1e-4 of gravity (the rounding of the positions) and the potential's
+    changes were below its rounding."""
+    mesh = column(L, n=10)
+    res = solve_static(mesh, Material(E=E, nu=0.0), base(mesh))
+    assert res.converged and res.iterations <= 3, res.message
+    top = mesh.vertices[:, 2] > mesh.vertices[:, 2].max() - 1e-9 * L
+    settle = -(res.x - mesh.vertices)[top, 2].mean()
+    assert settle == pytest.approx(1000 * 9.8 * L ** 2 / (2 * E), rel=2e-3)
+
+
+@pytest.mark.parametrize("E, max_iter, soft", [(1e2, 5, True), (1e3, 3, True), (1e9, 1, False),
+                                                (5e5, 2, False)])
+def test_the_too_soft_hint_only_where_the_material_is_soft(E, max_iter, soft):
+    """A solve that stops short names the largest strain of its last iterate and says the
+    material may be too soft only where that strain is large (a crushed 1 m column at E 1e2
+    or 1e3 Pa), not where it is small (stiff materials stopped by the iteration cap)."""
+    mesh = column()
+    res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), SolverSettings(max_iter=max_iter))
+    assert not res.converged and "largest strain" in res.message
+    assert ("too soft" in res.message) == soft
+    assert (res.max_strain > SolverSettings().soft_strain) == soft
+
+
+def test_solver_settings_are_range_checked():
+    """Out-of-range solver settings are refused when built, and as one-line ConfigErrors
+    naming the source from a mapping (YAML, --set)."""
+    from physcomp.settings import from_mapping
+
+    for bad in ({"tol": -1.0}, {"tol": 0.0}, {"tol": float("nan")}, {"max_iter": -1},
+                {"armijo": 1.5}, {"backtrack": 0.0}, {"min_step": 0.0}, {"watchdog": -2},
+                {"linear_strain_limit": 0.0}, {"max_step_ratio": -0.1}, {"psd_shift": 0.0},
+                {"soft_strain": 0.0}, {"rotation_smoothing": -1}, {"blas_threads": 0},
+                {"tiny_slope": -1e-3}, {"max_extend": -1}):
+        with pytest.raises(ValueError):
+            SolverSettings(**bad)
+        with pytest.raises(ConfigError) as info:
+            from_mapping(SolverSettings, bad, "run.yaml: solver")
+        message = str(info.value)
+        assert message.startswith("run.yaml: solver: ") and next(iter(bad)) in message
+        assert "\n" not in message
+    assert SolverSettings(max_iter=0, blas_threads=None).max_iter == 0
+
+
 @pytest.mark.parametrize("nu", [0.0, 0.3, 0.49, 0.499])
 def test_poisson_ratio_range(nu):
     """Converges up to nu = 0.499; near incompressibility the volume is kept."""

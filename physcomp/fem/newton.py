@@ -137,7 +137,20 @@ class NewtonSolver:
             converged, message = False, "unstable equilibrium (saddle of the potential)"
         elif converged:
             message = f"converged in {log.iterations} iterations"
-        return self._result(problem, cur.u, converged, log, message), unstable
+        res = self._result(problem, cur.u, converged, log, message)
+        return (res if converged else self._failure(problem, res)), unstable
+
+    def _failure(self, problem: StaticProblem, res: StaticResult) -> StaticResult:
+        """A result that did not converge, with the largest strain of its last iterate and,
+        where that is above ``soft_strain``, the hint that the material may be too soft."""
+        F = deformation_gradients(problem, res.x)
+        strain = max_green_strain(F) if np.all(np.isfinite(F)) else float("inf")
+        if strain > self.settings.soft_strain:
+            message = (f"{res.message}; largest strain {strain:.2g}: the material may be too "
+                       "soft to hold its own weight")
+        else:
+            message = f"{res.message}; largest strain {strain:.2g}"
+        return dataclasses.replace(res, max_strain=strain, message=message)
 
     def _ends_stable(self, problem: StaticProblem, u: np.ndarray, log: _Progress) -> bool:
         """Whether the converged state u is a stable equilibrium.  Where the last step came

@@ -59,6 +59,10 @@ class SolverSettings:
     psd_shift: float = 1.0e-8
     """Diagonal shift of a PSD-projected Newton matrix that is still singular (a floppy part
     or a mechanism), relative to its largest diagonal entry [-]."""
+    soft_strain: float = 0.2
+    """A solve that does not converge says the material may be too soft to hold its own
+    weight only where its last iterate strains some element by more than this (largest
+    principal Green strain) [-]; a stiff material that fails is not called soft."""
     rotation_aware: bool = True
     """Newton steps may follow the local rotation of each vertex's neighbourhood instead of
     its tangent (physcomp.fem.linesearch.Direction), where that gives the lower potential at
@@ -79,6 +83,7 @@ class SolverSettings:
                   ("max_step_ratio", self.max_step_ratio > 0, "> 0"),
                   ("tiny_slope", self.tiny_slope >= 0, ">= 0"),
                   ("psd_shift", self.psd_shift > 0, "> 0"),
+                  ("soft_strain", self.soft_strain > 0, "> 0"),
                   ("rotation_smoothing", self.rotation_smoothing >= 0, ">= 0"),
                   ("blas_threads", self.blas_threads is None or self.blas_threads >= 1,
                    ">= 1 or null"))
@@ -108,7 +113,8 @@ class StaticResult:
     model: str = "nonlinear"
     """The material model the solution comes from: 'nonlinear' or 'linear'."""
     max_strain: float | None = None
-    """Largest principal Green strain of a linear solution [-] (None for Newton)."""
+    """Largest principal Green strain [-] of a linear solution, or of the last iterate of a
+    solve that did not converge; None for a converged Newton solve."""
     timings: dict = field(default_factory=dict)
     """Seconds spent in 'assembly' (element Hessians and the sparse fill) and in
     'factorization' (every numeric factorization, the PSD fallbacks included) [s]."""
