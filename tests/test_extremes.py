@@ -78,7 +78,8 @@ def test_the_too_soft_hint_only_where_the_material_is_soft(E, max_iter, soft):
     material may be too soft only where that strain is large (a crushed 1 m column at E 1e2
     or 1e3 Pa), not where it is small (stiff materials stopped by the iteration cap)."""
     mesh = column()
-    res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), SolverSettings(max_iter=max_iter))
+    settings = SolverSettings(max_iter=max_iter, chord_start=0.0)
+    res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), settings)
     assert not res.converged and "largest strain" in res.message
     assert ("too soft" in res.message) == soft
     assert (res.max_strain > SolverSettings().soft_strain) == soft

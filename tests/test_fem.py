@@ -373,8 +373,8 @@ def test_stability_is_tested_only_where_the_last_step_was_not_exact(monkeypatch)
     stable = []
     monkeypatch.setattr(solver, "is_stable", lambda pb, x: stable.append(1) or True)
     res = solver.solve(problem)
-    assert res.converged and res.iterations > 5 and res.projected_iterations == 0
-    assert not stable and len(factorizations) == res.iterations
+    assert res.converged and res.iterations > 5
+    assert not stable and len(factorizations) == res.iterations + res.projected_iterations
     n = len(factorizations)
     monkeypatch.undo()
     rhs = RNG.standard_normal(problem.pattern.n_free)
@@ -384,6 +384,47 @@ def test_stability_is_tested_only_where_the_last_step_was_not_exact(monkeypatch)
     a = solver.solve_tangent(problem, res.x, rhs)        # the same state: none
     assert len(factorizations) == n
     np.testing.assert_allclose(stiffness(problem, res.x) @ a, rhs, rtol=1e-8, atol=1e-10)
+
+
+def test_the_fixed_pattern_assembles_what_a_dense_sum_does():
+    """The compiled pattern build and refills (full matrix, and the lower triangle that
+    CHOLMOD reads) equal a dense sum of the element blocks over the free DOFs, for a DOF
+    mask that frees single coordinates of some vertices too."""
+    from physcomp.fem.assembly import FreeDofPattern, element_dofs
+
+    mesh = box_mesh(2, 2, 1)
+    free = RNG.random(3 * mesh.n_vertices) > 0.3
+    pattern = FreeDofPattern(mesh.tets, free)
+    A = RNG.standard_normal((mesh.n_tets, 12, 12))
+    Ke = A + np.swapaxes(A, 1, 2)
+    dense = np.zeros((3 * mesh.n_vertices,) * 2)
+    dofs = element_dofs(mesh.tets)
+    for z in range(mesh.n_tets):
+        dense[np.ix_(dofs[z], dofs[z])] += Ke[z]
+    dense = dense[np.ix_(free, free)]
+    diagonal = RNG.standard_normal(pattern.n_free)
+    np.testing.assert_allclose(pattern.matrix(Ke, diagonal).toarray(), dense + np.diag(diagonal),
+                               atol=1e-12)
+    from physcomp.fem.kernels import scatter_blocks
+    slots, nnz = pattern.slots(lower=True)
+    lower = pattern.wrap(scatter_blocks(Ke, slots, nnz), diagonal.copy(), lower=True)
+    np.testing.assert_allclose(lower.toarray(), np.tril(dense + np.diag(diagonal)), atol=1e-12)
+
+
+def test_chord_steps_reach_the_same_equilibrium_with_fewer_factorizations():
+    """On a mildly nonlinear solve (a 1 m cube under its own weight, strains of 2 %) the
+    chord steps after the first exact Newton step replace the later factorizations and end
+    at the equilibrium of the plain Newton iteration (to the tolerance)."""
+    mesh = box_mesh(4, 4, 4)
+    fixed = mesh.vertices[:, 2] < 1e-9
+    material = Material(E=5e5, nu=0.45)
+    chord = solve_static(mesh, material, fixed, SolverSettings(tol=1e-10))
+    plain = solve_static(mesh, material, fixed, SolverSettings(tol=1e-10, chord_start=0.0))
+    assert chord.converged and plain.converged
+    assert chord.chord_steps > 0 and plain.chord_steps == 0
+    assert chord.iterations < plain.iterations
+    assert len(chord.residual_history) == chord.iterations + chord.chord_steps + 1
+    np.testing.assert_allclose(chord.x, plain.x, atol=1e-9 * np.abs(plain.x - mesh.vertices).max())
 
 
 def test_compiled_energy_and_forces_match_the_formulas():

@@ -2,8 +2,8 @@
 
 Degrees of freedom are numbered 3 v + r (vertex v, coordinate r).  Fixed (Dirichlet) DOFs are
 eliminated: the pattern holds only free-free couplings, and vectors are gathered to the free
-DOFs.  Building the pattern (a sort of Z * 144 keys) happens once; every refill is one pass
-of a compiled scatter over the stored positions.
+DOFs.  Building the pattern (compiled: per vertex, the sorted free DOFs of its tets) happens
+once; every refill is one pass of a compiled scatter over the stored positions.
 
 The matrix is symmetric, so its CSR arrays are also its CSC arrays, and a Cholesky solver
 needs one triangle only: the pattern also keeps the lower triangle in CSC form (the entries
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from physcomp.fem.kernels import scatter_blocks
+from physcomp.fem.kernels import scatter_blocks, sparsity_pattern
 
 
 def element_dofs(tets: np.ndarray) -> np.ndarray:
@@ -39,22 +39,16 @@ class FreeDofPattern:
         local = np.full(self.n_dofs, -1, dtype=np.int64)
         local[self.free_dofs] = np.arange(self.n_free)
         self.elem_local = local[element_dofs(tets)]                    # (Z, 12), -1 if fixed
-        rows = np.repeat(self.elem_local, 12, axis=1).ravel()
-        cols = np.tile(self.elem_local, (1, 12)).ravel()
-        keep = np.flatnonzero((rows >= 0) & (cols >= 0))
-        key = rows[keep] * self.n_free + cols[keep]
-        uniq, slot = np.unique(key, return_inverse=True)
-        self.nnz = len(uniq)
-        self._slots = np.full(len(rows), -1, dtype=np.int64)
-        self._slots[keep] = slot.ravel()
-        self._slots = self._slots.reshape(len(tets), 144)
-        r, c = np.divmod(uniq, self.n_free)
+        indptr, indices, self._slots = sparsity_pattern(np.ascontiguousarray(tets, np.int64),
+                                                        self.elem_local, self.n_free)
+        self.nnz = len(indices)
         # the index type scipy and CHOLMOD use for this size (no conversion at every wrap)
         self._index = np.int32 if self.nnz < 2 ** 31 - 1 else np.int64
-        self.indptr = np.searchsorted(r, np.arange(self.n_free + 1)).astype(self._index)
-        self.indices = c.astype(self._index)
+        self.indptr = indptr.astype(self._index)
+        self.indices = indices.astype(self._index)
         # data index of each diagonal entry (every free DOF has one, from its own element)
-        self._diag = np.searchsorted(uniq, np.arange(self.n_free) * (self.n_free + 1))
+        row = np.repeat(np.arange(self.n_free), np.diff(indptr))
+        self._diag = np.flatnonzero(indices == row)
         self._lower = self._lower_triangle()
         vkeep = self.elem_local.ravel() >= 0
         self._vkeep = np.flatnonzero(vkeep)

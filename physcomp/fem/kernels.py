@@ -284,3 +284,98 @@ def vertex_rotations(x, d, tets, smoothing):
                                         + omega[tets[z, 2], r] + omega[tets[z, 3], r])
         omega = _to_vertices(omega_e, weight, tets, n)
     return omega
+
+
+@numba.njit(cache=True)
+def _incident(tets, n_vertices):
+    """Vertex -> tets incidence as CSR: (indptr (N+1,), tet indices)."""
+    ptr = np.zeros(n_vertices + 1, dtype=np.int64)
+    for z in range(tets.shape[0]):
+        for a in range(4):
+            ptr[tets[z, a] + 1] += 1
+    for v in range(n_vertices):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    out = np.empty(ptr[-1], dtype=np.int64)
+    for z in range(tets.shape[0]):
+        for a in range(4):
+            out[fill[tets[z, a]]] = z
+            fill[tets[z, a]] += 1
+    return ptr, out
+
+
+@numba.njit(cache=True)
+def sparsity_pattern(tets, elem_local, n_free):
+    """The free-DOF CSR pattern of the element couplings and where each element entry goes.
+
+    tets (Z, 4); elem_local (Z, 12) the free-DOF index of each element DOF (-1: fixed), free
+    DOFs numbered in vertex order.  Returns (indptr (n_free+1,), indices (nnz,) sorted per
+    row, slots (Z, 144): the data index of element entry (i, j) = 12 i + j, -1 where either
+    DOF is fixed).  Per vertex, the columns are the sorted free DOFs of its tets, shared by
+    the rows of its free DOFs: O(Z) work with small sorts, against a sort of all Z * 144
+    couplings."""
+    n_vertices = tets.max() + 1
+    vptr, vtets = _incident(tets, n_vertices)
+    local = np.full(3 * n_vertices, -1, dtype=np.int64)    # free-DOF index of each DOF
+    for z in range(tets.shape[0]):
+        for j in range(12):
+            local[3 * tets[z, j // 3] + j % 3] = elem_local[z, j]
+    indptr = np.zeros(n_free + 1, dtype=np.int64)
+    col_start = np.zeros(n_vertices + 1, dtype=np.int64)   # each vertex's columns in cols
+    cols = np.empty(12 * len(vtets), dtype=np.int64)
+    near = np.empty(4 * (vptr[1:] - vptr[:-1]).max(), dtype=np.int64)
+    for v in range(n_vertices):
+        n = 0
+        for k in range(vptr[v], vptr[v + 1]):
+            for a in range(4):
+                near[n] = tets[vtets[k], a]
+                n += 1
+        m = col_start[v]
+        for w in np.unique(near[:n]):                       # sorted neighbour vertices
+            for c in range(3):
+                if local[3 * w + c] >= 0:
+                    cols[m] = local[3 * w + c]
+                    m += 1
+        col_start[v + 1] = m
+        for c in range(3):
+            if local[3 * v + c] >= 0:
+                indptr[local[3 * v + c] + 1] = m - col_start[v]
+    for i in range(n_free):
+        indptr[i + 1] += indptr[i]
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    for v in range(n_vertices):
+        for c in range(3):
+            i = local[3 * v + c]
+            if i >= 0:
+                indices[indptr[i]:indptr[i + 1]] = cols[col_start[v]:col_start[v + 1]]
+    slots = np.full((tets.shape[0], 144), -1, dtype=np.int64)
+    for z in range(tets.shape[0]):
+        for a in range(4):
+            v = tets[z, a]
+            lo0, hi0 = col_start[v], col_start[v + 1]
+            for b in range(4):
+                first = -1                       # b's first free DOF: its place in v's row
+                for c in range(3):
+                    if elem_local[z, 3 * b + c] >= 0:
+                        first = elem_local[z, 3 * b + c]
+                        break
+                if first < 0:
+                    continue
+                lo, hi = lo0, hi0
+                while lo < hi:                   # binary search in the sorted columns
+                    mid = (lo + hi) // 2
+                    if cols[mid] < first:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                p = lo - lo0
+                for r in range(3):
+                    ri = elem_local[z, 3 * a + r]
+                    if ri < 0:
+                        continue
+                    rank = 0                     # b's free DOFs are consecutive columns
+                    for c in range(3):
+                        if elem_local[z, 3 * b + c] >= 0:
+                            slots[z, 12 * (3 * a + r) + 3 * b + c] = indptr[ri] + p + rank
+                            rank += 1
+    return indptr, indices, slots

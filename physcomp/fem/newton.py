@@ -54,6 +54,8 @@ class _Progress:
     projected: int = 0
     last_exact: bool = False
     """Whether the latest Newton step came from the exact (positive definite) matrix."""
+    chord: int = 0
+    """Chord steps taken (the factorization reused)."""
 
 
 class NewtonSolver:
@@ -183,7 +185,36 @@ class NewtonSolver:
             log.history.append(np.linalg.norm(cur.r) / problem.gravity_norm)
             if not np.isfinite(log.history[-1]):
                 return cur, "the solve produced non-finite forces", watch.used
+            if log.last_exact and log.history[-1] <= self.settings.chord_start * log.history[-2]:
+                cur = self._chord_steps(problem, cur, log, with_gravity, tol, search)
         return cur, "", watch.used
+
+    def _chord_steps(self, problem, cur: Iterate, log: _Progress, with_gravity, tol,
+                     search: LineSearch) -> Iterate:
+        """Chord steps from cur: Newton steps with the matrix already factorized (a triangular
+        solve, a residual and an energy each, no new factorization), taken while each one
+        decreases the potential (Armijo) and cuts the residual by ``chord_contraction`` or more.
+
+        Called after an exact Newton step that cut the residual by ``chord_start`` (the
+        quadratic range, where the matrix of the step before still models the next ones);
+        the last step that decreases the potential is kept even where it contracts less."""
+        s = self.settings
+        while log.history[-1] > tol:
+            d = -self.factorization.solve(cur.r)
+            slope = float(cur.r @ d)
+            if not slope < 0:
+                break
+            u = cur.u + problem.scatter(d)
+            pi = search.potential(u)
+            tiny = abs(slope) < s.tiny_slope * max(abs(cur.pi), 1e-300)
+            if not (np.isfinite(pi) and (pi <= cur.pi + s.armijo * slope or tiny)):
+                break
+            cur = Iterate(u, pi, displacement_residual(problem, u, with_gravity))
+            log.history.append(np.linalg.norm(cur.r) / problem.gravity_norm)
+            log.chord += 1
+            if not log.history[-1] <= s.chord_contraction * log.history[-2]:
+                break
+        return cur
 
     def _direction(self, problem: StaticProblem, cur: Iterate) -> Direction:
         """Newton direction from the current factorization, its first trial length (capped at
@@ -230,7 +261,7 @@ class NewtonSolver:
                             rel_residual=float(log.history[-1]),
                             residual_history=np.array(log.history),
                             linear_solver=self.factorization.backend,
-                            projected_iterations=log.projected,
+                            projected_iterations=log.projected, chord_steps=log.chord,
                             wall_s=time.perf_counter() - log.t0, message=message,
                             timings=dict(self.factorization.timings))
 

@@ -63,6 +63,13 @@ class SolverSettings:
     """A solve that does not converge says the material may be too soft to hold its own
     weight only where its last iterate strains some element by more than this (largest
     principal Green strain) [-]; a stiff material that fails is not called soft."""
+    chord_start: float = 0.1
+    """Chord steps (Newton steps that reuse the last factorization: physcomp.fem.newton) follow
+    an exact Newton step that cut the relative residual to this fraction of the previous one
+    or less [-]; 0 disables them."""
+    chord_contraction: float = 0.5
+    """Chord steps go on while each cuts the residual to this fraction of the previous one or
+    less [-]; then the next Newton iteration factorizes anew."""
     rotation_aware: bool = True
     """Newton steps may follow the local rotation of each vertex's neighbourhood instead of
     its tangent (physcomp.fem.linesearch.Direction), where that gives the lower potential at
@@ -84,6 +91,8 @@ class SolverSettings:
                   ("tiny_slope", self.tiny_slope >= 0, ">= 0"),
                   ("psd_shift", self.psd_shift > 0, "> 0"),
                   ("soft_strain", self.soft_strain > 0, "> 0"),
+                  ("chord_start", 0 <= self.chord_start <= 1, "in [0, 1]"),
+                  ("chord_contraction", 0 < self.chord_contraction < 1, "in (0, 1)"),
                   ("rotation_smoothing", self.rotation_smoothing >= 0, ">= 0"),
                   ("blas_threads", self.blas_threads is None or self.blas_threads >= 1,
                    ">= 1 or null"))
@@ -104,10 +113,14 @@ class StaticResult:
     rel_residual: float
     """Final |r_free| / |f_gravity|."""
     residual_history: np.ndarray = field(repr=False)
-    """Relative residual before each iteration and at the end (iterations + 1,)."""
+    """Relative residual at the start and after each Newton iteration and chord step
+    (iterations + chord_steps + 1,)."""
     linear_solver: str = ""
     projected_iterations: int = 0
     """Iterations that needed the PSD-projected Hessian."""
+    chord_steps: int = 0
+    """Steps that reused the last factorization (physcomp.fem.newton); not counted in
+    ``iterations``, which counts the Newton iterations (one factorization each)."""
     wall_s: float = 0.0
     message: str = ""
     model: str = "nonlinear"
