@@ -1,5 +1,7 @@
 """What the benchmarks share: child-process measurement, box meshes, the e547 example, timed solves.
 
+    python bench/measure.py        # the e547 forward solve's CPU time per part (docs/physics.md)
+
 Every measurement runs in a fresh (spawned) Python process, so its peak memory is its own
 (its jobs call :func:`warm_up` first, so one-time start-up costs stay out of the timings):
 ``peak_rss_mb`` is that process's resource.getrusage ru_maxrss (the whole process, the
@@ -9,6 +11,7 @@ largest of its own children's (the fTetWild process of tetrahedralize) where tha
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import resource
 import time
@@ -27,7 +30,6 @@ MESHES = SHARED / "meshes"
 #: The e547 example's material (SPEC section 6) and the default material of 1 m shapes.
 E547_MATERIAL = Material(E=5e5, nu=0.45, rho=1000)
 
-#: Kuhn split of a cube into 6 tets along its diagonal corner 0 -> corner 7 (corner bits x y z).
 
 
 def measure(func, *args, **kwargs) -> dict:
@@ -87,6 +89,7 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
             "factorization_s": spent["factorization"],
             "rest_s": res.wall_s - spent["assembly"] - spent["factorization"],
             "solve_s": res.wall_s, "newton_iterations": res.iterations,
+            "chord_steps": res.chord_steps,
             "converged": res.converged, "rel_residual": res.rel_residual,
             "linear_solver": res.linear_solver, "n_tets": mesh.n_tets,
             "n_vertices": mesh.n_vertices, "x": res.x}
@@ -104,3 +107,58 @@ def warm_up() -> None:
 def fit_exponent(n: np.ndarray, t: np.ndarray) -> float:
     """Slope of the least-squares line of log t against log n (cost ~ n^slope)."""
     return float(np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(t, float)), 1)[0])
+
+
+def forward_solve_parts(runs: int = 3) -> tuple[float, dict, object]:
+    """CPU time [s] of ``solve_static`` of the e547 example end to end and of its parts
+    (each part's function wrapped with a process-time counter), the best of ``runs``: (total,
+    {part: (seconds, calls)}, the StaticResult)."""
+    from physcomp.fem import factorization, linsolve, newton, problem
+    from physcomp.fem.scene import Scene, fixed_mask
+    from physcomp.mesh.io import read_tetmesh
+
+    mesh = read_tetmesh(E547 / "reconstruct_res.veg")
+    fixed = fixed_mask(mesh, Scene())
+    spent: dict = {}
+
+    def wrap(owner, name, label):
+        real = getattr(owner, name)
+
+        @functools.wraps(real)
+        def timed(*args, **kwargs):
+            t0 = time.process_time()
+            try:
+                return real(*args, **kwargs)
+            finally:
+                key = label(kwargs) if callable(label) else label
+                t, n = spent.get(key, (0.0, 0))
+                spent[key] = (t + time.process_time() - t0, n + 1)
+        setattr(owner, name, timed)
+
+    wrap(linsolve.SymmetricSolver, "factorize", "CHOLMOD numeric factorization")
+    wrap(linsolve.SymmetricSolver, "solve", "triangular solves")
+    wrap(factorization, "newton_matrix", lambda kw: "matrix fill, projected" if kw.get("project")
+         else "matrix fill, exact")
+    wrap(newton, "displacement_residual", "residual")
+    wrap(newton, "displacement_potential", "energies")
+    wrap(newton.kernels, "vertex_rotations", "rotations of the step")
+    wrap(problem.StaticProblem, "create", "problem and pattern build")
+    newton.solve_static(mesh, E547_MATERIAL, fixed)                  # compiled kernels loaded
+    best = None
+    for _ in range(runs):
+        spent.clear()
+        t0 = time.process_time()
+        res = newton.solve_static(mesh, E547_MATERIAL, fixed)
+        total = time.process_time() - t0
+        if best is None or total < best[0]:
+            best = (total, dict(spent), res)
+    return best
+
+
+if __name__ == "__main__":
+    total, parts, res = forward_solve_parts()
+    print(f"e547 solve_static: CPU {total:.3f} s, {res.iterations} Newton iterations "
+          f"({res.projected_iterations} projected), {res.chord_steps} chord steps")
+    for part, (t, n) in sorted(parts.items(), key=lambda kv: -kv[1][0]):
+        print(f"  {part:32s} {t:7.3f} s  {n:3d} calls  {1e3 * t / n:6.1f} ms each")
+    print(f"  {'other':32s} {total - sum(t for t, _ in parts.values()):7.3f} s")

@@ -181,14 +181,18 @@ def scatter_blocks(blocks, slots, nnz):
     (-1 where an entry is not stored: it couples a fixed DOF, or lies in the other triangle)."""
     data = np.zeros(nnz)
     for z in range(blocks.shape[0]):
-        b = blocks[z]
-        s = slots[z]
-        for i in range(12):
-            for j in range(12):
-                k = s[12 * i + j]
-                if k >= 0:
-                    data[k] += b[i, j]
+        _add_block(data, blocks[z], slots[z])
     return data
+
+
+@numba.njit(cache=True)
+def _add_block(data, K, s):
+    """data[s[12 i + j]] += K[i, j] for the stored entries (s >= 0) of one element block."""
+    for i in range(12):
+        for j in range(12):
+            k = s[12 * i + j]
+            if k >= 0:
+                data[k] += K[i, j]
 
 
 @numba.njit(cache=True)
@@ -209,12 +213,7 @@ def assemble(u, tets, G, W, GG, cross, H0, mu, lam_s, alpha, project, slots, nnz
             projected_hessian(F, G[z], W[z], mu, lam_s, alpha, K, ws, lam, modes)
         else:
             _element_hessian(f, G[z], W[z], GG[z], cross[z], mu, lam_s, alpha, K, v)
-        s = slots[z]
-        for i in range(12):
-            for j in range(12):
-                k = s[12 * i + j]
-                if k >= 0:
-                    data[k] += K[i, j]
+        _add_block(data, K, slots[z])
     return data
 
 

@@ -63,7 +63,7 @@ class SolverSettings:
     """A solve that does not converge says the material may be too soft to hold its own
     weight only where its last iterate strains some element by more than this (largest
     principal Green strain) [-]; a stiff material that fails is not called soft."""
-    chord_start: float = 0.1
+    chord_start: float = 0.25
     """Chord steps (Newton steps that reuse the last factorization: physcomp.fem.newton) follow
     an exact Newton step that cut the relative residual to this fraction of the previous one
     or less [-]; 0 disables them."""
