@@ -4,8 +4,9 @@
 
 A 1 m cube of 6 n^3 tets (n chosen for each target size), E 5e5, nu 0.45, rho 1000, its base
 fixed (z < 5 mm, SPEC ground attachment), in a fresh child process per size.  Columns:
-forward solve (cold, from the rest shape, tol 1e-6) and its Newton iterations and parts,
-time per Newton iteration, one optimization iteration (the objective and gradient at a new
+forward solve (cold, from the rest shape, tol 1e-6; wall and CPU time) and its Newton
+iterations and parts, time per Newton iteration, one optimization iteration (the objective
+and gradient at a new
 Fp: warm-started equilibrium re-solve plus one adjoint solve, for an Fp step of the
 optimizer's first-step size along the gradient) and peak memory.  The fitted exponent is
 the least-squares slope of log time against log tets.  Prints; asserts nothing.
@@ -65,14 +66,15 @@ def main(argv=None):
     sizes = ([int(s) for s in args.sizes.split(",")] if args.sizes
              else QUICK_SIZES if args.quick else SIZES)
     print("scaling with mesh size (box meshes, E 5e5, one child process per size)")
-    head = (f"{'tets':>7s} {'verts':>6s} {'solve s':>8s} {'Newton':>6s} {'s/Newton':>8s} "
+    head = (f"{'tets':>7s} {'verts':>6s} {'solve s':>8s} {'CPU s':>7s} {'Newton':>6s} {'s/Newton':>8s} "
             f"{'assembly':>8s} {'factor':>7s} {'rest':>6s} {'opt it s':>8s} {'optN':>4s} {'peak MB':>8s}")
     print(head)
     rows = []
     for n in sizes:
         r = measure(job_size, n)
         rows.append(r)
-        print(f"{r['n_tets']:7d} {r['n_vertices']:6d} {r['solve_s']:8.2f} {r['newton_iterations']:6d} "
+        print(f"{r['n_tets']:7d} {r['n_vertices']:6d} {r['solve_s']:8.2f} {r['solve_cpu_s']:7.2f} "
+              f"{r['newton_iterations']:6d} "
               f"{r['solve_s'] / max(r['newton_iterations'], 1):8.3f} {r['assembly_s']:8.2f} "
               f"{r['factorization_s']:7.2f} {r['rest_s']:6.2f} {r['opt_iter_s']:8.2f} "
               f"{r['opt_newton_iterations']:4d} {r['peak_rss_mb']:8.0f}", flush=True)
@@ -80,7 +82,8 @@ def main(argv=None):
         tets = np.array([r["n_tets"] for r in rows])
         per_newton = np.array([r["solve_s"] / max(r["newton_iterations"], 1) for r in rows])
         print(f"fitted exponent (time ~ tets^k): forward solve k = "
-              f"{fit_exponent(tets, [r['solve_s'] for r in rows]):.2f}, per Newton iteration "
+              f"{fit_exponent(tets, [r['solve_s'] for r in rows]):.2f} (wall), "
+              f"{fit_exponent(tets, [r['solve_cpu_s'] for r in rows]):.2f} (CPU), per Newton iteration "
               f"k = {fit_exponent(tets, per_newton):.2f}, one optimization iteration k = "
               f"{fit_exponent(tets, [r['opt_iter_s'] for r in rows]):.2f}")
 

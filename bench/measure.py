@@ -73,7 +73,9 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
 
     setup (sparse pattern, masses), assembly (element Hessians and the sparse fill),
     factorization (numeric, and the symbolic analysis on the first), the rest (forces,
-    energies, line search, triangular solves); plus Newton iterations and convergence.
+    energies, line search, triangular solves); the solve's CPU time (this process, robust to
+    other processes loading the cores where the wall time is not); plus Newton iterations,
+    chord steps and convergence.
     """
     from physcomp.fem.newton import NewtonSolver
     from physcomp.fem.problem import StaticProblem
@@ -83,12 +85,14 @@ def timed_forward_solve(mesh: TetMesh, material: Material, fixed: np.ndarray, so
     problem = StaticProblem.create(mesh, material, fixed)
     newton = NewtonSolver.for_problem(problem, solver or SolverSettings())
     setup = time.perf_counter() - t0
+    cpu = time.process_time()
     res = newton.solve(problem)
+    cpu = time.process_time() - cpu
     spent = res.timings          # element Hessians + sparse fill; every numeric factorization
     return {"setup_s": setup, "assembly_s": spent["assembly"],
             "factorization_s": spent["factorization"],
             "rest_s": res.wall_s - spent["assembly"] - spent["factorization"],
-            "solve_s": res.wall_s, "newton_iterations": res.iterations,
+            "solve_s": res.wall_s, "solve_cpu_s": cpu, "newton_iterations": res.iterations,
             "chord_steps": res.chord_steps,
             "converged": res.converged, "rel_residual": res.rel_residual,
             "linear_solver": res.linear_solver, "n_tets": mesh.n_tets,
