@@ -304,15 +304,10 @@ def _incident(tets, n_vertices):
 
 
 @numba.njit(cache=True)
-def sparsity_pattern(tets, elem_local, n_free):
-    """The free-DOF CSR pattern of the element couplings and where each element entry goes.
-
-    tets (Z, 4); elem_local (Z, 12) the free-DOF index of each element DOF (-1: fixed), free
-    DOFs numbered in vertex order.  Returns (indptr (n_free+1,), indices (nnz,) sorted per
-    row, slots (Z, 144): the data index of element entry (i, j) = 12 i + j, -1 where either
-    DOF is fixed).  Per vertex, the columns are the sorted free DOFs of its tets, shared by
-    the rows of its free DOFs: O(Z) work with small sorts, against a sort of all Z * 144
-    couplings."""
+def _pattern_rows(tets, elem_local, n_free):
+    """(indptr, indices, col_start, cols) of the free-DOF CSR pattern: per vertex, its
+    columns cols[col_start[v]:col_start[v + 1]] (the sorted free DOFs of its tets) shared by
+    the rows of its free DOFs (see :func:`sparsity_pattern`)."""
     n_vertices = tets.max() + 1
     vptr, vtets = _incident(tets, n_vertices)
     local = np.full(3 * n_vertices, -1, dtype=np.int64)    # free-DOF index of each DOF
@@ -347,6 +342,13 @@ def sparsity_pattern(tets, elem_local, n_free):
             i = local[3 * v + c]
             if i >= 0:
                 indices[indptr[i]:indptr[i + 1]] = cols[col_start[v]:col_start[v + 1]]
+    return indptr, indices, col_start, cols
+
+
+@numba.njit(cache=True)
+def _pattern_slots(tets, elem_local, indptr, col_start, cols):
+    """The data index (Z, 144) of each element entry (i, j) = 12 i + j in the pattern of
+    :func:`_pattern_rows` (-1 where either DOF is fixed)."""
     slots = np.full((tets.shape[0], 144), -1, dtype=np.int64)
     for z in range(tets.shape[0]):
         for a in range(4):
@@ -377,4 +379,18 @@ def sparsity_pattern(tets, elem_local, n_free):
                         if elem_local[z, 3 * b + c] >= 0:
                             slots[z, 12 * (3 * a + r) + 3 * b + c] = indptr[ri] + p + rank
                             rank += 1
-    return indptr, indices, slots
+    return slots
+
+
+@numba.njit(cache=True)
+def sparsity_pattern(tets, elem_local, n_free):
+    """The free-DOF CSR pattern of the element couplings and where each element entry goes.
+
+    tets (Z, 4); elem_local (Z, 12) the free-DOF index of each element DOF (-1: fixed), free
+    DOFs numbered in vertex order.  Returns (indptr (n_free+1,), indices (nnz,) sorted per
+    row, slots (Z, 144): the data index of element entry (i, j) = 12 i + j, -1 where either
+    DOF is fixed).  Per vertex, the columns are the sorted free DOFs of its tets, shared by
+    the rows of its free DOFs: O(Z) work with small sorts, against a sort of all Z * 144
+    couplings."""
+    indptr, indices, col_start, cols = _pattern_rows(tets, elem_local, n_free)
+    return indptr, indices, _pattern_slots(tets, elem_local, indptr, col_start, cols)

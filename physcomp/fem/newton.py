@@ -28,18 +28,18 @@ from functools import partial
 import numpy as np
 
 from physcomp.errors import NotPositiveDefinite
-from physcomp.fem import kernels
 from physcomp.fem.assembly import FreeDofPattern
 from physcomp.fem.contact import GroundContact
 from physcomp.fem.energy import (deformation_gradients, displacement_potential,
                                  displacement_residual)
 from physcomp.fem.factorization import StiffnessFactorization
-from physcomp.fem.linesearch import Direction, Iterate, LineSearch, Watchdog
+from physcomp.fem.linesearch import Iterate, LineSearch, Watchdog
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import GRAVITY
 from physcomp.fem.static import SolverSettings, StaticResult, max_green_strain
+from physcomp.fem.steps import chord_steps, failure, newton_direction
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -67,8 +67,7 @@ class NewtonSolver:
                                                     settings.psd_shift)
 
     @classmethod
-    def for_problem(cls, problem: StaticProblem,
-                    settings: SolverSettings = SolverSettings()) -> "NewtonSolver":
+    def for_problem(cls, problem: StaticProblem, settings: SolverSettings = SolverSettings()):
         return cls(problem.pattern, settings)
 
     def solve(self, problem: StaticProblem, x0: np.ndarray | None = None, *,
@@ -140,25 +139,12 @@ class NewtonSolver:
         elif converged:
             message = f"converged in {log.iterations} iterations"
         res = self._result(problem, cur.u, converged, log, message)
-        return (res if converged else self._failure(problem, res)), unstable
-
-    def _failure(self, problem: StaticProblem, res: StaticResult) -> StaticResult:
-        """A result that did not converge, with the largest strain of its last iterate and,
-        where that is above ``soft_strain``, the hint that the material may be too soft."""
-        F = deformation_gradients(problem, res.x)
-        strain = max_green_strain(F) if np.all(np.isfinite(F)) else float("inf")
-        if strain > self.settings.soft_strain:
-            message = (f"{res.message}; largest strain {strain:.2g}: the material may be too "
-                       "soft to hold its own weight")
-        else:
-            message = f"{res.message}; largest strain {strain:.2g}"
-        return dataclasses.replace(res, max_strain=strain, message=message)
+        return (res if converged else failure(problem, res, s.soft_strain)), unstable
 
     def _ends_stable(self, problem: StaticProblem, u: np.ndarray, log: _Progress) -> bool:
-        """Whether the converged state u is a stable equilibrium.  Where the last step came
-        from the exact matrix, factorized as positive definite one Newton step away (so
-        within the quadratic range of u), it is: a saddle's negative curvature would have
-        made that matrix indefinite too; otherwise the exact matrix at u decides."""
+        """Whether the converged u is a stable equilibrium: yes where the last step came from
+        the exact matrix factorized as positive definite one Newton step away (a saddle's
+        negative curvature would have made it indefinite too), else the exact matrix decides."""
         return log.last_exact or self.is_stable(problem, problem.reference + u)
 
     def _iterate(self, problem, cur, log, with_gravity, tol, max_iter,
@@ -177,7 +163,8 @@ class NewtonSolver:
                 return cur, str(exc), watch.used
             log.projected += not log.last_exact
             log.iterations += 1
-            d, pi_first = search.first_trial(cur, self._direction(problem, cur))
+            d = newton_direction(self.factorization, problem, cur, self.settings)
+            d, pi_first = search.first_trial(cur, d)
             origin, point = watch.step(cur, d, search, pi_first)
             if point is None:
                 return origin, "line search failed to decrease the potential", watch.used
@@ -186,53 +173,10 @@ class NewtonSolver:
             if not np.isfinite(log.history[-1]):
                 return cur, "the solve produced non-finite forces", watch.used
             if log.last_exact and log.history[-1] <= self.settings.chord_start * log.history[-2]:
-                cur = self._chord_steps(problem, cur, log, with_gravity, tol, search)
+                cur, taken = chord_steps(self.factorization, problem, cur, log.history,
+                                         with_gravity, tol, search, self.settings)
+                log.chord += taken
         return cur, "", watch.used
-
-    def _chord_steps(self, problem, cur: Iterate, log: _Progress, with_gravity, tol,
-                     search: LineSearch) -> Iterate:
-        """Chord steps from cur: Newton steps with the matrix already factorized (a triangular
-        solve, a residual and an energy each, no new factorization), taken while each one
-        decreases the potential (Armijo) and cuts the residual by ``chord_contraction`` or more.
-
-        Called after an exact Newton step that cut the residual by ``chord_start`` (the
-        quadratic range, where the matrix of the step before still models the next ones);
-        the last step that decreases the potential is kept even where it contracts less."""
-        s = self.settings
-        while log.history[-1] > tol:
-            d = -self.factorization.solve(cur.r)
-            slope = float(cur.r @ d)
-            if not slope < 0:
-                break
-            u = cur.u + problem.scatter(d)
-            pi = search.potential(u)
-            tiny = abs(slope) < s.tiny_slope * max(abs(cur.pi), 1e-300)
-            if not (np.isfinite(pi) and (pi <= cur.pi + s.armijo * slope or tiny)):
-                break
-            cur = Iterate(u, pi, displacement_residual(problem, u, with_gravity))
-            log.history.append(np.linalg.norm(cur.r) / problem.gravity_norm)
-            log.chord += 1
-            if not log.history[-1] <= s.chord_contraction * log.history[-2]:
-                break
-        return cur
-
-    def _direction(self, problem: StaticProblem, cur: Iterate) -> Direction:
-        """Newton direction from the current factorization, its first trial length (capped at
-        ``max_step_ratio`` of the mesh size), the slope r . d and (``rotation_aware``) its local
-        rotations; steepest descent where the direction is not one of descent (numerically
-        indefinite)."""
-        d = -self.factorization.solve(cur.r)
-        slope = float(cur.r @ d)
-        if slope >= 0:
-            d, slope = -cur.r, -float(cur.r @ cur.r)
-        step = problem.scatter(d)
-        longest = float(np.sqrt((step ** 2).sum(axis=1)).max())
-        t = min(1.0, self.settings.max_step_ratio * problem.size / longest) if longest > 0 else 1.0
-        omega = None
-        if self.settings.rotation_aware and longest > 0:
-            omega = kernels.vertex_rotations(problem.reference + cur.u, step, problem.mesh.tets,
-                                             self.settings.rotation_smoothing)
-        return Direction(step, t, slope, omega)
 
     def _linear_solution(self, problem, cur: Iterate, log: _Progress, with_gravity) -> StaticResult | None:
         """Linear elasticity about cur (one factorization): the full first Newton step.
