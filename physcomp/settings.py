@@ -17,6 +17,7 @@ default and allowed values for help texts (the CLI's), so that none is typed twi
 from __future__ import annotations
 
 import ast
+import math
 import dataclasses
 import functools
 import inspect
@@ -90,11 +91,16 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         if isinstance(value, str):
             # YAML 1.1 (PyYAML) reads exponents without a sign, such as 5.0e5, as strings.
             try:
-                return float(value)
+                number = float(value)
             except ValueError:
                 raise ConfigError(f"{where}: expected a number, got {value!r}") from None
+            if math.isnan(number):
+                raise ConfigError(f"{where}: expected a number, got nan")
+            return number
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if math.isnan(value):
+            raise ConfigError(f"{where}: expected a number, got nan")
         return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -225,3 +231,31 @@ def format_value(value: Any) -> str:
     if isinstance(value, (list, tuple)):
         return ",".join(format_value(v) for v in value)
     return str(value)
+
+
+#: The ranges a numeric setting may be restricted to: name -> (description, test).  NaN
+#: fails every test; ``inf`` passes only where the description says so.
+RANGES = {
+    "positive": ("a positive number", lambda v: 0 < v < math.inf),
+    "positive or inf": ("a positive number (inf: no limit)", lambda v: v > 0),
+    ">= 0": ("a number >= 0", lambda v: 0 <= v < math.inf),
+    "int >= 0": ("an integer >= 0", lambda v: v >= 0),
+    "int >= 1": ("an integer >= 1", lambda v: v >= 1),
+    "(0, 1)": ("a number in (0, 1)", lambda v: 0 < v < 1),
+    "(0, 1]": ("a number in (0, 1]", lambda v: 0 < v <= 1),
+    "[0, 1]": ("a number in [0, 1]", lambda v: 0 <= v <= 1),
+    "[0, 1)": ("a number in [0, 1)", lambda v: 0 <= v < 1),
+}
+
+
+def check_ranges(obj: Any, ranges: Mapping[str, str]) -> None:
+    """ValueError ``"FIELD: expected DESCRIPTION, got VALUE"`` for the first field of the
+    settings dataclass ``obj`` outside its range (``ranges``: field -> a key of
+    :data:`RANGES`; a None value passes, for fields that allow it).  Called from the
+    dataclasses' ``__post_init__``; :func:`from_mapping` prefixes where the value came from.
+    """
+    for name, key in ranges.items():
+        value = getattr(obj, name)
+        description, test = RANGES[key]
+        if value is not None and not test(value):
+            raise ValueError(f"{name}: expected {description}, got {value!r}")

@@ -11,7 +11,6 @@ in each stage record.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -22,7 +21,7 @@ from physcomp.fem.static import SolverSettings
 from physcomp.inverse import OptimizeSettings
 from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
 from physcomp.metrics.settings import EvaluateSettings
-from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace, to_dict
+from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
 from pipelines.scenes import scene_with_overrides
 
 #: The profile used when neither the command line nor the manifest names one.
@@ -105,7 +104,7 @@ def load_settings(profile: str | None = None,
     data["profile"] = profile
     settings = from_mapping(PipelineSettings, data, f"profile {profile}")
     check_solver(settings.solver)
-    return check_ranges(settings, f"profile {profile}")
+    return settings
 
 
 def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | None = None,
@@ -123,10 +122,10 @@ def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | Non
     optimize settings here, so a profile means the same scene everywhere.  Bad fields
     raise ConfigError naming ``where``.
     """
-    return check_ranges(dataclasses.replace(
+    return dataclasses.replace(
         settings, scene=scene_with_overrides(settings.scene, scene or {}, f"{where}: scene"),
         optimize=replace(settings.optimize, optimize, f"{where}: optimize"),
-        solver=check_solver(replace(settings.solver, solver, f"{where}: solver"))), where)
+        solver=check_solver(replace(settings.solver, solver, f"{where}: solver")))
 
 
 def check_solver(solver: SolverSettings) -> SolverSettings:
@@ -136,73 +135,3 @@ def check_solver(solver: SolverSettings) -> SolverSettings:
     return solver
 
 
-#: The ranges a number may take: description -> test (None passes where a field allows it).
-_RANGES = {
-    "a positive number": lambda v: 0 < v < math.inf,
-    "a positive number (inf: no limit)": lambda v: v > 0,
-    "a number >= 0": lambda v: 0 <= v < math.inf,
-    "an integer >= 0": lambda v: v >= 0,
-    "an integer >= 1": lambda v: v >= 1,
-    "a number in (0, 1)": lambda v: 0 < v < 1,
-    "a number in (0, 1]": lambda v: 0 < v <= 1,
-    "a number in [0, 1]": lambda v: 0 <= v <= 1,
-}
-
-#: Numeric settings whose dataclass does not check its range itself yet, with their range
-#: (a key of :data:`_RANGES`).  Their natural home is a ``__post_init__`` of
-#: physcomp.fem.static.SolverSettings, physcomp.inverse.OptimizeSettings and
-#: physcomp.mesh.tetrahedralize.TetrahedralizeSettings; they are checked here, for every
-#: profile, --set and command-line option, until those classes take them over.
-RANGE_CHECKS: dict[str, dict[str, str]] = {
-    "solver": {
-        "tol": "a positive number", "max_iter": "an integer >= 1",
-        "blas_threads": "an integer >= 1", "armijo": "a number in (0, 1)",
-        "backtrack": "a number in (0, 1)", "min_step": "a number in (0, 1]",
-        "max_extend": "an integer >= 0", "watchdog": "an integer >= 0",
-        "linear_strain_limit": "a positive number", "max_step_ratio": "a positive number",
-    },
-    "optimize": {
-        "max_iter": "an integer >= 0", "max_seconds": "a positive number (inf: no limit)",
-        "gd_step": "a positive number", "adam_lr": "a positive number",
-        "lbfgs_memory": "an integer >= 1", "first_step": "a positive number",
-        "max_step": "a positive number", "trial_newton_cap": "an integer >= 1",
-        "w_match": "a number >= 0", "w_stand": "a number >= 0", "w_reg": "a number >= 0",
-        "eig_floor": "a number in (0, 1)", "move_tol": "a number >= 0",
-
-        "refine_max_iter": "an integer >= 0", "refine_rms_tol": "a number >= 0",
-        "min_volume_ratio": "a number in (0, 1)", "refine_solve_tol": "a positive number",
-    },
-    "tetrahedralize": {
-        "stop_energy": "a positive number", "num_opt_iter": "an integer >= 0",
-        "num_threads": "an integer >= 0", "sheet_probe": "a positive number",
-    },
-}
-
-
-def check_ranges(settings: PipelineSettings, where: str = "settings") -> PipelineSettings:
-    """``settings`` when every number of :data:`RANGE_CHECKS` is in its range and no number
-    anywhere is NaN; else a ConfigError naming ``where`` and the field."""
-    for section, value in to_dict(settings).items():
-        for name, leaf in _leaves(value, section):
-            if isinstance(leaf, float) and math.isnan(leaf):
-                raise ConfigError(f"{where}: {name}: expected a number, got nan")
-    for section, fields in RANGE_CHECKS.items():
-        values = getattr(settings, section)
-        for name, expected in fields.items():
-            value = getattr(values, name)
-            if value is not None and not _RANGES[expected](value):
-                raise ConfigError(f"{where}: {section}.{name}: expected {expected}, "
-                                  f"got {value!r}")
-    return settings
-
-
-def _leaves(value: Any, name: str):
-    """(dotted name, value) of every scalar inside a nested dict/list ``value``."""
-    if isinstance(value, Mapping):
-        for key, item in value.items():
-            yield from _leaves(item, f"{name}.{key}")
-    elif isinstance(value, (list, tuple)):
-        for i, item in enumerate(value):
-            yield from _leaves(item, f"{name}[{i}]")
-    else:
-        yield name, value

@@ -101,7 +101,7 @@ def test_solver_settings_are_range_checked():
         with pytest.raises(ConfigError) as info:
             from_mapping(SolverSettings, bad, "run.yaml: solver")
         message = str(info.value)
-        assert message.startswith("run.yaml: solver: ") and next(iter(bad)) in message
+        assert message.startswith("run.yaml: solver") and next(iter(bad)) in message
         assert "\n" not in message
     assert SolverSettings(max_iter=0, blas_threads=None).max_iter == 0
 

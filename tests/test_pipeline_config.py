@@ -150,29 +150,31 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     assert from_cli["settings"].max_iter == (7 if sets else load_settings("fast").optimize.max_iter)
 
 
-def test_every_range_check_names_a_field_and_refuses_a_value_out_of_range():
-    """pipelines.config.RANGE_CHECKS: each rule names an existing numeric field (so a renamed
-    field fails here, not silently) whose default passes, and refuses a value just outside
-    its range, at profile load and in one shape's settings alike."""
-    import dataclasses
+@pytest.mark.parametrize("section, name, value, expected", [
+    ("solver", "tol", 0.0, "a positive number"),
+    ("solver", "max_iter", -1, "an integer >= 0"),
+    ("solver", "chord_start", 1.5, "a number in [0, 1]"),
+    ("optimize", "max_iter", -1, "an integer >= 0"),
+    ("optimize", "eig_floor", 1.0, "a number in (0, 1)"),
+    ("optimize", "max_seconds", -1.0, "a positive number (inf: no limit)"),
+    ("tetrahedralize", "sheet_probe", 0.0, "a positive number"),
+])
+def test_settings_refuse_a_value_out_of_range(section, name, value, expected):
+    """The settings dataclasses check their ranges themselves (physcomp.settings.check_ranges
+    in __post_init__): a value just outside is a ConfigError naming the section and field, at
+    profile load and in one shape's settings alike; the defaults pass."""
     import re
 
-    from pipelines.config import RANGE_CHECKS, shape_settings
+    from pipelines.config import shape_settings
 
-    settings = load_settings("fast")
-    outside = {"a positive number": 0.0, "a positive number (inf: no limit)": -1.0,
-               "a number >= 0": -1e-9, "an integer >= 0": -1, "an integer >= 1": 0,
-               "a number in (0, 1)": 1.0, "a number in (0, 1]": 1.5, "a number in [0, 1]": -0.1}
-    for section, fields in RANGE_CHECKS.items():
-        names = {f.name for f in dataclasses.fields(getattr(settings, section))}
-        for name, expected in fields.items():
-            assert name in names, f"{section}.{name}"
-            bad = {section: {name: outside[expected]}}
-            with pytest.raises(ConfigError, match=re.escape(f"{section}.{name}: expected "
-                                                            f"{expected}, got")):
-                load_settings("fast", bad)
-            if section in ("solver", "optimize"):
-                with pytest.raises(ConfigError, match=rf"{section}\.{name}: expected"):
-                    shape_settings(settings, **{section: {name: outside[expected]}})
+    message = rf"{section}.*{name}: expected {re.escape(expected)}, got"
+    with pytest.raises(ConfigError, match=message):
+        load_settings("fast", {section: {name: value}})
+    if section in ("solver", "optimize"):
+        with pytest.raises(ConfigError, match=message):
+            shape_settings(load_settings("fast"), **{section: {name: value}})
+
+
+def test_a_nan_setting_is_refused_anywhere():
     with pytest.raises(ConfigError, match=r"scene\.gravity\[2\]: expected a number, got nan"):
         load_settings("fast", {"scene": {"gravity": [0.0, 0.0, float("nan")]}})

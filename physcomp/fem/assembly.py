@@ -69,7 +69,8 @@ class FreeDofPattern:
         keep = self.indices >= row                  # CSR row j, columns >= j
         where = np.full(self.nnz, -1, dtype=np.int64)
         where[keep] = np.arange(int(keep.sum()))
-        slots = np.where(self._slots >= 0, where[self._slots], -1)
+        slots = (np.where(self._slots >= 0, where[np.maximum(self._slots, 0)], -1) if self.nnz
+                 else np.full_like(self._slots, -1))         # no free DOF: nothing stored
         indptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=self.n_free))])
         return {"indptr": indptr.astype(self._index), "indices": self.indices[keep].copy(),
                 "slots": slots, "nnz": int(keep.sum()), "diag": where[self._diag]}

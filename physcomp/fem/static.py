@@ -12,6 +12,8 @@ from typing import Literal
 
 import numpy as np
 
+from physcomp.settings import check_ranges
+
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -80,26 +82,13 @@ class SolverSettings:
     (physcomp.fem.kernels.vertex_rotations) [-]."""
 
     def __post_init__(self):
-        checks = (("tol", self.tol > 0, "> 0"), ("max_iter", self.max_iter >= 0, ">= 0"),
-                  ("armijo", 0 < self.armijo < 1, "in (0, 1)"),
-                  ("backtrack", 0 < self.backtrack < 1, "in (0, 1)"),
-                  ("min_step", 0 < self.min_step <= 1, "in (0, 1]"),
-                  ("max_extend", self.max_extend >= 0, ">= 0"),
-                  ("watchdog", self.watchdog >= 0, ">= 0"),
-                  ("linear_strain_limit", self.linear_strain_limit > 0, "> 0"),
-                  ("max_step_ratio", self.max_step_ratio > 0, "> 0"),
-                  ("tiny_slope", self.tiny_slope >= 0, ">= 0"),
-                  ("psd_shift", self.psd_shift > 0, "> 0"),
-                  ("soft_strain", self.soft_strain > 0, "> 0"),
-                  ("chord_start", 0 <= self.chord_start <= 1, "in [0, 1]"),
-                  ("chord_contraction", 0 < self.chord_contraction < 1, "in (0, 1)"),
-                  ("rotation_smoothing", self.rotation_smoothing >= 0, ">= 0"),
-                  ("blas_threads", self.blas_threads is None or self.blas_threads >= 1,
-                   ">= 1 or null"))
-        for name, ok, bound in checks:
-            value = getattr(self, name)
-            if not ok or (isinstance(value, float) and not np.isfinite(value)):
-                raise ValueError(f"{name} must be {bound}, got {value!r}")
+        check_ranges(self, {
+            "tol": "positive", "max_iter": "int >= 0", "armijo": "(0, 1)",
+            "backtrack": "(0, 1)", "min_step": "(0, 1]", "max_extend": "int >= 0",
+            "watchdog": "int >= 0", "linear_strain_limit": "positive",
+            "max_step_ratio": "positive", "tiny_slope": ">= 0", "psd_shift": "positive",
+            "soft_strain": "positive", "chord_start": "[0, 1]", "chord_contraction": "(0, 1)",
+            "rotation_smoothing": ">= 0", "blas_threads": "int >= 1"})
 
 
 @dataclass(frozen=True, eq=False)

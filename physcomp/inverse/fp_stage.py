@@ -85,8 +85,7 @@ def fp_optimize(task: FpTask, initial: StaticResult | None = None,
     state = equilibria.at(p0)
     if not state.result.converged:
         raise NotConvergedError(f"the initial static solve did not converge "
-                                f"({state.result.message}); the material may be too soft to "
-                                "hold the shape's own weight")
+                                f"({state.result.message})")
     L = fp.element_laplacian(task.problem.mesh.tets)
     objective = FpObjective(equilibria, task.target, s, L, task.stand)
     J, g = objective(state.p)

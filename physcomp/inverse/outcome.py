@@ -43,8 +43,7 @@ class Baseline:
                 self.result = self.stage.rule.solver(problem).solve(problem, X)
         if not self.result.converged:
             raise NotConvergedError(f"the baseline static solve did not converge "
-                                    f"({self.result.message}); the material may be too soft to "
-                                    "hold the shape's own weight")
+                                    f"({self.result.message})")
         return self.result
 
     def realized(self) -> Realized:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from physcomp.metrics.rigid import RigidSettings
+from physcomp.settings import check_ranges
 
 
 @dataclass(frozen=True)
@@ -165,3 +166,17 @@ class OptimizeSettings:
     """Judge the result by a cold static solve of the final rest shape taken stress-free
     (started from the rest shape itself, as `physcomp simulate rest.vtu` does) rather than
     by the warm-started equilibrium of the last iteration."""
+
+    def __post_init__(self):
+        check_ranges(self, {
+            "max_iter": "int >= 0", "max_seconds": "positive or inf", "lbfgs_restarts": "int >= 0",
+            "scene_rounds": "int >= 1", "verify_rms_tol": "positive", "gd_step": "positive",
+            "adam_lr": "positive", "adam_beta1": "[0, 1)", "adam_beta2": "[0, 1)",
+            "adam_eps": "positive", "failed_step_halvings": "int >= 0",
+            "lbfgs_memory": "int >= 1", "lbfgs_armijo": "(0, 1)",
+            "lbfgs_max_backtracks": "int >= 1", "lbfgs_curvature_tol": ">= 0",
+            "first_step": "positive", "max_step": "positive", "trial_newton_cap": "int >= 1",
+            "w_match": ">= 0", "w_stand": ">= 0", "w_reg": ">= 0", "eig_floor": "(0, 1)",
+            "move_tol": ">= 0", "refine_max_iter": "int >= 0", "refine_max_halvings": "int >= 0",
+            "refine_rms_tol": ">= 0", "min_volume_ratio": "(0, 1)", "refine_solve_tol": "positive",
+            "confirm_newton_cap": "int >= 1"})

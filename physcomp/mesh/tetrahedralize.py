@@ -118,6 +118,8 @@ class TetrahedralizeSettings:
     """Address-space limit of the mesher process [GiB]; 0 = none."""
 
     def __post_init__(self):
+        settings_mod.check_ranges(self, {"stop_energy": "positive", "num_opt_iter": "int >= 0",
+                                         "num_threads": "int >= 0", "sheet_probe": "positive"})
         if self.mesher not in MESHERS:
             raise ValueError(f"mesher must be one of {', '.join(MESHERS)}")
         if not 0 < self.edge_length_fac <= 1 or not 0 < self.interior_edge_fac <= 1:
