@@ -73,13 +73,16 @@ def _show_iteration(row: dict) -> None:
 
 
 def _outcome(outdir: Path, s: dict) -> str:
-    margin = s.get("stand_margin_m")
-    return (f"{outdir}: {s['fp_iterations']} Fp iterations ({s['stop_reason']}), "
-            f"{s['refine_iterations']} refinement iterations ({s['refine']}); static shape of "
-            f"the rest shape is {s['final_rms_m']:.3e} m RMS / {s['final_max_m']:.3e} m max "
-            f"from the target (before: {s['initial_rms_m']:.3e} m RMS)"
+    """One line: the status, what was done, and how close the stress-free static shape is."""
+    margin, before = s.get("stand_margin_m"), s.get("initial_rms_m")
+    lever = f"; lever {s['lever']}" if s.get("lever") not in (None, "", "none") else ""
+    return (f"{outdir}: {s['optimize_status']} ({s['optimize_reason']}){lever}; "
+            f"{s['inverse_iterations']} inverse-statics steps, {s['fp_iterations']} Fp "
+            f"iterations; the stress-free static shape of the rest shape is "
+            f"{s['final_rms_m']:.3e} m RMS / {s['final_max_m']:.3e} m max from the target"
+            + (f" (baseline: {before:.3e} m RMS)" if before is not None else "")
             + (f"; stand margin {margin * 1e3:+.3f} mm" if margin is not None else "")
-            + f"; {s['equilibrium_solves']} equilibrium solves, {s['wall_s']:.1f} s")
+            + f"; {s['wall_s']:.1f} s")
 
 
 def register(app: typer.Typer) -> None:

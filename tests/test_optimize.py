@@ -114,7 +114,8 @@ def test_soft_cantilever_optimized_to_match_ends_straight():
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     fixed = mesh.vertices[:, 0] < 1e-9
     material = Material(E=5e5)
-    res = optimize_rest_shape(mesh, material, holding(fixed), OptimizeSettings(task="match"))
+    res = optimize_rest_shape(mesh, material, holding(fixed),
+                              OptimizeSettings(task="match", solve_baseline=True))
     assert res.summary["initial_rms_m"] > 0.05
     assert res.summary["optimize_status"] == "converged" and res.summary["fp_iterations"] == 0
     assert res.summary["verified_cold"]
@@ -286,7 +287,8 @@ def test_optimize_command_outputs_and_resimulation(tmp_path):
     out = tmp_path / "opt"
     runner = CliRunner()
     r = runner.invoke(app, ["optimize", str(src), "-o", str(out), "--task", "match", "--E", "3e5",
-                            "--fixed", str(fixed), "--max-iter", "10"])
+                            "--fixed", str(fixed), "--max-iter", "10",
+                            "--set", "optimize.solve_baseline=true"])
     assert r.exit_code == 0, r.output
     for name in ("rest.vtu", "static.vtu", "rest.stl", "history.csv", "summary.json"):
         assert (out / name).is_file()
@@ -314,7 +316,7 @@ def test_optimize_status_budget_stalled_dropped(monkeypatch):
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     scene = holding(mesh.vertices[:, 0] < 1e-9)
     material = Material(E=5e5)
-    tight = OptimizeSettings(task="match", max_iter=0, refine_max_iter=1)
+    tight = OptimizeSettings(task="match", max_iter=0, refine_max_iter=1, solve_baseline=True)
     s = optimize_rest_shape(mesh, material, scene, tight).summary
     assert s["optimize_status"] == "budget" and s["final_rms_m"] < s["initial_rms_m"]
     assert "iteration budget" in s["optimize_reason"]
@@ -375,7 +377,7 @@ def test_the_fp_stage_takes_over_where_the_refinement_falls_short():
     runs towards the goal (then the same refinement from its rest shape), within max_iter."""
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     scene = holding(mesh.vertices[:, 0] < 1e-9)
-    settings = OptimizeSettings(task="match", max_iter=3, refine_max_iter=1)
+    settings = OptimizeSettings(task="match", max_iter=3, refine_max_iter=1, solve_baseline=True)
     res = optimize_rest_shape(mesh, Material(E=5e5), scene, settings)
     s = res.summary
     assert 1 <= s["fp_iterations"] <= 3 and len(res.history) == s["fp_iterations"] + 1

@@ -117,7 +117,8 @@ def test_squashing_the_sole_stands_a_cube_on_its_corner():
 
 def test_a_shape_that_cannot_stand_within_the_allowed_change_says_so():
     mesh = leaning_column()
-    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=1e-4))
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=1e-4),
+                                solve_baseline=True)
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
     s = res.summary
     assert s["optimize_status"] == "cannot_stand"

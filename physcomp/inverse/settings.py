@@ -86,10 +86,11 @@ class OptimizeSettings:
     lbfgs_restarts: int = 2
     """Restarts of an optimizer whose line search found no decrease (from the last iterate,
     ten times shorter steps each) before the Fp stage stops as stalled."""
-    solve_baseline: bool = True
+    solve_baseline: bool = False
     """Solve the baseline (the initial shape taken as the rest shape) for the summary's
     'before' figures also where the task does not need it (matching that converges without
-    the Fp stage); false saves one forward solve."""
+    the Fp stage); the evaluate stage solves it anyway, so by default the optimize stage
+    saves that forward solve."""
     scene_rounds: int = 3
     """Inverse statics is solved again (at most this many times in all) while the scene built
     on its rest shape (attachment band, ground contact: as the evaluate stage builds it) is not
