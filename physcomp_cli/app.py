@@ -34,11 +34,11 @@ def _root(
 
 
 def _register():
-    from physcomp_cli import (evaluate_cmd, optimize_cmd, report_cmd, run_cmd, simulate_cmd,
-                              tetrahedralize_cmd, tradeoff_cmd)
+    from physcomp_cli import (ablation_cmd, evaluate_cmd, optimize_cmd, report_cmd, run_cmd,
+                              simulate_cmd, tetrahedralize_cmd, tradeoff_cmd)
 
     for module in (tetrahedralize_cmd, simulate_cmd, optimize_cmd, evaluate_cmd, run_cmd,
-                   report_cmd, tradeoff_cmd):
+                   report_cmd, tradeoff_cmd, ablation_cmd):
         module.register(app)
 
 

@@ -1,0 +1,315 @@
+"""The Young's-modulus ablation (the paper's ablation figure): one shape, several values of E.
+
+:func:`run_ablation` tetrahedralizes the input once (pipelines.tetrahedralize, normalized to
+the settings' ``size_m`` unless one is given), then for each E of ``E_values``, with the
+material's nu and rho:
+
+- the optimize stage (pipelines.optimize.optimize_file, the task ``match`` or ``both``): the
+  rest shape whose stress-free static shape under gravity is the target;
+- the evaluate stage's metrics (pipelines.evaluate.evaluate_shape) of the baseline (the
+  tetrahedralized shape as its own rest shape) and of ours (the rest shape simulated
+  stress-free), both at that E, against one target (the picture or a render of the target
+  geometry) from one view (searched once where a picture is given).
+
+The paper's claim: the rest shapes differ (the softer, the more they are pre-deformed against
+gravity) while their static shapes all match the image.  ``ablation.csv`` measures both per
+row: ``rest_change_rms_m`` (the rest shape's RMS vertex distance from the target; 0 for the
+baseline, whose rest shape is the target) and ``static_rms_m`` (the static shape's, as the
+evaluate stage solves it: the baseline's sag, ours' matching error; ours' solve starts from
+the target where ``evaluate.warm_start_ours``, so a rest shape whose equilibrium the target is
+to the solver's tolerance gives 0), beside ours' ``optimize_rms_m`` (the optimize stage's own
+figure, ``final_rms_m`` of its summary: a cold solve from the rest shape where
+``optimize.verify_cold``).  ``ablation.png`` draws one column per E: the rest shape
+on top, its static shape below, rendered (physcomp.metrics.render) from the target's view with
+one camera framing every panel's shape, the target geometry's silhouette outlined.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from physcomp.errors import ConfigError, PhyscompError
+from physcomp.fem.material import Material, load_material
+from physcomp.inverse.rest_shape import rms
+from physcomp.mesh.surface import UP_ROTATIONS
+from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
+from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.render import render
+from physcomp.settings import check_choice
+from pipelines.checks import input_file, writable_folder
+from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, check_size, load_settings,
+                              shape_settings)
+from pipelines.evaluate import BASELINE, OURS, Target, evaluate_shape, target_view
+from pipelines.optimize import optimize_file
+from pipelines.provenance import provenance
+from pipelines.store import one_line, to_json
+from pipelines.tetrahedralize import tetrahedralize_file
+
+#: Tasks the ablation runs: both ask for a static shape at the target (match) or at its
+#: nearest standing deformation (both); ``stand`` allows sag, so it has no place here.
+ABLATION_TASKS = ("match", "both")
+#: Metrics copied from the evaluate stage's rows (pipelines.tables.METRIC_COLUMNS).
+METRICS = ("mean_von_mises_kpa", "standable", "stand_margin_m", "standable_dynamic",
+           "dynamic_tilt_deg", "image_l1", "mask_iou", "fracture_auc")
+#: The columns of ablation.csv, in order.
+COLUMNS = ("E", "variant", "status", "error", *METRICS, "rest_change_rms_m", "static_rms_m",
+           "optimize_rms_m", "optimize_status", "lever", "optimize_s", "evaluate_s", "wall_s")
+
+
+@dataclass(frozen=True)
+class AblationSettings:
+    """The values of E, the task and settings of every run, and the figure."""
+
+    E_values: tuple[float, ...] = (1.0e4, 3.0e4, 1.0e5, 3.0e5, 1.0e6, 1.0e7)
+    """Young's moduli of the runs [Pa], drawn in this order (the paper shows six)."""
+    task: str = "match"
+    """Optimization task of every run: match (the static shape is the target) or both (the
+    shape nearest the target that stands)."""
+    profile: str = DEFAULT_PROFILE
+    """Profile of configs/profiles.yaml: mesh resolution, scene, solver, optimizer, camera."""
+    size_m: float | None = None
+    """Longest side of the shape after normalization [m]; None: the profile's size_m."""
+    up: str = "z"
+    """Up axis of the input file (a key of physcomp.mesh.surface.UP_ROTATIONS: x, y, z, -x,
+    -y, -z)."""
+    overrides: dict = field(default_factory=dict)
+    """Settings applied on top of the profile (nested fields of
+    pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
+    panel_px: int = 320
+    """Side of each rendered panel of ablation.png [pixels]."""
+    panel_inches: float = 2.6
+    """Width of one column of ablation.png [inches]."""
+    dpi: int = 120
+    """Resolution of ablation.png [dots per inch]."""
+    outline_color: str = "tab:red"
+    """Matplotlib colour of the target silhouette's outline in every panel."""
+
+    def __post_init__(self):
+        values = tuple(self.E_values)
+        if not values:
+            raise ConfigError("ablation: E_values is empty: give at least one Young's modulus")
+        bad = [v for v in values if isinstance(v, bool) or not isinstance(v, (int, float))
+               or not 0 < v < math.inf]
+        if bad:
+            raise ConfigError(f"ablation: E values must be positive finite numbers [Pa], "
+                              f"got {bad[0]!r}")
+        if len(set(values)) != len(values):
+            raise ConfigError("ablation: E values repeat: give each Young's modulus once")
+        check_choice(self.task, ABLATION_TASKS, "ablation: task")
+        check_choice(self.up, UP_ROTATIONS, "ablation: up")
+        if self.size_m is not None:
+            check_size(self.size_m, "ablation: size_m")
+        if not (self.panel_px >= 16 and self.panel_inches > 0 and self.dpi > 0):
+            raise ConfigError("ablation: panel_px must be >= 16, panel_inches and dpi > 0")
+
+
+def resolved_settings(settings: AblationSettings,
+                      scene: Mapping | None = None) -> PipelineSettings:
+    """The pipeline settings of every run: the profile with the overrides, the ``scene``
+    overrides (--fixed, --fix-below, --contact), the task and the size (ConfigError when
+    bad)."""
+    base = load_settings(settings.profile, settings.overrides)
+    size = base.size_m if settings.size_m is None else settings.size_m
+    return dataclasses.replace(shape_settings(base, scene=scene, optimize={"task": settings.task},
+                                              where="ablation"), size_m=size)
+
+
+@dataclass(eq=False)
+class _Run:
+    """One E: its csv rows and the shapes its figure column draws."""
+
+    E: float
+    rows: list[dict]
+    rest: np.ndarray | None
+    """Ours' rest shape (N, 3) [m], None where the optimization failed."""
+    static: np.ndarray | None
+    """Ours' static shape (N, 3) [m], None where its evaluation failed."""
+    summary: dict | None
+    """The optimize stage's summary (without its provenance), None where it failed."""
+
+
+def _variant_row(E: float, variant, target: np.ndarray, rest: np.ndarray | None) -> dict:
+    """The csv row of one evaluated variant (metrics, both RMS figures, its evaluate time)."""
+    r = variant.row
+    row = {"E": E, "variant": r["variant"], "status": r["status"], "error": r["error"],
+           **{m: r.get(m) for m in METRICS}, "evaluate_s": variant.extra.get("wall_s")}
+    if rest is not None:
+        row["rest_change_rms_m"] = rms(rest, target)
+    if r["status"] == "ok":
+        row["static_rms_m"] = rms(variant.arrays["static_vertices"], target)
+    return row
+
+
+def _optimize_columns(summary: dict | None) -> dict:
+    """Ours' columns from the optimize stage's summary (None: the stage failed)."""
+    if summary is None:
+        return {"optimize_status": "failed", "lever": "", "optimize_rms_m": None}
+    return {"optimize_status": summary["optimize_status"], "lever": summary.get("lever", ""),
+            "optimize_rms_m": summary["final_rms_m"]}
+
+
+def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material: Material,
+            settings: PipelineSettings, target: Target, image: Path | None,
+            n_components: int | None, mesh_id: str) -> _Run:
+    """Optimize and evaluate the shape at Young's modulus E [Pa] (rows baseline and ours).
+
+    An optimization that fails (a PhyscompError: no convergence, ...) gives a failed ours row
+    with its one-line error; the baseline row is evaluated all the same."""
+    mat = load_material({"E": float(E)}, base=material)
+    outdir = workdir / f"E_{E:g}"
+    t0 = time.perf_counter()
+    try:
+        summary = optimize_file(tet_path, outdir, material=mat, scene=settings.scene,
+                                settings=settings.optimize, solver=settings.solver)
+        rest = read_tetmesh(outdir / "rest.vtu")
+        failure = ""
+    except PhyscompError as exc:
+        summary, rest, failure = None, None, one_line(exc)
+    optimize_s = time.perf_counter() - t0
+    shape = evaluate_shape(mesh_id, "ablation", mesh, ours=rest, n_components=n_components,
+                           image_path=image, material=mat, scene=settings.scene,
+                           solver=settings.solver, settings=settings.evaluate, view=target.view)
+    rows = [_variant_row(E, v, mesh.vertices,
+                         mesh.vertices if v.row["variant"] == BASELINE else rest.vertices)
+            for v in shape.variants]
+    if rest is None:
+        rows.append({"E": E, "variant": OURS, "status": "failed",
+                     "error": f"optimize: {failure}"})
+    rows[1].update(optimize_s=optimize_s, **_optimize_columns(summary))
+    for row in rows:
+        row["wall_s"] = (row.get("evaluate_s") or 0.0) + (row.get("optimize_s") or 0.0)
+    static = next((v.arrays["static_vertices"] for v in shape.variants
+                   if v.row["variant"] == OURS and v.row["status"] == "ok"), None)
+    return _Run(float(E), rows, None if rest is None else rest.vertices, static,
+                None if summary is None else {k: v for k, v in summary.items()
+                                              if k != "provenance"})
+
+
+def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = Material(),
+                 scene: Mapping | None = None, settings: AblationSettings = AblationSettings(),
+                 image: str | Path | None = None,
+                 progress: Callable[[str], None] | None = None) -> pd.DataFrame:
+    """Run the ablation on the mesh at ``path``; write OUT/ablation.csv (columns
+    :data:`COLUMNS`, two rows per E), OUT/ablation.png and OUT/ablation.json (provenance: the
+    ablation, material, scene overrides and resolved pipeline settings, input digests; the
+    mesh, the view and each E's optimize summary); return the table.
+
+    material: nu and rho of every run (its E is replaced by each of ``settings.E_values``);
+    scene: overrides of the profile's Scene; image: the target picture (default: a render
+    of the target geometry).  Work files (the tet mesh, each E's optimize output) go to
+    OUT/work/.  The input, the picture, the output folder and the settings are checked
+    before the mesh is made."""
+    path = input_file(path)
+    mesh_kind(path)
+    image = None if image is None else input_file(image)
+    s = resolved_settings(settings, scene)
+    outdir = writable_folder(outdir)
+    workdir = ensure_folder(outdir / "work")
+    t0 = time.perf_counter()
+    record = tetrahedralize_file(path, workdir / "mesh.vtu", s.tetrahedralize, up=settings.up,
+                                 size_m=s.size_m)
+    mesh_s = time.perf_counter() - t0
+    mesh = read_tetmesh(workdir / "mesh.vtu")
+    target = target_view(mesh, s.evaluate, image)
+    runs = []
+    for E in settings.E_values:
+        if progress:
+            progress(f"{path.stem}: E = {E:g} Pa")
+        runs.append(run_one(E, mesh, workdir / "mesh.vtu", workdir, material=material,
+                            settings=s, target=target, image=image,
+                            n_components=record["n_components"], mesh_id=path.stem))
+    frame = pd.DataFrame([row for run in runs for row in run.rows]).reindex(columns=COLUMNS)
+    write_text(outdir / "ablation.csv", frame.to_csv(index=False))
+    plot_ablation(frame, runs, mesh, target, s, settings, outdir / "ablation.png")
+    write_text(outdir / "ablation.json", to_json({
+        "provenance": provenance({"ablation": settings, "material": material,
+                                  "scene": dict(scene or {}), "pipeline": s},
+                                 {"mesh": path, "image": image}),
+        "mesh": {"size_m": s.size_m, "mesh_s": mesh_s,
+                 **{k: record[k] for k in ("n_vertices", "n_tets", "n_components",
+                                           "mesher_name", "bbox_extent_m")}},
+        "view": {**target.columns(), "view_source": target.source,
+                 "search_iou": target.search_iou},
+        "runs": {f"{run.E:g}": run.summary for run in runs},
+        "total_s": time.perf_counter() - t0}))
+    return frame
+
+
+def _mm(value) -> str:
+    return "-" if value is None or pd.isna(value) else f"{value * 1e3:.3g} mm"
+
+
+def _yes(value) -> str:
+    return "-" if value is None or pd.isna(value) else ("yes" if bool(value) else "no")
+
+
+def _pascal(E: float) -> str:
+    """E [Pa] in short scientific notation: 10000 -> '1e4', 250000 -> '2.5e5'."""
+    mantissa, exponent = f"{E:.2e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
+def _titles(frame: pd.DataFrame, E: float) -> tuple[str, str]:
+    """The titles of one column: (rest panel, static panel)."""
+    rows = frame[frame["E"] == E].set_index("variant")
+    base, ours = rows.loc[BASELINE], rows.loc[OURS]
+    top = f"E = {_pascal(E)} Pa\nrest change {_mm(ours['rest_change_rms_m'])} RMS"
+    sag = f"baseline sag {_mm(base['static_rms_m'])} RMS"
+    if ours["status"] != "ok":
+        return top, f"ours failed\n{sag}"
+    bottom = (f"static: {_mm(ours['static_rms_m'])} RMS from target\n"
+              f"(optimize: {_mm(ours['optimize_rms_m'])})\n{sag}\n"
+              f"{ours['mean_von_mises_kpa']:.3g} kPa, L1 {ours['image_l1']:.4f}, "
+              f"IoU {ours['mask_iou']:.3f}\n"
+              f"stands {_yes(ours['standable'])}, rigid {_yes(ours['standable_dynamic'])}; "
+              f"{ours['optimize_status']}")
+    return top, bottom
+
+
+def plot_ablation(frame: pd.DataFrame, runs: list[_Run], mesh: TetMesh, target: Target,
+                  s: PipelineSettings, settings: AblationSettings, path: Path) -> None:
+    """ablation.png: one column per run, its rest shape on top and its static shape below.
+
+    Every panel is rendered with one camera: the target's view framing every shape drawn
+    (the target and each run's rest and static shapes), so that the panels compare pixel for
+    pixel; the target geometry's silhouette is outlined in each.  A run whose shape is
+    missing (failed) shows its title over an empty panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    faces = mesh.boundary_faces()
+    shown = [mesh.vertices] + [x for run in runs for x in (run.rest, run.static) if x is not None]
+    camera = target.view.camera(np.concatenate(shown), s.evaluate.camera)
+    outline = render(mesh.vertices, faces, camera, settings.panel_px)[1]
+    n = len(runs)
+    width = settings.panel_inches
+    fig, axes = plt.subplots(2, n, figsize=(width * n, 2.0 * width + 1.6), squeeze=False)
+    for col, run in enumerate(runs):
+        for ax, shape, title in zip(axes[:, col], (run.rest, run.static), _titles(frame, run.E)):
+            if shape is not None:
+                ax.imshow(render(shape, faces, camera, settings.panel_px)[0])
+            else:
+                ax.imshow(np.ones((settings.panel_px, settings.panel_px, 3)))
+            ax.contour(outline.astype(float), levels=[0.5], colors=settings.outline_color,
+                       linewidths=0.8)
+            ax.set_title(title, fontsize=7)
+            ax.set_xticks([])
+            ax.set_yticks([])
+    axes[0, 0].set_ylabel("rest shape (fabricated)", fontsize=8)
+    axes[1, 0].set_ylabel("static shape under gravity", fontsize=8)
+    fig.suptitle(f"Young's modulus ablation ({s.optimize.task}; target silhouette in "
+                 f"{settings.outline_color.removeprefix('tab:')})", fontsize=9)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=settings.dpi, format="png")
+    plt.close(fig)
