@@ -64,6 +64,13 @@ COLUMNS = ("E", "variant", "status", "error", *METRICS, "rest_change_rms_m", "st
            "optimize_rms_m", "optimize_status", "lever", "optimize_s", "evaluate_s", "wall_s")
 
 
+def _pascal(E: float) -> str:
+    """E [Pa] as the runs' label, short scientific notation to 3 significant digits:
+    10000 -> '1e4', 250000 -> '2.5e5'."""
+    mantissa, exponent = f"{E:.2e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
 @dataclass(frozen=True)
 class AblationSettings:
     """The values of E, the task and settings of every run, and the figure."""
@@ -101,8 +108,9 @@ class AblationSettings:
         if bad:
             raise ConfigError(f"ablation: E values must be positive finite numbers [Pa], "
                               f"got {bad[0]!r}")
-        if len(set(values)) != len(values):
-            raise ConfigError("ablation: E values repeat: give each Young's modulus once")
+        if len({_pascal(v) for v in values}) != len(values):
+            raise ConfigError("ablation: E values repeat (to 3 significant digits): give each "
+                              "Young's modulus once")
         check_choice(self.task, ABLATION_TASKS, "ablation: task")
         check_choice(self.up, UP_ROTATIONS, "ablation: up")
         if self.size_m is not None:
@@ -164,7 +172,7 @@ def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material:
     An optimization that fails (a PhyscompError: no convergence, ...) gives a failed ours row
     with its one-line error; the baseline row is evaluated all the same."""
     mat = load_material({"E": float(E)}, base=material)
-    outdir = workdir / f"E_{E:g}"
+    outdir = workdir / f"E_{_pascal(E)}"
     t0 = time.perf_counter()
     try:
         summary = optimize_file(tet_path, outdir, material=mat, scene=settings.scene,
@@ -222,7 +230,7 @@ def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = M
     runs = []
     for E in settings.E_values:
         if progress:
-            progress(f"{path.stem}: E = {E:g} Pa")
+            progress(f"{path.stem}: E = {_pascal(E)} Pa")
         runs.append(run_one(E, mesh, workdir / "mesh.vtu", workdir, material=material,
                             settings=s, target=target, image=image,
                             n_components=record["n_components"], mesh_id=path.stem))
@@ -232,13 +240,14 @@ def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = M
     write_text(outdir / "ablation.json", to_json({
         "provenance": provenance({"ablation": settings, "material": material,
                                   "scene": dict(scene or {}), "pipeline": s},
-                                 {"mesh": path, "image": image}),
+                                 {"mesh": path, "image": image,
+                                  "fixed_vertices": (scene or {}).get("fixed_vertices")}),
         "mesh": {"size_m": s.size_m, "mesh_s": mesh_s,
                  **{k: record[k] for k in ("n_vertices", "n_tets", "n_components",
                                            "mesher_name", "bbox_extent_m")}},
         "view": {**target.columns(), "view_source": target.source,
                  "search_iou": target.search_iou},
-        "runs": {f"{run.E:g}": run.summary for run in runs},
+        "runs": {_pascal(run.E): run.summary for run in runs},
         "total_s": time.perf_counter() - t0}))
     return frame
 
@@ -249,12 +258,6 @@ def _mm(value) -> str:
 
 def _yes(value) -> str:
     return "-" if value is None or pd.isna(value) else ("yes" if bool(value) else "no")
-
-
-def _pascal(E: float) -> str:
-    """E [Pa] in short scientific notation: 10000 -> '1e4', 250000 -> '2.5e5'."""
-    mantissa, exponent = f"{E:.2e}".split("e")
-    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
 def _titles(frame: pd.DataFrame, E: float) -> tuple[str, str]:

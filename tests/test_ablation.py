@@ -76,11 +76,11 @@ def test_ablation_files(tee_run, tee):
     assert record["provenance"]["inputs"]["mesh"]["sha256"]
     assert record["provenance"]["settings"]["ablation"]["E_values"] == list(E_VALUES)
     assert record["mesh"]["size_m"] == SIZE_M
-    assert set(record["runs"]) == {f"{E:g}" for E in E_VALUES}
-    assert record["runs"]["10000"]["optimize_status"] == "converged"
+    assert set(record["runs"]) == {"1e4", "1e5", "1e6"}
+    assert record["runs"]["1e4"]["optimize_status"] == "converged"
     mesh = read_tetmesh(out / "work" / "mesh.vtu")                   # meshed once, normalized
     assert np.ptp(mesh.vertices, axis=0).max() == pytest.approx(SIZE_M)
-    assert (out / "work" / "E_10000" / "rest.vtu").is_file()
+    assert (out / "work" / "E_1e4" / "rest.vtu").is_file()
 
 
 def test_size_comes_from_the_settings_unless_given():
