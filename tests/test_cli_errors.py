@@ -197,6 +197,11 @@ def cases(d):
         (["tradeoff", box, "-o", str(d / "tr"), "--set", "solver.linear_solver=cholmod"], "'cholmod' is not available"),
         (["tradeoff", str(d / "gone.vtu"), "-o", str(d / "tr")], "gone.vtu: no such file"),
         (["tradeoff", box, "-o", str(d / "afile")], "afile: is a file, not a folder"),
+        (["ablation", box, "-o", str(d / "ab"), "--E", "1e5,-2"], "positive finite"),
+        (["ablation", box, "-o", str(d / "ab"), "--task", "stand"], "task: 'stand' is not one of"),
+        (["ablation", box, "-o", str(d / "ab"), "--fix-below", "-1"], "fix_below must be"),
+        (["ablation", str(d / "gone.vtu"), "-o", str(d / "ab")], "gone.vtu: no such file"),
+        (["ablation", box, "-o", str(d / "afile")], "afile: is a file, not a folder"),
     ]
 
 
@@ -220,6 +225,7 @@ def test_every_command_answers_a_bad_value_with_one_line(files, no_cholmod):
 def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     """The command functions called as Python, and the pipeline functions they wrap."""
     from physcomp.mesh.tetrahedralize import load_profile
+    from physcomp_cli.ablation_cmd import ablation
     from physcomp_cli.evaluate_cmd import evaluate
     from physcomp_cli.optimize_cmd import optimize
     from physcomp_cli.report_cmd import report
@@ -227,6 +233,7 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     from physcomp_cli.simulate_cmd import simulate
     from physcomp_cli.tetrahedralize_cmd import tetrahedralize
     from physcomp_cli.tradeoff_cmd import tradeoff
+    from pipelines.ablation import run_ablation
     from pipelines.config import load_settings
     from pipelines.manifest import load_manifest
     from pipelines.optimize import optimize_file
@@ -261,6 +268,9 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
         (ConfigError, "fix_below must be", lambda: tradeoff([box], d / "tr", fix_below=-1.0)),
         (ConfigError, "fix_below must be",
          lambda: run_tradeoff([box], d / "tr", scene={"fix_below": -1.0})),
+        (ConfigError, "task: 'jump'", lambda: ablation(box, d / "ab", task="jump")),
+        (ConfigError, "fix_below must be",
+         lambda: run_ablation(box, d / "ab", scene={"fix_below": -1.0})),
     ]
     for kind, text, call in checks:
         with pytest.raises(kind, match=text):
