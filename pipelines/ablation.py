@@ -39,8 +39,8 @@ import pandas as pd
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
 from physcomp.inverse.rest_shape import rms
-from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
+from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.render import render
 from physcomp.settings import check_choice
@@ -245,8 +245,7 @@ def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = M
         "mesh": {"size_m": s.size_m, "mesh_s": mesh_s,
                  **{k: record[k] for k in ("n_vertices", "n_tets", "n_components",
                                            "mesher_name", "bbox_extent_m")}},
-        "view": {**target.columns(), "view_source": target.source,
-                 "search_iou": target.search_iou},
+        "view": {**target.columns(), "search_iou": target.search_iou},
         "runs": {_pascal(run.E): run.summary for run in runs},
         "total_s": time.perf_counter() - t0}))
     return frame
