@@ -541,3 +541,17 @@ def test_a_derived_problem_shares_the_pattern_and_one_symbolic_analysis(monkeypa
     assert len(calls) == 1
     with pytest.raises(ValueError, match="another free-DOF pattern"):
         solver.solve(StaticProblem.create(mesh, Material(E=1e5), fixed))
+
+
+def test_a_solver_past_its_deadline_stops_unconverged_and_says_so():
+    """NewtonSolver.deadline (a stage's time budget) stops every solve at the next iteration
+    with "time budget reached"; without one the same solve converges."""
+    import time
+
+    from physcomp.fem.newton import TIME_BUDGET
+
+    mesh = box_mesh(4, 1, 1, size=(0.2, 0.05, 0.05))
+    problem = StaticProblem.create(mesh, Material(E=1e5), mesh.vertices[:, 0] < 1e-9)
+    late = NewtonSolver.for_problem(problem, deadline=time.perf_counter() - 1.0).solve(problem)
+    assert not late.converged and late.iterations == 0 and TIME_BUDGET in late.message
+    assert NewtonSolver.for_problem(problem).solve(problem).converged

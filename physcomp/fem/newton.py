@@ -58,17 +58,26 @@ class _Progress:
     """Chord steps taken (the factorization reused)."""
 
 
+#: The message of a solve stopped by its solver's deadline.
+TIME_BUDGET = "time budget reached"
+
+
 class NewtonSolver:
     """Static solves of the problems on one free-DOF pattern (``problem.pattern``)."""
 
-    def __init__(self, pattern: FreeDofPattern, settings: SolverSettings = SolverSettings()):
+    def __init__(self, pattern: FreeDofPattern, settings: SolverSettings = SolverSettings(),
+                 deadline: float | None = None):
         self.settings = settings
+        self.deadline = deadline
+        """``time.perf_counter()`` value past which every solve stops unconverged with "time
+        budget reached" (None: no limit); the budget of a whole stage, not of one solve."""
         self.factorization = StiffnessFactorization(pattern, settings.linear_solver,
                                                     settings.psd_shift)
 
     @classmethod
-    def for_problem(cls, problem: StaticProblem, settings: SolverSettings = SolverSettings()):
-        return cls(problem.pattern, settings)
+    def for_problem(cls, problem: StaticProblem, settings: SolverSettings = SolverSettings(),
+                    deadline: float | None = None):
+        return cls(problem.pattern, settings, deadline)
 
     def solve(self, problem: StaticProblem, x0: np.ndarray | None = None, *,
               with_gravity: bool = True, tol: float | None = None,
@@ -157,6 +166,8 @@ class NewtonSolver:
         while log.history[-1] > tol:
             if log.iterations >= max_iter:
                 return cur, f"no convergence in {max_iter} iterations", watch.used
+            if self.deadline is not None and time.perf_counter() > self.deadline:
+                return cur, TIME_BUDGET, watch.used
             try:
                 log.last_exact = self.factorization.factorize_displacement(problem, cur.u)
             except NotPositiveDefinite as exc:

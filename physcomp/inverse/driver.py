@@ -86,8 +86,9 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
     """
     with blas_threads(solver.blas_threads):
         T = mesh.vertices if target is None else np.asarray(target, dtype=np.float64)
+        t0 = time.perf_counter()
         stage = Stage(mesh, material, scene, settings, solver,
-                      SceneRule(mesh, material, scene, solver), T, time.perf_counter())
+                      SceneRule(mesh, material, scene, solver, t0 + settings.max_seconds), T, t0)
         base = Baseline(stage, baseline)
         if settings.method == "fp":
             out = paper.optimize(stage, base, progress)

@@ -40,7 +40,7 @@ class Baseline:
             with self.stage.timed("baseline"):
                 X = self.stage.mesh.vertices
                 problem = self.stage.rule.problem(X)
-                self.result = self.stage.rule.solver(problem).solve(problem, X)
+                self.result = self.stage.rule.solver(problem, budgeted=False).solve(problem, X)
         if not self.result.converged:
             raise NotConvergedError(f"the baseline static solve did not converge "
                                     f"({self.result.message})")

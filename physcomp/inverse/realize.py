@@ -113,7 +113,7 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     5e4 sags 8 % of its size): the start picks the one near it."""
     with stage.timed("inverse"):
         ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
-    inverse_its = ref.iterations if method == "inverse statics" else 0
+    inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0 for h in ref.history)
     fp = None
     if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
         fp_ref, fp = _fp_fallback(stage, goal, progress)
@@ -218,7 +218,7 @@ def verify_rest(stage: Stage, X: np.ndarray,
         return warm, None
     with stage.timed("verify"):
         problem = stage.rule.problem(X)
-        res = stage.rule.solver(problem).solve(problem, X)
+        res = stage.rule.solver(problem, budgeted=False).solve(problem, X)
     if not res.converged:
         raise NotConvergedError(f"the stress-free static solve of the optimized rest shape did not "
                                 f"converge ({res.message})")

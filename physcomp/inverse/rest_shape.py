@@ -159,6 +159,9 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
         message = ("converged" if converged else
                    f"the target is an equilibrium, but not a stable one: the static solve from "
                    f"it ends {err:.3g} m RMS away" if res.converged else
+                   "the target is an equilibrium, but not a stable one (the exact stiffness "
+                   "there is not positive definite: too soft a material to hold it)"
+                   if not solver.is_stable(current, target) else
                    f"static solve failed: {res.message}")
     return RefineResult(X, res.x, converged, len(history) - 1, history, message)
 

@@ -29,13 +29,15 @@ class SceneRule:
     symbolic factorization) per attachment, reused for every rest shape with it."""
 
     def __init__(self, mesh: TetMesh, material: Material, scene: Scene,
-                 solver: SolverSettings = SolverSettings()):
+                 solver: SolverSettings = SolverSettings(), deadline: float | None = None):
         self.mesh = mesh
         self.material = material
         self.scene = scene
         self.settings = solver
+        self.deadline = deadline
+        """The stage's time budget for every solve of its solvers (NewtonSolver.deadline)."""
         self._problems: dict[bytes, StaticProblem] = {}
-        self._solvers: dict[bytes, NewtonSolver] = {}
+        self._solvers: dict[tuple[bytes, bool], NewtonSolver] = {}
         self._last: tuple[np.ndarray, StaticProblem] | None = None
 
     def problem(self, X: np.ndarray) -> StaticProblem:
@@ -58,11 +60,14 @@ class SceneRule:
         base = dataclasses.replace(self._problems[key], ground=ground)
         return base.with_rest_positions(X)
 
-    def solver(self, problem: StaticProblem) -> NewtonSolver:
-        """The Newton solver of the problem's attachment (made once per attachment)."""
-        key = np.packbits(problem.fixed).tobytes()
+    def solver(self, problem: StaticProblem, budgeted: bool = True) -> NewtonSolver:
+        """The Newton solver of the problem's attachment (made once per attachment): one that
+        stops at the stage's deadline for the search and refinement, or (``budgeted`` false)
+        one without, for the solves every result needs (the baseline, the verification)."""
+        key = (np.packbits(problem.fixed).tobytes(), budgeted)
         if key not in self._solvers:
-            self._solvers[key] = NewtonSolver.for_problem(self._problems[key], self.settings)
+            self._solvers[key] = NewtonSolver.for_problem(
+                self._problems[key[0]], self.settings, self.deadline if budgeted else None)
         return self._solvers[key]
 
     def agrees(self, problem: StaticProblem, X: np.ndarray, tol: float) -> bool:
