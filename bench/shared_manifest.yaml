@@ -3,7 +3,7 @@
 # Up axes from the files' conventions (see ../shared/data/meshes/README.md); methods are labels.
 defaults:
   material: {E: 5.0e+5, nu: 0.45, rho: 1000}
-  size_m: 1.0
+  size_m: 0.05
   profile: fast
   task: both
 entries:

@@ -35,8 +35,9 @@ class PipelineSettings:
 
     profile: str = DEFAULT_PROFILE
     """Name of the profile these settings were resolved from (recorded, not used)."""
-    size_m: float = 1.0
-    """Longest side of a shape after normalization [m] (SPEC section 2); entries may override."""
+    size_m: float = 0.05
+    """Longest side of a shape after normalization [m] (SPEC section 2: 5 cm, the scale of the
+    paper's printed objects and of the reference code's examples); entries may override."""
     tetrahedralize: TetrahedralizeSettings = field(default_factory=TetrahedralizeSettings)
     """Mesh repair and fTetWild settings (physcomp.mesh.tetrahedralize)."""
     solver: SolverSettings = field(default_factory=SolverSettings)

@@ -188,9 +188,10 @@ class _Laps:
 def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, material: Material,
                           settings: EvaluateSettings) -> str:
     """Why a static shape x (N, 3) [m] is impossible (it hangs more than
-    ``settings.ground_tol_m`` below the ground from its attachment), or ""."""
+    ``settings.ground_tol`` times the rest shape's size below the ground from its
+    attachment), or ""."""
     sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
-    if sink <= settings.ground_tol_m:
+    if sink <= settings.ground_tol * float(np.ptp(rest.vertices, axis=0).max()):
         return ""
     return (f"the static shape sinks {sink:.3g} m below the ground, hanging from its "
             f"{int(fixed.sum())} fixed vertices (the scene models no ground contact: set "

@@ -4,7 +4,7 @@ A manifest is a YAML file (paths relative to it)::
 
     defaults:                  # all optional
       material: {E: 5.0e5, nu: 0.45, rho: 1000}   # or a preset name (configs/materials.yaml)
-      size_m: 1.0              # longest side after normalization [m]
+      size_m: 0.05             # longest side after normalization [m] (default 0.05)
       profile: paper           # fast | paper | accurate (configs/profiles.yaml)
       task: both               # match | stand | both
       up: z                    # up axis of the outputs: x y z -x -y -z

@@ -35,7 +35,7 @@ def sidecar_path(out_vtu: str | Path) -> Path:
 
 
 def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *, up: str = "z",
-                        normalize: bool = True, size_m: float = 1.0,
+                        normalize: bool = True, size_m: float = 0.05,
                         keep_all_components: bool = False,
                         flatten_base: float | None = None) -> dict:
     """Tetrahedralize (or pass through) one mesh file, write OUT.vtu and its sidecar OUT.json.

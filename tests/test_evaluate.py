@@ -322,18 +322,33 @@ def test_cli_evaluate_bad_manifest_is_one_line(tmp_path):
     assert "manifest.yaml" in result.output and "Traceback" not in result.output
 
 
-def test_shape_sinking_through_the_ground_is_a_failed_row():
-    """A soft arm cantilevered from a small foot droops below the ground: no metrics for it."""
+@pytest.mark.parametrize("scale", [1.0, 0.05])
+def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
+    """A soft arm cantilevered from a small foot droops below the ground: no metrics for it.
+    The bound is relative to the size: the same arm at 5 cm with E scaled alike (the same
+    shape of equilibrium: sag / size ~ rho g size / E) fails alike."""
     from physcomp.mesh.tetmesh import TetMesh
 
     mesh = box_mesh(10, 1, 2, size=(1.0, 0.1, 0.1))
     centroids = mesh.vertices[mesh.tets].mean(axis=1)
     keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
-    arm = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
-    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4), settings=SMALL)
+    arm = TetMesh(mesh.vertices[used] * scale, tets.reshape(-1, 4))
+    scene = Scene(fix_below=5e-3 * scale)
+    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
+                          scene=scene)
     row = soft.variants[0].row
     assert row["status"] == "failed" and row["converged"] is True
     assert "below the ground" in row["error"] and row["image_l1"] is None
-    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8), settings=SMALL)
+    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8 * scale), settings=SMALL,
+                           scene=scene)
     assert stiff.variants[0].row["status"] == "ok"
+    # A static shape 0.5e-3 of the size below the ground passes, 2e-3 fails (ground_tol 1e-3).
+    x = stiff.variants[0].arrays["static_vertices"]
+    from pipelines.evaluate import _sinks_through_ground
+
+    fixed = np.zeros(len(x), bool)
+    for depth, fails in ((0.5e-3, False), (2e-3, True)):
+        low = x.copy()
+        low[np.argmin(x[:, 2]), 2] = arm.vertices[:, 2].min() - depth * scale
+        assert bool(_sinks_through_ground(arm, low, fixed, Material(), SMALL)) == fails

@@ -29,7 +29,7 @@ def test_profiles_resolve_sections_and_record_their_name():
     assert s.tetrahedralize.epsilon == 0.004
     assert s.tetrahedralize.edge_length_fac == load_profile("fine").edge_length_fac
     assert load_settings("paper", {"resolution": "fast"}).tetrahedralize == load_profile("fast")
-    assert PipelineSettings().size_m == 1.0
+    assert PipelineSettings().size_m == 0.05
 
 
 @pytest.mark.parametrize("profile, overrides, match", [
@@ -73,7 +73,8 @@ def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
     manifest = tmp_path / "m.yaml"
     data = REPO / "pipelines" / "data"
     manifest.write_text(
-        "defaults: {profile: fast, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\nentries:\n"
+        "defaults: {profile: fast, size_m: 1.0, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\n"
+        "entries:\n"
         f"  - {{id: figure, method: TripoSR, path: {data / 'meshes/leaning_figure_triposr.obj'},"
         f" image: {data / 'images/leaning_figure_triposr.png'}}}\n")
     result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])

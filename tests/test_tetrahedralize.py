@@ -127,7 +127,7 @@ def test_tet_mesh_is_passed_through_with_its_vertex_order(tmp_path):
     box = box_mesh(2, 1, 1, size=(2.0, 1.0, 1.0))
     moved = box.with_vertices(box.vertices * 0.01 + [5.0, 5.0, 5.0])
     mesh_io.write_veg(tmp_path / "in.veg", moved)
-    rec = tetrahedralize_file(tmp_path / "in.veg", tmp_path / "out.vtu", FAST)
+    rec = tetrahedralize_file(tmp_path / "in.veg", tmp_path / "out.vtu", FAST, size_m=1.0)
     out = mesh_io.read_tetmesh(tmp_path / "out.vtu")
     assert rec["mesher"]["remeshed"] is False
     np.testing.assert_array_equal(out.tets, box.tets)
@@ -216,7 +216,7 @@ def test_cli_success(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["spot.obj", "BeanFlower_open_white.obj", "octopus-low.mesh"])
 def test_real_meshes_fast_profile(shared_data, tmp_path, name):
-    rec = tetrahedralize_file(shared_data / "meshes" / name, tmp_path / "o.vtu", FAST)
+    rec = tetrahedralize_file(shared_data / "meshes" / name, tmp_path / "o.vtu", FAST, size_m=1.0)
     out = mesh_io.read_tetmesh(tmp_path / "o.vtu")
     assert_normalized(out)
     # .mesh: its own tets; the flower's largest piece is a closed petal 0.6 % of its size

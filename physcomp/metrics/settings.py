@@ -18,8 +18,9 @@ class EvaluateSettings:
 
     fracture_min_kpa: float = 0.0
     """First stress threshold of the fracture curve [kPa]."""
-    fracture_max_kpa: float = 20.0
-    """Last stress threshold of the fracture curve [kPa]."""
+    fracture_max_kpa: float = 2.0
+    """Last stress threshold of the fracture curve [kPa] (SPEC section 4: 2 kPa at the 5 cm
+    default size, where nearly every mean stress lies below 1.3 kPa; it was 20 kPa for 1 m)."""
     fracture_points: int = 101
     """Number of evenly spaced fracture thresholds."""
     image_size: int = 512
@@ -27,10 +28,12 @@ class EvaluateSettings:
     background_tol: float = 0.04
     """Target pictures without alpha: background = pixels connected to the border whose channels
     all lie within this of the border's median colour (values in [0, 1])."""
-    ground_tol_m: float = 1e-3
-    """A static shape whose lowest point lies more than this below the rest shape's lowest
-    point (the ground) hangs through the ground from its attachment (no contact is modelled):
-    its row fails instead of reporting metrics of an impossible shape [m]."""
+    ground_tol: float = 1e-3
+    """A static shape whose lowest point lies more than this fraction of the rest shape's size
+    (the longest side of its bounding box) below the rest shape's lowest point (the ground)
+    hangs through the ground from its attachment (no contact modelled, or too soft a
+    contact): its row fails instead of reporting metrics of an impossible shape [-].
+    50 um at the 5 cm default size, 1 mm at 1 m."""
     warm_start_ours: bool = True
     """Start the ``ours`` static solve from the target geometry (its intended equilibrium;
     fixed vertices at their rest positions) when it has the baseline's connectivity, instead
@@ -48,8 +51,8 @@ class EvaluateSettings:
             raise ValueError("fracture thresholds need >= 2 points and max > min")
         if self.image_size < 8:
             raise ValueError("image_size must be at least 8 pixels")
-        if self.ground_tol_m < 0:
-            raise ValueError("ground_tol_m must be >= 0")
+        if not self.ground_tol >= 0:
+            raise ValueError("ground_tol must be >= 0")
 
     def thresholds_kpa(self) -> np.ndarray:
         """The fracture threshold grid (fracture_points,) [kPa]."""
