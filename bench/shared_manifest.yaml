@@ -1,8 +1,9 @@
 # The shared test meshes (../shared/data/meshes) plus the reference code's e547 example, for the
-# pipeline's acceptance figures (docs/pipeline.md): sharded vs unsharded runs, --jobs speedup.
+# pipeline's acceptance figures (docs/pipeline.md) and the issue-13 acceptance (README, Table 1):
+# the 5 cm default size, E chosen per shape by the material rule; e547 at its own 2.5 cm and E.
 # Up axes from the files' conventions (see ../shared/data/meshes/README.md); methods are labels.
 defaults:
-  material: {E: 5.0e+5, nu: 0.45, rho: 1000}
+  material: {E: [5.0e+4, 5.0e+5], nu: 0.45, rho: 1000}   # the material rule (SPEC 2)
   size_m: 0.05
   profile: fast
   task: both
@@ -22,4 +23,4 @@ entries:
   - {id: wheat_spike, method: plant, path: ../../shared/data/meshes/WheatSpike.obj}
   - {id: e547, method: PhysComp-example,
      path: ../../shared/data/physcomp_examples/e547b70f8bb549e3ad5cea9a4eed800d/reconstruct_res.veg,
-     size_m: 0.025, task: match}
+     size_m: 0.025, task: match, material: {E: 5.0e+5}}   # the reference's own E

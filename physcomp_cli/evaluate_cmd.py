@@ -46,8 +46,9 @@ def evaluate(
     break_lock: BreakLockOption = False,
 ):
     """Evaluate the entries of MANIFEST into OUT: tetrahedralize where no tet mesh is cached,
-    simulate baseline and ours under gravity, write metrics.csv, metrics.h5, the Table-1
-    summaries, the fracture curves and one picture per shape.  Exit code 1 when any entry
+    choose each shape's E (the material stage), simulate baseline and ours under gravity,
+    write metrics.csv, metrics.h5, the Table-1 summaries, the fracture curves and one picture
+    per shape.  Exit code 1 when any entry
     failed (its rows say why)."""
     from physcomp.errors import InputError
 
@@ -59,7 +60,7 @@ def evaluate(
         raise InputError(source, "give the output folder with -o OUT")
     else:
         manifest = source
-    stages = ["tetrahedralize"] + (["optimize"] if optimize else []) + ["evaluate"]
+    stages = ["tetrahedralize", "material"] + (["optimize"] if optimize else []) + ["evaluate"]
     return run_with_progress(manifest, out, profile=profile, sets=sets, shard=shard,
                              selected=stages, jobs=jobs, force=force, break_lock=break_lock)
 

@@ -20,6 +20,7 @@ from physcomp.fem.linsolve import resolve_backend
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import OptimizeSettings
+from physcomp.inverse.material_rule import MaterialRuleSettings
 from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace, to_dict
@@ -41,7 +42,10 @@ class PipelineSettings:
     tetrahedralize: TetrahedralizeSettings = field(default_factory=TetrahedralizeSettings)
     """Mesh repair and fTetWild settings (physcomp.mesh.tetrahedralize)."""
     solver: SolverSettings = field(default_factory=SolverSettings)
-    """Newton static solver (physcomp.fem.static), used by optimize and evaluate."""
+    """Newton static solver (physcomp.fem.static), used by material, optimize and evaluate."""
+    material_rule: MaterialRuleSettings = field(default_factory=MaterialRuleSettings)
+    """How a shape's E is chosen among a manifest's candidates (the material stage,
+    physcomp.inverse.material_rule)."""
     optimize: OptimizeSettings = field(default_factory=OptimizeSettings)
     """Rest-shape optimization (physcomp.inverse)."""
     evaluate: EvaluateSettings = field(default_factory=EvaluateSettings)

@@ -27,7 +27,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.newton import solve_static
-from physcomp.fem.static import SolverSettings
+from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
 from physcomp.mesh.quality import cell_components
@@ -41,7 +41,7 @@ from physcomp.metrics.rigid import dynamic_standability
 from physcomp.metrics.view import View, search_view
 from pipelines.provenance import provenance
 from pipelines.store import one_line
-from pipelines.tables import METRIC_COLUMNS
+from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
 
 BASELINE = "baseline"
 OURS = "ours"
@@ -131,18 +131,22 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
                      target: Target, material: Material, scene: Scene,
                      solver: SolverSettings, settings: EvaluateSettings,
                      n_components: int | None,
-                     initial_guess: np.ndarray | None = None) -> VariantEvaluation:
+                     initial_guess: np.ndarray | None = None,
+                     solved: StaticResult | None = None) -> VariantEvaluation:
     """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
 
     target: from :func:`target_view` (images of settings.image_size); initial_guess: (N, 3) [m]
     starting point of the free vertices (default: the rest shape; fixed vertices always
-    stay at rest).  A non-converged solve, a shape hanging through the ground and a
+    stay at rest); solved: this very solve made already (from the rest shape, with the same
+    material, scene and solver: the material stage's baseline solve), used instead of
+    solving again.  A non-converged solve, a shape hanging through the ground and a
     non-finite metric give a failed row saying so; other errors propagate.
     """
     clock = _Laps()
     fixed, ground = build_constraints(rest, scene, material.E, f"{shape_id}/{variant}")
     x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
-    result = solve_static(rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
+    result = solved if solved is not None else solve_static(
+        rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
     clock.lap("solve")
 
     def failed(error: str, converged: bool) -> VariantEvaluation:
@@ -163,7 +167,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     row.update(metrics, status="ok", converged=True)
     extra.update(wall_s=clock.total(), iterations=result.iterations,
                  rel_residual=result.rel_residual, linear_solver=result.linear_solver,
-                 warm_started=x0 is not None,
+                 warm_started=x0 is not None, solve_reused=solved is not None,
                  max_displacement_m=float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
                  **clock.timings)
     return VariantEvaluation(row=row, extra=extra, arrays=arrays)
@@ -266,14 +270,17 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
                    recorded_settings: dict | None = None,
-                   inputs: dict | None = None, view: View | None = None) -> ShapeEvaluation:
+                   inputs: dict | None = None, view: View | None = None,
+                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
     baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
     n_components: connected components of the raw output (SPEC metric 1), shared by both
     rows.  ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into
     the shape's provenance besides the settings given here; ``view``: the camera's view
-    (default: searched for a picture, see :func:`target_view`).
+    (default: searched for a picture, see :func:`target_view`); ``baseline_solve``: the
+    baseline's static solve made already with this material, scene and solver (the material
+    stage's), reused.
     """
     made = recorded(material, scene, solver, settings, recorded_settings,
                     {**(inputs or {}), "image": image_path})
@@ -300,7 +307,8 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                                         material=material, scene=scene,
                                         solver=solver, settings=settings,
                                         n_components=count,
-                                        initial_guess=baseline.vertices if warm else None))
+                                        initial_guess=baseline.vertices if warm else None,
+                                        solved=baseline_solve if variant == BASELINE else None))
         except Exception as exc:
             out.append(failed_variant(shape_id, method, variant, material, one_line(exc),
                                       n_components=count, mesh=mesh,
@@ -310,6 +318,18 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
         v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
                                          if target.search_iou is not None else {}))
     return ShapeEvaluation(shape_id, method, out, target.image, made)
+
+
+def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
+                      mesher: str | None = None, optimize: dict | None = None) -> None:
+    """Fill the rows' columns that come from the other stages (in place): ``E_reason`` (the
+    material stage's reason for the E taken) and ``mesher`` (the tetrahedralize stage's) on
+    every row, and on the ``ours`` rows :data:`pipelines.tables.OPTIMIZE_COLUMNS` from the
+    optimize stage's summary ``optimize`` (None: it did not succeed; the cells stay empty)."""
+    for row in rows:
+        row.update(E_reason=E_reason, mesher=mesher)
+        if row["variant"] == OURS and optimize is not None:
+            row.update({c: optimize.get(c) for c in OPTIMIZE_COLUMNS})
 
 
 def raw_component_count(path: Path) -> int:
@@ -324,26 +344,33 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
                    n_components: int | None = None, scene: Scene = Scene(),
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
-                   recorded_settings: dict | None = None) -> ShapeEvaluation:
+                   recorded_settings: dict | None = None, material: Material | None = None,
+                   baseline_solve: StaticResult | None = None,
+                   unmeasured: str | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
     tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
     stage's count of the raw output's components, or None to count them from entry.path.
     ``scene`` is the entry's scene (the run's with the entry's overrides:
-    pipelines.run.entry_settings).
+    pipelines.run.entry_settings); ``material`` the one the material stage took (default:
+    the entry's), ``baseline_solve`` that stage's baseline solve (reused); ``unmeasured``:
+    why the shape cannot be measured (no candidate E holds it), which every row then says.
     """
-    material = entry.material
+    material = material or entry.material
     more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
     inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
+    error = unmeasured
     try:
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
-        baseline = read_tetmesh(tet_path)
-        ours = read_tetmesh(rest_path) if rest_path is not None else None
+        if error is None:
+            baseline = read_tetmesh(tet_path)
+            ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
+    if error is not None:
         return ShapeEvaluation(entry.id, entry.method, [
             failed_variant(entry.id, entry.method, v, material, error, n_components=n_components)
             for v in variants], None,
@@ -351,4 +378,4 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
     return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
                           image_path=entry.image, material=material, scene=scene, solver=solver,
                           settings=settings, recorded_settings=more, inputs=inputs,
-                          view=entry.view)
+                          view=entry.view, baseline_solve=baseline_solve)

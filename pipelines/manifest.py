@@ -3,7 +3,9 @@
 A manifest is a YAML file (paths relative to it)::
 
     defaults:                  # all optional
-      material: {E: 5.0e5, nu: 0.45, rho: 1000}   # or a preset name (configs/materials.yaml)
+      material: {E: [5.0e+4, 5.0e+5], nu: 0.45, rho: 1000}   # candidate E: the softest that
+                               # holds, per shape (the default); or one E (E: 5.0e+5), or a
+                               # preset name (configs/materials.yaml): E fixed
       size_m: 0.05             # longest side after normalization [m] (default 0.05)
       profile: paper           # fast | paper | accurate (configs/profiles.yaml)
       task: both               # match | stand | both
@@ -17,7 +19,7 @@ A manifest is a YAML file (paths relative to it)::
         image: images/bunny.png   # optional target picture
         up: y                  # optional up axis (default from defaults, else z)
         rotation: [0, 0, 90]   # optional Euler angles [deg] about x, y, z, applied after `up`
-        material: {E: 5.0e4}   # optional override of fields of the default material
+        material: {E: 5.0e+4}  # optional override of fields of the default material
         task: match            # optional override
         size_m: 0.025          # optional override
         scene: {fixed_vertices: fixed.txt}        # optional override (paths relative)
@@ -42,6 +44,7 @@ from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
 from physcomp.fem.scene import Scene
 from physcomp.inverse import OptimizeSettings
+from physcomp.inverse.material_rule import DEFAULT_CANDIDATES
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.metrics.render import CameraSettings
 from physcomp.metrics.view import View, load_view
@@ -79,7 +82,14 @@ class Entry:
     rotation: tuple[float, ...] | None = None
     """Euler angles [deg] about x, y, z applied after the up axis, or None."""
     material: Material = field(default_factory=Material)
-    """Material of the shape (defaults merged with the entry's override)."""
+    """Material of the shape (defaults merged with the entry's override): nu, rho, the preset
+    name, and E where the manifest fixes it (one E, or a preset); with ``E_candidates`` its
+    E is the stiffest candidate, and the E a shape takes is the material rule's (recorded in
+    the rows)."""
+    E_candidates: tuple[float, ...] = DEFAULT_CANDIDATES
+    """Candidate Young's moduli [Pa] of the material rule (SPEC section 2): the shape takes the
+    softest at which its baseline holds (physcomp.inverse.material_rule); empty where the
+    manifest fixes E."""
     task: str = field_default(OptimizeSettings, "task")
     """Optimization task: one of :data:`TASKS`."""
     size_m: float | None = None
@@ -175,9 +185,12 @@ def _defaults(raw: Mapping, path: Path, problems: _Problems) -> dict:
     where = "defaults"
     for key in sorted(set(raw) - set(_DEFAULT_KEYS)):
         problems.add(where, f"unknown key {key!r} (known: {', '.join(_DEFAULT_KEYS)})")
-    base = {k: field_default(Entry, k) for k in ("material", "task", "up", "size_m", "scene")}
+    base = {k: field_default(Entry, k) for k in ("material", "E_candidates", "task", "up",
+                                                 "size_m", "scene")}
     if "material" in raw:
-        base["material"] = problems.check(where, load_material, raw["material"]) or Material()
+        base["material"], base["E_candidates"] = problems.check(
+            where, load_material_spec, raw["material"], (Material(), DEFAULT_CANDIDATES)) \
+            or (Material(), DEFAULT_CANDIDATES)
     for key, check in _FIELD_CHECKS:
         if key in raw:
             base[key] = problems.check(where, check, raw[key], key)
@@ -207,9 +220,9 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
     image = raw.get("image")
     if image is not None and not isinstance(image, str):
         problems.add(where, "image: expected a path (string)")
-    material = base["material"]
+    material = (base["material"], base["E_candidates"])
     if "material" in raw:
-        material = problems.check(where, load_material, raw["material"], base["material"])
+        material = problems.check(where, load_material_spec, raw["material"], material)
     values = {k: base[k] for k in ("task", "up", "size_m")}
     for key, check in _FIELD_CHECKS:
         if key in raw:
@@ -223,8 +236,33 @@ def _entry(index: int, raw: Any, base: dict, path: Path, problems: _Problems) ->
         return None
     return Entry(id=raw["id"], method=raw["method"], path=(path.parent / raw["path"]).resolve(),
                  index=index, image=(path.parent / image).resolve() if image else None,
-                 up=values["up"], rotation=rotation, material=material, task=values["task"],
+                 up=values["up"], rotation=rotation, material=material[0],
+                 E_candidates=material[1], task=values["task"],
                  size_m=values["size_m"], scene=scene, view=view)
+
+
+def load_material_spec(value: Any, base: tuple[Material, tuple[float, ...]]
+                       ) -> tuple[Material, tuple[float, ...]]:
+    """(material, E candidates) of a manifest's ``material`` over ``base`` (the same pair of
+    the defaults): a mapping whose E is a list gives the rule's candidates (the material's E
+    the stiffest of them); a single E or a preset fixes E (no candidates); a mapping without
+    E changes only nu/rho and keeps the base's E or candidates.  ConfigError on bad values."""
+    material, candidates = base
+    if isinstance(value, Mapping) and isinstance(value.get("E"), (list, tuple)):
+        chosen = _candidates(value["E"])
+        return load_material({**value, "E": chosen[-1]}, material), chosen
+    fixed = isinstance(value, str) or (isinstance(value, Mapping)
+                                       and ("E" in value or "preset" in value))
+    return load_material(value, material), () if fixed else candidates
+
+
+def _candidates(values: list) -> tuple[float, ...]:
+    good = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)
+            and 0 < v < float("inf")]
+    if not values or len(good) != len(values):
+        raise ConfigError(f"material: E: expected a positive number [Pa] or a non-empty list of "
+                          f"them, got {list(values)!r}")
+    return tuple(sorted({float(v) for v in good}))
 
 
 def _task(value: Any, key: str) -> str:

@@ -81,6 +81,9 @@ def _failed_rows(entry: dict, error: str) -> MetricsData:
     material = Material(**entry["material"])
     rows = [failed_variant(entry["id"], entry["method"], v, material, error).row
             for v in VARIANTS]
+    if entry.get("E_candidates"):       # the E it would take is the material stage's: unknown
+        for row in rows:
+            row["E"] = None
     return MetricsData(frame=metrics_frame(rows))
 
 
@@ -152,8 +155,8 @@ def collect(folders: Sequence[str | Path], manifest=None) -> tuple[MetricsData, 
     found = _scan(folders)
     if manifest is not None:
         order = [e.id for e in manifest.entries]
-        missing = {e.id: {"id": e.id, "method": e.method, "material": {
-            k: getattr(e.material, k) for k in ("E", "nu", "rho", "name")}}
+        missing = {e.id: {"id": e.id, "method": e.method, "E_candidates": e.E_candidates,
+                          "material": {k: getattr(e.material, k) for k in ("E", "nu", "rho", "name")}}
             for e in manifest.entries if e.id not in found}
     else:
         order = sorted(found, key=lambda i: (found[i].entry.get("index", len(found)), i))

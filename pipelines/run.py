@@ -492,37 +492,71 @@ def _tetrahedralize(call: StageCall) -> dict:
     return {**record, "cost": {"n_tets": record["n_tets"], "mesher": name}}
 
 
+def _material(call: StageCall) -> dict:
+    """The E the entry takes (the rule's choice among its candidates, or its fixed E) and its
+    baseline static solve, which optimize and evaluate reuse (pipelines.material)."""
+    from pipelines.material import choose_file
+
+    entry, s = call.entry, entry_settings(call.entry, call.settings)
+    record = choose_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
+                         material=entry.material, candidates=entry.E_candidates, scene=s.scene,
+                         solver=s.solver, settings=s.material_rule)
+    return {**record, "cost": {"n_tets": call.upstream["tetrahedralize"].result["n_tets"],
+                               "newton_iterations": record["baseline_solve"]["iterations"]}}
+
+
+def _material_choice(call: StageCall):
+    """The material stage's choice for the entry (physcomp.inverse.material_rule.MaterialChoice)."""
+    from pipelines.material import load_choice
+
+    return load_choice(call.upstream_dir("material"))
+
+
 def _optimize(call: StageCall) -> dict:
-    """The rest shape for the entry's task; the target is the tetrahedralized baseline."""
+    """The rest shape for the entry's task at the E the material stage took (its baseline
+    solve reused); the target is the tetrahedralized baseline.  A shape for which no
+    candidate E holds is not optimized: the stage fails with the rule's reason."""
     from pipelines.optimize import optimize_file
 
     s = entry_settings(call.entry, call.settings)
+    choice = _material_choice(call)
+    if not choice.held:
+        raise PhyscompError(f"material: {choice.reason}")
     summary = optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
-                            material=call.entry.material, scene=s.scene, settings=s.optimize,
-                            solver=s.solver)
+                            material=choice.material, scene=s.scene, settings=s.optimize,
+                            solver=s.solver, material_choice=choice)
     iterations = summary.get("fp_iterations", 0) + summary.get("refine_iterations", 0)
     return {**summary, "cost": {"n_tets": summary["n_tets"], "iterations": iterations,
                                 "newton_iterations": summary.get("newton_iterations")}}
 
 
 def _evaluate(call: StageCall) -> dict:
-    """Baseline and (where optimize succeeded) ours; writes the one-shape metrics.h5."""
-    from pipelines.evaluate import OURS, evaluate_entry, failed_variant
+    """Baseline and (where optimize succeeded) ours at the E the material stage took (its
+    baseline solve reused); writes the one-shape metrics.h5.  The rows carry the material's
+    reason, the optimize stage's status, lever and change (ours) and the mesher."""
+    from pipelines.evaluate import OURS, add_stage_columns, evaluate_entry, failed_variant
     from pipelines.tables import from_evaluations, write_metrics_h5
 
     entry, s = call.entry, entry_settings(call.entry, call.settings)
-    n_components = call.upstream["tetrahedralize"].result["n_components"]
+    meshed = call.upstream["tetrahedralize"].result
+    n_components = meshed["n_components"]
+    choice = _material_choice(call)
     optimized = call.upstream.get("optimize")
     rest = call.upstream_dir("optimize") / "rest.vtu" if optimized and optimized.ok else None
     shape = evaluate_entry(entry, call.upstream_dir("tetrahedralize") / "mesh.vtu",
                            rest_path=rest, n_components=n_components, scene=s.scene,
-                           solver=s.solver, settings=s.evaluate,
+                           solver=s.solver, settings=s.evaluate, material=choice.material,
+                           baseline_solve=choice.baseline,
+                           # no candidate E holds the shape: nothing to measure, rows say why
+                           unmeasured=None if choice.held else f"material: {choice.reason}",
                            recorded_settings={"profile": s.profile,
-                                              "size_m": entry_size(entry, s),
-                                              "pipeline": s})
+                                              "size_m": entry_size(entry, s), "pipeline": s})
     if optimized is not None and not optimized.ok:
-        shape.variants.append(failed_variant(entry.id, entry.method, OURS, entry.material,
+        shape.variants.append(failed_variant(entry.id, entry.method, OURS, choice.material,
                                              optimized.error, n_components=n_components))
+    add_stage_columns([v.row for v in shape.variants], E_reason=choice.reason,
+                  mesher=meshed.get("mesher_name"),
+                  optimize=optimized.result if optimized is not None and optimized.ok else None)
     write_metrics_h5(call.outdir / "metrics.h5", from_evaluations([shape]))
     newton = [v.extra["iterations"] for v in shape.variants if "iterations" in v.extra]
     return {"rows": [v.row for v in shape.variants],
@@ -551,9 +585,11 @@ STAGES: tuple[Stage, ...] = (
     Stage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
           entry_fields=("path", "up", "rotation", "size_m"),
           key_ignores=("tetrahedralize.num_threads", "tetrahedralize.time_limit_s")),
+    Stage("material", _material, sections=("solver", "scene", "material_rule"),
+          entry_fields=("material", "E_candidates", "scene"), needs=("tetrahedralize",)),
     Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
-          entry_fields=("material", "task", "scene"), needs=("tetrahedralize",)),
+          entry_fields=("task", "scene"), needs=("tetrahedralize", "material")),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
-          entry_fields=("id", "method", "path", "image", "material", "scene", "view"),
-          needs=("tetrahedralize",), uses=("optimize",), check=_check_evaluate),
+          entry_fields=("id", "method", "path", "image", "scene", "view"),
+          needs=("tetrahedralize", "material"), uses=("optimize",), check=_check_evaluate),
 )

@@ -46,7 +46,11 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
                   "view_source",
                   "fracture_auc",
-                  "n_vertices", "n_tets", "E", "nu", "rho", "converged")
+                  "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
+                  "optimize_status", "lever", "change_rms_m")
+
+#: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.
+OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",

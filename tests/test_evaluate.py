@@ -306,7 +306,8 @@ def test_cli_evaluate_writes_every_file_and_reports_failures(tmp_path):
     (out / "metrics.csv").unlink()
     again = CliRunner().invoke(app, ["evaluate", str(out)])
     assert again.exit_code == 1 and (out / "metrics.csv").is_file()
-    assert "entry col: tetrahedralize cached; optimize not run; evaluate cached" in \
+    assert "entry col: tetrahedralize cached; material cached; optimize not run; " \
+        "evaluate cached" in \
         (out / "run.log").read_text()
 
 

@@ -63,7 +63,39 @@ def test_minimal_manifest_takes_the_spec_defaults(tmp_path):
     m = load_manifest(write(tmp_path, "entries:\n  - {id: a, method: M, path: a.obj}\n"))
     (e,) = m.entries
     assert (e.up, e.task, e.size_m, e.material, e.scene) == ("z", "both", None, Material(), {})
+    assert e.E_candidates == (5e4, 5e5)     # SPEC section 2: E chosen per shape by the rule
     assert m.profile is None and m.settings_overrides == {}
+
+
+def test_material_candidates_a_single_E_or_a_preset(tmp_path):
+    """A list of E gives the rule's candidates; one E or a preset fixes E; an override
+    without E keeps the candidates or the fixed E it inherits."""
+    m = load_manifest(write(tmp_path, """
+defaults:
+  material: {E: [5.0e+5, 1.0e+4, 5.0e+5], nu: 0.4}
+entries:
+  - {id: a, method: M, path: a.obj}
+  - {id: b, method: M, path: b.obj, material: {rho: 900}}
+  - {id: c, method: M, path: c.obj, material: {E: 2.0e+5}}
+  - {id: d, method: M, path: d.obj, material: rubber}
+  - {id: e, method: M, path: e.obj, material: {E: [3.0e+4]}}
+"""))
+    a, b, c, d, e = m.entries
+    assert a.E_candidates == (1e4, 5e5) and (a.material.nu, a.material.E) == (0.4, 5e5)
+    assert b.E_candidates == (1e4, 5e5) and (b.material.nu, b.material.rho) == (0.4, 900)
+    assert c.E_candidates == () and (c.material.E, c.material.nu) == (2e5, 0.4)
+    assert d.E_candidates == () and d.material.name == "rubber"
+    assert e.E_candidates == (3e4,)
+    fixed = load_manifest(write(tmp_path, "defaults:\n  material: {E: 5.0e+5}\nentries:\n"
+                                "  - {id: a, method: M, path: a.obj, material: {nu: 0.3}}\n"))
+    assert fixed.entries[0].E_candidates == () and fixed.entries[0].material.E == 5e5
+
+
+@pytest.mark.parametrize("bad", ["[]", "[5.0e+4, -1]", "[true]", "[a]"])
+def test_bad_material_candidates_are_one_problem(tmp_path, bad):
+    with pytest.raises(ConfigError, match=r"entry #0 \(a\): material: E: expected a positive"):
+        load_manifest(write(tmp_path, f"entries:\n  - {{id: a, method: M, path: a.obj, "
+                                      f"material: {{E: {bad}}}}}\n"))
 
 
 def test_a_missing_mesh_is_not_a_manifest_error(tmp_path):

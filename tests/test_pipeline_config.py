@@ -130,20 +130,24 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     monkeypatch.setattr(pipelines.optimize, "optimize_file", capture)
     monkeypatch.setattr(pipelines.simulate, "simulate_file", capture)
     write_vtu(tmp_path / "box.vtu", box_mesh())
-    (tmp_path / "m.yaml").write_text("defaults: {profile: fast}\nentries:\n"
+    # The entry fixes E at the command's default (no material rule: the command takes one E).
+    (tmp_path / "m.yaml").write_text("defaults: {profile: fast, material: {E: 5.0e+5}}\n"
+                                     "entries:\n"
                                      f"  - {{id: box, method: M, path: box.vtu{entry}}}\n")
     runner = CliRunner()
     box, solver_set = str(tmp_path / "box.vtu"), ["--set", "solver.tol=1e-7"]
     cli = runner.invoke(app, ["optimize", box, "-o", str(tmp_path / "o"), "--profile", "fast",
                               *scene_flags, *other_flags, *solver_set])
     run = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-o", str(tmp_path / "r"),
-                              "--stages", "tetrahedralize,optimize", *solver_set,
+                              "--stages", "tetrahedralize,material,optimize", *solver_set,
                               *[a for s in sets for a in ("--set", s)]])
     sim = runner.invoke(app, ["simulate", box, "-o", str(tmp_path / "s.vtu"), "--profile",
                               "fast", *scene_flags, *solver_set])
     for result in (cli, run, sim):
         assert result.exit_code == 1 and "captured" in result.stderr, result.output
     from_cli, from_run, simulated = calls
+    choice = from_run.pop("material_choice")      # the material stage's, its baseline solved
+    assert choice.material == from_run["material"] and choice.baseline.converged
     assert from_cli == from_run | {"target_path": None, "progress": from_cli["progress"]}
     assert from_cli["scene"].contact == (not scene_flags)    # the profile's contact: true
     assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]

@@ -203,7 +203,7 @@ def test_a_bad_target_image_fails_the_entry_before_any_stage_works(tmp_path):
     summary = run_manifest(load_manifest(tmp_path / "m.yaml"), tmp_path / "out",
                            load_settings("fast"))
     assert {o.entry_id: tuple(o.stages.values()) for o in summary.outcomes} == \
-        {e: (BLOCKED, BLOCKED, FAILED_NOW) for e in ("gone", "folder")}
+        {e: (BLOCKED, BLOCKED, BLOCKED, FAILED_NOW) for e in ("gone", "folder")}
     store = Store(tmp_path / "out")
     assert store.load("gone", "optimize") is None and store.load("gone", "tetrahedralize") is None
     assert store.load("gone", "evaluate").error == \

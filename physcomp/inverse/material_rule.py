@@ -32,6 +32,19 @@ its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags
 between 10 and 40 %."""
 
 
+@dataclass(frozen=True)
+class MaterialRuleSettings:
+    """How the rule judges a candidate (the candidates themselves come with the material)."""
+
+    max_sag: float = MAX_SAG
+    """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
+    at which a candidate E still holds (:data:`MAX_SAG`)."""
+
+    def __post_init__(self):
+        if not 0 < self.max_sag < float("inf"):
+            raise ValueError(f"max_sag must be a positive number, got {self.max_sag}")
+
+
 @dataclass(frozen=True, eq=False)
 class MaterialChoice:
     """The material the rule took and why."""
@@ -49,6 +62,9 @@ class MaterialChoice:
     """The baseline static solve at ``material`` (x (N, 3) [m])."""
     sag_rms_m: float = float("nan")
     """RMS displacement of that solve [m] (inf where it did not converge)."""
+    sags: tuple = ()
+    """(E [Pa], RMS sag [m], inf where the solve did not converge) of every candidate
+    tried, softest first."""
 
 
 def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, nu: float = 0.45,
@@ -60,17 +76,17 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
     if not len(candidates):
         raise ValueError("material rule: no candidate E given")
     size = float(np.ptp(mesh.vertices, axis=0).max())
-    rejected, last = [], None
+    rejected, sags, last = [], [], None
     for E in sorted(float(e) for e in candidates):
         material = Material(E=E, nu=nu, rho=rho)
-        fixed, ground = build_constraints(mesh, scene, E, "material rule")
-        res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
-        sag = _rms_move(res, mesh) if res.converged else float("inf")
+        res = baseline_solve(mesh, material, scene, solver)
+        sag = rms_sag(res, mesh)
+        sags.append((E, sag))
         if res.converged and sag < max_sag * size:
             why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
                    f"({100 * sag / size:.2g} % of the size)"
                    + "".join(f"; {e:.0e} rejected: {r}" for e, r in rejected))
-            return MaterialChoice(material, True, why, tuple(rejected), res, sag)
+            return MaterialChoice(material, True, why, tuple(rejected), res, sag, tuple(sags))
         why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
                f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "
                f"(limit {100 * max_sag:g} %)")
@@ -78,10 +94,24 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
         last = (material, res, sag)
     material, res, sag = last
     return MaterialChoice(material, False, f"no candidate of {_list(candidates)} holds; the "
-                          f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag)
+                          f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag,
+                          tuple(sags))
 
 
-def _rms_move(res: StaticResult, mesh: TetMesh) -> float:
+def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
+                   solver: SolverSettings = SolverSettings()) -> StaticResult:
+    """The baseline static solve: ``mesh`` (its vertices the rest shape [m]) under gravity and
+    the constraints ``scene`` builds on it, from the rest shape, as the evaluate stage
+    solves its baseline."""
+    fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
+    return solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
+
+
+def rms_sag(res: StaticResult, mesh: TetMesh) -> float:
+    """RMS displacement [m] of the static solve ``res`` from ``mesh``'s vertices; inf where
+    the solve did not converge."""
+    if not res.converged:
+        return float("inf")
     return float(np.sqrt(np.mean(np.sum((res.x - mesh.vertices) ** 2, axis=1))))
 
 
