@@ -64,15 +64,23 @@ PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
                "stand_agreement_pct": lambda ok: (ok["standable"].astype(bool)
                                                   == ok["standable_dynamic"].astype(bool))}
 
-#: Table-1 columns of summary.md / summary.tex: (header, metric, number format).
-TABLE_COLUMNS = (("#CC ↓", "n_components", "{:.2f}"),
-                 ("Mean stress (kPa) ↓", "mean_von_mises_kpa", "{:.3f}"),
-                 ("Standable (%) ↑", "standable_pct", "{:.1f}"),
-                 ("Standable, rigid-body (%) ↑", "standable_dynamic_pct", "{:.1f}"),
-                 ("Verdicts agree (%)", "stand_agreement_pct", "{:.1f}"),
-                 ("Img. loss ↓", "image_l1", "{:.4f}"),
-                 ("Mask IoU ↑", "mask_iou", "{:.3f}"),
-                 ("Fracture AUC (kPa) ↓", "fracture_auc", "{:.3f}"))
+#: The optimize stage's statuses (physcomp.inverse: docs/physics.md, "Status and figures"),
+#: counted per method in summary.csv (``n_<status>`` on the ours rows).
+OPTIMIZE_STATUSES = ("converged", "thin", "stalled", "budget", "dropped", "cannot_stand")
+
+#: Table-1 columns of summary.md / summary.tex, the paper's layout kept compact (mask IoU,
+#: fracture AUC, margins and the status counts are in summary.csv):
+#: (Markdown header, LaTeX header, summary.csv column(s), number format).
+TABLE_COLUMNS = (
+    ("#CC ↓", r"\#CC $\downarrow$", ("n_components",), "{:.2f}"),
+    ("Mean stress (kPa) ↓", r"Mean stress (kPa) $\downarrow$", ("mean_von_mises_kpa",), "{:.3f}"),
+    ("Standable (%) ↑ polygon / rigid", r"Standable (\%) $\uparrow$ polygon / rigid",
+     ("standable_pct", "standable_dynamic_pct"), "{:.1f}"),
+    ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
+    ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
+    ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
+    ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),
+)
 
 VARIANT_ORDER = ("baseline", "ours")
 H5_FORMAT = "physcomp-metrics"
@@ -240,14 +248,37 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 row[f"{metric}_std"] = float(values.std()) if len(values) else None
             for name, counted in PERCENTAGES.items():
                 row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
+            row.update(_taken(group, variant))
             out.append(row)
     columns = (["method", "variant", "n_ok", "n_failed"]
-               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES))
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
+               + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
 
 
-def _cell(row: dict, metric: str, fmt: str, pm: str) -> str:
-    if metric in PERCENTAGES:
+def _counts(values) -> str:
+    """'a (2), b (1)' of the non-empty values, in order of first appearance."""
+    values = [v for v in values if v is not None and v != ""]
+    return ", ".join(f"{v} ({values.count(v)})" for v in dict.fromkeys(values))
+
+
+def _taken(group: pd.DataFrame, variant: str) -> dict:
+    """The E the group's shapes took (every row that records one, failed ones too) and, for
+    ours, the count of each optimize status (every row whose optimize stage succeeded)."""
+    out = {"E_taken": _counts([f"{float(e):.0e}" for e in group["E"] if e is not None])}
+    statuses = list(group["optimize_status"])
+    out["optimize_status_counts"] = _counts(statuses) if variant == "ours" else ""
+    for status in OPTIMIZE_STATUSES:
+        out[f"n_{status}"] = statuses.count(status) if variant == "ours" else None
+    return out
+
+
+def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
+    """One table cell: a mean ± std, a percentage, or several joined by ' / '."""
+    if len(columns) > 1:
+        return " / ".join(_cell(row, (c,), fmt, pm) or "-" for c in columns)
+    (metric,) = columns
+    if metric in row:           # a percentage or a text column
         value = row[metric]
         return "" if value is None else fmt.format(value)
     mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
@@ -256,12 +287,12 @@ def _cell(row: dict, metric: str, fmt: str, pm: str) -> str:
 
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
-    header = ["Method", "Variant", *(h for h, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
+    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     previous = None
     for row in summary.to_dict("records"):
         cells = [row["method"] if row["method"] != previous else "", row["variant"],
-                 *(_cell(row, m, fmt, " ± ") for _, m, fmt in TABLE_COLUMNS),
+                 *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
                  f"{row['n_ok']}/{row['n_failed']}"]
         previous = row["method"]
         lines.append("| " + " | ".join(cells) + " |")
@@ -278,9 +309,7 @@ def _tex_escape(text: str) -> str:
 
 def summary_latex(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a LaTeX (booktabs) tabular."""
-    heads = [r"\#CC $\downarrow$", r"Mean stress (kPa) $\downarrow$", r"Standable (\%) $\uparrow$",
-             r"Standable, rigid-body (\%) $\uparrow$", r"Verdicts agree (\%)",
-             r"Img. loss $\downarrow$", r"Mask IoU $\uparrow$", r"Fracture AUC (kPa) $\downarrow$"]
+    heads = [tex for _, tex, _, _ in TABLE_COLUMNS]
     lines = [r"\begin{tabular}{ll" + "c" * len(heads) + "}", r"\toprule",
              " & ".join(["Method", "Variant", *heads]) + r" \\", r"\midrule"]
     previous = None
@@ -289,7 +318,8 @@ def summary_latex(summary: pd.DataFrame) -> str:
             lines.append(r"\midrule")
         cells = [_tex_escape(row["method"]) if row["method"] != previous else "",
                  _tex_escape(row["variant"]),
-                 *(_cell(row, m, fmt, r" $\pm$ ") for _, m, fmt in TABLE_COLUMNS)]
+                 *(_tex_escape(_cell(row, c, fmt, " ± ")).replace(" ± ", r" $\pm$ ")
+                   for _, _, c, fmt in TABLE_COLUMNS)]
         previous = row["method"]
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}"]

@@ -175,7 +175,31 @@ def test_summary_reports_both_standable_percentages_and_their_agreement():
     assert summary["stand_agreement_pct"] == 75.0
     assert summary["mask_iou_mean"] == pytest.approx(0.65)
     md = summary_markdown(summarize(metrics_frame(rows)))
-    assert "Standable, rigid-body (%)" in md and "Verdicts agree (%)" in md and "| 75.0 |" in md
+    assert "Standable (%) ↑ polygon / rigid" in md and "Agree (%)" in md
+    assert "| 50.0 / 25.0 | 75.0 |" in md
+
+
+def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
+    from pipelines.tables import metrics_frame, summarize, summary_latex, summary_markdown
+
+    taken = [("a", 5e4, "converged"), ("b", 5e5, "converged"), ("c", 5e4, "cannot_stand"),
+             ("d", 5e4, None)]
+    rows = []
+    for sid, E, status in taken:
+        rows.append({"shape_id": sid, "method": "M", "variant": "baseline", "status": "ok",
+                     "standable": True, "standable_dynamic": True, "E": E})
+        rows.append({"shape_id": sid, "method": "M", "variant": "ours", "E": E,
+                     "status": "ok" if status else "failed", "standable": True,
+                     "standable_dynamic": True, "optimize_status": status})
+    summary = summarize(metrics_frame(rows))
+    base, ours = summary.to_dict("records")
+    assert base["E_taken"] == ours["E_taken"] == "5e+04 (3), 5e+05 (1)"
+    assert ours["optimize_status_counts"] == "converged (2), cannot_stand (1)"
+    assert (ours["n_converged"], ours["n_cannot_stand"], ours["n_thin"]) == (2, 1, 0)
+    assert base["optimize_status_counts"] == "" and base["n_converged"] is None
+    md = summary_markdown(summary)
+    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/1 |" in md
+    assert r"converged (2), cannot\_stand (1)" in summary_latex(summary)
 
 
 @pytest.fixture(scope="module")
