@@ -36,8 +36,9 @@ TABLES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "fracture_c
           "fracture_curves.png")
 #: Entries of data_manifest.yaml run by the test (two methods, one shape that topples).
 ENTRIES = ("mushroom_wonder3d", "leaning_figure_triposr")
-#: metrics.csv columns that do not depend on the tet mesh.
-MESH_FREE = ["shape_id", "method", "variant", "E", "nu", "rho", "n_components"]
+#: metrics.csv columns that do not depend on the tet mesh (E does: the material rule takes it
+#: from the baseline solve on the mesh).
+MESH_FREE = ["shape_id", "method", "variant", "nu", "rho", "n_components"]
 
 
 def _reduced_manifest(folder: Path) -> Path:

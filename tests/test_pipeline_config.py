@@ -64,29 +64,33 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
 
 @pytest.mark.slow
 def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
-    """All three real stages through `physcomp run`: the figure topples, ours leans less."""
+    """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
+    material rule; the embedded manifest's): the figure stands as designed but bends forward
+    under its own weight until it topples; its optimized rest shape stands and matches."""
     import pandas as pd
+    import yaml
     from typer.testing import CliRunner
 
     from physcomp_cli.app import app
 
+    data = yaml.safe_load((REPO / "data_manifest.yaml").read_text())
+    (entry,) = [e for e in data["entries"] if e["id"] == "leaning_figure_triposr"]
+    entry.update({k: str(REPO / entry[k]) for k in ("path", "image")})
     manifest = tmp_path / "m.yaml"
-    data = REPO / "pipelines" / "data"
-    manifest.write_text(
-        "defaults: {profile: fast, size_m: 1.0, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\n"
-        "entries:\n"
-        f"  - {{id: figure, method: TripoSR, path: {data / 'meshes/leaning_figure_triposr.obj'},"
-        f" image: {data / 'images/leaning_figure_triposr.png'}}}\n")
+    manifest.write_text(yaml.safe_dump({"defaults": data["defaults"], "entries": [entry]}))
     result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
-    assert set(table["status"]) == {"ok"}
-    assert not table.loc["baseline", "standable"]
-    assert table.loc["ours", "stand_margin_m"] > table.loc["baseline", "stand_margin_m"]
-    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e4}
+    assert "softest of 5e+04, 5e+05 that holds" in table.loc["baseline", "E_reason"]
+    assert not table.loc["baseline", "standable"] and not table.loc["baseline", "standable_dynamic"]
+    assert table.loc["ours", "standable"] and table.loc["ours", "standable_dynamic"]
+    assert table.loc["ours", "optimize_status"] == "converged"
+    assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
+    assert table.loc["ours", "image_l1"] < 0.5 * table.loc["baseline", "image_l1"]
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert again.exit_code == 0, again.output
-    for stage in ("tetrahedralize", "optimize", "evaluate"):
+    for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
         assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed
 
 
