@@ -29,7 +29,7 @@ def test_profiles_resolve_sections_and_record_their_name():
     assert s.tetrahedralize.epsilon == 0.004
     assert s.tetrahedralize.edge_length_fac == load_profile("fine").edge_length_fac
     assert load_settings("paper", {"resolution": "fast"}).tetrahedralize == load_profile("fast")
-    assert PipelineSettings().size_m == 1.0
+    assert PipelineSettings().size_m == 0.05
 
 
 @pytest.mark.parametrize("profile, overrides, match", [
@@ -64,28 +64,33 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
 
 @pytest.mark.slow
 def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
-    """All three real stages through `physcomp run`: the figure topples, ours leans less."""
+    """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
+    material rule; the embedded manifest's): the figure stands as designed but bends forward
+    under its own weight until it topples; its optimized rest shape stands and matches."""
     import pandas as pd
+    import yaml
     from typer.testing import CliRunner
 
     from physcomp_cli.app import app
 
+    data = yaml.safe_load((REPO / "data_manifest.yaml").read_text())
+    (entry,) = [e for e in data["entries"] if e["id"] == "leaning_figure_triposr"]
+    entry.update({k: str(REPO / entry[k]) for k in ("path", "image")})
     manifest = tmp_path / "m.yaml"
-    data = REPO / "pipelines" / "data"
-    manifest.write_text(
-        "defaults: {profile: fast, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\nentries:\n"
-        f"  - {{id: figure, method: TripoSR, path: {data / 'meshes/leaning_figure_triposr.obj'},"
-        f" image: {data / 'images/leaning_figure_triposr.png'}}}\n")
+    manifest.write_text(yaml.safe_dump({"defaults": data["defaults"], "entries": [entry]}))
     result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
-    assert set(table["status"]) == {"ok"}
-    assert not table.loc["baseline", "standable"]
-    assert table.loc["ours", "stand_margin_m"] > table.loc["baseline", "stand_margin_m"]
-    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e4}
+    assert "softest of 5e+04, 5e+05 that holds" in table.loc["baseline", "E_reason"]
+    assert not table.loc["baseline", "standable"] and not table.loc["baseline", "standable_dynamic"]
+    assert table.loc["ours", "standable"] and table.loc["ours", "standable_dynamic"]
+    assert table.loc["ours", "optimize_status"] == "converged"
+    assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
+    assert table.loc["ours", "image_l1"] < 0.5 * table.loc["baseline", "image_l1"]
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert again.exit_code == 0, again.output
-    for stage in ("tetrahedralize", "optimize", "evaluate"):
+    for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
         assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed
 
 
@@ -129,20 +134,24 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     monkeypatch.setattr(pipelines.optimize, "optimize_file", capture)
     monkeypatch.setattr(pipelines.simulate, "simulate_file", capture)
     write_vtu(tmp_path / "box.vtu", box_mesh())
-    (tmp_path / "m.yaml").write_text("defaults: {profile: fast}\nentries:\n"
+    # The entry fixes E at the command's default (no material rule: the command takes one E).
+    (tmp_path / "m.yaml").write_text("defaults: {profile: fast, material: {E: 5.0e+5}}\n"
+                                     "entries:\n"
                                      f"  - {{id: box, method: M, path: box.vtu{entry}}}\n")
     runner = CliRunner()
     box, solver_set = str(tmp_path / "box.vtu"), ["--set", "solver.tol=1e-7"]
     cli = runner.invoke(app, ["optimize", box, "-o", str(tmp_path / "o"), "--profile", "fast",
                               *scene_flags, *other_flags, *solver_set])
     run = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-o", str(tmp_path / "r"),
-                              "--stages", "tetrahedralize,optimize", *solver_set,
+                              "--stages", "tetrahedralize,material,optimize", *solver_set,
                               *[a for s in sets for a in ("--set", s)]])
     sim = runner.invoke(app, ["simulate", box, "-o", str(tmp_path / "s.vtu"), "--profile",
                               "fast", *scene_flags, *solver_set])
     for result in (cli, run, sim):
         assert result.exit_code == 1 and "captured" in result.stderr, result.output
     from_cli, from_run, simulated = calls
+    choice = from_run.pop("material_choice")      # the material stage's, its baseline solved
+    assert choice.material == from_run["material"] and choice.baseline.converged
     assert from_cli == from_run | {"target_path": None, "progress": from_cli["progress"]}
     assert from_cli["scene"].contact == (not scene_flags)    # the profile's contact: true
     assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]
