@@ -103,8 +103,8 @@ def test_center_of_mass_is_mass_weighted():
 def test_fracture_curve_shape_and_analytic_area():
     """Stresses uniform on [0, S]: curve(tau) = 1 - tau / S below S, so the area is S / 2."""
     thresholds = EvaluateSettings().thresholds_kpa()
-    assert thresholds[0] == 0.0 and thresholds[-1] == 20.0 and len(thresholds) == 101
-    s_kpa = 10.0
+    assert thresholds[0] == 0.0 and thresholds[-1] == 2.0 and len(thresholds) == 101
+    s_kpa = 1.0
     n = 200_000
     vm_pa = (np.arange(n) + 0.5) / n * s_kpa * 1e3
     curve = fracture_curve(np.random.default_rng(0).permutation(vm_pa), thresholds)

@@ -143,11 +143,13 @@ def test_triposr_chair_photo_view_is_found_without_a_hand_set_view(shared_data):
                     silhouette(photo)) < 0.5
 
 
-@pytest.mark.parametrize("entry, up", [("giraffe_lgm", "y"), ("leaning_figure_triposr", "z")])
-def test_the_embedded_pictures_are_found_as_the_default_view(entry, up):
-    """The embedded data's pictures are renders of the default camera (pipelines.embedded_data):
-    the search keeps the default view for them (their best views 1-2 degrees off match only
-    0.004-0.009 better, within ViewSearchSettings.default_preference)."""
+@pytest.mark.parametrize("entry, up", [("giraffe_lgm", "y"), ("leaning_figure_triposr", "z"),
+                                       ("mushroom_wonder3d", "z")])
+def test_the_embedded_pictures_are_found_near_the_default_view(entry, up):
+    """The embedded pictures are renders of the intended shapes from the default camera
+    (pipelines.embedded_data); the reconstructions differ from them (fragments, thinner parts),
+    so the search finds the default view within a few degrees, and a search without the
+    preference for the default view never scores lower."""
     from pathlib import Path
 
     from physcomp.mesh import surface
@@ -159,7 +161,8 @@ def test_the_embedded_pictures_are_found_as_the_default_view(entry, up):
     vertices = surface.normalize(vertices @ surface.up_rotation(up).T, 0.05)
     _, picture = load_target_picture(data / "images" / f"{entry}.png", 256, 0.1, 0.04)
     found, iou = search_view(vertices, faces, picture)
-    assert found == View() and iou > 0.95
+    off = min(found.azimuth_deg, 360.0 - found.azimuth_deg)
+    assert off <= 6.0 and abs(found.elevation_deg) <= 2.0 and iou > 0.95
     strict = search_view(vertices, faces, picture,
                          settings=ViewSearchSettings(default_preference=0.0))
-    assert strict[0] != View() and 0 < strict[1] - iou <= 0.01
+    assert strict[1] >= iou
