@@ -34,7 +34,7 @@ from physcomp.mesh.quality import cell_components
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
-                              standability, tet_masses, von_mises_stats)
+                              stand_verdict, standability, tet_masses, von_mises_stats)
 from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
 from physcomp.metrics.render import Camera, render
 from physcomp.metrics.rigid import dynamic_standability
@@ -160,7 +160,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     if problem:
         return failed(problem, True)
     metrics, extra, arrays = _metrics(rest, result.x, material, scene, settings, target, clock)
-    bad = [k for k, v in metrics.items() if not np.isfinite(float(v))]
+    bad = [k for k, v in metrics.items() if not isinstance(v, str) and not np.isfinite(float(v))]
     if bad:
         return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
     row = _base_row(shape_id, method, variant, material, n_components, rest)
@@ -213,6 +213,8 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
     clock.lap("stress")
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
     stand = standability(x, rest.tets, masses, scene.contact_tol)
+    verdict = stand_verdict(stand["stand_margin_m"],
+                            settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max()))
     clock.lap("standability")
     dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
     clock.lap("dynamic")
@@ -225,7 +227,8 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
     auc = fracture_auc(curve, thresholds)
     clock.lap("fracture")
     metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
-               "stand_margin_m": stand["stand_margin_m"], "image_l1": l1, "fracture_auc": auc,
+               "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
+               "image_l1": l1, "fracture_auc": auc,
                "standable_dynamic": dynamic["standable_dynamic"],
                "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
     extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],

@@ -40,7 +40,7 @@ from physcomp.mesh.io import atomic_output, write_text
 #: or the time (wall times are in timings.csv, pipelines.timings), so two identical runs give
 #: identical tables.
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
-                  "mean_von_mises_kpa", "standable", "stand_margin_m",
+                  "mean_von_mises_kpa", "standable", "stand_margin_m", "stand_verdict",
                   "standable_dynamic", "dynamic_tilt_deg",
                   "image_l1",
                   "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
@@ -57,9 +57,12 @@ SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "imag
                    "mask_iou",
                    "fracture_auc")
 
-#: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, and the
-#: rows where the support-polygon and rigid-body verdicts agree).
+#: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, the
+#: rows where the support-polygon and rigid-body verdicts agree, and the rows that stand
+#: beyond the margin's tolerance or lie within it: ``stand_verdict``).
 PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
+               "stands_pct": lambda ok: ok["stand_verdict"] == "stands",
+               "marginal_pct": lambda ok: ok["stand_verdict"] == "marginal",
                "standable_dynamic_pct": lambda ok: ok["standable_dynamic"].astype(bool),
                "stand_agreement_pct": lambda ok: (ok["standable"].astype(bool)
                                                   == ok["standable_dynamic"].astype(bool))}
@@ -77,6 +80,8 @@ TABLE_COLUMNS = (
     ("Standable (%) ↑ polygon / rigid", r"Standable (\%) $\uparrow$ polygon / rigid",
      ("standable_pct", "standable_dynamic_pct"), "{:.1f}"),
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
+    ("Beyond tol. (%) stands / marginal", r"Beyond tol.\ (\%) stands / marginal",
+     ("stands_pct", "marginal_pct"), "{:.1f}"),
     ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
     ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
     ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),

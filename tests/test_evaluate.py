@@ -179,6 +179,18 @@ def test_summary_reports_both_standable_percentages_and_their_agreement():
     assert "| 50.0 / 25.0 | 75.0 |" in md
 
 
+def test_summary_reports_the_shares_beyond_and_within_the_margin_tolerance():
+    from pipelines.tables import metrics_frame, summarize, summary_markdown
+
+    verdicts = ["stands", "stands", "marginal", "topples"]
+    rows = [{"shape_id": f"s{i}", "method": "M", "variant": "baseline", "status": "ok",
+             "standable": v == "stands", "standable_dynamic": True, "stand_verdict": v}
+            for i, v in enumerate(verdicts)]
+    summary = summarize(metrics_frame(rows))
+    assert summary.loc[0, "stands_pct"] == 50.0 and summary.loc[0, "marginal_pct"] == 25.0
+    assert "| 50.0 / 25.0 |" in summary_markdown(summary)
+
+
 def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
     from pipelines.tables import metrics_frame, summarize, summary_latex, summary_markdown
 

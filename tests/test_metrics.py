@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import box_mesh
-from physcomp.metrics import (EvaluateSettings, center_of_mass, fracture_auc, fracture_curve,
+from physcomp.metrics import (EvaluateSettings, center_of_mass, stand_verdict, fracture_auc, fracture_curve,
                               image_l1, stand_margin, standability, support_polygon, tet_masses,
                               von_mises_stats)
 
@@ -88,6 +88,26 @@ def test_single_contact_vertex_and_collinear_contacts_never_stand():
     assert {tuple(p) for p in seg} == {(0.0, 0.0), (2.0, 2.0)}
     assert stand_margin([0.0, 2.0], seg) == pytest.approx(-np.sqrt(2.0))
     assert stand_margin([3.0, 2.0], seg) == pytest.approx(-1.0)  # beyond the end point (2, 2)
+
+
+@pytest.mark.parametrize("margin, tol, verdict", [
+    (1e-3, 5e-4, "stands"), (5e-4, 5e-4, "stands"), (4.9e-4, 5e-4, "marginal"),
+    (0.0, 5e-4, "marginal"), (-4.9e-4, 5e-4, "marginal"), (-5e-4, 5e-4, "topples"),
+    (1e-9, 0.0, "stands"), (0.0, 0.0, "topples"), (-1e-9, 0.0, "topples")])
+def test_stand_verdict_calls_margins_within_the_tolerance_marginal(margin, tol, verdict):
+    assert stand_verdict(margin, tol) == verdict
+
+
+def test_leaning_column_verdicts_follow_the_margin_and_the_tolerance():
+    """Column of test_leaning_column: margin 0.1 - shear; tolerance 0.02 of its 2 m height."""
+    col = box_mesh(1, 1, 6, size=(0.2, 0.2, 2.0))
+    masses = tet_masses(col.vertices, col.tets, 1000.0)
+    verdicts = []
+    for shear in (0.0, 0.08, 0.12, 0.2):
+        x = col.vertices.copy()
+        x[:, 0] += shear * x[:, 2]
+        verdicts.append(stand_verdict(standability(x, col.tets, masses)["stand_margin_m"], 0.04))
+    assert verdicts == ["stands", "marginal", "marginal", "topples"]
 
 
 def test_center_of_mass_is_mass_weighted():

@@ -10,11 +10,11 @@
 from physcomp.metrics.fracture import fracture_auc, fracture_curve, fracture_thresholds
 from physcomp.metrics.image import image_l1, load_target_image
 from physcomp.metrics.settings import EvaluateSettings
-from physcomp.metrics.standability import (center_of_mass, stand_margin, standability,
-                                           support_polygon, tet_masses)
+from physcomp.metrics.standability import (center_of_mass, stand_margin, stand_verdict,
+                                           standability, support_polygon, tet_masses)
 from physcomp.metrics.stress_stats import von_mises_stats
 from physcomp.mesh.surface import count_components
 
 __all__ = ["EvaluateSettings", "center_of_mass", "count_components", "fracture_auc", "fracture_curve",
-           "fracture_thresholds", "image_l1", "load_target_image", "stand_margin", "standability",
+           "fracture_thresholds", "image_l1", "load_target_image", "stand_margin", "stand_verdict", "standability",
            "support_polygon", "tet_masses", "von_mises_stats"]

@@ -34,6 +34,13 @@ class EvaluateSettings:
     hangs through the ground from its attachment (no contact modelled, or too soft a
     contact): its row fails instead of reporting metrics of an impossible shape [-].
     50 um at the 5 cm default size, 1 mm at 1 m."""
+    stand_tol: float = 0.01
+    """The standing margin's tolerance, a fraction of the rest shape's size (the longest
+    side of its bounding box): a shape whose margin lies within it of zero is
+    ``marginal`` in ``stand_verdict`` (physcomp.metrics.standability.stand_verdict), since
+    an equally good remeshing can flip its sign; 0.5 mm at the 5 cm default size, above
+    the margin spread measured over five remeshings of the shared meshes
+    (docs/evaluate.md, "Spread over remeshings") [-]."""
     warm_start_ours: bool = True
     """Start the ``ours`` static solve from the target geometry (its intended equilibrium;
     fixed vertices at their rest positions) when it has the baseline's connectivity, instead
@@ -51,8 +58,8 @@ class EvaluateSettings:
             raise ValueError("fracture thresholds need >= 2 points and max > min")
         if self.image_size < 8:
             raise ValueError("image_size must be at least 8 pixels")
-        if not self.ground_tol >= 0:
-            raise ValueError("ground_tol must be >= 0")
+        if not self.ground_tol >= 0 or not self.stand_tol >= 0:
+            raise ValueError("ground_tol and stand_tol must be >= 0")
 
     def thresholds_kpa(self) -> np.ndarray:
         """The fracture threshold grid (fracture_points,) [kPa]."""

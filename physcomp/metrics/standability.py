@@ -7,6 +7,11 @@ The margin is the signed distance of the projection to the polygon boundary,
 positive inside [m].  A single contact vertex (a point) or collinear contacts (a
 segment) have no interior: the margin is minus the distance to the point or
 segment, so such a shape never counts as standable.
+
+A margin is a property of the mesh as much as of the shape: an equally good mesh of the
+same surface moves it (docs/evaluate.md measures by how much).  :func:`stand_verdict`
+therefore calls a shape ``marginal`` where its margin lies within a tolerance of zero,
+so that the verdicts ``stands`` and ``topples`` are ones that mesh noise does not flip.
 """
 
 from __future__ import annotations
@@ -106,3 +111,18 @@ def standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
     margin = stand_margin(com[:2], polygon)
     return {"standable": bool(margin > 0), "stand_margin_m": margin, "com": com,
             "support_polygon": polygon}
+
+
+#: The verdicts of :func:`stand_verdict`, from best to worst.
+STAND_VERDICTS = ("stands", "marginal", "topples")
+
+
+def stand_verdict(margin: float, tolerance: float) -> str:
+    """``stands`` where the margin [m] is positive and at least ``tolerance`` [m],
+    ``topples`` where it is at most -``tolerance`` (or not positive, with a zero
+    tolerance), else ``marginal``: a remeshing can flip its sign."""
+    if margin > 0 and margin >= tolerance:
+        return "stands"
+    if margin <= -tolerance:
+        return "topples"
+    return "marginal"
