@@ -128,13 +128,13 @@ def cases(d):
         (["simulate", box, "-o", str(d / "s.txt")], "the output must be a .vtu file"),
         (["simulate", box, "-o", str(d / "s.vtu"), "--fixed", adir], "adir: is a directory"),
         (["simulate", box, "-o", str(d / "s.vtu"), "--fix-below", "-0.01"], "fix_below must be >= 0"),
-        (["simulate", box, "-o", str(d / "s.vtu"), "--tol", "-1"], "solver.tol: expected a positive number"),
-        (["simulate", box, "-o", str(d / "s.vtu"), "--max-iter", "-1"], "solver.max_iter: expected an integer >= 1"),
-        (["simulate", box, "-o", str(d / "s.vtu"), "--set", "solver.tol=-1"], "solver.tol: expected a positive number"),
-        (["optimize", box, "-o", str(d / "o"), "--max-iter", "-1"], "optimize.max_iter: expected an integer >= 0"),
-        (["optimize", box, "-o", str(d / "o"), "--max-seconds", "0"], "optimize.max_seconds: expected a positive"),
-        (["optimize", box, "-o", str(d / "o"), "--set", "optimize.max_iter=-1"], "optimize.max_iter: expected an integer"),
-        (["optimize", box, "-o", str(d / "o"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--tol", "-1"], "tol: expected a positive number"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--max-iter", "-1"], "max_iter: expected an integer >= 0"),
+        (["simulate", box, "-o", str(d / "s.vtu"), "--set", "solver.tol=-1"], "tol: expected a positive number"),
+        (["optimize", box, "-o", str(d / "o"), "--max-iter", "-1"], "max_iter: expected an integer >= 0"),
+        (["optimize", box, "-o", str(d / "o"), "--max-seconds", "0"], "max_seconds: expected a positive"),
+        (["optimize", box, "-o", str(d / "o"), "--set", "optimize.max_iter=-1"], "max_iter: expected an integer"),
+        (["optimize", box, "-o", str(d / "o"), "--set", "solver.tol=-1"], "tol: expected a positive"),
         (["optimize", box, "-o", str(d / "o"), "--fix-below", "-0.01"], "fix_below must be >= 0"),
         (["optimize", zero, "-o", str(d / "o")], "zerovol.vtu: 1 of 49 tets have zero volume"),
         (["optimize", box, "-o", ro], "cannot write into the folder"),
@@ -142,15 +142,15 @@ def cases(d):
         (["evaluate", m, "-o", str(d / "r"), "--jobs", "0"], "--jobs 0: expected an integer >= 1"),
         (["evaluate", m, "-o", ro], "cannot write into the folder"),
         (["evaluate", str(d / "gone.yaml"), "-o", str(d / "r")], "gone.yaml: no such file or folder"),
-        (["evaluate", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
+        (["evaluate", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "tol: expected a positive"),
         (["run", m, "-o", str(d / "r"), "--jobs", "-1"], "--jobs -1: expected an integer >= 1"),
         (["run", adir, "-o", str(d / "r")], "adir: is a directory, not a file"),
         (["run", str(d / "gone.yaml"), "-o", str(d / "r")], "gone.yaml: no such file"),
         (["run", m, "-o", ro], "cannot write into the folder"),
-        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "solver.tol: expected a positive number"),
-        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=nan"], "solver.tol: expected a number, got nan"),
-        (["run", m, "-o", str(d / "r"), "--set", "optimize.max_iter=-1"], "optimize.max_iter: expected an integer >= 0"),
-        (["run", m, "-o", str(d / "r"), "--set", "tetrahedralize.num_threads=-1"], "tetrahedralize.num_threads: expected"),
+        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=-1"], "tol: expected a positive number"),
+        (["run", m, "-o", str(d / "r"), "--set", "solver.tol=nan"], "tol: expected a number, got nan"),
+        (["run", m, "-o", str(d / "r"), "--set", "optimize.max_iter=-1"], "max_iter: expected an integer >= 0"),
+        (["run", m, "-o", str(d / "r"), "--set", "tetrahedralize.num_threads=-1"], "num_threads: expected"),
         (["report", str(d / "gone")], "gone: no such folder"),
         (["report", str(d / "afile")], "afile: is a file, not a folder"),
         (["report", str(d / "mixed"), "-o", ro], "cannot write into the folder"),
@@ -158,7 +158,7 @@ def cases(d):
         (["tradeoff", box, "-o", ro], "cannot write into the folder"),
         (["tradeoff", adir, "-o", str(d / "tr")], "adir: is a directory"),
         (["tradeoff", box, "-o", str(d / "tr"), "--iterations", "-1"], "iterations >= 0"),
-        (["tradeoff", box, "-o", str(d / "tr"), "--set", "solver.tol=-1"], "solver.tol: expected a positive"),
+        (["tradeoff", box, "-o", str(d / "tr"), "--set", "solver.tol=-1"], "tol: expected a positive"),
         (["tetrahedralize", box, "-o", str(d / "t.vtu"), "--size-m", "-1"], "size_m: expected a positive"),
         (["tetrahedralize", box, "-o", str(d / "t.vtu"), "--up", "w"], "up: 'w' is not one of"),
         (["tetrahedralize", str(d / "gone.obj"), "-o", str(d / "t.vtu")], "gone.obj: no such file"),
@@ -197,6 +197,11 @@ def cases(d):
         (["tradeoff", box, "-o", str(d / "tr"), "--set", "solver.linear_solver=cholmod"], "'cholmod' is not available"),
         (["tradeoff", str(d / "gone.vtu"), "-o", str(d / "tr")], "gone.vtu: no such file"),
         (["tradeoff", box, "-o", str(d / "afile")], "afile: is a file, not a folder"),
+        (["ablation", box, "-o", str(d / "ab"), "--E", "1e5,-2"], "positive finite"),
+        (["ablation", box, "-o", str(d / "ab"), "--task", "stand"], "task: 'stand' is not one of"),
+        (["ablation", box, "-o", str(d / "ab"), "--fix-below", "-1"], "fix_below must be"),
+        (["ablation", str(d / "gone.vtu"), "-o", str(d / "ab")], "gone.vtu: no such file"),
+        (["ablation", box, "-o", str(d / "afile")], "afile: is a file, not a folder"),
     ]
 
 
@@ -220,6 +225,7 @@ def test_every_command_answers_a_bad_value_with_one_line(files, no_cholmod):
 def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     """The command functions called as Python, and the pipeline functions they wrap."""
     from physcomp.mesh.tetrahedralize import load_profile
+    from physcomp_cli.ablation_cmd import ablation
     from physcomp_cli.evaluate_cmd import evaluate
     from physcomp_cli.optimize_cmd import optimize
     from physcomp_cli.report_cmd import report
@@ -227,6 +233,7 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     from physcomp_cli.simulate_cmd import simulate
     from physcomp_cli.tetrahedralize_cmd import tetrahedralize
     from physcomp_cli.tradeoff_cmd import tradeoff
+    from pipelines.ablation import run_ablation
     from pipelines.config import load_settings
     from pipelines.manifest import load_manifest
     from pipelines.optimize import optimize_file
@@ -261,6 +268,9 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
         (ConfigError, "fix_below must be", lambda: tradeoff([box], d / "tr", fix_below=-1.0)),
         (ConfigError, "fix_below must be",
          lambda: run_tradeoff([box], d / "tr", scene={"fix_below": -1.0})),
+        (ConfigError, "task: 'jump'", lambda: ablation(box, d / "ab", task="jump")),
+        (ConfigError, "fix_below must be",
+         lambda: run_ablation(box, d / "ab", scene={"fix_below": -1.0})),
     ]
     for kind, text, call in checks:
         with pytest.raises(kind, match=text):

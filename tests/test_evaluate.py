@@ -175,7 +175,43 @@ def test_summary_reports_both_standable_percentages_and_their_agreement():
     assert summary["stand_agreement_pct"] == 75.0
     assert summary["mask_iou_mean"] == pytest.approx(0.65)
     md = summary_markdown(summarize(metrics_frame(rows)))
-    assert "Standable, rigid-body (%)" in md and "Verdicts agree (%)" in md and "| 75.0 |" in md
+    assert "Standable (%) ↑ polygon / rigid" in md and "Agree (%)" in md
+    assert "| 50.0 / 25.0 | 75.0 |" in md
+
+
+def test_summary_reports_the_shares_beyond_and_within_the_margin_tolerance():
+    from pipelines.tables import metrics_frame, summarize, summary_markdown
+
+    verdicts = ["stands", "stands", "marginal", "topples"]
+    rows = [{"shape_id": f"s{i}", "method": "M", "variant": "baseline", "status": "ok",
+             "standable": v == "stands", "standable_dynamic": True, "stand_verdict": v}
+            for i, v in enumerate(verdicts)]
+    summary = summarize(metrics_frame(rows))
+    assert summary.loc[0, "stands_pct"] == 50.0 and summary.loc[0, "marginal_pct"] == 25.0
+    assert "| 50.0 / 25.0 |" in summary_markdown(summary)
+
+
+def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
+    from pipelines.tables import metrics_frame, summarize, summary_latex, summary_markdown
+
+    taken = [("a", 5e4, "converged"), ("b", 5e5, "converged"), ("c", 5e4, "cannot_stand"),
+             ("d", 5e4, None)]
+    rows = []
+    for sid, E, status in taken:
+        rows.append({"shape_id": sid, "method": "M", "variant": "baseline", "status": "ok",
+                     "standable": True, "standable_dynamic": True, "E": E})
+        rows.append({"shape_id": sid, "method": "M", "variant": "ours", "E": E,
+                     "status": "ok" if status else "failed", "standable": True,
+                     "standable_dynamic": True, "optimize_status": status})
+    summary = summarize(metrics_frame(rows))
+    base, ours = summary.to_dict("records")
+    assert base["E_taken"] == ours["E_taken"] == "5e+04 (3), 5e+05 (1)"
+    assert ours["optimize_status_counts"] == "converged (2), cannot_stand (1)"
+    assert (ours["n_converged"], ours["n_cannot_stand"], ours["n_thin"]) == (2, 1, 0)
+    assert base["optimize_status_counts"] == "" and base["n_converged"] is None
+    md = summary_markdown(summary)
+    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/1 |" in md
+    assert r"converged (2), cannot\_stand (1)" in summary_latex(summary)
 
 
 @pytest.fixture(scope="module")
@@ -306,7 +342,8 @@ def test_cli_evaluate_writes_every_file_and_reports_failures(tmp_path):
     (out / "metrics.csv").unlink()
     again = CliRunner().invoke(app, ["evaluate", str(out)])
     assert again.exit_code == 1 and (out / "metrics.csv").is_file()
-    assert "entry col: tetrahedralize cached; optimize not run; evaluate cached" in \
+    assert "entry col: tetrahedralize cached; material cached; optimize not run; " \
+        "evaluate cached" in \
         (out / "run.log").read_text()
 
 
@@ -322,18 +359,33 @@ def test_cli_evaluate_bad_manifest_is_one_line(tmp_path):
     assert "manifest.yaml" in result.output and "Traceback" not in result.output
 
 
-def test_shape_sinking_through_the_ground_is_a_failed_row():
-    """A soft arm cantilevered from a small foot droops below the ground: no metrics for it."""
+@pytest.mark.parametrize("scale", [1.0, 0.05])
+def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
+    """A soft arm cantilevered from a small foot droops below the ground: no metrics for it.
+    The bound is relative to the size: the same arm at 5 cm with E scaled alike (the same
+    shape of equilibrium: sag / size ~ rho g size / E) fails alike."""
     from physcomp.mesh.tetmesh import TetMesh
 
     mesh = box_mesh(10, 1, 2, size=(1.0, 0.1, 0.1))
     centroids = mesh.vertices[mesh.tets].mean(axis=1)
     keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
-    arm = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
-    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4), settings=SMALL)
+    arm = TetMesh(mesh.vertices[used] * scale, tets.reshape(-1, 4))
+    scene = Scene(fix_below=5e-3 * scale)
+    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
+                          scene=scene)
     row = soft.variants[0].row
     assert row["status"] == "failed" and row["converged"] is True
     assert "below the ground" in row["error"] and row["image_l1"] is None
-    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8), settings=SMALL)
+    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8 * scale), settings=SMALL,
+                           scene=scene)
     assert stiff.variants[0].row["status"] == "ok"
+    # A static shape 0.5e-3 of the size below the ground passes, 2e-3 fails (ground_tol 1e-3).
+    x = stiff.variants[0].arrays["static_vertices"]
+    from pipelines.evaluate import _sinks_through_ground
+
+    fixed = np.zeros(len(x), bool)
+    for depth, fails in ((0.5e-3, False), (2e-3, True)):
+        low = x.copy()
+        low[np.argmin(x[:, 2]), 2] = arm.vertices[:, 2].min() - depth * scale
+        assert bool(_sinks_through_ground(arm, low, fixed, Material(), SMALL)) == fails

@@ -29,7 +29,7 @@ def test_profiles_resolve_sections_and_record_their_name():
     assert s.tetrahedralize.epsilon == 0.004
     assert s.tetrahedralize.edge_length_fac == load_profile("fine").edge_length_fac
     assert load_settings("paper", {"resolution": "fast"}).tetrahedralize == load_profile("fast")
-    assert PipelineSettings().size_m == 1.0
+    assert PipelineSettings().size_m == 0.05
 
 
 @pytest.mark.parametrize("profile, overrides, match", [
@@ -64,28 +64,33 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
 
 @pytest.mark.slow
 def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
-    """All three real stages through `physcomp run`: the figure topples, ours leans less."""
+    """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
+    material rule; the embedded manifest's): the figure stands as designed but bends forward
+    under its own weight until it topples; its optimized rest shape stands and matches."""
     import pandas as pd
+    import yaml
     from typer.testing import CliRunner
 
     from physcomp_cli.app import app
 
+    data = yaml.safe_load((REPO / "data_manifest.yaml").read_text())
+    (entry,) = [e for e in data["entries"] if e["id"] == "leaning_figure_triposr"]
+    entry.update({k: str(REPO / entry[k]) for k in ("path", "image")})
     manifest = tmp_path / "m.yaml"
-    data = REPO / "pipelines" / "data"
-    manifest.write_text(
-        "defaults: {profile: fast, material: {E: 5.0e+5, nu: 0.45, rho: 1000}}\nentries:\n"
-        f"  - {{id: figure, method: TripoSR, path: {data / 'meshes/leaning_figure_triposr.obj'},"
-        f" image: {data / 'images/leaning_figure_triposr.png'}}}\n")
+    manifest.write_text(yaml.safe_dump({"defaults": data["defaults"], "entries": [entry]}))
     result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
-    assert set(table["status"]) == {"ok"}
-    assert not table.loc["baseline", "standable"]
-    assert table.loc["ours", "stand_margin_m"] > table.loc["baseline", "stand_margin_m"]
-    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e4}
+    assert "softest of 5e+04, 5e+05 that holds" in table.loc["baseline", "E_reason"]
+    assert not table.loc["baseline", "standable"] and not table.loc["baseline", "standable_dynamic"]
+    assert table.loc["ours", "standable"] and table.loc["ours", "standable_dynamic"]
+    assert table.loc["ours", "optimize_status"] == "converged"
+    assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
+    assert table.loc["ours", "image_l1"] < 0.5 * table.loc["baseline", "image_l1"]
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert again.exit_code == 0, again.output
-    for stage in ("tetrahedralize", "optimize", "evaluate"):
+    for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
         assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed
 
 
@@ -129,20 +134,24 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     monkeypatch.setattr(pipelines.optimize, "optimize_file", capture)
     monkeypatch.setattr(pipelines.simulate, "simulate_file", capture)
     write_vtu(tmp_path / "box.vtu", box_mesh())
-    (tmp_path / "m.yaml").write_text("defaults: {profile: fast}\nentries:\n"
+    # The entry fixes E at the command's default (no material rule: the command takes one E).
+    (tmp_path / "m.yaml").write_text("defaults: {profile: fast, material: {E: 5.0e+5}}\n"
+                                     "entries:\n"
                                      f"  - {{id: box, method: M, path: box.vtu{entry}}}\n")
     runner = CliRunner()
     box, solver_set = str(tmp_path / "box.vtu"), ["--set", "solver.tol=1e-7"]
     cli = runner.invoke(app, ["optimize", box, "-o", str(tmp_path / "o"), "--profile", "fast",
                               *scene_flags, *other_flags, *solver_set])
     run = runner.invoke(app, ["run", str(tmp_path / "m.yaml"), "-o", str(tmp_path / "r"),
-                              "--stages", "tetrahedralize,optimize", *solver_set,
+                              "--stages", "tetrahedralize,material,optimize", *solver_set,
                               *[a for s in sets for a in ("--set", s)]])
     sim = runner.invoke(app, ["simulate", box, "-o", str(tmp_path / "s.vtu"), "--profile",
                               "fast", *scene_flags, *solver_set])
     for result in (cli, run, sim):
         assert result.exit_code == 1 and "captured" in result.stderr, result.output
     from_cli, from_run, simulated = calls
+    choice = from_run.pop("material_choice")      # the material stage's, its baseline solved
+    assert choice.material == from_run["material"] and choice.baseline.converged
     assert from_cli == from_run | {"target_path": None, "progress": from_cli["progress"]}
     assert from_cli["scene"].contact == (not scene_flags)    # the profile's contact: true
     assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]
@@ -150,29 +159,31 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     assert from_cli["settings"].max_iter == (7 if sets else load_settings("fast").optimize.max_iter)
 
 
-def test_every_range_check_names_a_field_and_refuses_a_value_out_of_range():
-    """pipelines.config.RANGE_CHECKS: each rule names an existing numeric field (so a renamed
-    field fails here, not silently) whose default passes, and refuses a value just outside
-    its range, at profile load and in one shape's settings alike."""
-    import dataclasses
+@pytest.mark.parametrize("section, name, value, expected", [
+    ("solver", "tol", 0.0, "a positive number"),
+    ("solver", "max_iter", -1, "an integer >= 0"),
+    ("solver", "chord_start", 1.5, "a number in [0, 1]"),
+    ("optimize", "max_iter", -1, "an integer >= 0"),
+    ("optimize", "eig_floor", 1.0, "a number in (0, 1)"),
+    ("optimize", "max_seconds", -1.0, "a positive number (inf: no limit)"),
+    ("tetrahedralize", "sheet_probe", 0.0, "a positive number"),
+])
+def test_settings_refuse_a_value_out_of_range(section, name, value, expected):
+    """The settings dataclasses check their ranges themselves (physcomp.settings.check_ranges
+    in __post_init__): a value just outside is a ConfigError naming the section and field, at
+    profile load and in one shape's settings alike; the defaults pass."""
     import re
 
-    from pipelines.config import RANGE_CHECKS, shape_settings
+    from pipelines.config import shape_settings
 
-    settings = load_settings("fast")
-    outside = {"a positive number": 0.0, "a positive number (inf: no limit)": -1.0,
-               "a number >= 0": -1e-9, "an integer >= 0": -1, "an integer >= 1": 0,
-               "a number in (0, 1)": 1.0, "a number in (0, 1]": 1.5, "a number in [0, 1]": -0.1}
-    for section, fields in RANGE_CHECKS.items():
-        names = {f.name for f in dataclasses.fields(getattr(settings, section))}
-        for name, expected in fields.items():
-            assert name in names, f"{section}.{name}"
-            bad = {section: {name: outside[expected]}}
-            with pytest.raises(ConfigError, match=re.escape(f"{section}.{name}: expected "
-                                                            f"{expected}, got")):
-                load_settings("fast", bad)
-            if section in ("solver", "optimize"):
-                with pytest.raises(ConfigError, match=rf"{section}\.{name}: expected"):
-                    shape_settings(settings, **{section: {name: outside[expected]}})
+    message = rf"{section}.*{name}: expected {re.escape(expected)}, got"
+    with pytest.raises(ConfigError, match=message):
+        load_settings("fast", {section: {name: value}})
+    if section in ("solver", "optimize"):
+        with pytest.raises(ConfigError, match=message):
+            shape_settings(load_settings("fast"), **{section: {name: value}})
+
+
+def test_a_nan_setting_is_refused_anywhere():
     with pytest.raises(ConfigError, match=r"scene\.gravity\[2\]: expected a number, got nan"):
         load_settings("fast", {"scene": {"gravity": [0.0, 0.0, float("nan")]}})

@@ -12,6 +12,8 @@ from typing import Literal
 
 import numpy as np
 
+from physcomp.settings import check_ranges
+
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -59,6 +61,34 @@ class SolverSettings:
     psd_shift: float = 1.0e-8
     """Diagonal shift of a PSD-projected Newton matrix that is still singular (a floppy part
     or a mechanism), relative to its largest diagonal entry [-]."""
+    soft_strain: float = 0.2
+    """A solve that does not converge says the material may be too soft to hold its own
+    weight only where its last iterate strains some element by more than this (largest
+    principal Green strain) [-]; a stiff material that fails is not called soft."""
+    chord_start: float = 0.25
+    """Chord steps (Newton steps that reuse the last factorization: physcomp.fem.newton) follow
+    an exact Newton step that cut the relative residual to this fraction of the previous one
+    or less [-]; 0 disables them."""
+    chord_contraction: float = 0.5
+    """Chord steps go on while each cuts the residual to this fraction of the previous one or
+    less [-]; then the next Newton iteration factorizes anew."""
+    rotation_aware: bool = True
+    """Newton steps may follow the local rotation of each vertex's neighbourhood instead of
+    its tangent (physcomp.fem.linesearch.Direction), where that gives the lower potential at
+    the first trial; false: straight steps only.  e547: 11 Newton iterations instead of 22
+    (docs/physics.md)."""
+    rotation_smoothing: int = 1
+    """Passes of vertex -> element -> vertex averaging of the local rotations of a step
+    (physcomp.fem.kernels.vertex_rotations) [-]."""
+
+    def __post_init__(self):
+        check_ranges(self, {
+            "tol": "positive", "max_iter": "int >= 0", "armijo": "(0, 1)",
+            "backtrack": "(0, 1)", "min_step": "(0, 1]", "max_extend": "int >= 0",
+            "watchdog": "int >= 0", "linear_strain_limit": "positive",
+            "max_step_ratio": "positive", "tiny_slope": ">= 0", "psd_shift": "positive",
+            "soft_strain": "positive", "chord_start": "[0, 1]", "chord_contraction": "(0, 1)",
+            "rotation_smoothing": ">= 0", "blas_threads": "int >= 1"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,16 +102,21 @@ class StaticResult:
     rel_residual: float
     """Final |r_free| / |f_gravity|."""
     residual_history: np.ndarray = field(repr=False)
-    """Relative residual before each iteration and at the end (iterations + 1,)."""
+    """Relative residual at the start and after each Newton iteration and chord step
+    (iterations + chord_steps + 1,)."""
     linear_solver: str = ""
     projected_iterations: int = 0
     """Iterations that needed the PSD-projected Hessian."""
+    chord_steps: int = 0
+    """Steps that reused the last factorization (physcomp.fem.newton); not counted in
+    ``iterations``, which counts the Newton iterations (one factorization each)."""
     wall_s: float = 0.0
     message: str = ""
     model: str = "nonlinear"
     """The material model the solution comes from: 'nonlinear' or 'linear'."""
     max_strain: float | None = None
-    """Largest principal Green strain of a linear solution [-] (None for Newton)."""
+    """Largest principal Green strain [-] of a linear solution, or of the last iterate of a
+    solve that did not converge; None for a converged Newton solve."""
     timings: dict = field(default_factory=dict)
     """Seconds spent in 'assembly' (element Hessians and the sparse fill) and in
     'factorization' (every numeric factorization, the PSD fallbacks included) [s]."""
