@@ -1,5 +1,6 @@
 """Tetrahedralize every shared mesh (../shared/data/meshes and e547's boundary) at one profile
-and check the acceptance.
+and check the acceptance (at a longest side of 1 m,
+whatever the pipeline's default size: the mesher works in the unit frame).
 
     python bench/bench_tetrahedralize.py [--resolution paper] [--only NAME ...] [--keep DIR]
     python bench/bench_tetrahedralize.py --resolution fast --files OTHER.obj ...
@@ -117,7 +118,7 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
               max_wall: float = 30.0) -> dict:
     t0, c0 = time.perf_counter(), cpu_seconds()
     out = out_dir / f"{path.stem}.vtu"
-    rec = tetrahedralize_file(path, out, settings, keep_all_components=keep_all)
+    rec = tetrahedralize_file(path, out, settings, keep_all_components=keep_all, size_m=1.0)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     mesh = mesh_io.read_tetmesh(out)
     v_ref, f_ref, closed = reference_surface(path, keep_all)
