@@ -34,6 +34,9 @@ from physcomp.mesh.surface import face_areas
 GRID_SHIFT = 0.5 * (np.sqrt(5.0) - 1.0)
 #: Field values closer to 0 than this many cells are moved to it (keeping their sign).
 SNAP = 0.01
+#: Samples nearer than this many cells to the first isosurface are not carved: they are
+#: on its outer side (a lip next to a closed slit), which a ball would erode.
+CARVE_DEPTH = 0.25
 #: Corner offsets of a cube in the order libigl's marching cubes expects.
 CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                     [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
@@ -194,11 +197,23 @@ def open_sided(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
     return np.minimum(*w) < 0.5
 
 
-def _with_neighbours(samples: np.ndarray, marked: np.ndarray, radius: float,
-                     allowed: np.ndarray | None = None) -> np.ndarray:
-    """The marked samples and those within ``radius`` of one (only ``allowed`` ones, if given)."""
-    near = cKDTree(samples[marked]).query(samples, distance_upper_bound=radius)[0] < np.inf
-    return samples[near if allowed is None else near & allowed]
+def _with_neighbours(samples: np.ndarray, marked: np.ndarray, radius: float) -> np.ndarray:
+    """Mask (P,) of the marked samples and those within ``radius`` of one."""
+    return cKDTree(samples[marked]).query(samples, distance_upper_bound=radius)[0] < np.inf
+
+
+def _carve_points(vertices, faces, v, f, samples, depth, wall, cell) -> np.ndarray:
+    """The samples to carve around: the walls (mask ``wall``) and the samples within two
+    cells of them that lie inside the first isosurface (v, f) at least ``CARVE_DEPTH``
+    cells deep (``depth`` (P,), distances to it) and on the boundary of the input's solid:
+    the rest of the closed slit up to its mouth, not the outer side of its walls."""
+    import igl
+
+    near = _with_neighbours(samples, wall, 2 * cell) & (depth > CARVE_DEPTH * cell) & ~wall
+    at = np.flatnonzero(near)
+    keep = igl.fast_winding_number(v, f, samples[at]) >= 0.5
+    at = at[keep][open_sided(vertices, faces, samples[at[keep]], SNAP * cell)]
+    return np.concatenate([samples[wall], samples[at]])
 
 
 def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube: float,
@@ -213,7 +228,8 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     on the boundary of the input's solid (:func:`open_sided`), the wall of a slit or
     cavity narrower than a cell that the grid closed, which is carved open by balls of
     ``carve`` cells around those samples. The samples within two cells of lost ones get
-    the same, so that a tube reaches the part that was kept and a slit its mouth. Samples
+    the same, so that a tube reaches the part that was kept and a slit its mouth (for a
+    slit only those inside the first isosurface: :func:`_carve_points`). Samples
     inside the input's own solid (covered parts) are left. Returns (V, F, {"tubes": number
     of tube samples, "carved": number of carved samples}).
     """
@@ -223,7 +239,8 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     v, f = isosurface(vertices, faces, cell, offset=offset)
     area = float(face_areas(vertices, faces).sum())
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
-    far = surface_distances(samples, v, f) > miss_tol
+    depth = surface_distances(samples, v, f)
+    far = depth > miss_tol
     inside = np.zeros(len(samples), dtype=bool)
     inside[far] = igl.fast_winding_number(v, f, samples[far]) >= 0.5
     wall = np.zeros(len(samples), dtype=bool)
@@ -234,11 +251,10 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
         return v, f, counts
     tubes = carved = None
     if lost.any():
-        tubes = (_with_neighbours(samples, lost, 2 * cell), max(tube, cell))
+        tubes = (samples[_with_neighbours(samples, lost, 2 * cell)], max(tube, cell))
         counts["tubes"] = int(len(tubes[0]))
     if wall.any():
-        near = _with_neighbours(samples, wall, 2 * cell)
-        carved = (near[open_sided(vertices, faces, near, SNAP * cell)], carve * cell)
+        carved = (_carve_points(vertices, faces, v, f, samples, depth, wall, cell), carve * cell)
         counts["carved"] = int(len(carved[0]))
     v, f = isosurface(vertices, faces, cell, offset=offset, tubes=tubes, carve=carved)
     return v, f, counts
