@@ -34,6 +34,8 @@ from physcomp.mesh.surface import face_areas
 GRID_SHIFT = 0.5 * (np.sqrt(5.0) - 1.0)
 #: Field values closer to 0 than this many cells are moved to it (keeping their sign).
 SNAP = 0.01
+#: Octree depth, clipping band [cells] and hole-cap margin of :func:`isosurface`'s defaults.
+LEVELS, BAND, MARGIN = 4, 2.0, 0.25
 #: Samples nearer than this many cells to the first isosurface are not carved: they are
 #: on its outer side (a lip next to a closed slit), which a ball would erode.
 CARVE_DEPTH = 0.25
@@ -43,16 +45,15 @@ CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
 
 
 class _Field:
-    """Point values of the clipped signed field (see the module docstring)."""
+    """Point values of the winding-number-signed distance (see the module docstring),
+    before the tubes, the carving and the clipping (:func:`_shaped`)."""
 
-    def __init__(self, vertices, faces, band, offset, tubes=None, carve=None):
+    def __init__(self, vertices, faces, offset):
         import igl
 
-        self.v, self.f, self.band, self.offset = vertices, faces, band, offset
+        self.v, self.f, self.offset = vertices, faces, offset
         self.tree = igl.AABB()
         self.tree.init(vertices, faces)
-        self.tubes = None if tubes is None else (cKDTree(tubes[0]), tubes[1])
-        self.carve = None if carve is None else (cKDTree(carve[0]), carve[1])
 
     def __call__(self, points):
         """(s (P,), distance to the zero set's sources (P,), w (P,)) at points (P, 3)."""
@@ -60,21 +61,27 @@ class _Field:
 
         w = igl.fast_winding_number(self.v, self.f, points)
         d = np.sqrt(self.tree.squared_distance(self.v, self.f, points)[0])
-        s = np.where(w > 0.5, -d, d) - self.offset
-        near = np.abs(d - self.offset)
-        if self.tubes is not None:
-            tree, radius = self.tubes
-            dt = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
-            s, near = np.minimum(s, dt), np.minimum(near, np.abs(dt))
-        if self.carve is not None:  # balls removed from the solid
-            tree, radius = self.carve
-            dc = tree.query(points, distance_upper_bound=radius + 4 * self.band)[0] - radius
-            s, near = np.maximum(s, -dc), np.minimum(near, np.abs(dc))
-        return np.clip(s, -self.band, self.band), near, w
+        return np.where(w > 0.5, -d, d) - self.offset, np.abs(d - self.offset), w
+
+
+def _shaped(points, values, band, tubes, carve):
+    """Field values (K, 3) at points (K, 3) from :class:`_Field`'s (values (K, 3)): the
+    union with the balls ``tubes`` (cKDTree, radius), less the balls ``carve``, clipped
+    to +-``band``."""
+    s, near, w = values[:, 0], values[:, 1], values[:, 2]
+    if tubes is not None:
+        tree, radius = tubes
+        dt = tree.query(points, distance_upper_bound=radius + 4 * band)[0] - radius
+        s, near = np.minimum(s, dt), np.minimum(near, np.abs(dt))
+    if carve is not None:  # balls removed from the solid
+        tree, radius = carve
+        dc = tree.query(points, distance_upper_bound=radius + 4 * band)[0] - radius
+        s, near = np.maximum(s, -dc), np.minimum(near, np.abs(dc))
+    return np.stack([np.clip(s, -band, band), near, w], axis=1)
 
 
 class _Cache:
-    """Field values at integer grid points (keys), computed once each."""
+    """:class:`_Field` values at integer grid points (keys), computed once each."""
 
     def __init__(self, field, origin, cell, shape):
         self.field, self.origin, self.cell, self.shape = field, origin, cell, shape
@@ -110,8 +117,8 @@ def _flags(values, diagonal, margin):
     return mixed, near.min(axis=1) <= diagonal, np.abs(w - 0.5).min(axis=1) < margin
 
 
-def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = 4,
-               band: float = 2.0, margin: float = 0.25, offset: float = 0.0,
+def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = LEVELS,
+               band: float = BAND, margin: float = MARGIN, offset: float = 0.0,
                tubes: tuple[np.ndarray, float] | None = None,
                carve: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The zero set of the clipped winding-number-signed distance of a triangle soup.
@@ -127,21 +134,40 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     (points, radius) removes such balls from it (after the tubes). Returns an
     outward-oriented closed surface (V (N', 3), F (M', 3)).
     """
-    import igl
+    cache = _grid(vertices, faces, cell, levels, offset)
+    return _extract(cache, levels, band, margin, tubes, carve)
 
-    faces = np.asarray(faces, dtype=np.int64)
+
+def _grid(vertices, faces, cell, levels, offset) -> "_Cache":
+    """The field's cache on the grid of :func:`isosurface` (cell size ``cell``, coarsest
+    cells 2**levels, ``offset`` in cells), shared by extractions with other tubes."""
     coarse = 2**levels
     # A grid origin off any round number, so that axis-aligned faces do not lie on grid planes.
     lo = vertices.min(axis=0) - (2 + GRID_SHIFT) * cell
     n0 = np.ceil((vertices.max(axis=0) + 2 * cell - lo) / (coarse * cell)).astype(np.int64)
-    cache = _Cache(_Field(vertices, faces, band * cell, offset * cell, tubes, carve), lo, cell,
-                   n0 * coarse + 1)
+    field = _Field(vertices, np.asarray(faces, dtype=np.int64), offset * cell)
+    return _Cache(field, lo, cell, n0 * coarse + 1)
+
+
+def _extract(cache: "_Cache", levels, band, margin, tubes, carve):
+    """Marching cubes on the octree of :func:`isosurface` over ``cache``'s grid."""
+    import igl
+
+    cell, coarse = cache.cell, 2**levels
+    trees = [None if b is None else (cKDTree(b[0]), b[1]) for b in (tubes, carve)]
+
+    def lookup(keys):
+        unique, inverse = np.unique(keys, return_inverse=True)
+        values = _shaped(cache.point(unique), cache.lookup(unique), band * cell, *trees)
+        return values[inverse.ravel()]
+
+    n0 = (cache.shape - 1) // coarse
     cells = np.stack(np.meshgrid(*(np.arange(n) for n in n0), indexing="ij"), -1).reshape(-1, 3)
     cells = cells * coarse
     step = coarse
     while True:
         corners = cells[:, None, :] + CORNERS * step
-        values = cache.lookup(cache.key(corners).ravel()).reshape(-1, 8, 3)
+        values = lookup(cache.key(corners).ravel()).reshape(-1, 8, 3)
         mixed, close, cap = _flags(values, step * cell * np.sqrt(3), margin)
         if step == 1:
             cells = cells[mixed]
@@ -156,7 +182,7 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
         cells = (cells[:, None, :] + CORNERS * step)[child]
     keys = cache.key(cells[:, None, :] + CORNERS)
     unique, inverse = np.unique(keys, return_inverse=True)
-    s = cache.lookup(unique)[:, 0]
+    s = lookup(unique)[:, 0]
     # Crossings at least 1 % of an edge away from grid points: no (nearly) degenerate triangle.
     s = np.where(np.abs(s) < SNAP * cell, np.where(s < 0, -SNAP, SNAP) * cell, s)
     v, f, _ = igl.marching_cubes(s, cache.point(unique), inverse.reshape(-1, 8), 0.0)
@@ -236,7 +262,8 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     import igl
 
     faces = np.asarray(faces, dtype=np.int64)
-    v, f = isosurface(vertices, faces, cell, offset=offset)
+    cache = _grid(vertices, faces, cell, LEVELS, offset)
+    v, f = _extract(cache, LEVELS, BAND, MARGIN, None, None)
     area = float(face_areas(vertices, faces).sum())
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)
     depth = surface_distances(samples, v, f)
@@ -256,5 +283,5 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     if wall.any():
         carved = (_carve_points(vertices, faces, v, f, samples, depth, wall, cell), carve * cell)
         counts["carved"] = int(len(carved[0]))
-    v, f = isosurface(vertices, faces, cell, offset=offset, tubes=tubes, carve=carved)
+    v, f = _extract(cache, LEVELS, BAND, MARGIN, tubes, carved)  # the field computed once
     return v, f, counts
