@@ -69,7 +69,7 @@ def mean_edge_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 class Reference:
     """The surface being remeshed, with what the check needs: an AABB tree, seeded
-    samples, the local tolerance per face and the thickness per vertex."""
+    samples, the local tolerance per face and at each sample, the thickness per vertex."""
 
     def __init__(self, vertices, faces, *, max_error, thin_ratio, thin_floor, min_ratio):
         import igl
@@ -86,6 +86,7 @@ class Reference:
             self.tolerance = np.clip(thin_ratio * clearance, min_ratio * max_error, max_error)
         self.thickness = vertex_minimum(clearance, self.f, len(self.v))
         self.samples = sample_surface(self.v, self.f, CHECK_SAMPLES, seed=0)
+        self.sample_tolerance = self.tolerance[self.nearest(self.samples)[1]]
         self.vertex_tree = cKDTree(self.v)
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,14 +118,13 @@ def check(ref: Reference, sv: np.ndarray, sf: np.ndarray, thin_edge_ratio: float
     tree = igl.AABB()
     tree.init(sv, sf)
     d_in = np.sqrt(tree.squared_distance(sv, sf, ref.samples)[0])
-    _, face_in = ref.nearest(ref.samples)
     back = sample_surface(sv, sf, CHECK_SAMPLES, seed=1)
     d_out = ref.nearest(back)[0]
     crossing = self_intersecting_faces(sv, sf)
     cap = thin_edge_ratio * ref.thickness[ref.vertex_tree.query(sv)[1]] if thin_edge_ratio > 0 \
         else np.inf
     coarse = mean_edge_lengths(sv, sf) > METRIC_SLACK * cap
-    points = np.concatenate([ref.samples[d_in > ref.tolerance[face_in]],
+    points = np.concatenate([ref.samples[d_in > ref.sample_tolerance],
                              back[d_out > ref.max_error],
                              sv[sf[crossing]].mean(axis=1), sv[coarse]])
     return Check(points, float(max(d_in.max(), d_out.max())), int(crossing.sum()))
