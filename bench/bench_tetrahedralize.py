@@ -6,6 +6,7 @@ whatever the pipeline's default size: the mesher works in the unit frame).
     python bench/bench_tetrahedralize.py --resolution fast --files OTHER.obj ...
     python bench/bench_tetrahedralize.py --mesher ftetwild --only spot.obj
     python bench/bench_tetrahedralize.py --keep-all-components --only WheatSpike.obj
+    python bench/bench_tetrahedralize.py --only ogre.obj --set iso_ridge_deg=60
 
 Prints one row per mesh: the mesher that made it (and its route: direct or isosurface),
 raw components, vertices, tets, min dihedral angle [deg], volume kept (tet volume over
@@ -36,6 +37,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh import surface
@@ -161,12 +163,15 @@ def main(argv=None) -> int:
     parser.add_argument("--mesher", choices=("gmsh", "ftetwild"), help="override the mesher")
     parser.add_argument("--max-wall", type=float, default=30.0,
                         help="acceptance: stage wall time per mesh [s]")
+    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="override settings fields (YAML values), e.g. iso_ridge_deg=60")
     args = parser.parse_args(argv)
     if not args.files and not MESHES.is_dir():
         print(f"skipped: no test meshes at {MESHES}")
         return 0
     overrides = {k: v for k, v in (("time_limit_s", args.time_limit), ("mesher", args.mesher))
                  if v is not None}
+    overrides.update((k, yaml.safe_load(v)) for k, v in (item.split("=", 1) for item in args.set))
     settings = load_profile(args.resolution, overrides)
     paths = args.files or sorted(p for p in MESHES.iterdir() if p.suffix.lower()
                                  in mesh_io.SURFACE_SUFFIXES + mesh_io.TET_SUFFIXES)

@@ -54,7 +54,8 @@ def sampled_hausdorff(va, fa, vb, fb, n_samples: int = 50_000) -> float:
 def _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
     """Builders of the boundary surfaces to try in turn: functions () -> (V, F, details).
 
-    First the verified MMG remeshing (physcomp.mesh.remesh). gmsh can still refuse it
+    First the verified MMG remeshing (physcomp.mesh.remesh; on an isosurface
+    possibly twice, :func:`smooth_else_ridges`). gmsh can still refuse it
     (a crossing the sampled check missed, a coplanar overlap): a closed input is then
     taken as it is (exact, if not well shaped; it was checked free of crossings); on an
     isosurface MMG without ridges (if they were on), MMG closer to it
@@ -81,7 +82,18 @@ def _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
         return qv, qf, {"surface": "qslim", "remesh_attempts": 1,
                         "remesh_error": sampled_hausdorff(qv, qf, vertices, faces)}
 
-    yield lambda: mmgs("mmgs")
+    def smooth_else_ridges():
+        """On an isosurface: without ridges (smoother, fewer slivers), unless that misses
+        ``iso_max_error``; then also with ridges at ``iso_retry_ridge_deg``, the closer kept."""
+        first = mmgs("mmgs")
+        if not isosurface or first[2]["remesh_error"] <= options["iso_max_error"] \
+                or options["iso_retry_ridge_deg"] <= 0:
+            return first
+        second = mmgs("mmgs-ridges", ridge=options["iso_retry_ridge_deg"])
+        return min(first, second, key=lambda r: (r[2]["remesh_crossing"] > 0,
+                                                 r[2]["remesh_error"]))
+
+    yield smooth_else_ridges
     if not isosurface:  # the input itself: exact, if not well shaped
         yield lambda: (vertices, faces, {"surface": "input", "remesh_error": 0.0,
                                          "remesh_attempts": 0})
@@ -162,8 +174,10 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
                                      miss_tol=options["miss_tol_cells"] * cell,
                                      offset=options["offset_cells"], carve=options["carve_cells"])
     t1 = time.perf_counter()
-    tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell}, options["iso_ridge_deg"],
-                            isosurface=True)
+    # The remeshing's error adds to the grid's (up to half a cell diagonal at corners).
+    iso_max_error = min(options["max_error"], options["boundary_budget"] - 0.5 * np.sqrt(3) * cell)
+    tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell, "iso_max_error": iso_max_error},
+                            options["iso_ridge_deg"], isosurface=True)
     info.update(details, route="isosurface", cell=cell, missed_samples=restored["tubes"],
                 carved_samples=restored["carved"],
                 isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)

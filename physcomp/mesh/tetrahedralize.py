@@ -75,10 +75,18 @@ class TetrahedralizeSettings:
     factor, so that its curvature sizing with the lowered smallest edge does not refine
     the whole surface to its cell-sized bumps; the given sizes and the check bound the
     result instead (-)."""
-    iso_ridge_deg: float = 45.0
-    """Ridge angle when remeshing an isosurface [deg]; retried without ridges (0) when
-    gmsh refuses the result. Without ridges MMG rounds a box's edges beyond the check's
-    bound on the isosurface route (a box with a rod: 1.08 % against 0.68 % with them)."""
+    iso_ridge_deg: float = 0.0
+    """Ridge angle when remeshing an isosurface [deg]; 0: none (marching cubes' small
+    creases would become ridges, and the triangles at their corners slivers: paper
+    profile, ogre 0.6 deg min dihedral with 45, 5.5 deg without)."""
+    iso_retry_ridge_deg: float = 45.0
+    """When the remeshed isosurface misses the boundary budget (below), it is remeshed
+    again with ridges at this angle [deg] and the closer one kept (MMG without ridges
+    rounds a box's edges); 0: never."""
+    boundary_budget: float = 0.01
+    """The acceptance's bound on the boundary's distance from the input (fraction of the
+    diagonal): on the isosurface route the remeshing should stay within it less the
+    grid's error (half a cell diagonal), else the retry above (-)."""
     refill_hausd_ratio: float = 0.25
     """When gmsh rejects a remeshed isosurface (MMG made a narrow part self-intersect), it
     is remeshed again with the Hausdorff target times this (-)."""
@@ -165,6 +173,8 @@ class TetrahedralizeSettings:
             raise ValueError("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
         if self.thin_hausd_ratio < 0 or self.thin_edge_ratio < 0:
             raise ValueError("thin_hausd_ratio and thin_edge_ratio must be >= 0")
+        if not 0 < self.boundary_budget < 1 or self.iso_retry_ridge_deg < 0:
+            raise ValueError("boundary_budget must be in (0, 1) and iso_retry_ridge_deg >= 0")
         if not 0 < self.refill_hausd_ratio <= 1:
             raise ValueError("refill_hausd_ratio must be in (0, 1]")
 
@@ -212,6 +222,8 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
                 remesh_attempts=settings.remesh_attempts,
                 refill_hausd_ratio=settings.refill_hausd_ratio,
                 iso_ridge_deg=settings.iso_ridge_deg,
+                iso_retry_ridge_deg=settings.iso_retry_ridge_deg,
+                boundary_budget=settings.boundary_budget * diag,
                 thin_ratio=settings.thin_hausd_ratio, thin_edge_ratio=settings.thin_edge_ratio,
                 thin_floor=0.1 * settings.min_edge_ratio * hmax,
                 refine_min_ratio=settings.refine_min_ratio,
