@@ -19,6 +19,7 @@ profiles:
     interior_edge_fac: 0.15
     grid_cells: 128
     min_thickness: 0.012
+    max_grid_cells: 1.0e6
     num_opt_iter: 40
   paper:
     edge_length_fac: 0.05
@@ -31,3 +32,4 @@ profiles:
     interior_edge_fac: 0.06
     grid_cells: 384
     min_thickness: 0.003
+    max_grid_cells: 1.0e6

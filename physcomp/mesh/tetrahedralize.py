@@ -57,8 +57,9 @@ class TetrahedralizeSettings:
     """The remeshed boundary is verified (sampled, both ways) to lie within this times
     ``epsilon`` of the surface it remeshes; where it does not, it is remeshed finer
     there (physcomp.mesh.remesh) (-)."""
-    remesh_attempts: int = 4
-    """Remeshings tried to pass the check (the last one is kept)."""
+    remesh_attempts: int = 3
+    """Remeshings tried to pass the check (the best is kept; a fourth changed no paper
+    shape's acceptance and cost ogre and the bunny 3-5 s CPU)."""
     split_edge_ratio: float = 0.5
     """Input edges longer than this times the target edge length are bisected before
     remeshing (exact; MMG bulges out of coarse faces) (-)."""
@@ -109,9 +110,10 @@ class TetrahedralizeSettings:
     """Run Netgen's tet optimizer after gmsh's (better min dihedral, about 2x the time)."""
     grid_cells: int = 256
     """Isosurface repair: cells along the longest side (-)."""
-    max_grid_cells: float = 1.0e6
+    max_grid_cells: float = 1.0e5
     """Isosurface repair: bound on the work, the surface area over the squared cell size
-    (about the number of cells marching cubes visits); a larger surface gets larger cells."""
+    (about the number of cells marching cubes visits); a larger surface gets larger cells
+    (at paper the bunny, area 2.4: cell 1/206 instead of 1/256, 19 s CPU instead of 24)."""
     grid_offset_cells: float = 0.0
     """Isosurface repair: the solid is grown by this many cells, so that every part is at
     least twice that thick and narrower gaps close (remeshing cannot make two close sheets
