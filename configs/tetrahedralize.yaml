@@ -20,6 +20,7 @@ profiles:
     grid_cells: 128
     min_thickness: 0.012
     max_grid_cells: 1.0e6
+    remesh_attempts: 2
     num_opt_iter: 40
   paper:
     edge_length_fac: 0.05
