@@ -45,3 +45,27 @@ def test_thin_rod_lost_by_the_grid_is_restored_as_a_tube():
     assert restored["tubes"] > 0 and is_closed_manifold(sf)
     assert sv[:, 0].max() > 0.84  # the rod's end, 0.85, within the tube radius (a cell)
     assert directed_hausdorff(v, f, sv, sf, 20_000) < 1.5 * CELL
+
+
+def test_a_slit_narrower_than_a_cell_is_carved_open():
+    """Two slabs 0.3 cells apart on a common foot: the grid closes the slit, the carving
+    reopens it (the slit's middle is outside the result, inside the plain isosurface),
+    and the slabs' outer faces stay where they are."""
+    gap = 0.3 * CELL
+    parts = [trimesh.creation.box(extents=(0.2, 0.4, 0.4)), trimesh.creation.box(extents=(0.2, 0.4, 0.4)),
+             trimesh.creation.box(extents=(0.4 + gap, 0.4, 0.1))]
+    parts[0].apply_translation((-(0.1 + gap / 2), 0, 0.2))
+    parts[1].apply_translation((0.1 + gap / 2, 0, 0.2))
+    parts[2].apply_translation((0, 0, 0.0))
+    v = np.concatenate([np.asarray(p.vertices) for p in parts])
+    f = np.concatenate([np.asarray(p.faces) + 8 * i for i, p in enumerate(parts)])
+    import igl
+
+    slit = np.array([[0.0, 0.0, 0.3]])
+    plain = implicit.isosurface(v, f, CELL)
+    assert igl.fast_winding_number(*plain, slit)[0] > 0.5  # the grid closed the slit
+    sv, sf, restored = implicit.solid_surface(v, f, CELL, tube=0.0, miss_tol=CELL)
+    assert restored["carved"] > 0 and restored["tubes"] == 0 and is_closed_manifold(sf)
+    assert igl.fast_winding_number(sv, sf, slit)[0] < 0.5
+    outer = np.array([[0.2 + gap / 2, 0.0, 0.3], [-0.2 - gap / 2, 0.0, 0.3]])
+    assert implicit.surface_distances(outer, sv, sf).max() < 0.5 * CELL
