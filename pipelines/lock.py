@@ -126,6 +126,34 @@ def _read(path: Path) -> Holder | None:
         return None
 
 
+def _write_holder(path: Path, holder: Holder) -> None:
+    """Create ``path`` (it must not exist) holding ``holder``."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    with os.fdopen(fd, "w") as f:
+        json.dump(holder.__dict__, f)
+
+
+def stale_reason(path: Path, holder: Holder, host: str, settings: LockSettings,
+                 break_lock: bool = False) -> str | None:
+    """Why the lock file ``path`` of ``holder`` may be taken over by a writer on ``host``,
+    or None while it holds: --break-lock; an unreadable file older than a heartbeat; a
+    holder on this host whose process is gone; one elsewhere not refreshed for
+    ``settings.stale_after_s``."""
+    if break_lock:
+        return "--break-lock"
+    if holder.host == host and holder.pid != -1:
+        return None if _alive(holder) else f"its process {holder.pid} is gone"
+    try:
+        age = time.time() - path.stat().st_mtime
+    except FileNotFoundError:
+        return "released"
+    if holder.pid == -1:
+        return f"unreadable lock file, {age:.0f} s old" if age > settings.heartbeat_s else None
+    if age > settings.stale_after_s:
+        return f"not refreshed for {age:.0f} s (> LockSettings.stale_after_s)"
+    return None
+
+
 class RunLock:
     """The lock of one writer of a run folder; use as a context manager.
 
@@ -192,7 +220,7 @@ class RunLock:
     def _link(self) -> bool:
         """Create the lock file holding :attr:`me` atomically; False when it exists."""
         private = self.folder / f".{self.path.name}.{secrets.token_hex(6)}"
-        self._write_new(private)
+        _write_holder(private, self.me)
         try:
             os.link(private, self.path)
             return True
@@ -205,16 +233,10 @@ class RunLock:
         finally:
             os.unlink(private)
         try:        # a file system without hard links: exclusive creation instead
-            self._write_new(self.path)
+            _write_holder(self.path, self.me)
             return True
         except FileExistsError:
             return False
-
-    def _write_new(self, path: Path) -> None:
-        """Create ``path`` (it must not exist) holding :attr:`me`."""
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "w") as f:
-            json.dump(self.me.__dict__, f)
 
     def _clear(self, path: Path) -> None:
         """Remove the conflicting lock ``path`` when it is stale (or --break-lock), else raise
@@ -224,7 +246,7 @@ class RunLock:
             if not path.exists():
                 return                   # released meanwhile
             holder = Holder("?", -1, None, "?", (0, 1), "?")   # unreadable: a crash mid-write
-        reason = self._stale(path, holder)
+        reason = stale_reason(path, holder, self.me.host, self.settings, self.break_lock)
         if reason is None:
             raise RunLocked(f"{self.folder}: locked by {holder.describe()}; wait for it to end, "
                             "or pass --break-lock if it is dead")
@@ -242,27 +264,6 @@ class RunLock:
         os.unlink(moved)
         self.warnings.append(f"{self.folder}: took over the lock of {holder.describe()}: "
                              f"{reason}")
-
-    def _stale(self, path: Path, holder: Holder) -> str | None:
-        """Why the lock of ``holder`` may be taken over, or None while it holds."""
-        if self.break_lock:
-            return "--break-lock"
-        if holder.pid == -1:
-            try:
-                age = time.time() - path.stat().st_mtime
-            except FileNotFoundError:
-                return "released"
-            return f"unreadable lock file, {age:.0f} s old" if age > self.settings.heartbeat_s \
-                else None
-        if holder.host == self.me.host:
-            return None if _alive(holder) else f"its process {holder.pid} is gone"
-        try:
-            age = time.time() - path.stat().st_mtime
-        except FileNotFoundError:
-            return "released"
-        if age > self.settings.stale_after_s:
-            return f"not refreshed for {age:.0f} s (> LockSettings.stale_after_s)"
-        return None
 
     def _unlink_own(self) -> None:
         if _read(self.path) == self.me:

@@ -133,10 +133,11 @@ class NewtonSolver:
         r = displacement_residual(problem, u, with_gravity)
         log.history.append(np.linalg.norm(r) / problem.gravity_norm)
         if not np.all(np.isfinite(r)):
-            return self._result(problem, u, False, log, "non-finite forces at the start"), False
+            return _result(self.factorization, problem, u, False, log,
+                           "non-finite forces at the start"), False
         cur = Iterate(u, displacement_potential(problem, u, with_gravity), r)
         if s.model != "nonlinear" and log.history[-1] > tol:
-            linear = self._linear_solution(problem, cur, log, with_gravity)
+            linear = _linear_solution(self.factorization, problem, cur, log, with_gravity, s)
             if linear is not None:
                 return linear, False
         cur, message, nonmonotone = self._iterate(problem, cur, log, with_gravity, tol,
@@ -147,7 +148,7 @@ class NewtonSolver:
             converged, message = False, "unstable equilibrium (saddle of the potential)"
         elif converged:
             message = f"converged in {log.iterations} iterations"
-        res = self._result(problem, cur.u, converged, log, message)
+        res = _result(self.factorization, problem, cur.u, converged, log, message)
         return (res if converged else failure(problem, res, s.soft_strain)), unstable
 
     def _ends_stable(self, problem: StaticProblem, u: np.ndarray, log: _Progress) -> bool:
@@ -189,36 +190,42 @@ class NewtonSolver:
                 log.chord += taken
         return cur, "", watch.used
 
-    def _linear_solution(self, problem, cur: Iterate, log: _Progress, with_gravity) -> StaticResult | None:
-        """Linear elasticity about cur (one factorization): the full first Newton step.
 
-        Returned for model 'linear', and for 'auto' when its largest strain stays below the
-        limit; None means 'auto' falls back to Newton.
-        """
-        try:
-            self.factorization.factorize_displacement(problem, cur.u, allow_projection=False)
-        except NotPositiveDefinite:
-            return None
-        u_lin = cur.u + problem.scatter(-self.factorization.solve(cur.r))
-        strain = max_green_strain(deformation_gradients(problem, problem.reference + u_lin))
-        if self.settings.model == "auto" and strain > self.settings.linear_strain_limit:
-            return None
-        res = np.linalg.norm(displacement_residual(problem, u_lin, with_gravity)) / problem.gravity_norm
-        return dataclasses.replace(
-            self._result(problem, u_lin, True, log,
-                         f"linear elasticity (largest strain {strain:.1e})"),
-            iterations=1, rel_residual=float(res), residual_history=np.array(log.history + [res]),
-            model="linear", max_strain=strain)
+def _linear_solution(factorization: StiffnessFactorization, problem: StaticProblem, cur: Iterate,
+                     log: _Progress, with_gravity: bool,
+                     settings: SolverSettings) -> StaticResult | None:
+    """Linear elasticity about cur (one factorization): the full first Newton step.
 
-    def _result(self, problem, u, converged, log: _Progress, message: str) -> StaticResult:
-        return StaticResult(x=problem.reference + u, converged=bool(converged),
-                            iterations=log.iterations,
-                            rel_residual=float(log.history[-1]),
-                            residual_history=np.array(log.history),
-                            linear_solver=self.factorization.backend,
-                            projected_iterations=log.projected, chord_steps=log.chord,
-                            wall_s=time.perf_counter() - log.t0, message=message,
-                            timings=dict(self.factorization.timings))
+    Returned for model 'linear', and for 'auto' when its largest strain stays below the
+    limit; None means 'auto' falls back to Newton.
+    """
+    try:
+        factorization.factorize_displacement(problem, cur.u, allow_projection=False)
+    except NotPositiveDefinite:
+        return None
+    u_lin = cur.u + problem.scatter(-factorization.solve(cur.r))
+    strain = max_green_strain(deformation_gradients(problem, problem.reference + u_lin))
+    if settings.model == "auto" and strain > settings.linear_strain_limit:
+        return None
+    res = np.linalg.norm(displacement_residual(problem, u_lin, with_gravity)) / problem.gravity_norm
+    return dataclasses.replace(
+        _result(factorization, problem, u_lin, True, log,
+                f"linear elasticity (largest strain {strain:.1e})"),
+        iterations=1, rel_residual=float(res), residual_history=np.array(log.history + [res]),
+        model="linear", max_strain=strain)
+
+
+def _result(factorization: StiffnessFactorization, problem: StaticProblem, u: np.ndarray,
+            converged: bool, log: _Progress, message: str) -> StaticResult:
+    """The StaticResult of displacement u (N, 3) [m] after the run ``log``."""
+    return StaticResult(x=problem.reference + u, converged=bool(converged),
+                        iterations=log.iterations,
+                        rel_residual=float(log.history[-1]),
+                        residual_history=np.array(log.history),
+                        linear_solver=factorization.backend,
+                        projected_iterations=log.projected, chord_steps=log.chord,
+                        wall_s=time.perf_counter() - log.t0, message=message,
+                        timings=dict(factorization.timings))
 
 
 def solve_static(mesh: TetMesh, material: Material, fixed: np.ndarray,
