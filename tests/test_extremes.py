@@ -277,3 +277,20 @@ def test_automatic_linear_model(E):
     else:
         assert res.model == "nonlinear"
         np.testing.assert_allclose(res.x, nonlinear.x, atol=1e-9)
+
+
+@pytest.mark.parametrize("contact", [False, True])
+def test_a_piece_nothing_holds_is_said_at_once(contact):
+    """A tet mesh in two pieces, the second floating 0.5 above the first's attached base (a
+    mesher that broke a thin part off): no equilibrium exists, and the solve says so without
+    iterating (before: 200 projected Newton steps at a residual near 1)."""
+    a = column()
+    b = TetMesh(a.vertices + [0.5, 0.0, 0.5], a.tets)
+    mesh = TetMesh(np.concatenate([a.vertices, b.vertices]),
+                   np.concatenate([a.tets, b.tets + a.n_vertices]))
+    fixed, ground = build_constraints(mesh, Scene(contact=contact), 1e6)
+    res = solve_static(mesh, Material(E=1e6), fixed, ground=ground)
+    assert not res.converged and res.iterations == 0
+    assert "1 of the mesh's 2 pieces" in res.message and "no static equilibrium" in res.message
+    fixed, ground = build_constraints(a, Scene(contact=contact), 1e6)
+    assert solve_static(a, Material(E=1e6), fixed, ground=ground).converged  # one piece alone

@@ -132,9 +132,9 @@ class NewtonSolver:
              else np.asarray(x0, dtype=np.float64) - problem.reference)
         r = displacement_residual(problem, u, with_gravity)
         log.history.append(np.linalg.norm(r) / problem.gravity_norm)
-        if not np.all(np.isfinite(r)):
+        if problem.unheld or not np.all(np.isfinite(r)):
             return _result(self.factorization, problem, u, False, log,
-                           "non-finite forces at the start"), False
+                           problem.unheld or "non-finite forces at the start"), False
         cur = Iterate(u, displacement_potential(problem, u, with_gravity), r)
         if s.model != "nonlinear" and log.history[-1] > tol:
             linear = _linear_solution(self.factorization, problem, cur, log, with_gravity, s)

@@ -23,6 +23,7 @@ from physcomp.fem.elements import ElementRest, rest_data, rest_matrices
 from physcomp.fem.material import Material, lame
 from physcomp.fem.neohookean import stable_params
 from physcomp.fem.scene import GRAVITY
+from physcomp.mesh.quality import cell_components
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -100,6 +101,20 @@ class StaticProblem:
         """The same problem with the stress-free rest shape X (N, 3) [m] (R = edge matrices)."""
         return self.with_rest(rest_data(rest_matrices(X, self.mesh.tets)))
 
+    @cached_property
+    def unheld(self) -> str:
+        """Why the problem has no static equilibrium because a piece of the mesh holds no
+        fixed vertex nor one the ground contact sticks (:func:`unheld_pieces`), or ""."""
+        held = self.fixed.copy()
+        if self.ground is not None:
+            held[self.ground.stick] = True
+        pieces, loose, vertices = unheld_pieces(self.mesh.tets, held)
+        if not loose:
+            return ""
+        return (f"{loose} of the mesh's {pieces} pieces ({vertices} vertices) hold no fixed "
+                "or ground-stuck vertex: no static equilibrium (a tet mesh in several pieces, or an attachment "
+                "that misses a piece)")
+
     @property
     def reference(self) -> np.ndarray:
         """The reference positions X (N, 3) [m] (the mesh vertices) that displacements
@@ -132,3 +147,15 @@ class StaticProblem:
         """Element blocks Ke (Z, 12, 12) (+ ``diagonal`` (n_free,)) as the free-DOF sparse
         matrix (n_free, n_free) on the fixed pattern."""
         return self.pattern.matrix(Ke, diagonal)
+
+
+def unheld_pieces(tets: np.ndarray, fixed: np.ndarray) -> tuple[int, int, int]:
+    """(pieces, pieces without a fixed vertex, vertices of those) of a tet mesh: tets (Z, 4)
+    sharing a vertex form a piece; fixed (N,) bool.  A piece that nothing holds falls (or,
+    on the ground, slides) freely: it has no static equilibrium, and Newton would spend its
+    whole budget on the singular stiffness."""
+    count, labels = cell_components(tets, len(fixed))
+    held = np.zeros(count, dtype=bool)
+    held[labels[fixed[tets].any(axis=1)]] = True
+    loose = ~held[labels]
+    return count, int(count - held.sum()), int(len(np.unique(tets[loose])))
