@@ -126,6 +126,20 @@ def test_soft_cantilever_optimized_to_match_ends_straight():
     assert res.X_rest[tip, 2].mean() > mesh.vertices[tip, 2].mean() + 0.05
 
 
+def test_a_refinement_stopped_by_the_time_budget_never_reports_its_start_as_its_result():
+    """The sagging cantilever with one inverse step and no time left: Gauss-Newton's first
+    static solve stops at its start (the target itself), so without a cold verification the
+    result would be 0 m from the target and called converged.  Such a shape is solved cold instead, and
+    its row says how far it really is (scorpion remeshed at x0.9: "converged", 0 m RMS)."""
+    mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
+    fixed = mesh.vertices[:, 0] < 1e-9
+    settings = OptimizeSettings(task="match", max_seconds=1e-9, verify_cold=False, max_iter=0,
+                                refine_max_iter=1)
+    res = optimize_rest_shape(mesh, Material(E=5e5), holding(fixed), settings)
+    assert res.summary["final_rms_m"] > 0.01 and res.summary["verified_cold"]
+    assert res.summary["optimize_status"] == "budget"
+
+
 def test_inverse_statics_and_gauss_newton_find_the_same_rest_shape():
     """Both refinements of the sagging cantilever reach a rest shape whose stress-free
     equilibrium is the straight target; inverse statics with one forward solve in all."""

@@ -73,7 +73,7 @@ def _refined(stage: Stage, fp_result: Realized, fp_verdict) -> tuple[Realized, s
         ref, method, rounds = refine(stage, T, fp_result.X)
     if not ref.history:
         return fp_result, f"failed: {ref.message}"
-    x, verify = verify_rest(stage, ref.X, ref.x)
+    x, verify = verify_rest(stage, ref.X, ref.x if ref.solved else None)
     refined = Realized(T, ref.X, x, rms(x, T) <= stage.settings.verify_rms_tol * stage.size,
                        method, ref.message, verify, ref.history, fp_result.fp, rounds,
                        ref.iterations if method == "inverse statics" else 0)

@@ -142,7 +142,8 @@ def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult,
         return ref, "inverse statics", rounds
     gn = _gauss_newton(stage, problem, goal, ref.X, ref.x if _confirmed(ref) else None)
     return RefineResult(gn.X, gn.x, gn.converged, gn.iterations, ref.history + gn.history,
-                        f"inverse statics: {ref.message}; gauss-newton: {gn.message}"), \
+                        f"inverse statics: {ref.message}; gauss-newton: {gn.message}",
+                        solved=gn.solved), \
         "gauss-newton", rounds
 
 
@@ -202,7 +203,7 @@ def _fp_fallback(stage: Stage, goal: np.ndarray, progress) -> tuple[RefineResult
 
 def _verified(stage: Stage, goal, ref: RefineResult, method: str, fp, rounds: int,
               inverse_its: int) -> Realized:
-    x, verify = verify_rest(stage, ref.X, ref.x)
+    x, verify = verify_rest(stage, ref.X, ref.x if ref.solved else None)
     converged = rms(x, goal) <= stage.settings.verify_rms_tol * stage.size
     budget = stage.out_of_time() or (fp.status == "budget" if fp is not None
                                      else ref.out_of_iterations)
@@ -211,10 +212,11 @@ def _verified(stage: Stage, goal, ref: RefineResult, method: str, fp, rounds: in
 
 
 def verify_rest(stage: Stage, X: np.ndarray,
-                warm: np.ndarray) -> tuple[np.ndarray, StaticResult | None]:
+                warm: np.ndarray | None) -> tuple[np.ndarray, StaticResult | None]:
     """(the static shape of X taken stress-free, the cold solve or None): the cold solve from
-    X under the scene built on X (``verify_cold``), else ``warm``, the refinement's own."""
-    if not stage.settings.verify_cold:
+    X under the scene built on X (``verify_cold``, or no converged ``warm``), else ``warm``,
+    the refinement's own converged static shape."""
+    if not stage.settings.verify_cold and warm is not None:
         return warm, None
     with stage.timed("verify"):
         problem = stage.rule.problem(X)

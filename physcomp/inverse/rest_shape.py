@@ -62,6 +62,9 @@ class RefineResult:
     """Accepted steps (the history has one row more: the start)."""
     history: list = field(default_factory=list)
     message: str = ""
+    solved: bool = True
+    """Whether ``x`` is a converged static solve of X (else it is where a failed or
+    interrupted solve stopped, possibly the target itself: never a result)."""
 
     @property
     def out_of_iterations(self) -> bool:
@@ -137,7 +140,8 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
     v_start = signed_volumes(X, tets)
     start = _gap(solver, problem, target, np.inf, X)
     if start is None:
-        return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces")
+        return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces",
+                            solved=False)
     (g, r, current), X = start, X.copy()
     history = [_row(t0, iteration=0, gap_m=g)]
     message = ITERATION_BUDGET
@@ -163,7 +167,8 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
                    "there is not positive definite: too soft a material to hold it)"
                    if not solver.is_stable(current, target) else
                    f"static solve failed: {res.message}")
-    return RefineResult(X, res.x, converged, len(history) - 1, history, message)
+    return RefineResult(X, res.x, converged, len(history) - 1, history, message,
+                        solved=res.converged)
 
 
 def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
@@ -181,11 +186,13 @@ def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
     return res
 
 
-def _closer(solver, problem, target, x, below, tol, X_try, t):
-    """(the problem of X_try, its equilibrium solved from x + t (T - x) to ``tol``) when that
-    converges closer to the target T than ``below`` [m RMS]; else None."""
+def _closer(solver, problem, target, x, below, tol, cap, X_try, t):
+    """(the problem of X_try, its equilibrium solved from x + t (T - x) to ``tol`` in at most
+    ``cap`` Newton iterations) when that converges closer to the target T than ``below``
+    [m RMS]; else None.  The cap bounds the work of a step that jumps to another equilibrium
+    (scorpion at E 5e4: uncapped trials of 200 iterations each took 194 s of 208)."""
     trial = problem.with_rest_positions(X_try)
-    res = solver.solve(trial, x + t * (target - x), tol=tol)
+    res = solver.solve(trial, x + t * (target - x), tol=tol, max_iter=cap)
     return (trial, res) if res.converged and rms(res.x, target) < below else None
 
 
@@ -206,7 +213,8 @@ def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: 
     res = solver.solve(current, target if x is None else x, tol=tol)
     X = X.copy()
     if not res.converged:
-        return RefineResult(X, res.x, False, 0, [], f"static solve of the start failed: {res.message}")
+        return RefineResult(X, res.x, False, 0, [], f"static solve of the start failed: {res.message}",
+                            solved=False)
     x, err = res.x, rms(res.x, target)
     history = [_row(t0, iteration=0, rms_m=err, newton_iterations=res.iterations)]
     message = ITERATION_BUDGET
@@ -214,7 +222,7 @@ def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: 
         if err <= settings.refine_rms_tol:
             break
         dX = _rest_step(current, x, -(stiffness(current, x) @ current.gather(target - x)))
-        trial = partial(_closer, solver, problem, target, x, err, tol)
+        trial = partial(_closer, solver, problem, target, x, err, tol, settings.trial_newton_cap)
         step = _halved_step(X, dX, tets, v_start, settings, trial)
         if step is None:
             message = "no refinement step lowered the error"

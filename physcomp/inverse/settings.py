@@ -130,8 +130,9 @@ class OptimizeSettings:
     """Largest Fp entry change of any L-BFGS step [-] (a trust bound: a quasi-Newton step
     that moves the rest shape far costs a long Newton solve and is usually rejected)."""
     trial_newton_cap: int = 40
-    """Newton iterations allowed to the static solve of a proposed Fp; a proposal that needs
-    more counts as failed and the step is shortened."""
+    """Newton iterations allowed to the static solve of a proposed Fp or of a proposed
+    Gauss-Newton rest shape; a proposal that needs more counts as failed and the step is
+    shortened."""
     w_match: float = 1.0
     """Weight of the matching loss 1/2 ||x - X_target||^2 [1/m^2 scaling of J]."""
     w_stand: float = 1000.0
