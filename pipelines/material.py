@@ -57,7 +57,7 @@ def choose_file(tet_path: str | Path, outdir: str | Path, *, material: Material,
     size = float(np.ptp(mesh.vertices, axis=0).max())
     if candidates:
         choice = choose_material(mesh, scene, tuple(candidates), material.nu, material.rho,
-                                 solver, settings.max_sag)
+                                 solver, settings)
         chosen, rule = choice, "candidates"
     else:
         res = baseline_solve(mesh, material, scene, solver)

@@ -12,7 +12,7 @@ from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import OptimizeSettings, StandSettings, optimize_rest_shape
 from physcomp.inverse.losses import StandTarget, margin_gradient, stand_loss
-from physcomp.inverse.material_rule import choose_material
+from physcomp.inverse.material_rule import MaterialRuleSettings, choose_material, unstable_target
 from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest_standing
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
 from physcomp.metrics.standability import standability, tet_masses
@@ -274,6 +274,26 @@ def test_material_rule_rejects_a_candidate_that_collapses():
         pytest.approx(choice.sag_rms_m)
     none = choose_material(mesh, scene, candidates=[1e4])
     assert not none.held and none.material.E == 1e4 and "no candidate" in none.reason
+
+
+def test_material_rule_rejects_a_candidate_too_soft_to_hold_the_target():
+    """A 1 mm thick, 5 cm column at 5e4 is far above Greenhill's self-weight buckling height
+    ((7.837 E I / (rho g A))^(1/3) = 15 mm): its straight shape is the equilibrium of the rest
+    shape inverse statics finds, but an unstable one.  With the sag bound lifted so that the
+    baseline counts as held, the rule still rejects 5e4 for it and takes 5e6 (29 cm critical
+    height); without ``hold_target`` it takes 5e4."""
+    mesh = box_mesh(1, 1, 20, size=(0.001, 0.001, 0.05))
+    scene = Scene(contact=False)
+    assert "not a stable one" in unstable_target(mesh, Material(E=5e4), scene)
+    assert unstable_target(mesh, Material(E=5e6), scene) == ""
+    lifted = MaterialRuleSettings(max_sag=10.0)
+    choice = choose_material(mesh, scene, candidates=[5e4, 5e6], settings=lifted)
+    assert choice.held and choice.material.E == 5e6
+    (E, why), = choice.rejected
+    assert E == 5e4 and "cannot hold its target" in why
+    soft = choose_material(mesh, scene, candidates=[5e4, 5e6],
+                           settings=MaterialRuleSettings(max_sag=10.0, hold_target=False))
+    assert soft.material.E == 5e4
 
 
 def test_a_shape_that_stands_below_the_safe_margin_is_thin():

@@ -4,9 +4,14 @@ whether the shape would become overly soft").
 Of a list of candidate Young's moduli, a shape takes the softest at which its baseline static
 solve (the shape itself as the rest shape, under the scene built on it, as the evaluate stage
 solves it) converges and does not collapse: its RMS displacement stays below
-``max_sag`` (15 %) of the size, the longest side of the bounding box.  Softer candidates are
-tried first; every rejected one is listed with its reason, and the accepted one's baseline
-solve is returned, so that the stages after the rule need not solve it again.
+``max_sag`` (15 %) of the size, the longest side of the bounding box.  A shape that holds its
+baseline can still be too soft to be made physical: where no stress-free rest shape has the
+shape itself as a stable equilibrium (inverse statics finds one whose equilibrium it is, but
+an unstable one), the optimize stage cannot match it at that E, so with ``hold_target`` such
+a candidate is rejected too while a stiffer one remains (scorpion at 5e4 sags 8.6 %, but its
+target buckles: 600 s of optimization for nothing).  Softer candidates are tried first;
+every rejected one is listed with its reason, and the accepted one's baseline solve is
+returned, so that the stages after the rule need not solve it again.
 """
 
 from __future__ import annotations
@@ -16,9 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.newton import solve_static
+from physcomp.fem.newton import NewtonSolver, solve_static
+from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.inverse.rest_shape import inverse_rest_positions
+from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import TetMesh
 
 DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
@@ -39,6 +47,10 @@ class MaterialRuleSettings:
     max_sag: float = MAX_SAG
     """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
     at which a candidate E still holds (:data:`MAX_SAG`)."""
+
+    hold_target: bool = True
+    """Also reject a candidate, while a stiffer one remains, at which the shape is an unstable
+    equilibrium of the rest shape inverse statics finds for it (module docstring)."""
 
     def __post_init__(self):
         if not 0 < self.max_sag < float("inf"):
@@ -69,27 +81,35 @@ class MaterialChoice:
 
 def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, nu: float = 0.45,
                     rho: float = 1000.0, solver: SolverSettings = SolverSettings(),
-                    max_sag: float = MAX_SAG) -> MaterialChoice:
+                    settings: MaterialRuleSettings = MaterialRuleSettings()) -> MaterialChoice:
     """The softest of ``candidates`` [Pa] at which the baseline solve of ``mesh`` (its vertices
-    the rest shape [m]) under ``scene`` converges with an RMS displacement below ``max_sag``
-    times the size; nu [-], rho [kg/m^3] as in :class:`~physcomp.fem.material.Material`."""
+    the rest shape [m]) under ``scene`` converges with an RMS displacement below
+    ``settings.max_sag`` times the size (and, with ``settings.hold_target``, below the stiffest
+    candidate, at which the shape is no unstable equilibrium: :func:`unstable_target`); nu
+    [-], rho [kg/m^3] as in :class:`~physcomp.fem.material.Material`."""
     if not len(candidates):
         raise ValueError("material rule: no candidate E given")
-    size = float(np.ptp(mesh.vertices, axis=0).max())
+    size, max_sag = float(np.ptp(mesh.vertices, axis=0).max()), settings.max_sag
+    ordered = sorted(float(e) for e in candidates)
     rejected, sags, last = [], [], None
-    for E in sorted(float(e) for e in candidates):
+    for E in ordered:
         material = Material(E=E, nu=nu, rho=rho)
         res = baseline_solve(mesh, material, scene, solver)
         sag = rms_sag(res, mesh)
         sags.append((E, sag))
-        if res.converged and sag < max_sag * size:
+        held = res.converged and sag < max_sag * size
+        buckles = (unstable_target(mesh, material, scene, solver)
+                   if held and settings.hold_target and E < ordered[-1] else "")
+        if held and not buckles:
             why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
                    f"({100 * sag / size:.2g} % of the size)"
                    + "".join(f"; {e:.0e} rejected: {r}" for e, r in rejected))
             return MaterialChoice(material, True, why, tuple(rejected), res, sag, tuple(sags))
         why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
                f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "
-               f"(limit {100 * max_sag:g} %)")
+               f"(limit {100 * max_sag:g} %)" if not held else
+               f"holds (RMS sag {100 * sag / size:.2g} % of the size) but cannot hold its "
+               f"target: {buckles}")
         rejected.append((E, why))
         last = (material, res, sag)
     material, res, sag = last
@@ -105,6 +125,18 @@ def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
     solves its baseline."""
     fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
     return solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
+
+
+def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
+                    solver: SolverSettings = SolverSettings()) -> str:
+    """Why ``mesh`` (its vertices the target [m]) is an unstable equilibrium of the rest shape
+    that inverse statics finds for it under the scene built on it, or "" (stable, or not
+    found within the default budget: the optimize stage then decides)."""
+    fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
+    problem = StaticProblem.create(mesh, material, fixed, gravity=scene.gravity, ground=ground)
+    ref = inverse_rest_positions(NewtonSolver(problem.pattern, solver), problem, mesh.vertices,
+                                 mesh.vertices, OptimizeSettings())
+    return ref.message if ref.unstable else ""
 
 
 def rms_sag(res: StaticResult, mesh: TetMesh) -> float:

@@ -65,6 +65,9 @@ class RefineResult:
     solved: bool = True
     """Whether ``x`` is a converged static solve of X (else it is where a failed or
     interrupted solve stopped, possibly the target itself: never a result)."""
+    unstable: bool = False
+    """Inverse statics found X with the target as its equilibrium, but not a stable one:
+    the material is too soft to hold the target (no rest shape can, for a compatible one)."""
 
     @property
     def out_of_iterations(self) -> bool:
@@ -159,16 +162,18 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
     converged = res.converged and err <= settings.refine_rms_tol
-    if g <= settings.refine_rms_tol:
-        message = ("converged" if converged else
-                   f"the target is an equilibrium, but not a stable one: the static solve from "
+    unstable = False
+    if g <= settings.refine_rms_tol and not converged:
+        unstable = res.converged or not solver.is_stable(current, target)
+        message = (f"the target is an equilibrium, but not a stable one: the static solve from "
                    f"it ends {err:.3g} m RMS away" if res.converged else
                    "the target is an equilibrium, but not a stable one (the exact stiffness "
                    "there is not positive definite: too soft a material to hold it)"
-                   if not solver.is_stable(current, target) else
-                   f"static solve failed: {res.message}")
+                   if unstable else f"static solve failed: {res.message}")
+    elif converged:
+        message = "converged"
     return RefineResult(X, res.x, converged, len(history) - 1, history, message,
-                        solved=res.converged)
+                        solved=res.converged, unstable=unstable)
 
 
 def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
