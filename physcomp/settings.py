@@ -173,6 +173,13 @@ def check_choice(value: Any, choices: typing.Iterable[Any], where: str) -> Any:
     return value
 
 
+def preset(presets: Mapping[str, T], name: str, kind: str) -> T:
+    """``presets[name]``, or a ConfigError naming the ``kind`` of preset and the known names."""
+    if name not in presets:
+        raise ConfigError(f"unknown {kind} preset {name!r} (known: {', '.join(sorted(presets))})")
+    return presets[name]
+
+
 def _field(cls: type, name: str) -> dataclasses.Field:
     for f in dataclasses.fields(cls):
         if f.name == name:

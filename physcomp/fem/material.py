@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Mapping
 
 from physcomp.errors import ConfigError
-from physcomp.settings import config_dir, from_mapping, load_yaml
+from physcomp.settings import config_dir, from_mapping, load_yaml, preset
 
 
 @dataclass(frozen=True)
@@ -61,10 +61,7 @@ def load_material(spec: str | Mapping | Material | None = None,
     if spec is None:
         return base
     if isinstance(spec, str):
-        presets = material_presets()
-        if spec not in presets:
-            raise ConfigError(f"unknown material preset {spec!r} (known: {', '.join(sorted(presets))})")
-        return presets[spec]
+        return preset(material_presets(), spec, "material")
     if isinstance(spec, Mapping):
         spec = dict(spec)
         if "preset" in spec:

@@ -29,7 +29,7 @@ import numpy as np
 from physcomp.errors import ConfigError
 from physcomp.metrics.image import mask_iou, silhouette
 from physcomp.metrics.render import CameraSettings, frame_camera, render_mask
-from physcomp.settings import config_dir, from_mapping, load_yaml
+from physcomp.settings import config_dir, from_mapping, load_yaml, preset
 
 
 @dataclass(frozen=True)
@@ -163,10 +163,7 @@ def view_presets() -> dict[str, View]:
 def load_view(spec) -> View:
     """A View from a preset name (configs/views.yaml) or a mapping of View fields."""
     if isinstance(spec, str):
-        presets = view_presets()
-        if spec not in presets:
-            raise ConfigError(f"unknown view preset {spec!r} (known: {', '.join(sorted(presets))})")
-        return presets[spec]
+        return preset(view_presets(), spec, "view")
     if isinstance(spec, Mapping):
         return from_mapping(View, spec, "view")
     raise ConfigError(f"view: expected a preset name or a mapping with azimuth_deg, "
