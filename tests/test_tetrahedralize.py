@@ -329,3 +329,19 @@ def test_same_input_gives_byte_identical_meshes_in_fresh_processes():
             for n in (1, 1, 2)]
     assert runs[0][:2] == ["gmsh", "isosurface"]
     assert runs[0] == runs[1] == runs[2]
+
+
+def test_a_mesh_split_by_the_repair_keeps_its_largest_piece_and_says_so():
+    """A repair can split a part joined only by a thin neck (wheat_spike: 3 pieces, 1.8 % of
+    the volume, left floating with nothing to hold them): the largest piece by volume is
+    kept, and the count and volume share of the others are returned for the sidecar."""
+    from physcomp.mesh.tetmesh import TetMesh
+    from physcomp.mesh.tetrahedralize import largest_piece
+
+    big, small = box_mesh(2, 2, 2, size=(1.0, 1.0, 1.0)), box_mesh(1, 1, 1, size=(0.5, 0.5, 0.5))
+    mesh = TetMesh(np.concatenate([big.vertices, small.vertices + 3.0]),
+                   np.concatenate([big.tets, small.tets + big.n_vertices]))
+    tets, dropped, share = largest_piece(mesh)
+    assert dropped == 1 and share == pytest.approx(0.125 / 1.125)
+    assert np.array_equal(tets, big.tets)
+    assert largest_piece(big) == (big.tets, 0, 0.0)

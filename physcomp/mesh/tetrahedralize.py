@@ -281,6 +281,17 @@ def finish_tetmesh(vertices: np.ndarray, tets: np.ndarray, *, normalize: bool,
     return mesh
 
 
+def largest_piece(mesh: TetMesh) -> tuple[np.ndarray, int, float]:
+    """(the tets (Z', 4) of the largest piece by volume, tets sharing a vertex forming a piece;
+    the number of other pieces; their share of the volume [-])."""
+    n, labels = cell_components(mesh.tets, mesh.n_vertices)
+    if n <= 1:
+        return mesh.tets, 0, 0.0
+    volume = np.bincount(labels, weights=np.abs(mesh.volumes()), minlength=n)
+    keep = int(np.argmax(volume))
+    return mesh.tets[labels == keep], n - 1, float(1.0 - volume[keep] / volume.sum())
+
+
 def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            settings: TetrahedralizeSettings = TetrahedralizeSettings(), *,
                            up: str = "z", normalize: bool = True, size_m: float = 1.0,
@@ -301,6 +312,12 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     result, record = mesh_with_fallback(v, f, settings, threads)
     mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], normalize=normalize,
                           size_m=size_m)
+    pieces, share = 0, 0.0
+    if not keep_all_components:  # a repair can split a part joined only by a thin neck
+        tets, pieces, share = largest_piece(mesh)
+        if pieces:
+            mesh = finish_tetmesh(mesh.vertices, tets, normalize=normalize, size_m=size_m)
+    info.update(tet_pieces_dropped=pieces, dropped_volume_fraction=share)
     # CPU time of the mesher process: a measure of its cost that a busy machine does not inflate
     info.update(record, num_threads=threads, prepare_s=t1 - t0, mesher_s=result.wall_s,
                 mesher_cpu_s=result.cpu_s)
@@ -311,11 +328,6 @@ def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, siz
                     keep_all_components: bool = False) -> TetMesh:
     """A tet-mesh input passed through: largest piece (tets sharing a vertex, by volume)
     unless all are kept, z up, normalized. Vertex order is kept where nothing is dropped."""
-    tets = mesh.tets
-    if not keep_all_components:
-        n, labels = cell_components(tets, mesh.n_vertices)
-        if n > 1:
-            volume = np.bincount(labels, weights=mesh.volumes(), minlength=n)
-            tets = tets[labels == np.argmax(volume)]
+    tets = mesh.tets if keep_all_components else largest_piece(mesh)[0]
     vertices = mesh.vertices @ surface.up_rotation(up).T
     return finish_tetmesh(vertices, tets, normalize=normalize, size_m=size_m)
