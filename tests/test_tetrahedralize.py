@@ -345,3 +345,28 @@ def test_a_mesh_split_by_the_repair_keeps_its_largest_piece_and_says_so():
     assert dropped == 1 and share == pytest.approx(0.125 / 1.125)
     assert np.array_equal(tets, big.tets)
     assert largest_piece(big) == (big.tets, 0, 0.0)
+
+
+def test_a_default_mesher_that_makes_no_tet_hands_over_to_the_fallback(monkeypatch):
+    """gmsh can return an empty mesh without an error (the stanford bunny at the fast
+    profile): that is a failure of the default, so fTetWild gets its turn, recorded."""
+    from physcomp.mesh import tetrahedralize as tz
+    from physcomp.mesh.child import ChildResult
+
+    real = tz.run_task
+
+    def empty_gmsh(task, arrays, options, **kw):
+        if task == "gmsh":
+            return ChildResult({"vertices": np.zeros((0, 3)), "tets": np.zeros((0, 4), int)},
+                               {}, 0.0, 0.0)
+        return real(task, arrays, options, **kw)
+
+    monkeypatch.setattr(tz, "run_task", empty_gmsh)
+    box = trimesh.creation.box((1.0, 1.0, 1.0))
+    mesh, info = tetrahedralize_surface(np.asarray(box.vertices), np.asarray(box.faces),
+                                        load_profile("fast"), size_m=0.05)
+    assert info["name"] == "ftetwild" and "gmsh produced no tets" in info["fallback_reason"]
+    assert mesh.n_tets > 0
+    with pytest.raises(MeshingError, match="produced no tets"):
+        tetrahedralize_surface(np.asarray(box.vertices), np.asarray(box.faces),
+                               TetrahedralizeSettings(fallback=False), size_m=0.05)

@@ -190,7 +190,8 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
 
     The surface is moved to the unit frame and the result back. Returns the child's
     result with arrays vertices (N', 3) and tets (Z, 4) as the mesher orients them.
-    MeshingError when it fails, crashes or passes the time or memory limit.
+    MeshingError when it fails, crashes, passes the time or memory limit, or makes no tet
+    (so that the fallback gets its turn).
     """
     lo = vertices.min(axis=0)
     length = float(np.ptp(vertices, axis=0).max())
@@ -199,6 +200,8 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
                       mesher_options(mesher, settings, unit, num_threads),
                       time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb,
                       threads=num_threads)
+    if len(result.arrays["tets"]) == 0:
+        raise MeshingError(f"{mesher} produced no tets (the surface encloses no volume)")
     result.arrays["vertices"] = result.arrays["vertices"] * length + lo
     return result
 
