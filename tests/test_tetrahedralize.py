@@ -329,3 +329,44 @@ def test_same_input_gives_byte_identical_meshes_in_fresh_processes():
             for n in (1, 1, 2)]
     assert runs[0][:2] == ["gmsh", "isosurface"]
     assert runs[0] == runs[1] == runs[2]
+
+
+def test_a_mesh_split_by_the_repair_keeps_its_largest_piece_and_says_so():
+    """A repair can split a part joined only by a thin neck (wheat_spike: 3 pieces, 1.8 % of
+    the volume, left floating with nothing to hold them): the largest piece by volume is
+    kept, and the count and volume share of the others are returned for the sidecar."""
+    from physcomp.mesh.tetmesh import TetMesh
+    from physcomp.mesh.tetrahedralize import largest_piece
+
+    big, small = box_mesh(2, 2, 2, size=(1.0, 1.0, 1.0)), box_mesh(1, 1, 1, size=(0.5, 0.5, 0.5))
+    mesh = TetMesh(np.concatenate([big.vertices, small.vertices + 3.0]),
+                   np.concatenate([big.tets, small.tets + big.n_vertices]))
+    tets, dropped, share = largest_piece(mesh)
+    assert dropped == 1 and share == pytest.approx(0.125 / 1.125)
+    assert np.array_equal(tets, big.tets)
+    assert largest_piece(big) == (big.tets, 0, 0.0)
+
+
+def test_a_default_mesher_that_makes_no_tet_hands_over_to_the_fallback(monkeypatch):
+    """gmsh can return an empty mesh without an error (the stanford bunny at the fast
+    profile): that is a failure of the default, so fTetWild gets its turn, recorded."""
+    from physcomp.mesh import tetrahedralize as tz
+    from physcomp.mesh.child import ChildResult
+
+    real = tz.run_task
+
+    def empty_gmsh(task, arrays, options, **kw):
+        if task == "gmsh":
+            return ChildResult({"vertices": np.zeros((0, 3)), "tets": np.zeros((0, 4), int)},
+                               {}, 0.0, 0.0)
+        return real(task, arrays, options, **kw)
+
+    monkeypatch.setattr(tz, "run_task", empty_gmsh)
+    box = trimesh.creation.box((1.0, 1.0, 1.0))
+    mesh, info = tetrahedralize_surface(np.asarray(box.vertices), np.asarray(box.faces),
+                                        load_profile("fast"), size_m=0.05)
+    assert info["name"] == "ftetwild" and "gmsh produced no tets" in info["fallback_reason"]
+    assert mesh.n_tets > 0
+    with pytest.raises(MeshingError, match="produced no tets"):
+        tetrahedralize_surface(np.asarray(box.vertices), np.asarray(box.faces),
+                               TetrahedralizeSettings(fallback=False), size_m=0.05)
