@@ -69,3 +69,20 @@ def test_a_slit_narrower_than_a_cell_is_carved_open():
     assert igl.fast_winding_number(sv, sf, slit)[0] < 0.5
     outer = np.array([[0.2 + gap / 2, 0.0, 0.3], [-0.2 - gap / 2, 0.0, 0.3]])
     assert implicit.surface_distances(outer, sv, sf).max() < 0.5 * CELL
+
+
+def test_a_cracked_isosurface_is_extracted_again_on_another_grid(shared_data):
+    """The stanford bunny turned y-up (as the shared manifest has it) gets a crack on the
+    first grid offset (3 open edges: the octree skipped a cell the zero set crosses, and
+    gmsh made no tet of it); the repair moves the grid and returns a closed surface."""
+    from physcomp.mesh.io import read_surface
+    from physcomp.mesh.tasks import grid_cell
+
+    v, f = surface.weld(*read_surface(shared_data / "meshes" / "stanford-bunny.obj"))
+    v = surface.normalize(v @ surface.up_rotation("y").T, 1.0)
+    v = v - v.min(axis=0)
+    cell = grid_cell(v, f, 1.0 / 128, 1e6)
+    first = implicit.isosurface(v, f, cell)
+    assert not is_closed_manifold(first[1])
+    sv, sf, counts = implicit.solid_surface(v, f, cell, tube=0.006, miss_tol=cell)
+    assert is_closed_manifold(sf) and counts["grid_shift"] != implicit.GRID_SHIFTS[0]

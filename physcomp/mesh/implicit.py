@@ -30,8 +30,13 @@ from scipy.spatial import cKDTree
 from physcomp.mesh.quality import sample_surface
 from physcomp.mesh.surface import face_areas
 
-#: Grid origin offset, in cells (an irrational fraction).
-GRID_SHIFT = 0.5 * (np.sqrt(5.0) - 1.0)
+#: Grid origin offsets, in cells (irrational fractions), tried in turn by
+#: :func:`solid_surface` until the extracted surface is closed: the octree's refinement
+#: can skip a cell the zero set crosses, leaving a crack (the stanford bunny turned y-up:
+#: 3 open edges of 170,733 at the first offset, none at the second), which gmsh then
+#: cannot fill.
+GRID_SHIFTS = (0.5 * (np.sqrt(5.0) - 1.0), np.sqrt(2.0) - 1.0, np.sqrt(3.0) - 1.6)
+GRID_SHIFT = GRID_SHIFTS[0]
 #: Field values closer to 0 than this many cells are moved to it (keeping their sign).
 SNAP = 0.01
 #: Octree depth, clipping band [cells] and hole-cap margin of :func:`isosurface`'s defaults.
@@ -138,12 +143,13 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     return _extract(cache, levels, band, margin, tubes, carve)
 
 
-def _grid(vertices, faces, cell, levels, offset) -> "_Cache":
+def _grid(vertices, faces, cell, levels, offset, shift=GRID_SHIFT) -> "_Cache":
     """The field's cache on the grid of :func:`isosurface` (cell size ``cell``, coarsest
-    cells 2**levels, ``offset`` in cells), shared by extractions with other tubes."""
+    cells 2**levels, ``offset`` in cells, origin ``shift`` cells off), shared by
+    extractions with other tubes."""
     coarse = 2**levels
     # A grid origin off any round number, so that axis-aligned faces do not lie on grid planes.
-    lo = vertices.min(axis=0) - (2 + GRID_SHIFT) * cell
+    lo = vertices.min(axis=0) - (2 + shift) * cell
     n0 = np.ceil((vertices.max(axis=0) + 2 * cell - lo) / (coarse * cell)).astype(np.int64)
     field = _Field(vertices, np.asarray(faces, dtype=np.int64), offset * cell)
     return _Cache(field, lo, cell, n0 * coarse + 1)
@@ -257,12 +263,29 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     the same, so that a tube reaches the part that was kept and a slit its mouth (for a
     slit only those inside the first isosurface: :func:`_carve_points`). Samples
     inside the input's own solid (covered parts) are left. Returns (V, F, {"tubes": number
-    of tube samples, "carved": number of carved samples}).
+    of tube samples, "carved": number of carved samples, "grid_shift": the grid offset
+    of :data:`GRID_SHIFTS` that gave a closed surface}).
     """
+    faces = np.asarray(faces, dtype=np.int64)
+    for shift in GRID_SHIFTS:
+        v, f, counts = _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset,
+                                         carve, max_samples)
+        if _closed(f):
+            break
+    return v, f, {**counts, "grid_shift": float(shift)}
+
+
+def _closed(faces: np.ndarray) -> bool:
+    """Whether every edge of the triangles (M, 3) has exactly two faces."""
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    return bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
+
+
+def _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset, carve, max_samples):
+    """:func:`solid_surface` on the grid offset ``shift``."""
     import igl
 
-    faces = np.asarray(faces, dtype=np.int64)
-    cache = _grid(vertices, faces, cell, LEVELS, offset)
+    cache = _grid(vertices, faces, cell, LEVELS, offset, shift)
     v, f = _extract(cache, LEVELS, BAND, MARGIN, None, None)
     area = float(face_areas(vertices, faces).sum())
     samples = sample_surface(vertices, faces, int(min(max_samples, area / cell**2)), seed=0)

@@ -179,7 +179,7 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     tv, tt, details = _fill(sv, sf, {**options, "thin_floor": cell, "iso_max_error": iso_max_error},
                             options["iso_ridge_deg"], isosurface=True)
     info.update(details, route="isosurface", cell=cell, missed_samples=restored["tubes"],
-                carved_samples=restored["carved"],
+                carved_samples=restored["carved"], grid_shift=restored["grid_shift"],
                 isosurface_s=t1 - t0, fill_s=time.perf_counter() - t1)
     return {"vertices": tv, "tets": tt}, info
 

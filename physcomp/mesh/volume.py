@@ -106,6 +106,8 @@ def tetrahedralize_closed(vertices: np.ndarray, faces: np.ndarray, *, size_max: 
         _, tet_nodes = gmsh.model.mesh.getElementsByType(4)
     finally:
         gmsh.finalize()
+    if len(tet_nodes) == 0:  # gmsh can give up on a boundary without an error
+        raise MeshingError("gmsh made no tet from the surface (boundary not recovered)")
     index = np.zeros(int(node_tags.max()) + 1, dtype=np.int64)
     index[node_tags.astype(np.int64)] = np.arange(len(node_tags))
     tets = index[np.asarray(tet_nodes, dtype=np.int64).reshape(-1, 4)]
