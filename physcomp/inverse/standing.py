@@ -211,7 +211,9 @@ def _off_aim(ctx: StandContext, S: np.ndarray) -> bool:
 def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
     """The lean of S whose centre of mass (S's masses) reaches the aim point: the point of the
     support polygon with ``lean_aim`` times the safe margin nearest to the centre of mass.
-    A chord Newton iteration on the acceleration (2,) with the linear compliance at S."""
+    A chord Newton iteration on the acceleration (2,) with the linear compliance at S; it
+    stops where the lean moves the shape more than the allowed change from the search's
+    shape (``max_change``: bean_flower spent 60 of its 84 s on such leans)."""
     s, tets = ctx.settings, ctx.mesh.tets
     masses = tet_masses(S, tets, ctx.material.rho)
     info = standability(S, tets, masses, ctx.scene.contact_tol)
@@ -233,6 +235,10 @@ def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
         x, com = d.shape, center_of_mass(d.shape, tets, masses)[:2]
         if np.linalg.norm(com - aim) <= s.lean_tol * ctx.safe:
             return d
+        if rms(x, ctx.S) > s.max_change * ctx.size:  # no candidate any more: stop paying for it
+            return levers.Deformation("lean", x, False, f"the lean needs more than the allowed "
+                                      f"change ({rms(x, ctx.S):.3g} m RMS)",
+                                      accel=float(np.linalg.norm(a)))
     return levers.Deformation("lean", x, False, f"the centre of mass did not reach the aim in "
                               f"{s.lean_max_iter} steps", accel=float(np.linalg.norm(a)))
 
