@@ -34,13 +34,16 @@ class EvaluateSettings:
     hangs through the ground from its attachment (no contact modelled, or too soft a
     contact): its row fails instead of reporting metrics of an impossible shape [-].
     50 um at the 5 cm default size, 1 mm at 1 m."""
-    stand_tol: float = 0.01
+    stand_tol: float = 0.02
     """The standing margin's tolerance, a fraction of the rest shape's size (the longest
     side of its bounding box): a shape whose margin lies within it of zero is
     ``marginal`` in ``stand_verdict`` (physcomp.metrics.standability.stand_verdict), since
-    an equally good remeshing can flip its sign; 0.5 mm at the 5 cm default size, above
-    the margin spread measured over five remeshings of the shared meshes
-    (docs/evaluate.md, "Spread over remeshings") [-]."""
+    an equally good remeshing can move it across.  1 mm at the 5 cm default size: the
+    margins of the shared meshes move by at most 0.99 mm over five remeshings, except where
+    the mesher's choice of surface changes the shape's stiffness (docs/evaluate.md, "Spread
+    over remeshings"); the same as the optimize stage's safe margin
+    (physcomp.inverse.settings.StandSettings.safe_margin), so that ``stands`` means standing
+    with the margin the optimization aims for [-]."""
     warm_start_ours: bool = True
     """Start the ``ours`` static solve from the target geometry (its intended equilibrium;
     fixed vertices at their rest positions) when it has the baseline's connectivity, instead
