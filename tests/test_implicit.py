@@ -5,7 +5,7 @@ import trimesh
 
 from physcomp.mesh import implicit, surface
 from physcomp.mesh.quality import directed_hausdorff
-from physcomp.mesh.tasks import is_closed_manifold
+from physcomp.mesh.surface import is_closed_manifold
 
 CELL = 1.0 / 64
 

@@ -5,7 +5,7 @@ import trimesh
 
 from physcomp.mesh.intersect import self_intersecting_faces
 from physcomp.mesh.surface import face_areas, split_long_edges
-from physcomp.mesh.tasks import is_closed_manifold
+from physcomp.mesh.surface import is_closed_manifold
 
 
 def test_a_closed_sphere_does_not_cross_itself_and_a_pushed_vertex_does():

@@ -23,7 +23,6 @@ from physcomp.fem.elements import ElementRest, rest_data, rest_matrices
 from physcomp.fem.material import Material, lame
 from physcomp.fem.neohookean import stable_params
 from physcomp.fem.scene import GRAVITY
-from physcomp.mesh.quality import cell_components
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -108,7 +107,7 @@ class StaticProblem:
         held = self.fixed.copy()
         if self.ground is not None:
             held[self.ground.stick] = True
-        pieces, loose, vertices = unheld_pieces(self.mesh.tets, held)
+        pieces, loose, vertices = unheld_pieces(self.mesh, held)
         if not loose:
             return ""
         return (f"{loose} of the mesh's {pieces} pieces ({vertices} vertices) hold no fixed "
@@ -149,12 +148,12 @@ class StaticProblem:
         return self.pattern.matrix(Ke, diagonal)
 
 
-def unheld_pieces(tets: np.ndarray, fixed: np.ndarray) -> tuple[int, int, int]:
-    """(pieces, pieces without a fixed vertex, vertices of those) of a tet mesh: tets (Z, 4)
-    sharing a vertex form a piece; fixed (N,) bool.  A piece that nothing holds falls (or,
+def unheld_pieces(mesh: TetMesh, fixed: np.ndarray) -> tuple[int, int, int]:
+    """(pieces, pieces without a fixed vertex, vertices of those) of a tet mesh
+    (:attr:`TetMesh.pieces`); fixed (N,) bool.  A piece that nothing holds falls (or,
     on the ground, slides) freely: it has no static equilibrium, and Newton would spend its
     whole budget on the singular stiffness."""
-    count, labels = cell_components(tets, len(fixed))
+    (count, labels), tets = mesh.pieces, mesh.tets
     held = np.zeros(count, dtype=bool)
     held[labels[fixed[tets].any(axis=1)]] = True
     loose = ~held[labels]

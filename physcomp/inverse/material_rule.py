@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.newton import NewtonSolver, solve_static
+from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult
@@ -94,11 +94,13 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
     rejected, sags, last = [], [], None
     for E in ordered:
         material = Material(E=E, nu=nu, rho=rho)
-        res = baseline_solve(mesh, material, scene, solver)
+        problem = baseline_problem(mesh, material, scene)
+        newton = NewtonSolver.for_problem(problem, solver)
+        res = newton.solve(problem)
         sag = rms_sag(res, mesh)
         sags.append((E, sag))
         held = res.converged and sag < max_sag * size
-        buckles = (unstable_target(mesh, material, scene, solver)
+        buckles = (_buckles(newton, problem)
                    if held and settings.hold_target and E < ordered[-1] else "")
         if held and not buckles:
             why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
@@ -123,8 +125,15 @@ def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
     """The baseline static solve: ``mesh`` (its vertices the rest shape [m]) under gravity and
     the constraints ``scene`` builds on it, from the rest shape, as the evaluate stage
     solves its baseline."""
+    problem = baseline_problem(mesh, material, scene)
+    return NewtonSolver.for_problem(problem, solver).solve(problem)
+
+
+def baseline_problem(mesh: TetMesh, material: Material, scene: Scene) -> StaticProblem:
+    """The static problem of the baseline: ``mesh`` as its own rest shape under gravity and
+    the constraints ``scene`` builds on it."""
     fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
-    return solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
+    return StaticProblem.create(mesh, material, fixed, gravity=scene.gravity, ground=ground)
 
 
 def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
@@ -132,10 +141,15 @@ def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
     """Why ``mesh`` (its vertices the target [m]) is an unstable equilibrium of the rest shape
     that inverse statics finds for it under the scene built on it, or "" (stable, or not
     found within the default budget: the optimize stage then decides)."""
-    fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
-    problem = StaticProblem.create(mesh, material, fixed, gravity=scene.gravity, ground=ground)
-    ref = inverse_rest_positions(NewtonSolver(problem.pattern, solver), problem, mesh.vertices,
-                                 mesh.vertices, OptimizeSettings())
+    problem = baseline_problem(mesh, material, scene)
+    return _buckles(NewtonSolver.for_problem(problem, solver), problem)
+
+
+def _buckles(newton: NewtonSolver, problem: StaticProblem) -> str:
+    """:func:`unstable_target` with the baseline's problem and its solver (its factorization
+    analysed once for both)."""
+    target = problem.mesh.vertices
+    ref = inverse_rest_positions(newton, problem, target, target, OptimizeSettings())
     return ref.message if ref.unstable else ""
 
 

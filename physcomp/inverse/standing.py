@@ -235,9 +235,10 @@ def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
         x, com = d.shape, center_of_mass(d.shape, tets, masses)[:2]
         if np.linalg.norm(com - aim) <= s.lean_tol * ctx.safe:
             return d
-        if rms(x, ctx.S) > s.max_change * ctx.size:  # no candidate any more: stop paying for it
+        change = rms(x, ctx.S)
+        if change > s.max_change * ctx.size:  # no candidate any more: stop paying for it
             return levers.Deformation("lean", x, False, f"the lean needs more than the allowed "
-                                      f"change ({rms(x, ctx.S):.3g} m RMS)",
+                                      f"change ({change:.3g} m RMS)",
                                       accel=float(np.linalg.norm(a)))
     return levers.Deformation("lean", x, False, f"the centre of mass did not reach the aim in "
                               f"{s.lean_max_iter} steps", accel=float(np.linalg.norm(a)))

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from physcomp.mesh.quality import sample_surface
-from physcomp.mesh.surface import face_areas
+from physcomp.mesh.surface import face_areas, is_closed_manifold
 
 #: Grid origin offsets, in cells (irrational fractions), tried in turn by
 #: :func:`solid_surface` until the extracted surface is closed: the octree's refinement
@@ -270,15 +270,9 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     for shift in GRID_SHIFTS:
         v, f, counts = _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset,
                                          carve, max_samples)
-        if _closed(f):
+        if is_closed_manifold(f):
             break
     return v, f, {**counts, "grid_shift": float(shift)}
-
-
-def _closed(faces: np.ndarray) -> bool:
-    """Whether every edge of the triangles (M, 3) has exactly two faces."""
-    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    return bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
 
 
 def _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset, carve, max_samples):

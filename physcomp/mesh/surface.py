@@ -374,3 +374,20 @@ def split_long_edges(vertices: np.ndarray, faces: np.ndarray, max_length: float,
         a, b, c = (f[at, (k + s) % 3] for s in range(3))
         m = new[eid[at, k]]
         f = np.concatenate([np.delete(f, at, axis=0), np.stack([a, m, c], 1), np.stack([m, b, c], 1)])
+
+
+def is_closed_manifold(faces: np.ndarray) -> bool:
+    """Every edge used by exactly two faces, traversed in opposite directions (F (M, 3)).
+
+    That makes the surface closed and consistently oriented; faces with a repeated
+    vertex fail the test. Self-intersections are not detected here (gmsh finds them).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(faces) == 0 or np.any(faces[:, [0, 1, 2]] == faces[:, [1, 2, 0]]):
+        return False
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    unique, counts = np.unique(directed, axis=0, return_counts=True)
+    if np.any(counts != 1):  # an edge traversed twice the same way
+        return False
+    _, undirected = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    return bool(np.all(undirected == 2))

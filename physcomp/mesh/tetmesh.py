@@ -7,6 +7,7 @@ every tet positively oriented: det[X1-X0, X2-X0, X3-X0] > 0.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -105,6 +106,15 @@ class TetMesh:
     @property
     def n_tets(self) -> int:
         return len(self.tets)
+
+    @cached_property
+    def pieces(self) -> tuple[int, np.ndarray]:
+        """(count, labels (Z,)) of the mesh's pieces, tets sharing a vertex
+        (:func:`physcomp.mesh.quality.cell_components`); computed once per mesh, which the
+        static problems derived from it share."""
+        from physcomp.mesh.quality import cell_components  # quality imports this module
+
+        return cell_components(self.tets, self.n_vertices)
 
     def volumes(self) -> np.ndarray:
         """Signed tet volumes (Z,) in m^3 (positive for a valid mesh)."""

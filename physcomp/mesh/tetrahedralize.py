@@ -29,7 +29,6 @@ from physcomp import settings as settings_mod
 from physcomp.mesh import surface
 from physcomp.errors import ConfigError, MeshingError
 from physcomp.mesh.child import ChildResult, run_task
-from physcomp.mesh.quality import cell_components
 from physcomp.mesh.tetmesh import TetMesh
 
 MESHERS = ("gmsh", "ftetwild")
@@ -338,7 +337,7 @@ def finish_tetmesh(vertices: np.ndarray, tets: np.ndarray, *, normalize: bool,
 def largest_piece(mesh: TetMesh) -> tuple[np.ndarray, int, float]:
     """(the tets (Z', 4) of the largest piece by volume, tets sharing a vertex forming a piece;
     the number of other pieces; their share of the volume [-])."""
-    n, labels = cell_components(mesh.tets, mesh.n_vertices)
+    n, labels = mesh.pieces
     if n <= 1:
         return mesh.tets, 0, 0.0
     volume = np.bincount(labels, weights=np.abs(mesh.volumes()), minlength=n)
