@@ -2,7 +2,9 @@
 
 OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
-OUTDIR/rest.stl     the rest shape's boundary surface
+OUTDIR/rest.stl     the rest shape's boundary surface (with a carving: the void's surface too,
+                    its normals pointing into the void)
+OUTDIR/section.png  with a carving: a cut through the carved rest shape at its centre of mass
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
                     estimate of it), equilibrium solves, Newton iterations, wall time
@@ -32,6 +34,7 @@ from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
+from pipelines.section import write_section
 from pipelines.store import to_json
 
 HISTORY_COLUMNS = ["phase", "method", "iteration", "loss", "match", "stand", "reg", "grad_norm",
@@ -78,12 +81,15 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         material, baseline = material_choice.material, material_choice.baseline
     result = optimize_rest_shape(mesh, material, scene, settings, solver, target=target,
                                  baseline=baseline, progress=progress)
-    rest = mesh.with_vertices(result.X_rest)
+    rest = result.mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     write_vtu(outdir / "rest.vtu", rest)
     write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
               point_data={"displacement": result.x_static - result.X_rest})
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
+    if result.summary["carved_volume_fraction"] > 0:
+        write_section(outdir / "section.png", rest, material.rho, scene.contact_tol,
+                      result.summary["carved_volume_fraction"])
     buf = io.StringIO()
     history_frame(result.history, result.refine_history).to_csv(buf, index=False)
     write_text(outdir / "history.csv", buf.getvalue())
@@ -92,8 +98,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
         "mean_von_mises_kpa": float(vm.mean() / 1e3),
         "input": str(tet_path),
         "target": str(target_path) if target_path else None,
-        "n_vertices": mesh.n_vertices,
-        "n_tets": mesh.n_tets,
+        "n_vertices": rest.n_vertices,
+        "n_tets": rest.n_tets,
         "n_fixed": int(fixed_mask(rest, scene, str(tet_path)).sum()),
         **({"E_reason": material_choice.reason, "E_held": material_choice.held}
            if material_choice is not None else {}),

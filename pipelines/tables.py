@@ -50,7 +50,8 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "optimize_status", "lever", "change_rms_m")
 
 #: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.
-OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
+OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "carved_volume_fraction",
+                    "min_wall_m", "mass_before_kg", "mass_after_kg")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",

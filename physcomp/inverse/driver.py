@@ -70,6 +70,9 @@ class OptimizeResult:
     refine_history: list = field(default_factory=list)
     """Rest-position refinement rows (with their method)."""
     summary: dict = field(default_factory=dict)
+    mesh: TetMesh | None = None
+    """The rest shape's connectivity and initial vertices: the input mesh, or the carved
+    body (physcomp.inverse.carve), whose vertices X_rest, x_static and goal give."""
 
 
 def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
@@ -104,22 +107,24 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
         return OptimizeResult(X_rest=r.X, x_static=r.x, goal=r.goal,
                               p=fp.state.p if fp else None, x_fp=fp.state.result.x if fp else None,
                               history=fp.history if fp else [], refine_history=r.history,
-                              summary=summarize(stage, base.result, out))
+                              summary=summarize(stage, base.result, out),
+                              mesh=out.where(stage).mesh)
 
 
 def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
     """``out``, or the baseline ('dropped') where the result is farther from the target than
     the baseline's static shape and stands no better (rank: stands with the safe margin,
     stands, topples)."""
-    r, T = out.final, stage.target
-    if r.method == "baseline" or rms(r.x, T) <= stage.settings.verify_rms_tol * stage.size:
+    r, where = out.final, out.where(stage)
+    near = stage.settings.verify_rms_tol * stage.size
+    if r.method == "baseline" or rms(r.x, where.target) <= near:
         return out
     b = base.get()
-    if rms(r.x, T) <= rms(b.x, T):
+    if rms(r.x, where.target) <= rms(b.x, stage.target):
         return out
     safe = stage.settings.stand.safe_margin * stage.size
     rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731
-    if rank(verdict_of(stage, r.X, r.x)) > rank(base.verdict()):
+    if rank(verdict_of(where, r.X, r.x)) > rank(base.verdict()):
         return out
     kept = dataclasses.replace(base.realized(), fp=r.fp)      # what the Fp stage did, if it ran
     return Outcome(kept, "dropped", f"{out.reason}; that result is farther from the target "
@@ -142,7 +147,7 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
     S = stage.target if stage.settings.task == "both" else base.get().x
     with stage.timed("levers"):
         ctx = StandContext(stage.mesh, S, stage.material, stage.scene, stage.settings.stand,
-                           stage.solver)
+                           stage.solver, stage.target)
         search = nearest_standing(ctx)
         feasible = list(search.feasible)
         if stage.settings.task == "both" and search.tried[0] not in feasible:
@@ -152,13 +157,15 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         if stage.out_of_time():
             attempts.append("time budget reached before the next candidate")
             break
-        r = _realize_candidate(stage, base, cand, progress)
-        v = verdict_of(stage, r.X, r.x)
+        where = stage.carved(cand.deformation.carving.mesh) if cand.deformation.carving \
+            else stage
+        r = _realize_candidate(where, base, cand, progress)
+        v = verdict_of(where, r.X, r.x)
         if r.converged and v.stands(0.0):
             how = "stands as it is" if cand.deformation.lever == "none" else \
                 f"made to stand by the lever {cand.deformation.lever}"
             return Outcome(r, "converged", f"{how}: margin {v.margin:.3g} m, rigid-body test "
-                           f"stands", cand, search, attempts)
+                           f"stands", cand, search, attempts, where if where is not stage else None)
         attempts.append(f"{cand.deformation.lever}: " + (
             f"its rest shape was not found ({r.message})" if not r.converged else
             f"its verified static shape does not stand (margin {v.margin:.3g} m, rigid-body "
@@ -181,8 +188,11 @@ def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
 
 def _realize_candidate(stage: Stage, base: Baseline, cand: Candidate, progress) -> Realized:
     """X for the candidate's shape: the baseline itself for the baseline's own static shape
-    (or task stand's unchanged one), else inverse statics."""
+    (or task stand's unchanged one), else inverse statics (in ``stage``: a carved body's for
+    the carved candidates, which keep the target, so start from their goal)."""
     lever = cand.deformation.lever
+    if cand.deformation.carving is not None:
+        return realize(stage, cand.deformation.shape, progress)
     if stage.settings.task == "stand":
         if lever == "none":
             return base.realized()

@@ -41,7 +41,8 @@ class Deformation:
     """One candidate of a lever."""
 
     lever: str
-    """'none', 'feet', 'squash', 'lean', or a band lever followed by the lean ('squash+lean')."""
+    """'none', 'feet', 'squash', 'lean', a band lever followed by the lean ('squash+lean'),
+    'carve', or 'carve+' one of those (the lever on the carved body)."""
     shape: np.ndarray
     """The deformed shape S' (N, 3) [m]."""
     ok: bool
@@ -51,6 +52,9 @@ class Deformation:
     """Band height h of the feet or squash lever [m] (0: none)."""
     accel: float = 0.0
     """Magnitude of the lean's horizontal acceleration [m/s^2] (0: none)."""
+    carving: object = None
+    """The carved body (physcomp.inverse.carve.Carving) whose vertices ``shape`` gives, for
+    the levers 'carve' and 'carve+...'; None: the input mesh."""
 
 
 def elastic_fill(mesh: TetMesh, material: Material, rest: np.ndarray, held: np.ndarray,

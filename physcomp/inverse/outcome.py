@@ -25,6 +25,13 @@ class Outcome:
     search: StandingChoice | None = None
     attempts: list = field(default_factory=list)
     """One line per candidate realized and rejected."""
+    stage: Stage | None = None
+    """The stage ``final`` was realized in where it is not the optimize stage's own: a
+    carved body's (:meth:`Stage.carved`)."""
+
+    def where(self, stage: Stage) -> Stage:
+        """The stage of ``final``: ``stage``, or the carved body's."""
+        return self.stage or stage
 
 
 class Baseline:

@@ -66,6 +66,13 @@ class Stage:
     def out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
 
+    def carved(self, mesh: TetMesh) -> "Stage":
+        """The stage of a carved body (physcomp.inverse.carve): its mesh, its scene rule, the
+        target on its vertices; the same settings, clock and timings."""
+        rule = SceneRule(mesh, self.material, self.scene, self.solver, self.deadline)
+        return Stage(mesh, self.material, self.scene, self.settings, self.solver, rule,
+                     mesh.vertices, self.t0, self.timings, self.cpu_timings)
+
     @contextmanager
     def timed(self, part: str):
         """Add the wall and CPU time of the block to ``part``."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from physcomp.inverse.carve import CarveSettings
 from physcomp.metrics.rigid import RigidSettings
 from physcomp.settings import check_ranges
 
@@ -46,6 +47,11 @@ class StandSettings:
     """Lean: stop when the centre of mass is this fraction of the safe margin from the aim [-]."""
     lean_max_iter: int = 8
     """Lean: iterations (static solves) of the root finding on the acceleration."""
+    carve: CarveSettings = field(default_factory=CarveSettings)
+    """The carving lever, tried first (physcomp.inverse.carve): voids inside, the outer
+    surface untouched; where it does not reach the safe margin, the levers above are tried
+    on the carved body ('carve+lean', ...), and, where none of those stands either, on the
+    solid."""
     rigid: RigidSettings = field(default_factory=RigidSettings)
     """The rigid-body standing test of the candidates; keep it equal to evaluate.rigid, so
     that the optimized shape is judged as the evaluate stage will judge it."""

@@ -7,15 +7,19 @@ whose lowest hull facet is tilted or whose feet float 1-3 mm above the support b
 candidate is judged by both.  The masses are those of S' itself (rho times its tet volumes):
 the rest shape found for S' by inverse statics differs from it only by the sag strain.
 
-:func:`nearest_standing` tries, in order: S itself (lever 'none'); for each lever family of the
-settings, its heights from the smallest up until one stands ('feet', 'squash'); the lean,
-root-found so that the centre of mass reaches the safe margin.  It takes the candidate with the
-least change (RMS of S' - S) within the allowed change; the rows of every candidate tried are
-kept for the summary.
+:func:`nearest_standing` tries, in order: S itself (lever 'none'); the carving of the target
+(lever 'carve', :mod:`physcomp.inverse.carve`: voids inside, the outer surface untouched, no
+change) and, where it does not stand, the lever families on the carved body ('carve+lean',
+...); where nothing carved stands, on the solid: for each lever family of the settings, its
+heights from the smallest up until one stands ('feet', 'squash'); the lean, root-found so
+that the centre of mass reaches the safe margin.  It takes the candidate with the least
+change (RMS of S' - S; of S' - T for the carved ones) within the allowed change; the rows of
+every candidate tried are kept for the summary.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +30,7 @@ from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import GRAVITY, Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import levers
+from physcomp.inverse.carve import carve
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.settings import StandSettings
 from physcomp.mesh.tetmesh import TetMesh
@@ -70,6 +75,8 @@ class StandContext:
     """The scene: its attachment is what the lean holds, its contact_tol the support's."""
     settings: StandSettings
     solver: SolverSettings
+    target: np.ndarray | None = None
+    """The shape a carving keeps (N, 3) [m]: the target (None: S)."""
 
     @property
     def size(self) -> float:
@@ -114,7 +121,9 @@ class Candidate:
         return {"lever": d.lever, "height_m": d.height_m, "accel_m_s2": d.accel, "ok": d.ok,
                 "message": d.message, "change_rms_m": self.change_rms_m,
                 "change_max_m": self.change_max_m, "margin_m": v.margin if v else None,
-                "standable_dynamic": v.dynamic if v else None}
+                "standable_dynamic": v.dynamic if v else None,
+                "carved_volume_fraction": d.carving.removed_volume_fraction if d.carving
+                else None}
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,21 +146,57 @@ def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
 
 
 def nearest_standing(ctx: StandContext) -> StandingChoice:
-    """The lever search (module docstring): the single levers, then, where none of them
-    stands within the allowed change, the combinations ('squash+lean')."""
-    s, safe, allowed = ctx.settings, ctx.safe, ctx.settings.max_change * ctx.size
+    """The lever search (module docstring): the carving, then the single levers and, where
+    none of them stands within the allowed change, the combinations ('squash+lean'): on the
+    carved body first, on the solid where nothing carved stands."""
+    safe, allowed = ctx.safe, ctx.settings.max_change * ctx.size
     none = judge(ctx, levers.Deformation("none", ctx.S.copy(), True))
     if none.stands(safe):
         return StandingChoice([none], [none])
-    tried = [none]
     fits = lambda c: c.stands(safe) and c.change_rms_m <= allowed  # noqa: E731
-    for family in (f for f in s.levers if "+" not in f):
-        tried += _family(ctx, family)
+    tried = [none] + carved(ctx, fits)
     if not any(fits(c) for c in tried):
-        for family in (f for f in s.levers if "+" in f):
-            tried += _family(ctx, family)
+        tried += lever_families(ctx, fits)
     feasible = sorted(filter(fits, tried), key=lambda c: c.change_rms_m)
     return StandingChoice(feasible, tried, "" if feasible else _why_not(tried, safe, allowed))
+
+
+def lever_families(ctx: StandContext, fits) -> list:
+    """The candidates of the settings' lever families on ctx's mesh: the single ones, then,
+    where none ``fits``, the combinations."""
+    out = []
+    for family in (f for f in ctx.settings.levers if "+" not in f):
+        out += _family(ctx, family)
+    if not any(fits(c) for c in out):
+        for family in (f for f in ctx.settings.levers if "+" in f):
+            out += _family(ctx, family)
+    return out
+
+
+def carved(ctx: StandContext, fits) -> list:
+    """The carving (physcomp.inverse.carve) of the target with its candidate 'carve', and,
+    where that does not ``fit``, the lever families on the carved body ('carve+lean', ...):
+    their changes are from the target.  [] where carving is off; one failed candidate
+    saying why where there is no carving."""
+    s = ctx.settings.carve
+    if not s.enabled:
+        return []
+    T = ctx.S if ctx.target is None else ctx.target
+    if ctx.scene.fixed_vertices is not None:
+        body, why = None, "the scene fixes vertices by index, which a carving renumbers"
+    else:
+        body, why = carve(ctx.mesh.tets, T, ctx.material.rho, ctx.scene.contact_tol, ctx.safe,
+                          ctx.size, s)
+    if body is None:
+        return [Candidate(levers.Deformation("carve", T.copy(), False, why), None, 0.0, 0.0)]
+    sub = dataclasses.replace(ctx, mesh=body.mesh, S=body.mesh.vertices, target=None)
+    tag = lambda c: dataclasses.replace(c, deformation=dataclasses.replace(  # noqa: E731
+        c.deformation, carving=body, lever="carve" + (
+            "" if c.deformation.lever == "none" else "+" + c.deformation.lever)))
+    first = tag(judge(sub, levers.Deformation("none", sub.S.copy(), True)))
+    if fits(first):
+        return [first]
+    return [first] + [tag(c) for c in lever_families(sub, fits)]
 
 
 def _family(ctx: StandContext, family: str) -> list:

@@ -1,10 +1,12 @@
 """The optimize stage's summary: a JSON-safe dict of figures (lengths in m, times in s).
 
 The fields the tables need (metrics.csv / summary.csv): ``optimize_status`` and
-``optimize_reason``, ``lever`` (none, feet, squash, lean, squash+lean, baseline, or empty for
-the task match and method fp), ``change_rms_m`` / ``change_max_m`` (goal - target),
-``target_margin_m``, ``stand_margin_m``, ``standable``, ``standable_dynamic`` and
-``dynamic_tilt_deg`` (the verified static shape), ``E``.  The rest are diagnostics.
+``optimize_reason``, ``lever`` (none, feet, squash, lean, squash+lean, carve, carve+lean, ...,
+baseline, or empty for the task match and method fp), ``change_rms_m`` / ``change_max_m``
+(goal - target), ``target_margin_m``, ``stand_margin_m``, ``standable``, ``standable_dynamic``
+and ``dynamic_tilt_deg`` (the verified static shape), ``E``, and the carving's
+``carved_volume_fraction``, ``min_wall_m`` (the thinnest wall of the rest shape, None without
+a void), ``mass_before_kg`` / ``mass_after_kg``.  The rest are diagnostics.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import time
 import numpy as np
 
 from physcomp.fem.static import StaticResult
+from physcomp.inverse.carve import min_wall
 from physcomp.inverse.outcome import Outcome, verdict_of
 from physcomp.inverse.realize import Stage
 from physcomp.inverse.rest_shape import rms
@@ -27,8 +30,9 @@ def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict:
     """The summary of one optimize stage (module docstring)."""
-    r, T, mesh = out.final, stage.target, stage.mesh
-    v = verdict_of(stage, r.X, r.x)
+    r, where = out.final, out.where(stage)
+    T, mesh = where.target, where.mesh
+    v = verdict_of(where, r.X, r.x)
     return {
         "optimize_status": out.status,
         "optimize_reason": out.reason,
@@ -36,7 +40,8 @@ def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict
         "method": r.method,
         "E": stage.material.E,
         **_standing(stage, out),
-        "initial_rms_m": rms(baseline.x, T) if baseline is not None else None,
+        **_carving(stage, out),
+        "initial_rms_m": rms(baseline.x, stage.target) if baseline is not None else None,
         "final_rms_m": rms(r.x, T),
         "final_max_m": _max_distance(r.x, T),
         "goal_rms_m": rms(r.x, r.goal),
@@ -70,13 +75,34 @@ def _standing(stage: Stage, out: Outcome) -> dict:
         "lever": d.lever if d is not None else "",
         "lever_height_m": d.height_m if d is not None else None,
         "lever_accel_m_s2": d.accel if d is not None else None,
-        "change_rms_m": rms(out.final.goal, stage.target),
-        "change_max_m": _max_distance(out.final.goal, stage.target),
+        "change_rms_m": rms(out.final.goal, out.where(stage).target),
+        "change_max_m": _max_distance(out.final.goal, out.where(stage).target),
         "safe_margin_m": stage.settings.stand.safe_margin * stage.size,
         "target_margin_m": target.margin if target is not None else None,
         "target_standable_dynamic": target.dynamic if target is not None else None,
         "candidates": [c.row() for c in search.tried] if search is not None else [],
         "attempts": list(out.attempts),
+    }
+
+
+def _carving(stage: Stage, out: Outcome) -> dict:
+    """The carving (physcomp.inverse.carve): the volume removed, the thinnest wall of the
+    final rest shape, the masses of the input and of the result; the carving's own line where
+    one was tried ('' where not)."""
+    where, r = out.where(stage), out.final
+    d = out.chosen.deformation if out.chosen is not None else None
+    body = d.carving if d is not None else None
+    tried = [c for c in (out.search.tried if out.search else []) if c.deformation.lever == "carve"]
+    rho = stage.material.rho
+    return {
+        "carved_volume_fraction": body.removed_volume_fraction if body is not None else 0.0,
+        "min_wall_m": min_wall(r.X, where.mesh.tets, body.outer) if body is not None else None,
+        "mass_before_kg": float(rho * stage.mesh.volumes().sum()),
+        "mass_after_kg": float(rho * np.abs(signed_volumes(r.X, where.mesh.tets)).sum()),
+        "carve_message": tried[0].deformation.message if tried else "",
+        "carve_margin_m": tried[0].verdict.margin if tried and tried[0].verdict else None,
+        "carve_reachable_margin_m": tried[0].deformation.carving.reachable_margin_m
+        if tried and tried[0].deformation.carving is not None else None,
     }
 
 

@@ -12,6 +12,8 @@ JSON options in that frame, and returns ({"vertices", "tets"}, info).
   touch), or one on which gmsh fails (it self-intersects), is replaced by the
   winding-number isosurface of physcomp.mesh.implicit first (route ``isosurface``).
 - ``ftetwild``: fTetWild (pytetwild), not deterministic from run to run.
+- ``fill``: gmsh alone on a surface that is already a valid boundary (a tet mesh's), its
+  triangles kept: the carving's finer interior (physcomp.inverse.carve).
 """
 
 from __future__ import annotations
@@ -195,5 +197,15 @@ def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
             {"decimated_to": int(len(f)) if decimated else None})
 
 
+def fill_task(arrays: dict, options: dict) -> tuple[dict, dict]:
+    """gmsh's fill of a closed surface, its triangles and vertices kept as they are (the
+    carving's interior refill, physcomp.inverse.carve); ``options``: size_max (unit frame)."""
+    from physcomp.mesh.volume import tetrahedralize_closed
+
+    tv, tt = tetrahedralize_closed(arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64),
+                                   size_max=options["size_max"], optimize_netgen=False)
+    return {"vertices": tv, "tets": tt}, {}
+
+
 #: Task name -> function(arrays, options) -> (arrays, info).
-TASKS = {"gmsh": gmsh_task, "ftetwild": ftetwild_task}
+TASKS = {"gmsh": gmsh_task, "ftetwild": ftetwild_task, "fill": fill_task}
