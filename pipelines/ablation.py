@@ -22,6 +22,12 @@ figure, ``final_rms_m`` of its summary: a cold solve from the rest shape where
 ``optimize.verify_cold``).  ``ablation.png`` draws one column per E: the rest shape
 on top, its static shape below, rendered (physcomp.metrics.render) from the target's view with
 one camera framing every panel's shape, the target geometry's silhouette outlined.
+
+With the task ``both`` a shape that does not stand may be carved (physcomp.inverse.carve):
+ours' row then gives ``carved_volume_fraction``, ``mass_after_kg`` and the carving's own
+time ``carve_s`` (part of ``optimize_s``), its RMS figures are over its vertices that are the
+target's (the outer surface), and the softer and hollower the body, the higher its mean
+stress for the same weight carried (``mean_von_mises_kpa`` beside the baseline's).
 """
 
 from __future__ import annotations
@@ -38,8 +44,10 @@ import pandas as pd
 
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
+from physcomp.inverse.carve import INPUT_VERTEX, on_input, outer_faces
 from physcomp.inverse.rest_shape import rms
-from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
+from physcomp.mesh.io import (atomic_output, ensure_folder, mesh_kind, read_point_data,
+                              read_tetmesh, write_text)
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.render import render
@@ -61,7 +69,8 @@ METRICS = ("mean_von_mises_kpa", "standable", "stand_margin_m", "standable_dynam
            "dynamic_tilt_deg", "image_l1", "mask_iou", "fracture_auc")
 #: The columns of ablation.csv, in order.
 COLUMNS = ("E", "variant", "status", "error", *METRICS, "rest_change_rms_m", "static_rms_m",
-           "optimize_rms_m", "optimize_status", "lever", "optimize_s", "evaluate_s", "wall_s")
+           "optimize_rms_m", "optimize_status", "lever", "carved_volume_fraction",
+           "mass_after_kg", "carve_s", "optimize_s", "evaluate_s", "wall_s")
 
 
 def _pascal(E: float) -> str:
@@ -137,23 +146,35 @@ class _Run:
     E: float
     rows: list[dict]
     rest: np.ndarray | None
-    """Ours' rest shape (N, 3) [m], None where the optimization failed."""
+    """Ours' rest shape (N', 3) [m], None where the optimization failed."""
     static: np.ndarray | None
-    """Ours' static shape (N, 3) [m], None where its evaluation failed."""
+    """Ours' static shape (N', 3) [m], None where its evaluation failed."""
+    faces: np.ndarray | None
+    """Ours' outer boundary triangles (F, 3) (a carved body's void left out)."""
     summary: dict | None
     """The optimize stage's summary (without its provenance), None where it failed."""
 
 
-def _variant_row(E: float, variant, target: np.ndarray, rest: np.ndarray | None) -> dict:
-    """The csv row of one evaluated variant (metrics, both RMS figures, its evaluate time)."""
+def _variant_row(E: float, variant, target: np.ndarray, rest: np.ndarray | None,
+                 input_vertex: np.ndarray | None = None) -> dict:
+    """The csv row of one evaluated variant (metrics, both RMS figures, its evaluate time);
+    a carved rest shape's figures over its vertices that are the target's
+    (``input_vertex``: physcomp.inverse.carve.on_input)."""
     r = variant.row
     row = {"E": E, "variant": r["variant"], "status": r["status"], "error": r["error"],
            **{m: r.get(m) for m in METRICS}, "evaluate_s": variant.extra.get("wall_s")}
     if rest is not None:
-        row["rest_change_rms_m"] = rms(rest, target)
+        row["rest_change_rms_m"] = rms(*_matched(rest, target, input_vertex))
     if r["status"] == "ok":
-        row["static_rms_m"] = rms(variant.arrays["static_vertices"], target)
+        row["static_rms_m"] = rms(*_matched(variant.arrays["static_vertices"], target,
+                                            input_vertex))
     return row
+
+
+def _matched(points: np.ndarray, target: np.ndarray, input_vertex) -> tuple:
+    """(the points that are target vertices, those target vertices)."""
+    mine, idx = on_input(points, input_vertex)
+    return mine, target[idx]
 
 
 def _optimize_columns(summary: dict | None) -> dict:
@@ -161,7 +182,8 @@ def _optimize_columns(summary: dict | None) -> dict:
     if summary is None:
         return {"optimize_status": "failed", "lever": "", "optimize_rms_m": None}
     return {"optimize_status": summary["optimize_status"], "lever": summary.get("lever", ""),
-            "optimize_rms_m": summary["final_rms_m"]}
+            "optimize_rms_m": summary["final_rms_m"],
+            **{k: summary.get(k) for k in ("carved_volume_fraction", "mass_after_kg", "carve_s")}}
 
 
 def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material: Material,
@@ -178,15 +200,17 @@ def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material:
         summary = optimize_file(tet_path, outdir, material=mat, scene=settings.scene,
                                 settings=settings.optimize, solver=settings.solver)
         rest = read_tetmesh(outdir / "rest.vtu")
+        source = read_point_data(outdir / "rest.vtu", INPUT_VERTEX)
         failure = ""
     except PhyscompError as exc:
-        summary, rest, failure = None, None, one_line(exc)
+        summary, rest, source, failure = None, None, None, one_line(exc)
     optimize_s = time.perf_counter() - t0
     shape = evaluate_shape(mesh_id, "ablation", mesh, ours=rest, n_components=n_components,
                            image_path=image, material=mat, scene=settings.scene,
                            solver=settings.solver, settings=settings.evaluate, view=target.view)
-    rows = [_variant_row(E, v, mesh.vertices,
-                         mesh.vertices if v.row["variant"] == BASELINE else rest.vertices)
+    rows = [_variant_row(E, v, mesh.vertices, mesh.vertices, None)
+            if v.row["variant"] == BASELINE else _variant_row(E, v, mesh.vertices, rest.vertices,
+                                                              source)
             for v in shape.variants]
     if rest is None:
         rows.append({"E": E, "variant": OURS, "status": "failed",
@@ -197,6 +221,7 @@ def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material:
     static = next((v.arrays["static_vertices"] for v in shape.variants
                    if v.row["variant"] == OURS and v.row["status"] == "ok"), None)
     return _Run(float(E), rows, None if rest is None else rest.vertices, static,
+                None if rest is None else outer_faces(rest.tets, source),
                 None if summary is None else {k: v for k, v in summary.items()
                                               if k != "provenance"})
 
@@ -259,6 +284,12 @@ def _yes(value) -> str:
     return "-" if value is None or pd.isna(value) else ("yes" if bool(value) else "no")
 
 
+def _carved(ours) -> str:
+    """', carved N %' where ours' rest shape is hollow."""
+    f = ours.get("carved_volume_fraction")
+    return f", carved {100 * f:.0f} %" if f is not None and not pd.isna(f) and f > 0 else ""
+
+
 def _titles(frame: pd.DataFrame, E: float) -> tuple[str, str]:
     """The titles of one column: (rest panel, static panel)."""
     rows = frame[frame["E"] == E].set_index("variant")
@@ -272,7 +303,7 @@ def _titles(frame: pd.DataFrame, E: float) -> tuple[str, str]:
               f"{ours['mean_von_mises_kpa']:.3g} kPa, L1 {ours['image_l1']:.4f}, "
               f"IoU {ours['mask_iou']:.3f}\n"
               f"stands {_yes(ours['standable'])}, rigid {_yes(ours['standable_dynamic'])}; "
-              f"{ours['optimize_status']}")
+              f"{ours['optimize_status']}{_carved(ours)}")
     return top, bottom
 
 
@@ -299,7 +330,7 @@ def plot_ablation(frame: pd.DataFrame, runs: list[_Run], mesh: TetMesh, target: 
     for col, run in enumerate(runs):
         for ax, shape, title in zip(axes[:, col], (run.rest, run.static), _titles(frame, run.E)):
             if shape is not None:
-                ax.imshow(render(shape, faces, camera, settings.panel_px)[0])
+                ax.imshow(render(shape, run.faces, camera, settings.panel_px)[0])
             else:
                 ax.imshow(np.ones((settings.panel_px, settings.panel_px, 3)))
             ax.contour(outline.astype(float), levels=[0.5], colors=settings.outline_color,

@@ -1,6 +1,7 @@
 """The optimize stage: rest shape of one tet mesh, written as rest/static meshes and tables.
 
-OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
+OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free); a carved
+                    body's with point data ``input_vertex`` (physcomp.inverse.carve)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
 OUTDIR/rest.stl     the rest shape's boundary surface (with a carving: the void's surface too,
                     its normals pointing into the void)
@@ -29,6 +30,7 @@ from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.carve import INPUT_VERTEX
 from physcomp.inverse.material_rule import MaterialChoice
 from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
 from pipelines.checks import check_tetmesh, writable_folder
@@ -83,11 +85,13 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
                                  baseline=baseline, progress=progress)
     rest = result.mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
-    write_vtu(outdir / "rest.vtu", rest)
+    carved = result.carving is not None
+    source = {INPUT_VERTEX: result.carving.source} if carved else {}
+    write_vtu(outdir / "rest.vtu", rest, point_data=source or None)
     write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
-              point_data={"displacement": result.x_static - result.X_rest})
+              point_data={"displacement": result.x_static - result.X_rest, **source})
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
-    if result.summary["carved_volume_fraction"] > 0:
+    if carved:
         write_section(outdir / "section.png", rest, material.rho, scene.contact_tol,
                       result.summary["carved_volume_fraction"])
     buf = io.StringIO()

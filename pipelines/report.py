@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from physcomp.errors import ConfigError, InputError
 from physcomp.fem.material import Material
-from physcomp.mesh.io import write_text
+from physcomp.mesh.io import atomic_output, write_text
 from pipelines.checks import input_folder, writable_folder
 from pipelines.lock import RunLock
 from pipelines.store import StageRecord, Store, to_json
@@ -40,6 +41,7 @@ from pipelines.timings import stage_order, write_timings
 
 #: The stage whose results the report collects.
 EVALUATE = "evaluate"
+OPTIMIZE = "optimize"
 VARIANTS = ("baseline", "ours")
 NOT_RUN = "not run (no result in the folders)"
 
@@ -180,6 +182,20 @@ def collect(folders: Sequence[str | Path], manifest=None) -> tuple[MetricsData, 
     return data, info
 
 
+def _section_pictures(folders, out: Path, entries: set) -> dict:
+    """images/<id>_section.png: the optimize stage's cut through a carved rest shape
+    (pipelines.section), for the ``entries`` whose optimize stage made one."""
+    written = {}
+    for entry_id, item in _scan(folders).items():
+        src = Store(item.folder).stage_dir(entry_id, OPTIMIZE) / "section.png"
+        if entry_id in entries and src.is_file():
+            dst = out / "images" / f"{entry_id}_section.png"
+            with atomic_output(dst) as tmp:
+                shutil.copyfile(src, tmp)
+            written[f"images/{entry_id}_section.png"] = dst
+    return written
+
+
 def write_report(folders: Sequence[str | Path], out: str | Path, manifest=None, *,
                  take_lock: bool = True, break_lock: bool = False) -> Report:
     """Merge ``folders`` (see :func:`collect`) and write the tables, plots and timings.csv
@@ -201,6 +217,7 @@ def _write(folders, out: Path, manifest) -> Report:
     if data.frame.empty:
         raise InputError(folders[0], "no evaluated entry in the given folder(s)")
     written = write_outputs(out, data)
+    written.update(_section_pictures(folders, out, set(info["entries"])))
     for stale in sorted((out / "images").glob("*.png")):
         if f"images/{stale.name}" not in written:
             stale.unlink()

@@ -28,6 +28,9 @@ and, against the reference row of the same mesh, the error of each metric (SPEC 
   ``*_margin_err_m``: |stand margin - reference margin| [m];
 - ``opt_rms_m``: the optimization loss, RMS distance of the stress-free static shape of the
   optimized rest shape from the target [m] (a value, not a difference: lower is better).
+- ``lever``, ``carved_volume_fraction``, ``carve_s``: the optimize stage's lever (task both:
+  'carve' where the rest shape is hollow, physcomp.inverse.carve), the volume it carved and
+  the carving's own time [s]; a carved ours' surface error is over its outer surface.
 
 ``baseline_*`` columns are the tetrahedralized shape simulated as its own rest shape, ``ours_*``
 the optimized rest shape simulated stress-free.  A row is on the Pareto front when no other row
@@ -50,7 +53,9 @@ import pandas as pd
 
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material
-from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
+from physcomp.inverse.carve import INPUT_VERTEX, outer_faces
+from physcomp.mesh.io import (atomic_output, ensure_folder, mesh_kind, read_point_data,
+                              read_tetmesh, write_text)
 from physcomp.mesh.quality import distances_to_surface, sample_surface
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
 from physcomp.settings import check_choice, merge, to_dict
@@ -71,7 +76,8 @@ VARIANT_ERRORS = ("shape_err_m", "stress_rel_err", "image_l1_err", "stand_agree"
 #: The columns of tradeoff.csv, in order.
 COLUMNS = (["mesh", "label", "profiles", "status", "error", "resolution", "tol", "iterations",
             "n_vertices", "n_tets", "mesh_s", "optimize_s", "evaluate_s", "total_s",
-            "speedup", "newton_iterations", "opt_rms_m"]
+            "speedup", "newton_iterations", "opt_rms_m", "lever", "carved_volume_fraction",
+            "carve_s"]
            + [f"{v}_{e}" for v in (BASELINE, OURS) for e in VARIANT_ERRORS]
            + [f"{v}_{m}" for v in (BASELINE, OURS)
               for m in ("mean_von_mises_kpa", "image_l1", "standable", "stand_margin_m")]
@@ -241,22 +247,24 @@ def _evaluate_point(mesh_id: str, tet_path: Path, workdir: Path, point: GridPoin
                             settings=s.optimize, solver=s.solver)
     t_opt = time.perf_counter() - t0
     baseline, ours = read_tetmesh(tet_path), read_tetmesh(outdir / "rest.vtu")
+    source = read_point_data(outdir / "rest.vtu", INPUT_VERTEX)
     t0 = time.perf_counter()
     shape = evaluate_shape(mesh_id, "tradeoff", baseline, ours=ours, material=material,
                            scene=s.scene, solver=s.solver, settings=s.evaluate)
     t_eval = time.perf_counter() - t0
     row = {"optimize_s": t_opt, "evaluate_s": t_eval, "opt_rms_m": summary["final_rms_m"],
-           "newton_iterations": summary["newton_iterations"]}
+           "newton_iterations": summary["newton_iterations"],
+           **{k: summary.get(k) for k in ("lever", "carved_volume_fraction", "carve_s")}}
     surfaces = {}
     failed = [v.row["error"] for v in shape.variants if v.row["status"] != "ok"]
     if failed:
         raise _PointFailed("; ".join(failed))
-    faces = baseline.boundary_faces()
+    faces = {BASELINE: baseline.boundary_faces(), OURS: outer_faces(ours.tets, source)}
     for v in shape.variants:
         name = v.row["variant"]
         for m in ("mean_von_mises_kpa", "image_l1", "standable", "stand_margin_m"):
             row[f"{name}_{m}"] = v.row[m]
-        surfaces[name] = (v.arrays["static_vertices"], faces)
+        surfaces[name] = (v.arrays["static_vertices"], faces[name])
     return {"row": row, "surfaces": surfaces}
 
 

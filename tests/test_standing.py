@@ -11,12 +11,14 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import OptimizeSettings, StandSettings, optimize_rest_shape
+from physcomp.inverse.carve import CarveSettings
 from physcomp.inverse.losses import StandTarget, margin_gradient, stand_loss
 from physcomp.inverse.material_rule import MaterialRuleSettings, choose_material, unstable_target
 from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest_standing
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
 from physcomp.metrics.standability import standability, tet_masses
 
+NO_CARVE = CarveSettings(enabled=False)
 SCENE = Scene(contact=True)          # the profiles' scene: attachment band and ground contact
 MATERIAL = Material(E=5e5, nu=0.45, rho=1000.0)
 
@@ -68,8 +70,10 @@ def cube_on_a_corner() -> TetMesh:
 
 
 def context(mesh: TetMesh, levers, **stand) -> StandContext:
+    """The search with the given levers alone (no carving: tests/test_carve.py has it)."""
     return StandContext(mesh, mesh.vertices, MATERIAL, SCENE,
-                        StandSettings(levers=levers, **stand), SolverSettings())
+                        StandSettings(levers=levers, **{"carve": NO_CARVE, **stand}),
+                        SolverSettings())
 
 
 def test_the_lean_makes_a_leaning_column_stand():
@@ -117,7 +121,8 @@ def test_squashing_the_sole_stands_a_cube_on_its_corner():
 
 def test_a_shape_that_cannot_stand_within_the_allowed_change_says_so():
     mesh = leaning_column()
-    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=1e-4),
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=1e-4,
+                                                                   carve=NO_CARVE),
                                 solve_baseline=True)
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
     s = res.summary
@@ -192,7 +197,8 @@ def test_the_baseline_is_kept_where_only_it_stands(monkeypatch):
         return dataclasses.replace(v, margin=1.0 if sagged else -1.0, dynamic=sagged)
 
     monkeypatch.setattr(outcome, "verdict", only_the_baseline)
-    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0))
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0,
+                                                                   carve=NO_CARVE))
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
     assert res.summary["optimize_status"] == "dropped"
     np.testing.assert_array_equal(res.X_rest, mesh.vertices)
@@ -300,7 +306,8 @@ def test_a_shape_that_stands_below_the_safe_margin_is_thin():
     """A block whose support cannot give the (here absurd) safe margin of half its size: it
     stands by both verdicts, below the margin, with no lever to try: 'thin', matched."""
     mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), safe_margin=0.5))
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), safe_margin=0.5,
+                                                                   carve=NO_CARVE))
     s = optimize_rest_shape(mesh, MATERIAL, SCENE, settings).summary
     assert s["optimize_status"] == "thin" and s["optimize_reason"].startswith("stands below")
     assert 0 < s["stand_margin_m"] < s["safe_margin_m"] and s["standable_dynamic"]

@@ -32,6 +32,7 @@ problem and inverse statics work on it unchanged.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,11 +103,36 @@ class Carving:
     """The margin of the carved body's centre of mass at the carved shape [m]."""
     reachable_margin_m: float
     """The largest margin of any threshold carving (the best any carving reaches) [m]."""
+    seconds: float
+    """Wall time of the carving (refill, distances, scan) [s]."""
 
     @property
     def outer(self) -> np.ndarray:
         """(N',) bool: the vertices of the outer surface."""
         return self.source >= 0
+
+
+#: Point data of a carved rest.vtu / static.vtu: the input mesh's vertex at the same place
+#: (outer surface), -1 for the refill's own vertices (pipelines.optimize).
+INPUT_VERTEX = "input_vertex"
+
+
+def on_input(points: np.ndarray, input_vertex: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``points`` (N', 3) that are vertices of the input mesh and their indices
+    there: (points (K, 3), indices (K,)); ``input_vertex`` (N',) int (-1: not one), None:
+    every row is the input vertex of its index (an uncarved result)."""
+    if input_vertex is None:
+        return points, np.arange(len(points))
+    on = input_vertex >= 0
+    return points[on], input_vertex[on]
+
+
+def outer_faces(tets: np.ndarray, input_vertex: np.ndarray | None) -> np.ndarray:
+    """The boundary triangles (F, 3) of ``tets`` (Z, 4) on the outer surface: all of them for
+    an uncarved result (``input_vertex`` None), else those whose vertices are input
+    vertices (a carved body's void touches none)."""
+    faces = boundary_faces(tets)
+    return faces if input_vertex is None else faces[np.all(input_vertex[faces] >= 0, axis=1)]
 
 
 def refill(tets: np.ndarray, shape: np.ndarray, cell_m: float, settings: CarveSettings
@@ -259,6 +285,7 @@ def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, s
     """The carving of the body (tets (Z, 4) at ``shape`` (N, 3) [m], density rho [kg/m^3])
     that brings its centre of mass over its support (module docstring): (carving, '') or
     (None, why there is none).  ``safe_m``: the safe margin [m]; ``size`` [m]."""
+    t0 = time.perf_counter()
     polygon = support_polygon(shape, contact_tol)
     if len(polygon) < 3:
         kind = "a point" if len(polygon) == 1 else "a segment"
@@ -288,7 +315,8 @@ def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, s
     return Carving(body, source[used], float(masses[~keep].sum() / masses.sum()),
                    float(masses.sum()), float(masses[keep].sum()), wall,
                    remaining_margin(p, masses, np.flatnonzero(~keep), polygon),
-                   remaining_margin(p, masses, idx[top], polygon)), ""
+                   remaining_margin(p, masses, idx[top], polygon),
+                   time.perf_counter() - t0), ""
 
 
 def min_wall(vertices: np.ndarray, tets: np.ndarray, outer: np.ndarray) -> float:

@@ -40,6 +40,7 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import levers, paper
+from physcomp.inverse.carve import Carving
 from physcomp.inverse.outcome import Baseline, Outcome, verdict_of
 from physcomp.inverse.realize import Realized, Stage, realize
 from physcomp.inverse.rest_shape import rms
@@ -73,6 +74,8 @@ class OptimizeResult:
     mesh: TetMesh | None = None
     """The rest shape's connectivity and initial vertices: the input mesh, or the carved
     body (physcomp.inverse.carve), whose vertices X_rest, x_static and goal give."""
+    carving: Carving | None = None
+    """The carving of the result (None: not carved)."""
 
 
 def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
@@ -108,7 +111,8 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
                               p=fp.state.p if fp else None, x_fp=fp.state.result.x if fp else None,
                               history=fp.history if fp else [], refine_history=r.history,
                               summary=summarize(stage, base.result, out),
-                              mesh=out.where(stage).mesh)
+                              mesh=out.where(stage).mesh,
+                              carving=out.chosen.deformation.carving if out.chosen else None)
 
 
 def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:

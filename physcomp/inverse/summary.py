@@ -99,6 +99,7 @@ def _carving(stage: Stage, out: Outcome) -> dict:
         "min_wall_m": min_wall(r.X, where.mesh.tets, body.outer) if body is not None else None,
         "mass_before_kg": float(rho * stage.mesh.volumes().sum()),
         "mass_after_kg": float(rho * np.abs(signed_volumes(r.X, where.mesh.tets)).sum()),
+        "carve_s": body.seconds if body is not None else None,
         "carve_message": tried[0].deformation.message if tried else "",
         "carve_margin_m": tried[0].verdict.margin if tried and tried[0].verdict else None,
         "carve_reachable_margin_m": tried[0].deformation.carving.reachable_margin_m

@@ -237,6 +237,18 @@ def read_tetmesh(path: str | Path) -> TetMesh:
         raise InputError(path, "tet vertex ids out of range") from None
 
 
+def read_point_data(path: str | Path, name: str) -> np.ndarray | None:
+    """The point data array ``name`` (N, ...) of a .vtu file, None where it has none."""
+    import meshio
+
+    path = existing_file(path)
+    try:
+        m = meshio.vtu.read(str(path))
+    except Exception as exc:  # meshio raises ReadError, ValueError, ... on bad files
+        raise InputError(path, f"cannot read as a tet mesh ({type(exc).__name__}: {exc})") from None
+    return np.asarray(m.point_data[name]) if name in m.point_data else None
+
+
 def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None,
                   point_data: dict | None = None) -> None:
     """Write a tet mesh as .vtu, .msh (gmsh 2.2), .mesh (MEDIT) or .veg by suffix.
