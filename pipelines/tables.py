@@ -47,7 +47,8 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
-                  "optimize_status", "lever", "change_rms_m")
+                  "optimize_status", "lever", "change_rms_m", "carved_volume_fraction",
+                  "min_wall_m", "mass_before_kg", "mass_after_kg")
 
 #: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.
 OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "carved_volume_fraction",

@@ -10,10 +10,10 @@ the rest shape found for S' by inverse statics differs from it only by the sag s
 :func:`nearest_standing` tries, in order: S itself (lever 'none'); the carving of the target
 (lever 'carve', :mod:`physcomp.inverse.carve`: voids inside, the outer surface untouched, no
 change) and, where it does not stand, the lever families on the carved body ('carve+lean',
-...); where nothing carved stands, on the solid: for each lever family of the settings, its
-heights from the smallest up until one stands ('feet', 'squash'); the lean, root-found so
-that the centre of mass reaches the safe margin.  It takes the candidate with the least
-change (RMS of S' - S; of S' - T for the carved ones) within the allowed change; the rows of
+...) and on the solid: for each lever family of the settings, its heights from the smallest
+up until one stands ('feet', 'squash'); the lean, root-found so that the centre of mass
+reaches the safe margin.  It takes the candidate with the least change (RMS of S' - S; of
+S' - T for the carved ones) within the allowed change, a carved one on a tie; the rows of
 every candidate tried are kept for the summary.
 """
 
@@ -146,16 +146,17 @@ def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
 
 
 def nearest_standing(ctx: StandContext) -> StandingChoice:
-    """The lever search (module docstring): the carving, then the single levers and, where
-    none of them stands within the allowed change, the combinations ('squash+lean'): on the
-    carved body first, on the solid where nothing carved stands."""
+    """The lever search (module docstring): the carving, then, where it does not stand, the
+    single levers and, where none of them stands within the allowed change, the
+    combinations ('squash+lean'), on the carved body and on the solid."""
     safe, allowed = ctx.safe, ctx.settings.max_change * ctx.size
     none = judge(ctx, levers.Deformation("none", ctx.S.copy(), True))
     if none.stands(safe):
         return StandingChoice([none], [none])
     fits = lambda c: c.stands(safe) and c.change_rms_m <= allowed  # noqa: E731
     tried = [none] + carved(ctx, fits)
-    if not any(fits(c) for c in tried):
+    if not any(c.deformation.lever == "carve" and fits(c) for c in tried):
+        # The solid's levers too: on the refilled mesh a band lever can need more change.
         tried += lever_families(ctx, fits)
     feasible = sorted(filter(fits, tried), key=lambda c: c.change_rms_m)
     return StandingChoice(feasible, tried, "" if feasible else _why_not(tried, safe, allowed))
@@ -176,7 +177,8 @@ def lever_families(ctx: StandContext, fits) -> list:
 def carved(ctx: StandContext, fits) -> list:
     """The carving (physcomp.inverse.carve) of the target with its candidate 'carve', and,
     where that does not ``fit``, the lever families on the carved body ('carve+lean', ...):
-    their changes are from the target.  [] where carving is off; one failed candidate
+    their changes are from the target.  Where the centre of mass already lies at the aim
+    inside the support (a shape the rigid-body test topples), there is nothing to carve.  [] where carving is off; one failed candidate
     saying why where there is no carving."""
     s = ctx.settings.carve
     if not s.enabled:
