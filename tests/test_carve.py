@@ -148,7 +148,7 @@ def test_stl_has_the_void_with_normals_into_it(carved, tmp_path):
     assert np.all(np.einsum("ij,ij->i", normal, behind) < 0)
 
 
-def test_too_thin_and_point_support_say_why():
+def test_too_thin_point_support_and_upright_say_why():
     thin = bent_column(8.4, width=0.003, n=3)
     body, why = carve(thin.tets, thin.vertices, RHO, CONTACT_TOL, 1e-3, SIZE, CarveSettings())
     assert body is None and "too thin" in why
@@ -156,6 +156,10 @@ def test_too_thin_and_point_support_say_why():
                            np.array([[0, 1, 2, 3]]))
     body, why = carve(tip.tets, tip.vertices, RHO, CONTACT_TOL, 1e-3, SIZE, CarveSettings())
     assert body is None and "a point" in why
+    upright = bent_column(2.0)                       # centre of mass 4.3 mm inside
+    body, why = carve(upright.tets, upright.vertices, RHO, CONTACT_TOL, 1e-3, SIZE,
+                      CarveSettings())
+    assert body is None and "no carving is needed" in why
 
 
 def test_bent_column_stands_by_carving_alone():

@@ -290,6 +290,11 @@ def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, s
     if len(polygon) < 3:
         kind = "a point" if len(polygon) == 1 else "a segment"
         return None, f"the support is {kind}: no centre of mass can lie inside it"
+    m0 = tet_masses(shape, tets, rho)
+    solid_margin = stand_margin(m0 @ shape[tets].mean(axis=1)[:, :2] / m0.sum(), polygon)
+    if solid_margin >= settings.aim * safe_m:
+        return None, (f"the centre of mass already lies {solid_margin:.3g} m inside the "
+                      "support: no carving is needed for it")
     wall = settings.min_wall * size
     try:
         solid, source = refill(tets, shape, settings.cell * size, settings)
@@ -308,10 +313,6 @@ def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, s
     keep[idx[removed]] = False
     keep = shell_piece(solid.tets, manifold_void(solid.tets, keep))
     if keep.all():
-        solid_margin = remaining_margin(p, masses, np.array([], dtype=int), polygon)
-        if solid_margin >= settings.aim * safe_m:
-            return None, (f"the centre of mass already lies {solid_margin:.3g} m inside the "
-                          "support: no carving is needed for it")
         return None, "no carving moves the centre of mass towards the support"
     if not same_outer_faces(solid.tets[keep], source, boundary_faces(tets)):
         return None, "the void would cut the outer surface apart"
