@@ -8,7 +8,9 @@ Method ``inverse`` (the default):
 * both: the goal is T where T stands with the safe margin by both verdicts, else the nearest
   standing deformation T' of T (:func:`physcomp.inverse.standing.nearest_standing`, or the
   baseline's own static shape where that stands and is nearer); candidates are realized in
-  order of least change until one's verified static shape stands.
+  order of least change until one's verified static shape stands.  A carved candidate
+  ('carve', 'carve+lean', ...: physcomp.inverse.carve) is realized on its carved body
+  (:meth:`Stage.carved`), and the result's mesh is that body.
 * stand: the same search from the baseline's static shape (sag allowed); the baseline itself
   where it stands.
 
