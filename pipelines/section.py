@@ -9,16 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
-import numpy as np  # noqa: E402
-
-from physcomp.mesh.io import atomic_output  # noqa: E402
-from physcomp.mesh.tetmesh import TetMesh  # noqa: E402
-from physcomp.metrics.standability import center_of_mass, support_polygon, tet_masses  # noqa: E402
+from physcomp.mesh.io import atomic_output
+from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.standability import center_of_mass, support_polygon, tet_masses
 
 _EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 
@@ -46,6 +41,12 @@ def write_section(path: str | Path, rest: TetMesh, rho: float, contact_tol: floa
                   removed_fraction: float) -> None:
     """Draw the cut of the carved rest shape ``rest`` through its centre of mass (density
     rho [kg/m^3]) into the PNG ``path``; ``removed_fraction``: the carving's volume [-]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
     com = center_of_mass(rest.vertices, rest.tets, tet_masses(rest.vertices, rest.tets, rho))
     polygons = plane_sections(rest.vertices, rest.tets, float(com[1]))
     support = support_polygon(rest.vertices, contact_tol)
