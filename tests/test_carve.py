@@ -180,3 +180,15 @@ def test_bent_column_stands_by_carving_alone():
     assert s["min_wall_m"] >= CarveSettings().min_wall * SIZE * (1 - 1e-3)
     assert result.mesh.n_tets == len(result.mesh.tets) and result.X_rest.shape == \
         result.mesh.vertices.shape
+
+
+def test_plane_sections_cover_the_cut():
+    """The cross-sections of a 2 x 1 x 3 box's tets with a plane y = const tile its 2 x 3
+    rectangle (section.png's cut)."""
+    from pipelines.section import plane_sections
+
+    box = box_mesh(4, 3, 5, (2.0, 1.0, 3.0))
+    polygons = plane_sections(box.vertices, box.tets, 0.4)
+    area = sum(0.5 * abs(np.dot(q[:, 0], np.roll(q[:, 1], -1)) - np.dot(q[:, 1], np.roll(q[:, 0], -1)))
+               for q in polygons)
+    assert area == pytest.approx(6.0, rel=1e-12)
