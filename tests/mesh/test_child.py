@@ -15,7 +15,7 @@ from physcomp.errors import MeshingError
 from physcomp.mesh.child import run_task
 from physcomp.mesh.tetrahedralize import load_profile, mesher_options
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SLOW_FTETWILD = dict(edge_length_fac=0.01, epsilon=2e-4, stop_energy=10.0, num_opt_iter=80,
                      coarsen=False, num_threads=1, quiet=True, max_faces=100_000)
 

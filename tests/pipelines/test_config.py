@@ -11,7 +11,7 @@ from physcomp.errors import ConfigError
 from physcomp.mesh.tetrahedralize import load_profile
 from pipelines.config import PipelineSettings, load_settings, profile_names
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_profiles_resolve_sections_and_record_their_name():

@@ -19,7 +19,7 @@ from pipelines.config import PipelineSettings
 from pipelines.manifest import load_manifest
 from pipelines.run import run_settings
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_manifest_is_the_generator_s_at_the_defaults_users_get():

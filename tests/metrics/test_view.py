@@ -156,7 +156,7 @@ def test_the_embedded_pictures_are_found_near_the_default_view(entry, up):
     from physcomp.mesh.io import read_surface
     from physcomp.metrics.image import load_target_picture
 
-    data = Path(__file__).resolve().parents[1] / "pipelines" / "data"
+    data = Path(__file__).resolve().parents[2] / "pipelines" / "data"
     vertices, faces = surface.largest_component(*read_surface(data / "meshes" / f"{entry}.obj"))
     vertices = surface.normalize(vertices @ surface.up_rotation(up).T, 0.05)
     _, picture = load_target_picture(data / "images" / f"{entry}.png", 256, 0.1, 0.04)

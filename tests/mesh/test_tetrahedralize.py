@@ -28,7 +28,7 @@ from pipelines.tetrahedralize import tetrahedralize_file
 FAST = load_profile("fast")
 FTETWILD = load_profile("fast", {"mesher": "ftetwild"})
 TOL = 1e-9
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def assert_normalized(mesh, size=1.0):

@@ -31,7 +31,7 @@ import yaml
 
 from pipelines.store import Store, file_digest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TABLES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "fracture_curves.csv",
           "fracture_curves.png")
 #: Entries of data_manifest.yaml run by the test (two methods, one shape that topples).
