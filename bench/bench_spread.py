@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from physcomp.settings import merge  # noqa: E402
 from pipelines.config import load_settings  # noqa: E402
 from pipelines.manifest import load_manifest  # noqa: E402
-from pipelines.run import run_manifest, run_settings  # noqa: E402
+from pipelines.runner import run_manifest, run_settings  # noqa: E402
 
 #: Metrics whose spread is reported (metrics.csv columns).
 METRICS = ("n_tets", "mean_von_mises_kpa", "stand_margin_m", "dynamic_tilt_deg", "image_l1",

@@ -12,7 +12,7 @@ from physcomp_cli.common import (BreakLockOption, JobsOption, SetsOption, add_co
 from physcomp_cli.report_cmd import describe_written
 from pipelines.backends import BACKENDS
 from pipelines.config import DEFAULT_PROFILE
-from pipelines.run import STAGES
+from pipelines.stages import STAGES
 
 
 class StageProgress:
@@ -97,11 +97,12 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
                       sets: List[str] | None, shard: str | None, **options):
     """``physcomp run`` and ``physcomp evaluate``: the manifest's settings (the profile, the
     manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
-    exit code 1 when an entry failed.  Returns the :class:`pipelines.run.RunSummary`."""
+    exit code 1 when an entry failed.  Returns the :class:`pipelines.runner.RunSummary`."""
     from pipelines.backends import check_backend
     from pipelines.checks import input_file, writable_folder
     from pipelines.manifest import load_manifest
-    from pipelines.run import STAGES as stages, run_manifest, run_settings   # (tests swap them)
+    from pipelines.runner import run_manifest, run_settings
+    from pipelines.stages import STAGES as stages   # read when called: the tests swap them
     from pipelines.sharding import resolve_shard
 
     loaded = load_manifest(input_file(manifest))

@@ -42,12 +42,13 @@ from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.evaluation import Target
 from physcomp.metrics.render import render
 from physcomp.settings import check_choice
 from pipelines.checks import input_file, writable_folder
 from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, check_size, load_settings,
                               shape_settings)
-from pipelines.evaluate import BASELINE, OURS, Target, evaluate_shape, target_view
+from pipelines.evaluate import BASELINE, OURS, evaluate_shape, target_view, view_columns
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
 from pipelines.store import one_line, to_json
@@ -245,7 +246,7 @@ def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = M
         "mesh": {"size_m": s.size_m, "mesh_s": mesh_s,
                  **{k: record[k] for k in ("n_vertices", "n_tets", "n_components",
                                            "mesher_name", "bbox_extent_m")}},
-        "view": {**target.columns(), "search_iou": target.search_iou},
+        "view": {**view_columns(target), "search_iou": target.search_iou},
         "runs": {_pascal(run.E): run.summary for run in runs},
         "total_s": time.perf_counter() - t0}))
     return frame

@@ -122,7 +122,7 @@ def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | Non
     (the entry's task; the command line's --task, --max-iter, ...) and ``solver`` fields
     (the command line's --tol, --linear-solver, ...).
 
-    ``physcomp run`` (:func:`pipelines.run.entry_settings`) and the commands on one shape
+    ``physcomp run`` (:func:`pipelines.stages.entry_settings`) and the commands on one shape
     (``physcomp simulate``, ``optimize``, ``tradeoff``) build their scene, solver and
     optimize settings here, so a profile means the same scene everywhere.  Bad fields
     raise ConfigError naming ``where``.

@@ -1,19 +1,21 @@
-"""The evaluate stage: simulate each shape's variants under gravity and compute the five metrics.
+"""The evaluate stage: the metrics.csv rows of each shape's variants, from files.
 
 Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the rest shape;
-``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Both
-are solved to static equilibrium with the scene's attachment (default: the ground rule), and
-measured against the same target: the manifest's picture when given, else a render of the
-baseline rest geometry ("the baseline output as depicted"), with one camera framing the
-target geometry (physcomp.metrics.render) from the entry's view, the view found by matching
-the picture's silhouette (physcomp.metrics.view), or the default view (:func:`target_view`).
+``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Each
+is evaluated by the library (:func:`physcomp.metrics.evaluation.evaluate`: the static solve
+under the scene and the five metrics) against the same target
+(:func:`physcomp.metrics.evaluation.make_target`): the manifest's picture when given, else a
+render of the baseline rest geometry ("the baseline output as depicted"), from the entry's
+view, the view found by matching the picture's silhouette, or the default view.
 
-:func:`evaluate_shape` works on meshes in memory, :func:`evaluate_entry` on a manifest entry's
-files; both return a :class:`ShapeEvaluation` (the metrics.csv rows plus the arrays and
-attributes of metrics.h5, see pipelines.tables).  A variant that fails (unreadable file,
-non-converged solve, ...) becomes a ``failed`` row with a one-line error; it never stops the
-batch.  A whole manifest runs through pipelines.run (``physcomp evaluate``, ``physcomp run``),
-whose evaluate stage calls :func:`evaluate_entry`; pipelines.tables writes the files.
+This module adds what belongs to files: reading the stage outputs and the picture, the rows
+and their provenance, and failed rows.  :func:`evaluate_shape` works on meshes in memory,
+:func:`evaluate_entry` on a manifest entry's files; both return a :class:`ShapeEvaluation`
+(the metrics.csv rows plus the arrays and attributes of metrics.h5, see pipelines.tables).
+A variant that fails (unreadable file, non-converged solve, ...) becomes a ``failed`` row
+with a one-line error; it never stops the batch.  A whole manifest runs through
+pipelines.runner (``physcomp evaluate``, ``physcomp run``), whose evaluate stage
+(pipelines.stages) calls :func:`evaluate_entry`; pipelines.tables writes the files.
 """
 
 from __future__ import annotations
@@ -25,20 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.newton import solve_static
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.fem.stress import von_mises
+from physcomp.mesh.components import cell_components
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
-from physcomp.mesh.quality import cell_components
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
-from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
-                              stand_verdict, standability, tet_masses, von_mises_stats)
-from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
-from physcomp.metrics.render import Camera, render
-from physcomp.metrics.rigid import dynamic_standability
-from physcomp.metrics.view import View, search_view
+from physcomp.metrics.evaluation import Target, evaluate, make_target
+from physcomp.metrics.image import read_picture
+from physcomp.metrics.settings import EvaluateSettings
+from physcomp.metrics.view import View
 from pipelines.provenance import provenance
 from pipelines.store import one_line
 from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
@@ -74,28 +72,11 @@ class ShapeEvaluation:
     """Everything that determined the numbers (:func:`recorded`)."""
 
 
-@dataclass(eq=False)
-class Target:
-    """What both variants of a shape are compared with, and from where."""
-
-    camera: Camera
-    """The camera of every image of the shape."""
-    image: np.ndarray
-    """Target image (H, W, 3) in [0, 1]."""
-    mask: np.ndarray
-    """Target silhouette (H, W) bool (enclosed holes filled, physcomp.metrics.image.silhouette)."""
-    view: View
-    """The view of the camera."""
-    source: str
-    """Where the view came from: ``manifest``, ``search`` (of the picture) or ``default``."""
-    search_iou: float | None = None
-    """The view search's silhouette IoU (at its refinement size), when searched."""
-
-    def columns(self) -> dict:
-        """The view columns of the shape's metrics rows."""
-        return {"view_azimuth_deg": self.view.azimuth_deg,
-                "view_elevation_deg": self.view.elevation_deg,
-                "view_distance": self.view.distance, "view_source": self.source}
+def view_columns(target: Target) -> dict:
+    """The view columns of a shape's metrics rows."""
+    return {"view_azimuth_deg": target.view.azimuth_deg,
+            "view_elevation_deg": target.view.elevation_deg,
+            "view_distance": target.view.distance, "view_source": target.source}
 
 
 def recorded(material: Material, scene: Scene, solver: SolverSettings,
@@ -133,138 +114,36 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
                      n_components: int | None,
                      initial_guess: np.ndarray | None = None,
                      solved: StaticResult | None = None) -> VariantEvaluation:
-    """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
-
-    target: from :func:`target_view` (images of settings.image_size); initial_guess: (N, 3) [m]
-    starting point of the free vertices (default: the rest shape; fixed vertices always
-    stay at rest); solved: this very solve made already (from the rest shape, with the same
-    material, scene and solver: the material stage's baseline solve), used instead of
-    solving again.  A non-converged solve, a shape hanging through the ground and a
-    non-finite metric give a failed row saying so; other errors propagate.
-    """
-    clock = _Laps()
-    fixed, ground = build_constraints(rest, scene, material.E, f"{shape_id}/{variant}")
-    x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
-    result = solved if solved is not None else solve_static(
-        rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
-    clock.lap("solve")
-
-    def failed(error: str, converged: bool) -> VariantEvaluation:
-        return failed_variant(shape_id, method, variant, material, error,
-                              n_components=n_components, mesh=rest, wall_s=clock.total(),
-                              converged=converged)
-
-    if not result.converged:
-        return failed(f"static solve did not converge: {result.message}", False)
-    problem = _sinks_through_ground(rest, result.x, fixed, material, settings)
-    if problem:
-        return failed(problem, True)
-    metrics, extra, arrays = _metrics(rest, result.x, material, scene, settings, target, clock)
-    bad = [k for k, v in metrics.items() if not isinstance(v, str) and not np.isfinite(float(v))]
-    if bad:
-        return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
+    """The row of one variant: ``rest`` evaluated by physcomp.metrics.evaluation.evaluate
+    (``initial_guess``, ``solved``: see there); a shape the library cannot measure (a
+    non-converged solve, a shape hanging through the ground, a non-finite metric) gives a
+    failed row saying so; other errors propagate."""
+    start = time.perf_counter()
+    measured = evaluate(rest, material, scene, target, settings, solver,
+                        initial_guess=initial_guess, solved=solved,
+                        where=f"{shape_id}/{variant}")
+    result = measured.solve
+    if not measured.ok:
+        return failed_variant(shape_id, method, variant, material, measured.error,
+                              n_components=n_components, mesh=rest,
+                              wall_s=time.perf_counter() - start, converged=result.converged)
     row = _base_row(shape_id, method, variant, material, n_components, rest)
-    row.update(metrics, status="ok", converged=True)
-    extra.update(wall_s=clock.total(), iterations=result.iterations,
-                 rel_residual=result.rel_residual, linear_solver=result.linear_solver,
-                 warm_started=x0 is not None, solve_reused=solved is not None,
-                 max_displacement_m=float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
-                 **clock.timings)
-    return VariantEvaluation(row=row, extra=extra, arrays=arrays)
-
-
-class _Laps:
-    """Wall times of the steps of one evaluation: ``timings`` {step_s: seconds}."""
-
-    def __init__(self):
-        self.start = self.last = time.perf_counter()
-        self.timings: dict[str, float] = {}
-
-    def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.timings[f"{name}_s"] = now - self.last
-        self.last = now
-
-    def total(self) -> float:
-        return time.perf_counter() - self.start
-
-
-def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, material: Material,
-                          settings: EvaluateSettings) -> str:
-    """Why a static shape x (N, 3) [m] is impossible (it hangs more than
-    ``settings.ground_tol`` times the rest shape's size below the ground from its
-    attachment), or ""."""
-    sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
-    if sink <= settings.ground_tol * float(np.ptp(rest.vertices, axis=0).max()):
-        return ""
-    return (f"the static shape sinks {sink:.3g} m below the ground, hanging from its "
-            f"{int(fixed.sum())} fixed vertices (the scene models no ground contact: set "
-            f"scene.contact): too soft at E = {material.E:g} Pa for its size, or too small an "
-            "attachment")
-
-
-def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
-             settings: EvaluateSettings,
-             target: Target, clock: _Laps) -> tuple[dict, dict, dict]:
-    """The metrics of the static shape x (N, 3) [m] of ``rest``: (metrics.csv values,
-    further scalars, per-shape arrays), each step timed on ``clock``."""
-    vm = von_mises(rest, x, material)
-    stats = von_mises_stats(vm, rest.volumes())
-    clock.lap("stress")
-    masses = tet_masses(rest.vertices, rest.tets, material.rho)
-    stand = standability(x, rest.tets, masses, scene.contact_tol)
-    verdict = stand_verdict(stand["stand_margin_m"],
-                            settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max()))
-    clock.lap("standability")
-    dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
-    clock.lap("dynamic")
-    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
-    l1 = image_l1(rgb, target.image)
-    iou = mask_iou(silhouette(mask), target.mask)
-    clock.lap("image")
-    thresholds = settings.thresholds_kpa()
-    curve = fracture_curve(vm, thresholds)
-    auc = fracture_auc(curve, thresholds)
-    clock.lap("fracture")
-    metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
-               "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
-               "image_l1": l1, "fracture_auc": auc,
-               "standable_dynamic": dynamic["standable_dynamic"],
-               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
-    extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
-             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
-             "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
-             "dynamic_slide_m": dynamic["dynamic_slide_m"]}
-    arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
-              "image": rgb, "mask": mask, "static_vertices": x,
-              "support_polygon": stand["support_polygon"]}
-    return metrics, extra, arrays
+    row.update(measured.values, status="ok", converged=True)
+    extra = {**measured.extra, "wall_s": time.perf_counter() - start,
+             "iterations": result.iterations, "rel_residual": result.rel_residual,
+             "linear_solver": result.linear_solver, "warm_started": initial_guess is not None,
+             "solve_reused": solved is not None,
+             "max_displacement_m": float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
+             **measured.timings}
+    return VariantEvaluation(row=row, extra=dict(extra), arrays=dict(measured.arrays))
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
                 view: View | None = None) -> Target:
-    """The camera, target image and silhouette both variants are compared with.
-
-    The view is ``view`` when given (source ``manifest``); else, with a picture at image_path,
-    the best silhouette match with it (physcomp.metrics.view.search_view on the target mesh,
-    source ``search``); else the default camera (``default``).  The image is the picture
-    (framed like the geometry, physcomp.metrics.image.load_target_picture) or a render of the
-    target mesh with the camera.
-    """
-    faces = target_mesh.boundary_faces()
-    size, search_iou = settings.image_size, None
-    if image_path is not None:
-        image, mask = load_target_picture(image_path, size, settings.camera.margin,
-                                          settings.background_tol)
-    source = "manifest" if view is not None else "search" if image_path is not None else "default"
-    if source == "search":
-        view, search_iou = search_view(target_mesh.vertices, faces, mask, settings.camera,
-                                       settings.view_search)
-    view = view or View()
-    camera = view.camera(target_mesh.vertices, settings.camera)
-    if image_path is None:
-        image, mask = render(target_mesh.vertices, faces, camera, size)
-    return Target(camera, image, silhouette(mask), view, source, search_iou)
+    """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
+    or without one (a render of the target mesh)."""
+    picture = read_picture(image_path) if image_path is not None else None
+    return make_target(target_mesh, settings, picture, view, where=image_path or "image")
 
 
 def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
@@ -317,7 +196,7 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                                       n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
     for v in out:  # the view is the shape's, on every row (failed ones too)
-        v.row.update(target.columns())
+        v.row.update(view_columns(target))
         v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
                                          if target.search_iou is not None else {}))
     return ShapeEvaluation(shape_id, method, out, target.image, made)
@@ -356,7 +235,7 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
     stage's count of the raw output's components, or None to count them from entry.path.
     ``scene`` is the entry's scene (the run's with the entry's overrides:
-    pipelines.run.entry_settings); ``material`` the one the material stage took (default:
+    pipelines.stages.entry_settings); ``material`` the one the material stage took (default:
     the entry's), ``baseline_solve`` that stage's baseline solve (reused); ``unmeasured``:
     why the shape cannot be measured (no candidate E holds it), which every row then says.
     """

@@ -12,7 +12,7 @@ all store its dict under the key ``provenance``::
     created_at  UTC time of the record (ISO 8601)
 
 ``inputs`` uses the same ``{"file", "sha256"}`` description as the cache keys of
-:mod:`pipelines.run`, so a result can be traced to the exact bytes it came from.
+:mod:`pipelines.runner`, so a result can be traced to the exact bytes it came from.
 """
 
 from __future__ import annotations

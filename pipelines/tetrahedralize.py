@@ -18,7 +18,8 @@ import numpy as np
 
 from physcomp.errors import ConfigError, InputError, MeshingError
 from physcomp.mesh import io as mesh_io
-from physcomp.mesh.quality import cell_components, min_dihedral_deg
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.quality import min_dihedral_deg
 from physcomp.mesh.surface import count_components, up_rotation
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,

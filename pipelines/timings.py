@@ -31,6 +31,7 @@ from typing import Sequence
 import pandas as pd
 
 from physcomp.mesh.io import write_text
+from pipelines import stages
 from pipelines.store import StageRecord, Store
 
 COLUMNS = ("entry_id", "method", "stage", "status", "wall_s", "cpu_s", "iterations",
@@ -38,10 +39,9 @@ COLUMNS = ("entry_id", "method", "stage", "status", "wall_s", "cpu_s", "iteratio
 
 
 def stage_order() -> tuple[str, ...]:
-    """The pipeline's stages in order (:data:`pipelines.run.STAGES`)."""
-    from pipelines.run import STAGES
-
-    return tuple(s.name for s in STAGES)
+    """The pipeline's stages in order (:data:`pipelines.stages.STAGES`, read when called:
+    the tests swap in stand-in stages)."""
+    return tuple(s.name for s in stages.STAGES)
 
 
 def timing_row(record: StageRecord, method: str) -> dict:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
-from pipelines.run import Stage, StageCall
+from pipelines.stages import Stage, StageCall
 
 ROWS_FILE = "rows.npy"
 
@@ -158,7 +158,7 @@ def wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> Non
 if __name__ == "__main__":
     # python tests/pipeline_standins.py MANIFEST OUT DELAY_S: a stand-in run (killed by tests).
     from pipelines.manifest import load_manifest
-    from pipelines.run import run_manifest
+    from pipelines.runner import run_manifest
 
     manifest, out, delay = sys.argv[1], sys.argv[2], float(sys.argv[3])
     summary = run_manifest(load_manifest(manifest), out, StandinSettings(delay_s=delay),

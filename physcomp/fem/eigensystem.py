@@ -16,7 +16,7 @@ The element Hessian W G^T (dP/dF) G is positive semi-definite exactly where dP/d
 x_e -> F is onto), so clamping these nine eigenvalues at 0 gives a positive semi-definite
 element Hessian that equals the exact one wherever that is already semi-definite.  Per element
 this costs a 3x3 symmetric eigensolve (Jacobi) and nine rank-one updates, against a 12x12
-eigendecomposition for clamping the element Hessian itself (tests/test_fem.py checks the
+eigendecomposition for clamping the element Hessian itself (tests/fem/test_eigensystem.py checks the
 modes against numpy's eigh of the explicit 9x9 matrix).
 """
 

@@ -13,7 +13,7 @@ The functions of positions x (N, 3) [m] are the public form; the Newton iteratio
 ``displacement_*`` forms on u (N, 3) [m] directly, which keep their relative precision for
 displacements far below the rounding of the positions (stiff materials, small objects).
 Energy, forces and the Newton matrix run the compiled kernels (:mod:`physcomp.fem.kernels`,
-checked against the numpy formulas of :mod:`physcomp.fem.elements` by tests/test_fem.py).
+checked against the numpy formulas of :mod:`physcomp.fem.elements` by tests/fem/test_kernels.py).
 """
 
 from __future__ import annotations

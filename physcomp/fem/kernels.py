@@ -5,7 +5,7 @@ the element forces (residual) and the vertex rotations of a step run over every 
 every iteration; as plain loops compiled by numba they take a few milliseconds for 15k tets,
 against tens of milliseconds as chains of numpy temporaries.  They are the compiled form of
 the formulas of :mod:`physcomp.fem.neohookean` and :mod:`physcomp.fem.elements`, which stay
-the readable reference (tests/test_fem.py checks that both agree).
+the readable reference (tests/fem/test_kernels.py checks that both agree).
 
 Energy and forces are computed from the displacement u = x - X (N, 3) [m] of reference
 positions X and the element offsets H0 = F(X) - I (Z, 3, 3), in terms of the displacement

@@ -48,7 +48,7 @@ class SolverSettings:
     linear_strain_limit: float = 1.0e-3
     """Largest principal Green strain [-] of the linear solution for 'auto' to keep it; the
     displacement error of linear elasticity against the nonlinear solve is of the order of
-    the strain (tests/test_extremes.py measures it)."""
+    the strain (tests/fem/test_extremes.py measures it)."""
     max_step_ratio: float = 0.25
     """Largest vertex move of one Newton step, as a fraction of the mesh bounding-box
     diagonal [-]; longer directions are scaled down first (keeps the first steps of soft,

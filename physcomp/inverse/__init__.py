@@ -13,7 +13,7 @@
   rest shape of an Fp; :mod:`.paper`: method fp, the paper's optimization then refinement.
 - :mod:`.rest_shape`: the rest shape recovered from Fp and the refinement over rest positions
   (inverse statics, Gauss-Newton) that closes the gap left by an incompatible Fp.
-- :mod:`.scene_rule`: the scene built on a rest shape as the evaluate stage builds it.
+- :mod:`.scene_rule`: the scene built on a rest shape as the evaluation builds it.
 - :mod:`.levers`, :mod:`.standing`: deformations that make a shape stand, and the search for
   the nearest one that does by both verdicts (support polygon, rigid-body test).
 - :mod:`.realize`: a goal shape's rest shape (inverse statics, fallbacks) and its verification.

@@ -78,7 +78,7 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
                         target: np.ndarray | None = None, baseline: StaticResult | None = None,
                         progress: Callable[[dict], None] | None = None) -> OptimizeResult:
     """The rest shape of ``mesh`` (its vertices X_init) whose static equilibrium under the
-    ``scene`` (built on the rest shape, as the evaluate stage builds it) is the goal of the
+    ``scene`` (built on the rest shape, as the evaluation builds it) is the goal of the
     task: the target (default: the mesh itself, the reconstruction as depicted), or the shape
     nearest to it that stands (module docstring).  ``baseline``: the static solve of X_init
     under that scene where it is already known (the material rule made it); ``progress`` is

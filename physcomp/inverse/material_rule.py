@@ -23,11 +23,12 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse.rest_shape import inverse_rest_positions
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.evaluation import scene_constraints
 
 DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
 """Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
@@ -123,8 +124,8 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
 def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
                    solver: SolverSettings = SolverSettings()) -> StaticResult:
     """The baseline static solve: ``mesh`` (its vertices the rest shape [m]) under gravity and
-    the constraints ``scene`` builds on it, from the rest shape, as the evaluate stage
-    solves its baseline."""
+    the constraints ``scene`` builds on it, from the rest shape, as the evaluation solves its
+    baseline (physcomp.metrics.evaluation)."""
     problem = baseline_problem(mesh, material, scene)
     return NewtonSolver.for_problem(problem, solver).solve(problem)
 
@@ -132,7 +133,7 @@ def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
 def baseline_problem(mesh: TetMesh, material: Material, scene: Scene) -> StaticProblem:
     """The static problem of the baseline: ``mesh`` as its own rest shape under gravity and
     the constraints ``scene`` builds on it."""
-    fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
+    fixed, ground = scene_constraints(mesh, scene, material, "material rule")
     return StaticProblem.create(mesh, material, fixed, gravity=scene.gravity, ground=ground)
 
 

@@ -1,13 +1,14 @@
-"""The scene built on a rest shape, exactly as the evaluate stage builds it.
+"""The scene built on a rest shape by the function the evaluation uses.
 
-The evaluate stage simulates ``ours`` from the optimized rest shape X with the scene's own
-construction (:func:`physcomp.fem.scene.build_constraints` on X): the attachment band
+The evaluation simulates ``ours`` from the optimized rest shape X under the constraints the
+scene builds on X (:func:`physcomp.metrics.evaluation.scene_constraints`): the attachment band
 z < min z + fix_below of X, and the ground contact under X (its plane at min z of X, its
-sticking vertices those within the support tolerance of it).  The optimize stage must solve
-the same problem, or what was optimized is not what is evaluated: :class:`SceneRule` gives the
-static problem of a rest shape under that construction, and says whether a rest shape's
-construction is the one a problem was built with (inverse statics moves the rest shape, so the
-band can gain or lose vertices; the driver then solves again with the new construction).
+sticking vertices those within the support tolerance of it).  The optimize stage solves the
+same problem (built by the same function), or what was optimized is not what is evaluated:
+:class:`SceneRule` gives the static problem of a rest shape under that construction, and says
+whether a rest shape's construction is the one a problem was built with (inverse statics moves
+the rest shape, so the band can gain or lose vertices; the driver then solves again with the
+new construction).
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.evaluation import scene_constraints
 
 
 class SceneRule:
@@ -52,7 +54,7 @@ class SceneRule:
 
     def _build(self, X: np.ndarray) -> StaticProblem:
         rest = self.mesh.with_vertices(X)
-        fixed, ground = build_constraints(rest, self.scene, self.material.E, "optimize")
+        fixed, ground = scene_constraints(rest, self.scene, self.material, "optimize")
         key = np.packbits(fixed).tobytes()
         if key not in self._problems:
             self._problems[key] = StaticProblem.create(self.mesh, self.material, fixed,

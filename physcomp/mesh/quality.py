@@ -1,18 +1,15 @@
-"""Element quality and connectivity of tet and triangle meshes.
+"""Element quality of tet meshes and boundary fidelity of triangle surfaces.
 
 Quality of a tet mesh for FEM: dihedral angles (a tet with a dihedral angle near
 0 or 180 degrees makes the stiffness matrix ill-conditioned) and the aspect
 ratio (circumradius over three times the inradius: 1 for a regular tet).
-Connectivity: cells (tets or triangles) that share a vertex belong to one
-connected component (SPEC section 4, metric 1). Boundary fidelity: a sampled
-symmetric Hausdorff distance between two triangle surfaces.
+Boundary fidelity: a sampled symmetric Hausdorff distance between two triangle
+surfaces.  Connectivity is :mod:`physcomp.mesh.components`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from physcomp.mesh.tetmesh import _TET_FACES, signed_volumes
@@ -65,26 +62,6 @@ def aspect_ratios(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
         circumradius = np.linalg.norm(num, axis=1) / (12.0 * vol)
         inradius = 3.0 * vol / area
         return np.where(vol > 0, circumradius / (3.0 * inradius), np.inf)
-
-
-def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
-    """Connected components of cells (M, k) (triangles or tets) that share a vertex.
-
-    Returns (count, labels (M,) in 0..count-1). Unreferenced vertices form no
-    component. Merge duplicate vertex positions first where that is meant
-    (:func:`physcomp.mesh.surface.weld`).
-    """
-    cells = np.asarray(cells, dtype=np.int64)
-    if len(cells) == 0:
-        return 0, np.zeros(0, dtype=np.int64)
-    # Linking consecutive corners of each cell connects all its vertices.
-    rows = cells[:, :-1].ravel()
-    cols = cells[:, 1:].ravel()
-    graph = sp.coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)),
-                          shape=(n_vertices, n_vertices))
-    _, vertex_label = connected_components(graph, directed=False)
-    count_labels, labels = np.unique(vertex_label[cells[:, 0]], return_inverse=True)
-    return len(count_labels), labels.ravel()
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0) -> np.ndarray:

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from physcomp.mesh.quality import cell_components
+from physcomp.mesh.components import cell_components
 from physcomp.settings import check_choice
 
 

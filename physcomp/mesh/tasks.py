@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from physcomp.errors import MeshingError
-from physcomp.mesh.quality import cell_components
+from physcomp.mesh.components import cell_components
 from physcomp.mesh.surface import is_closed_manifold
 
 

@@ -11,6 +11,8 @@ from functools import cached_property
 
 import numpy as np
 
+from physcomp.mesh.components import cell_components
+
 
 def signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Signed volume of each tet (Z,) in m^3: det[X1-X0, X2-X0, X3-X0] / 6."""
@@ -110,10 +112,8 @@ class TetMesh:
     @cached_property
     def pieces(self) -> tuple[int, np.ndarray]:
         """(count, labels (Z,)) of the mesh's pieces, tets sharing a vertex
-        (:func:`physcomp.mesh.quality.cell_components`); computed once per mesh, which the
+        (:func:`physcomp.mesh.components.cell_components`); computed once per mesh, which the
         static problems derived from it share."""
-        from physcomp.mesh.quality import cell_components  # quality imports this module
-
         return cell_components(self.tets, self.n_vertices)
 
     def volumes(self) -> np.ndarray:

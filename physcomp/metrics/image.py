@@ -109,10 +109,17 @@ def load_target_picture(path: str | Path, size: int, margin: float, background_t
     is framed by :func:`frame_picture`.  So the object fills the frame the same way as in the
     renders of the target geometry, wherever it sits in the picture.
     """
-    pixels = read_picture(path)
+    return foreground_picture(read_picture(path), size, margin, background_tol, path)
+
+
+def foreground_picture(pixels: np.ndarray, size: int, margin: float, background_tol: float,
+                       where: str | Path = "image"):
+    """A picture (H, W, 3 or 4) in [0, 1] framed like the renders: ``(image (size, size, 3),
+    mask (size, size))`` (:func:`load_target_picture`); a picture with no foreground is an
+    InputError naming ``where``."""
     mask = foreground_mask(pixels, background_tol)
     if not mask.any():
-        raise InputError(path, "image has no foreground (it is all background colour)")
+        raise InputError(where, "image has no foreground (it is all background colour)")
     return frame_picture(pixels[..., :3], mask, size, margin)
 
 

@@ -18,7 +18,7 @@ depend on the size), and leaning boxes and columns get the same verdict and tilt
 1.2 m.  The verdict is
 exact (the support-polygon one) for centres of mass more than 0.5 % of the base's half width
 from its edge; closer, MuJoCo's float32 mesh vertices (1e-8 of the size) and its contact
-selection make it chaotic (tests/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
+selection make it chaotic (tests/metrics/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
 deterministic: the same input gives the same tilt bit for bit on one machine and version.
 """
 

@@ -238,7 +238,7 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     from pipelines.manifest import load_manifest
     from pipelines.optimize import optimize_file
     from pipelines.report import write_report
-    from pipelines.run import run_manifest
+    from pipelines.runner import run_manifest
     from pipelines.simulate import simulate_file
     from pipelines.tetrahedralize import tetrahedralize_file
     from pipelines.tradeoff import run_tradeoff

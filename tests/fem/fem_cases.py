@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from physcomp.fem.elements import deformation_gradient, rest_data
 from physcomp.fem.material import Material, lame
 
 MU, LAM = lame(Material(E=1.0e5, nu=0.45))
@@ -32,3 +33,10 @@ def random_elements(n):
     X[flip, 1], X[flip, 2] = X[flip, 2].copy(), X[flip, 1].copy()
     x = X + 0.03 * RNG.standard_normal(X.shape)
     return X, x
+
+
+def element_state(X, x, Fp=None):
+    """Rest data of the tets X (Z, 4, 3) (under Fp (Z, 3, 3)) and F at positions x (Z, 4, 3)."""
+    R = np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
+    rest = rest_data(R if Fp is None else Fp @ R)
+    return rest, deformation_gradient(x, rest.G)

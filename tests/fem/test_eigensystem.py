@@ -7,7 +7,7 @@ import numpy as np
 from physcomp.fem import neohookean as nh
 from physcomp.fem.elements import element_hessians
 
-from fem_cases import LAM, MU, RNG, random_F, random_elements
+from fem_cases import LAM, MU, RNG, element_state, random_elements, random_F
 
 
 def dP_dF(F):
@@ -49,7 +49,7 @@ def test_psd_projection():
     x[:20] *= 1.8                                   # stretched: indefinite
     Q0, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
     x[20:] = X[20:] @ (Q0 * np.sign(np.linalg.det(Q0))).T   # rotated rest: semi-definite
-    rest, F = _element_energy(X, x)
+    rest, F = element_state(X, x)
     K = element_hessians(F, rest, MU, LAM)
     Kp = element_hessians(F, rest, MU, LAM, project=True)
     w, Q = np.linalg.eigh(dP_dF(F))

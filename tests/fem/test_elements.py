@@ -15,20 +15,14 @@ from physcomp.fem.problem import StaticProblem
 from physcomp.fem.stress import cauchy_stress, von_mises_of
 
 from conftest import box_mesh
-from fem_cases import LAM, MU, RNG, random_elements, random_spd
-
-
-def _element_energy(X, x, Fp=None):
-    R = np.swapaxes(X[:, 1:] - X[:, :1], 1, 2)
-    rest = rest_data(R if Fp is None else Fp @ R)
-    return rest, deformation_gradient(x, rest.G)
+from fem_cases import LAM, MU, RNG, element_state, random_elements, random_spd
 
 
 @pytest.mark.parametrize("plastic", [False, True])
 def test_element_forces_and_hessians_by_finite_differences(plastic):
     X, x = random_elements(10)
     Fp = random_spd(10) if plastic else None
-    rest, F = _element_energy(X, x, Fp)
+    rest, F = element_state(X, x, Fp)
     forces = element_forces(F, rest, MU, LAM).reshape(10, 12)
     hess = element_hessians(F, rest, MU, LAM)
     h = 1e-7
@@ -53,7 +47,7 @@ def test_hessian_of_inverted_element():
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     off = np.einsum("zi,zi->z", x[:, 0] - x[:, 1], n)
     x[:, 0] -= 2.0 * off[:, None] * n  # mirror vertex 0 through the opposite face's plane
-    rest, F = _element_energy(X, x)
+    rest, F = element_state(X, x)
     assert np.all(nh.det3(F) < 0)
     hess = element_hessians(F, rest, MU, LAM)
     h = 1e-7
@@ -101,7 +95,7 @@ def test_plastic_scaling_scales_the_rest_shape():
 
 def test_energy_and_forces_rotation_translation_invariant():
     X, x = random_elements(6)
-    rest, F = _element_energy(X, x)
+    rest, F = element_state(X, x)
     Q, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
     if np.linalg.det(Q) < 0:
         Q[:, 0] *= -1

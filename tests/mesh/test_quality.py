@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from conftest import box_mesh
-from physcomp.mesh.quality import (aspect_ratios, cell_components, dihedral_angles, hausdorff_distance,
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.quality import (aspect_ratios, dihedral_angles, hausdorff_distance,
                                    min_dihedral_deg)
 from physcomp.mesh.tetmesh import TetMesh
 

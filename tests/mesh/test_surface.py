@@ -6,7 +6,7 @@ import trimesh
 
 from physcomp.errors import ConfigError
 from physcomp.mesh import surface
-from physcomp.mesh.quality import cell_components
+from physcomp.mesh.components import cell_components
 
 
 def cube(offset=(0.0, 0.0, 0.0), size=1.0):

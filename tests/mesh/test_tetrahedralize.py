@@ -19,7 +19,8 @@ from conftest import box_mesh
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh import surface
 from physcomp.errors import ConfigError, InputError, MeshingError
-from physcomp.mesh.quality import cell_components, directed_hausdorff, hausdorff_distance
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.quality import directed_hausdorff, hausdorff_distance
 from physcomp.mesh.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_mesher,
                                           tetrahedralize_surface)
 from physcomp_cli.app import app

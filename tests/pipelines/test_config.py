@@ -47,13 +47,13 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
     from physcomp.mesh.io import read_surface, write_surface
     from physcomp.mesh.surface import up_rotation
     from pipelines.manifest import Entry
-    from pipelines.run import _rotated_input
+    from pipelines.stages import rotated_input
 
     vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]], dtype=float)
     faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     write_surface(tmp_path / "t.obj", vertices, faces)
     entry = Entry("t", "M", tmp_path / "t.obj", up="y", rotation=(0.0, 0.0, 90.0))
-    out = _rotated_input(entry, tmp_path)
+    out = rotated_input(entry, tmp_path)
     rotated, _ = read_surface(out)
     # What the tetrahedralize stage then does (up y -> z) must give turn(z, 90) @ up(y).
     turn = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])

@@ -17,7 +17,7 @@ from physcomp.settings import field_default
 from pipelines import embedded_data
 from pipelines.config import PipelineSettings
 from pipelines.manifest import load_manifest
-from pipelines.run import run_settings
+from pipelines.runner import run_settings
 
 REPO = Path(__file__).resolve().parents[2]
 

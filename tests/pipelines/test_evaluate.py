@@ -382,7 +382,7 @@ def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
     assert stiff.variants[0].row["status"] == "ok"
     # A static shape 0.5e-3 of the size below the ground passes, 2e-3 fails (ground_tol 1e-3).
     x = stiff.variants[0].arrays["static_vertices"]
-    from pipelines.evaluate import _sinks_through_ground
+    from physcomp.metrics.evaluation import _sinks_through_ground
 
     fixed = np.zeros(len(x), bool)
     for depth, fails in ((0.5e-3, False), (2e-3, True)):

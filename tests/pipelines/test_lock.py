@@ -102,7 +102,7 @@ def test_a_concurrent_second_run_is_refused_and_sigterm_releases(tmp_path, monke
     from typer.testing import CliRunner
 
     import pipelines.config
-    import pipelines.run
+    import pipelines.stages
     from physcomp_cli.app import app
     from pipeline_standins import STAGES, StandinSettings, standin_process, wait_for, write_dataset
 
@@ -111,7 +111,7 @@ def test_a_concurrent_second_run_is_refused_and_sigterm_releases(tmp_path, monke
     holder = standin_process(manifest, out, 2.0)
     try:
         wait_for(out / WHOLE, holder)
-        monkeypatch.setattr(pipelines.run, "STAGES", STAGES)
+        monkeypatch.setattr(pipelines.stages, "STAGES", STAGES)
         monkeypatch.setattr(pipelines.config, "load_settings",
                             lambda profile=None, overrides=None: StandinSettings())
         second = CliRunner().invoke(app, ["run", str(manifest), "-o", str(out)])
@@ -136,7 +136,7 @@ def test_a_run_interrupted_by_ctrl_c_releases_its_folder(tmp_path):
 
     from pipeline_standins import STAGES, StandinSettings, write_dataset
     from pipelines.manifest import load_manifest
-    from pipelines.run import run_manifest
+    from pipelines.runner import run_manifest
 
     def interrupted(call):
         raise KeyboardInterrupt

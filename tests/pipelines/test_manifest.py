@@ -99,7 +99,7 @@ def test_bad_material_candidates_are_one_problem(tmp_path, bad):
 
 
 def test_a_missing_mesh_is_not_a_manifest_error(tmp_path):
-    # It fails alone when it runs (tests/test_run.py), the rest of the batch goes on.
+    # It fails alone when it runs (tests/pipelines/test_run.py), the rest of the batch goes on.
     m = load_manifest(write(tmp_path, "entries:\n  - {id: a, method: M, path: nowhere.obj}\n"))
     assert not m.entries[0].path.exists()
 

@@ -17,7 +17,7 @@ from physcomp.mesh.tetmesh import box_mesh
 from physcomp_cli.app import app
 from pipelines.config import load_settings
 from pipelines.manifest import load_manifest
-from pipelines.run import run_manifest
+from pipelines.runner import run_manifest
 from pipelines.store import Store
 from pipelines.tables import read_metrics_h5
 

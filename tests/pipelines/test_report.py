@@ -9,7 +9,7 @@ from physcomp.errors import ConfigError, InputError
 from pipeline_standins import STAGES, StandinSettings, write_dataset
 from pipelines.manifest import load_manifest
 from pipelines.report import write_report
-from pipelines.run import run_manifest
+from pipelines.runner import run_manifest
 from pipelines.sharding import Shard
 from pipelines.tables import read_metrics_h5
 

@@ -11,7 +11,7 @@ import pytest
 
 from pipeline_standins import STAGES, StandinSettings, standin_process, wait_for, write_dataset
 from pipelines.manifest import load_manifest
-from pipelines.run import BLOCKED, CACHED, FAILED_NOW, NOT_SELECTED, RAN, run_manifest
+from pipelines.runner import BLOCKED, CACHED, FAILED_NOW, NOT_SELECTED, RAN, run_manifest
 from pipelines.store import Store
 
 NAMES = [s.name for s in STAGES]
@@ -232,10 +232,10 @@ def test_cli_run_and_report_exit_codes_and_outputs(tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
     import pipelines.config
-    import pipelines.run
+    import pipelines.stages
     from physcomp_cli.app import app
 
-    monkeypatch.setattr(pipelines.run, "STAGES", STAGES)
+    monkeypatch.setattr(pipelines.stages, "STAGES", STAGES)
     monkeypatch.setattr(pipelines.config, "load_settings",
                         lambda profile=None, overrides=None: StandinSettings(**(overrides or {})))
     manifest = write_dataset(tmp_path / "data", n=4, bad={3: "corrupt"})
@@ -261,7 +261,7 @@ def test_cli_run_and_report_exit_codes_and_outputs(tmp_path, monkeypatch):
 def test_dispatch_order_starts_the_largest_inputs_first(tmp_path):
     from types import SimpleNamespace
 
-    from pipelines.run import dispatch_order
+    from pipelines.runner import dispatch_order
 
     entries = []
     for name, size in (("small", 10), ("large", 1000), ("medium", 100)):

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from pipeline_standins import STAGES, StandinSettings, write_dataset
 from pipelines.manifest import load_manifest
 from pipelines.report import write_report
-from pipelines.run import CACHED, FAILED_NOW, RAN, run_manifest
+from pipelines.runner import CACHED, FAILED_NOW, RAN, run_manifest
 from pipelines.store import Store
 from pipelines.tables import METRIC_COLUMNS
 
@@ -35,10 +35,10 @@ def statuses(summary):
 def cli(monkeypatch):
     """`physcomp` with the stand-in stages patched in."""
     import pipelines.config
-    import pipelines.run
+    import pipelines.stages
     from physcomp_cli.app import app
 
-    monkeypatch.setattr(pipelines.run, "STAGES", STAGES)
+    monkeypatch.setattr(pipelines.stages, "STAGES", STAGES)
     monkeypatch.setattr(pipelines.config, "load_settings",
                         lambda profile=None, overrides=None: StandinSettings(**(overrides or {})))
     runner = CliRunner()
@@ -193,7 +193,7 @@ def test_a_bad_target_image_fails_the_entry_before_any_stage_works(tmp_path):
     from physcomp.mesh.io import write_vtu
     from physcomp.mesh.tetmesh import box_mesh
     from pipelines.config import load_settings
-    from pipelines.run import BLOCKED
+    from pipelines.runner import BLOCKED
 
     write_vtu(tmp_path / "box.vtu", box_mesh())
     (tmp_path / "adir").mkdir()

@@ -1,0 +1,246 @@
+"""The evaluation of one rest shape: its static shape under the scene and the five metrics.
+
+A rest shape (a :class:`TetMesh`, stress-free) is solved to static equilibrium under gravity
+and the constraints its scene builds on it (:func:`scene_constraints`, which the optimizer's
+scene rule uses too, so that what is optimized is what is evaluated); the static shape is
+measured: von Mises stress statistics, standability (support polygon and the rigid-body
+test), the image loss against a :class:`Target` and the fracture-rate curve.  The target is
+made from arrays (:func:`make_target`): a picture (H, W, 3 or 4) or, without one, a render of
+the target geometry.  The number of connected components (metric 1) is a property of the raw
+output, counted where the output is read (physcomp.mesh.surface.count_components).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from physcomp.fem.contact import GroundContact
+from physcomp.fem.material import Material
+from physcomp.fem.newton import solve_static
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.fem.stress import von_mises
+from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.fracture import fracture_auc, fracture_curve
+from physcomp.metrics.image import foreground_picture, image_l1, mask_iou, silhouette
+from physcomp.metrics.render import Camera, render
+from physcomp.metrics.rigid import dynamic_standability
+from physcomp.metrics.settings import EvaluateSettings
+from physcomp.metrics.standability import stand_verdict, standability, tet_masses
+from physcomp.metrics.stress_stats import von_mises_stats
+from physcomp.metrics.view import View, search_view
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """What the rest shapes of one shape are compared with."""
+
+    camera: Camera
+    """The camera of every image of the shape."""
+    image: np.ndarray
+    """Target image (H, W, 3) in [0, 1]."""
+    mask: np.ndarray
+    """Target silhouette (H, W) bool (enclosed holes filled, physcomp.metrics.image.silhouette)."""
+    view: View
+    """The view of the camera."""
+    source: str
+    """Where the view came from: ``manifest`` (given), ``search`` (of the picture) or
+    ``default``."""
+    search_iou: float | None = None
+    """The view search's silhouette IoU (at its refinement size), when searched."""
+
+
+def make_target(target_mesh: TetMesh, settings: EvaluateSettings = EvaluateSettings(),
+                picture: np.ndarray | None = None, view: View | None = None,
+                where: str = "image") -> Target:
+    """The camera, target image and silhouette the rest shapes of a shape are compared with.
+
+    Parameters
+    ----------
+    target_mesh : TetMesh
+      The target geometry [m] (the baseline output): the camera frames it.
+    settings : EvaluateSettings
+      Image size, camera framing, background tolerance, view search.
+    picture : (H, W, 3) or (H, W, 4) float in [0, 1], optional
+      The input photo (physcomp.metrics.image.read_picture); framed like the renders.
+      None: the target image is a render of ``target_mesh``.
+    view : View, optional
+      The camera's view (source ``manifest``); else searched for the picture's silhouette
+      (``search``), or the default view (``default``).
+    where : str
+      Names the picture in an error (its file).
+
+    Returns
+    -------
+    Target
+    """
+    faces = target_mesh.boundary_faces()
+    size, search_iou = settings.image_size, None
+    if picture is not None:
+        image, mask = foreground_picture(picture, size, settings.camera.margin,
+                                         settings.background_tol, where)
+    source = "manifest" if view is not None else "search" if picture is not None else "default"
+    if source == "search":
+        view, search_iou = search_view(target_mesh.vertices, faces, mask, settings.camera,
+                                       settings.view_search)
+    view = view or View()
+    camera = view.camera(target_mesh.vertices, settings.camera)
+    if picture is None:
+        image, mask = render(target_mesh.vertices, faces, camera, size)
+    return Target(camera, image, silhouette(mask), view, source, search_iou)
+
+
+def scene_constraints(rest: TetMesh, scene: Scene, material: Material,
+                      where: str = "scene") -> tuple[np.ndarray, GroundContact | None]:
+    """The constraints the scene builds on a rest shape, under which every rest shape is
+    solved (the evaluation's, the material rule's baseline, the optimizer's scene rule):
+    ``(fixed (N,) bool, ground contact or None)``, the contact's stiffness scaled by
+    material.E [Pa]; ``where`` names the shape in an error."""
+    return build_constraints(rest, scene, material.E, where)
+
+
+@dataclass(frozen=True, eq=False)
+class ShapeMetrics:
+    """The evaluation of one rest shape (:func:`evaluate`)."""
+
+    solve: StaticResult
+    """The static solve: x (N, 3) [m], converged, iterations, residual."""
+    error: str = ""
+    """Why the shape has no metrics ("" when it has them): a non-converged solve, a static
+    shape hanging through the ground, a non-finite metric."""
+    values: dict = field(default_factory=dict)
+    """The metrics: mean_von_mises_kpa [kPa], standable, stand_margin_m [m], stand_verdict
+    (stands|marginal|topples), image_l1 [-], fracture_auc [kPa], standable_dynamic,
+    dynamic_tilt_deg [deg], mask_iou [-]."""
+    extra: dict = field(default_factory=dict)
+    """Further scalars: vw_mean_von_mises_kpa, max_von_mises_kpa [kPa], com_m (3,) [m],
+    dynamic_max_tilt_deg [deg], dynamic_slide_m [m]."""
+    arrays: dict = field(default_factory=dict)
+    """von_mises_pa (Z,) [Pa], fracture_rate (T,), fracture_thresholds_kpa (T,) [kPa], image
+    (H, W, 3) in [0, 1], mask (H, W) bool, static_vertices (N, 3) [m], support_polygon
+    (K, 2) [m]."""
+    timings: dict = field(default_factory=dict)
+    """Wall time of each step {solve_s, stress_s, standability_s, dynamic_s, image_s,
+    fracture_s} [s] (the steps reached)."""
+
+    @property
+    def ok(self) -> bool:
+        return not self.error
+
+
+def evaluate(rest: TetMesh, material: Material, scene: Scene, target: Target,
+             settings: EvaluateSettings = EvaluateSettings(),
+             solver: SolverSettings = SolverSettings(), *,
+             initial_guess: np.ndarray | None = None, solved: StaticResult | None = None,
+             where: str = "shape") -> ShapeMetrics:
+    """Simulate ``rest`` stress-free under gravity and compute its metrics.
+
+    Parameters
+    ----------
+    rest : TetMesh
+      The rest shape [m].
+    material, scene : Material, Scene
+      E [Pa], nu, rho [kg/m^3]; gravity and the constraints built on ``rest``
+      (:func:`scene_constraints`).
+    target : Target
+      From :func:`make_target` (images of settings.image_size).
+    initial_guess : (N, 3) float [m], optional
+      Start of the free vertices (default: the rest shape; fixed vertices stay at rest).
+    solved : StaticResult, optional
+      This very solve made already (from the rest shape, same material, scene and solver:
+      the material rule's baseline solve), used instead of solving again.
+    where : str
+      Names the shape in an error.
+
+    Returns
+    -------
+    ShapeMetrics
+      With ``error`` set for a non-converged solve, a shape hanging through the ground or a
+      non-finite metric; other errors propagate.
+    """
+    clock = _Laps()
+    fixed, ground = scene_constraints(rest, scene, material, where)
+    x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
+    result = solved if solved is not None else solve_static(
+        rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
+    clock.lap("solve")
+    if not result.converged:
+        return ShapeMetrics(result, f"static solve did not converge: {result.message}",
+                            timings=clock.timings)
+    sinks = _sinks_through_ground(rest, result.x, fixed, material, settings)
+    if sinks:
+        return ShapeMetrics(result, sinks, timings=clock.timings)
+    values, extra, arrays = _metrics(rest, result.x, material, scene, settings, target, clock)
+    bad = [k for k, v in values.items() if not isinstance(v, str) and not np.isfinite(float(v))]
+    if bad:
+        return ShapeMetrics(result, f"non-finite metric(s) {', '.join(bad)} (degenerate "
+                            "static shape)", timings=clock.timings)
+    return ShapeMetrics(result, "", values, extra, arrays, clock.timings)
+
+
+class _Laps:
+    """Wall times of the steps of one evaluation: ``timings`` {step_s: seconds}."""
+
+    def __init__(self):
+        self.last = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[f"{name}_s"] = now - self.last
+        self.last = now
+
+
+def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, material: Material,
+                          settings: EvaluateSettings) -> str:
+    """Why a static shape x (N, 3) [m] is impossible (it hangs more than
+    ``settings.ground_tol`` times the rest shape's size below the ground from its
+    attachment), or ""."""
+    sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
+    if sink <= settings.ground_tol * float(np.ptp(rest.vertices, axis=0).max()):
+        return ""
+    return (f"the static shape sinks {sink:.3g} m below the ground, hanging from its "
+            f"{int(fixed.sum())} fixed vertices (the scene models no ground contact: set "
+            f"scene.contact): too soft at E = {material.E:g} Pa for its size, or too small an "
+            "attachment")
+
+
+def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
+             settings: EvaluateSettings,
+             target: Target, clock: _Laps) -> tuple[dict, dict, dict]:
+    """The metrics of the static shape x (N, 3) [m] of ``rest``: (metric values, further
+    scalars, per-shape arrays), each step timed on ``clock``."""
+    vm = von_mises(rest, x, material)
+    stats = von_mises_stats(vm, rest.volumes())
+    clock.lap("stress")
+    masses = tet_masses(rest.vertices, rest.tets, material.rho)
+    stand = standability(x, rest.tets, masses, scene.contact_tol)
+    verdict = stand_verdict(stand["stand_margin_m"],
+                            settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max()))
+    clock.lap("standability")
+    dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
+    clock.lap("dynamic")
+    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
+    l1 = image_l1(rgb, target.image)
+    iou = mask_iou(silhouette(mask), target.mask)
+    clock.lap("image")
+    thresholds = settings.thresholds_kpa()
+    curve = fracture_curve(vm, thresholds)
+    auc = fracture_auc(curve, thresholds)
+    clock.lap("fracture")
+    values = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
+              "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
+              "image_l1": l1, "fracture_auc": auc,
+              "standable_dynamic": dynamic["standable_dynamic"],
+              "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
+    extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
+             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
+             "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
+             "dynamic_slide_m": dynamic["dynamic_slide_m"]}
+    arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
+              "image": rgb, "mask": mask, "static_vertices": x,
+              "support_polygon": stand["support_polygon"]}
+    return values, extra, arrays
