@@ -11,8 +11,8 @@ from physcomp.settings import field_default, field_docs, format_value
 from physcomp_cli.common import (ContactOption, FixBelowOption, FixedOption, MaterialOption,
                                  NuOption, RhoOption, SetsOption, add_command, console,
                                  err_console, material_from_options, parse_sets, profile_help,
-                                 scene_options)
-from pipelines.ablation import ABLATION_TASKS, AblationSettings
+                                 scene_options, working)
+from pipelines.ablation_settings import ABLATION_TASKS, AblationSettings
 
 #: Columns of the printed table: (ablation.csv column, header, number format).
 SHOWN = (("E", "E Pa", ".0e"), ("variant", "variant", "s"),
@@ -93,10 +93,11 @@ def ablation(
 
     settings = AblationSettings(E_values=_E_values(E_values), task=task, profile=profile,
                                 size_m=size_m, up=up, overrides=parse_sets(sets))
-    frame = run_ablation(mesh, output, material=material_from_options(material, None, nu, rho),
-                         scene=scene_options(fixed, fix_below, contact), settings=settings,
-                         image=image,
-                         progress=lambda msg: err_console.print(f"running {msg}", markup=False))
+    with working("running the ablation"):
+        frame = run_ablation(mesh, output, material=material_from_options(material, None, nu, rho),
+                             scene=scene_options(fixed, fix_below, contact), settings=settings,
+                             image=image,
+                             progress=lambda msg: err_console.print(f"running {msg}", markup=False))
     console.print(format_table(frame), markup=False, soft_wrap=True)
     console.print(f"wrote {output / 'ablation.csv'}, {output / 'ablation.png'} and "
                   f"{output / 'ablation.json'}", markup=False)

@@ -7,6 +7,7 @@ default profile, so no default is typed twice.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from pathlib import Path
 from typing import Annotated, List, Optional
@@ -52,6 +53,25 @@ def add_command(app: typer.Typer, name: str, command) -> None:
     """Add the plain function ``command`` to ``app`` as ``physcomp NAME``, behind
     :func:`user_errors`."""
     app.command(name)(user_errors(command))
+
+
+def compile_note() -> str:
+    """"compiling kernels (first run only)" when numba's compiled loops are not cached yet (the
+    work that follows compiles them first: once per install or source change, numba's cache
+    keeps them for every later run), else ""."""
+    from physcomp.fem.kernels import kernels_cached   # heavy: numba (the work needs it anyway)
+
+    return "" if kernels_cached() else "compiling kernels (first run only)"
+
+
+@contextlib.contextmanager
+def working(text: str):
+    """A spinner on stderr saying ``text`` while the work runs, and first, where it applies,
+    that the kernels are being compiled (:func:`compile_note`).  Shown on a terminal only,
+    like every progress display, so that a log keeps its one line per error."""
+    note = compile_note()
+    with err_console.status(f"{note}, then {text}" if note else text):
+        yield
 
 
 def material_from_options(name, E, nu, rho) -> Material:

@@ -10,8 +10,7 @@ import typer
 from physcomp_cli.common import (ContactOption, EOption, FixBelowOption,
                                  FixedOption, MaterialOption, NuOption, RhoOption, SetsOption,
                                  add_command, console, err_console, material_from_options,
-                                 parse_sets, profile_help, scene_options,
-                                 setting_help)
+                                 parse_sets, profile_help, scene_options, setting_help, working)
 
 
 def _help(name: str) -> str:
@@ -57,9 +56,10 @@ def optimize(
     s = shape_settings(load_settings(profile, parse_sets(sets)),
                        scene=scene_options(fixed, fix_below, contact), optimize=chosen,
                        where="command line")
-    summary = optimize_file(tet, outdir, material=material_from_options(material, E, nu, rho),
-                            scene=s.scene, settings=s.optimize, solver=s.solver,
-                            target_path=target, progress=_show_iteration)
+    with working(f"optimizing the rest shape of {tet}"):
+        summary = optimize_file(tet, outdir, material=material_from_options(material, E, nu, rho),
+                                scene=s.scene, settings=s.optimize, solver=s.solver,
+                                target_path=target, progress=_show_iteration)
     console.print(_outcome(outdir, summary), markup=False, soft_wrap=True)
     return summary
 

@@ -8,7 +8,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from physcomp_cli.common import (BreakLockOption, JobsOption, SetsOption, add_command, console,
-                                 err_console, parse_sets, profile_help)
+                                 compile_note, err_console, parse_sets, profile_help)
 from physcomp_cli.report_cmd import describe_written
 from pipelines.backends import BACKENDS
 from pipelines.config import DEFAULT_PROFILE
@@ -16,16 +16,18 @@ from pipelines.run import STAGES
 
 
 class StageProgress:
-    """Rich progress bars: entries done with an ETA, and per stage the counts of each outcome."""
+    """Rich progress bars: entries done with an ETA (its label followed by ``note``, e.g.
+    :func:`~physcomp_cli.common.compile_note`), and per stage the counts of each outcome."""
 
-    def __init__(self, stage_names, total: int):
+    def __init__(self, stage_names, total: int, note: str = ""):
         from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                    TimeElapsedColumn, TimeRemainingColumn)
 
         self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
                                  console=err_console, transient=False)
-        self.entries = self.progress.add_task("entries", total=total)
+        self.entries = self.progress.add_task(f"entries: {note}" if note else "entries",
+                                              total=total)
         self.counts = {name: {} for name in stage_names}
         self.tasks = {name: self.progress.add_task(name, total=total) for name in stage_names}
 
@@ -48,7 +50,7 @@ class StageProgress:
             counts[status] = counts.get(status, 0) + 1
             text = ", ".join(f"{n} {s}" for s, n in sorted(counts.items()))
             self.progress.update(self.tasks[name], advance=1, description=f"{name:<15} {text}")
-        self.progress.advance(self.entries)
+        self.progress.update(self.entries, advance=1, description="entries")
         console = self.progress.console
         if not console.is_terminal:     # cluster logs: one line per entry instead of live bars
             done = int(self.progress.tasks[self.entries].completed)
@@ -110,7 +112,8 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     check_backend(options.get("backend", "loky"), options.get("jobs", 1),
                   options.get("scheduler"))
     writable_folder(out)
-    with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries))) as bars:
+    with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries)),
+                       compile_note()) as bars:
         summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
     print_outcome(summary, out, the_shard)
     return summary

@@ -11,8 +11,7 @@ from physcomp.mesh.io import TET_SUFFIXES
 from physcomp_cli.common import (ContactOption, EOption, FixBelowOption,
                                  FixedOption, MaterialOption, NuOption, RhoOption, SetsOption,
                                  add_command, console, err_console, material_from_options,
-                                 parse_sets, profile_help, scene_options,
-                                 setting_help)
+                                 parse_sets, profile_help, scene_options, setting_help, working)
 
 
 def simulate(
@@ -50,7 +49,7 @@ def simulate(
                        scene=scene_options(fixed, fix_below, contact), solver=solver,
                        where="command line")
     mat = material_from_options(material, E, nu, rho)
-    with err_console.status(f"solving the static equilibrium of {tet}"):
+    with working(f"solving the static equilibrium of {tet}"):
         summary = simulate_file(tet, output, material=mat, scene=s.scene, solver=s.solver)
     console.print(
         f"{output}: converged in {summary['iterations']} Newton iterations, relative residual "

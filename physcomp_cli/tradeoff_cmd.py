@@ -10,9 +10,10 @@ import typer
 from physcomp.settings import field_default, field_docs, format_value
 from physcomp_cli.common import (ContactOption, EOption, FixBelowOption, FixedOption,
                                  MaterialOption, NuOption, RhoOption, add_command, console,
-                                 err_console, material_from_options, parse_sets, scene_options)
+                                 err_console, material_from_options, parse_sets, scene_options,
+                                 working)
 from pipelines.manifest import TASKS
-from pipelines.tradeoff import KNOBS, TradeoffSettings
+from pipelines.tradeoff_settings import KNOBS, TradeoffSettings
 
 #: Columns of the printed table: (tradeoff.csv column, header, number format).
 SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
@@ -104,9 +105,10 @@ def tradeoff(
         resolutions=_items(resolutions, str, "--resolutions"),
         tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
         task=task, overrides=parse_sets(sets))
-    frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
-                         scene=scene_options(fixed, fix_below, contact), settings=settings,
-                         progress=lambda msg: err_console.print(f"running {msg}", markup=False))
+    with working("running the grid"):
+        frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
+                             scene=scene_options(fixed, fix_below, contact), settings=settings,
+                             progress=lambda msg: err_console.print(f"running {msg}", markup=False))
     console.print(format_table(frame), markup=False, soft_wrap=True)
     for line in profile_placement(frame):
         console.print(line, markup=False, soft_wrap=True)

@@ -27,96 +27,36 @@ one camera framing every panel's shape, the target geometry's silhouette outline
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
 import pandas as pd
 
-from physcomp.errors import ConfigError, PhyscompError
+from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material, load_material
 from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
-from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.render import render
-from physcomp.settings import check_choice
+from pipelines.ablation_settings import (ABLATION_TASKS,  # noqa: F401 (re-exported)
+                                         AblationSettings, _pascal)
 from pipelines.checks import input_file, writable_folder
-from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, check_size, load_settings,
-                              shape_settings)
+from pipelines.config import PipelineSettings, load_settings, shape_settings
 from pipelines.evaluate import BASELINE, OURS, Target, evaluate_shape, target_view
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
 from pipelines.store import one_line, to_json
 from pipelines.tetrahedralize import tetrahedralize_file
 
-#: Tasks the ablation runs: both ask for a static shape at the target (match) or at its
-#: nearest standing deformation (both); ``stand`` allows sag, so it has no place here.
-ABLATION_TASKS = ("match", "both")
 #: Metrics copied from the evaluate stage's rows (pipelines.tables.METRIC_COLUMNS).
 METRICS = ("mean_von_mises_kpa", "standable", "stand_margin_m", "standable_dynamic",
            "dynamic_tilt_deg", "image_l1", "mask_iou", "fracture_auc")
 #: The columns of ablation.csv, in order.
 COLUMNS = ("E", "variant", "status", "error", *METRICS, "rest_change_rms_m", "static_rms_m",
            "optimize_rms_m", "optimize_status", "lever", "optimize_s", "evaluate_s", "wall_s")
-
-
-def _pascal(E: float) -> str:
-    """E [Pa] as the runs' label, short scientific notation to 3 significant digits:
-    10000 -> '1e4', 250000 -> '2.5e5'."""
-    mantissa, exponent = f"{E:.2e}".split("e")
-    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
-
-
-@dataclass(frozen=True)
-class AblationSettings:
-    """The values of E, the task and settings of every run, and the figure."""
-
-    E_values: tuple[float, ...] = (1.0e4, 3.0e4, 1.0e5, 3.0e5, 1.0e6, 1.0e7)
-    """Young's moduli of the runs [Pa], drawn in this order (the paper shows six)."""
-    task: str = "match"
-    """Optimization task of every run: match (the static shape is the target) or both (the
-    shape nearest the target that stands)."""
-    profile: str = DEFAULT_PROFILE
-    """Profile of configs/profiles.yaml: mesh resolution, scene, solver, optimizer, camera."""
-    size_m: float | None = None
-    """Longest side of the shape after normalization [m]; None: the profile's size_m."""
-    up: str = "z"
-    """Up axis of the input file (a key of physcomp.mesh.surface.UP_ROTATIONS: x, y, z, -x,
-    -y, -z)."""
-    overrides: dict = field(default_factory=dict)
-    """Settings applied on top of the profile (nested fields of
-    pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
-    panel_px: int = 320
-    """Side of each rendered panel of ablation.png [pixels]."""
-    panel_inches: float = 2.6
-    """Width of one column of ablation.png [inches]."""
-    dpi: int = 120
-    """Resolution of ablation.png [dots per inch]."""
-    outline_color: str = "tab:red"
-    """Matplotlib colour of the target silhouette's outline in every panel."""
-
-    def __post_init__(self):
-        values = tuple(self.E_values)
-        if not values:
-            raise ConfigError("ablation: E_values is empty: give at least one Young's modulus")
-        bad = [v for v in values if isinstance(v, bool) or not isinstance(v, (int, float))
-               or not 0 < v < math.inf]
-        if bad:
-            raise ConfigError(f"ablation: E values must be positive finite numbers [Pa], "
-                              f"got {bad[0]!r}")
-        if len({_pascal(v) for v in values}) != len(values):
-            raise ConfigError("ablation: E values repeat (to 3 significant digits): give each "
-                              "Young's modulus once")
-        check_choice(self.task, ABLATION_TASKS, "ablation: task")
-        check_choice(self.up, UP_ROTATIONS, "ablation: up")
-        if self.size_m is not None:
-            check_size(self.size_m, "ablation: size_m")
-        if not (self.panel_px >= 16 and self.panel_inches > 0 and self.dpi > 0):
-            raise ConfigError("ablation: panel_px must be >= 16, panel_inches and dpi > 0")
 
 
 def resolved_settings(settings: AblationSettings,

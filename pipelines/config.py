@@ -15,11 +15,9 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from physcomp.errors import ConfigError
-from physcomp.fem.linsolve import resolve_backend
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
-from physcomp.inverse import OptimizeSettings
-from physcomp.inverse.material_rule import MaterialRuleSettings
+from physcomp.inverse.settings import MaterialRuleSettings, OptimizeSettings
 from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
@@ -136,7 +134,9 @@ def shape_settings(settings: PipelineSettings, *, scene: Mapping[str, Any] | Non
 def check_solver(solver: SolverSettings) -> SolverSettings:
     """``solver`` when its linear solver can run here, else a ConfigError (``cholmod``
     without scikit-sparse installed)."""
-    resolve_backend(solver.linear_solver)
+    if solver.linear_solver != "auto":   # 'auto' always resolves (scipy's solver is always there)
+        from physcomp.fem.linsolve import resolve_backend   # heavy: scipy.sparse, CHOLMOD
+        resolve_backend(solver.linear_solver)
     return solver
 
 

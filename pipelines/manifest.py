@@ -43,8 +43,7 @@ from typing import Any, Mapping
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
 from physcomp.fem.scene import Scene
-from physcomp.inverse import OptimizeSettings
-from physcomp.inverse.material_rule import DEFAULT_CANDIDATES
+from physcomp.inverse.settings import DEFAULT_CANDIDATES, OptimizeSettings
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.metrics.render import CameraSettings
 from physcomp.metrics.view import View, load_view

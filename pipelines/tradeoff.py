@@ -41,31 +41,28 @@ import dataclasses
 import json
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
 
-from physcomp.errors import ConfigError, PhyscompError
+from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.quality import distances_to_surface, sample_surface
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
-from physcomp.settings import check_choice, merge, to_dict
+from physcomp.settings import merge, to_dict
 from pipelines.checks import input_file, writable_folder
-from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, load_settings, profile_names,
-                              shape_settings)
+from pipelines.config import PipelineSettings, load_settings, shape_settings
 from pipelines.evaluate import BASELINE, OURS, evaluate_shape
-from pipelines.manifest import TASKS
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
 from pipelines.store import one_line, to_json
 from pipelines.tetrahedralize import tetrahedralize_file
+from pipelines.tradeoff_settings import KNOBS, TradeoffSettings  # noqa: F401 (re-exported)
 
-#: The knobs a grid varies (see :func:`_knob_overrides` for the setting each one sets).
-KNOBS = ("resolution", "tol", "iterations")
 #: Error columns of each variant (prefix ``baseline_`` or ``ours_``).
 VARIANT_ERRORS = ("shape_err_m", "stress_rel_err", "image_l1_err", "stand_agree", "margin_err_m")
 #: The columns of tradeoff.csv, in order.
@@ -79,48 +76,6 @@ COLUMNS = (["mesh", "label", "profiles", "status", "error", "resolution", "tol",
 #: Errors that decide the Pareto front (with total_s) and are drawn in tradeoff.png.
 PARETO_COLUMNS = ("baseline_shape_err_m", "ours_shape_err_m", "ours_stress_rel_err",
                   "ours_image_l1_err", "ours_margin_err_m", "opt_rms_m")
-
-
-@dataclass(frozen=True)
-class TradeoffSettings:
-    """The grid of settings and how errors are measured."""
-
-    base_profile: str = DEFAULT_PROFILE
-    """Profile whose settings each knob varies around (configs/profiles.yaml)."""
-    reference_profile: str = "accurate"
-    """Profile the reference starts from before every knob is set to its finest value."""
-    profiles: tuple[str, ...] = field(default_factory=lambda: tuple(profile_names()))
-    """Named profiles run as grid points (default: every profile of configs/profiles.yaml)."""
-    knobs: tuple[str, ...] = KNOBS
-    """Knobs varied one at a time around base_profile."""
-    resolutions: tuple[str, ...] = PROFILES
-    """Values of the resolution knob, coarse to fine (configs/tetrahedralize.yaml)."""
-    tols: tuple[float, ...] = (1e-4, 1e-6, 1e-8)
-    """Values of the Newton tolerance knob (relative to the gravity force) [-]."""
-    iterations: tuple[int, ...] = (5, 20, 100)
-    """Values of the Fp optimization budget knob (optimize.max_iter)."""
-    task: str = "match"
-    """Optimization task of every grid point (match: opt_rms_m is its loss)."""
-    surface_samples: int = 20_000
-    """Area-uniform sample points per surface for the static shape distance."""
-    seed: int = 0
-    """Seed of the surface sampling."""
-    overrides: dict = field(default_factory=dict)
-    """Settings applied to every grid point, the reference included, before its knob (nested
-    fields of pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
-
-    def __post_init__(self):
-        unknown = sorted(set(self.knobs) - set(KNOBS))
-        if unknown:
-            raise ConfigError(f"tradeoff: unknown knob(s) {', '.join(unknown)} "
-                              f"(known: {', '.join(KNOBS)})")
-        values = {"resolution": self.resolutions, "tol": self.tols, "iterations": self.iterations}
-        for knob in self.knobs:
-            if not values[knob]:
-                raise ConfigError(f"tradeoff: knob {knob} has no values")
-        if any(t <= 0 for t in self.tols) or any(i < 0 for i in self.iterations):
-            raise ConfigError("tradeoff: tol values must be > 0 and iterations >= 0")
-        check_choice(self.task, TASKS, "tradeoff: task")
 
 
 @dataclass(frozen=True)

@@ -394,3 +394,16 @@ def sparsity_pattern(tets, elem_local, n_free):
     couplings."""
     indptr, indices, col_start, cols = _pattern_rows(tets, elem_local, n_free)
     return indptr, indices, _pattern_slots(tets, elem_local, indptr, col_start, cols)
+
+
+def kernels_cached() -> bool:
+    """Whether every compiled loop of this module and :mod:`physcomp.fem.eigensystem` has a
+    fresh entry in numba's on-disk cache (``cache=True``: ``__pycache__`` beside the source,
+    else the user's cache folder), so that this process loads them instead of compiling them
+    (about 15-30 s of CPU on the first run after an install or a change of the source)."""
+    from physcomp.fem import eigensystem
+
+    dispatchers = [obj for module in (globals(), vars(eigensystem)) for obj in module.values()
+                   if isinstance(obj, numba.core.registry.CPUDispatcher)]
+    # numba's cache has no public query; its index is empty when missing or stale
+    return all(d._cache._cache_file._load_index() for d in dispatchers)

@@ -21,9 +21,16 @@
 - :mod:`.settings`: :class:`OptimizeSettings`, :class:`StandSettings`.
 - :mod:`.driver`: :func:`optimize_rest_shape`, the whole stage; :mod:`.outcome`,
   :mod:`.summary`: what it chose and its summary.
+
+The public names below are imported on first use (:mod:`physcomp.lazy`): the settings
+without the solver stack.
 """
 
-from physcomp.inverse.driver import OptimizeResult, optimize_rest_shape
-from physcomp.inverse.settings import OptimizeSettings, StandSettings
+from physcomp.lazy import lazy_attributes
 
-__all__ = ["OptimizeResult", "OptimizeSettings", "StandSettings", "optimize_rest_shape"]
+_SOURCES = {"OptimizeResult": "physcomp.inverse.driver",
+            "optimize_rest_shape": "physcomp.inverse.driver",
+            "OptimizeSettings": "physcomp.inverse.settings",
+            "StandSettings": "physcomp.inverse.settings"}
+__getattr__ = lazy_attributes(__name__, _SOURCES)
+__all__ = sorted(_SOURCES)

@@ -26,35 +26,9 @@ from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse.rest_shape import inverse_rest_positions
-from physcomp.inverse.settings import OptimizeSettings
+from physcomp.inverse.settings import (DEFAULT_CANDIDATES, MAX_SAG,  # noqa: F401 (re-exported)
+                                       MaterialRuleSettings, OptimizeSettings)
 from physcomp.mesh.tetmesh import TetMesh
-
-DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
-"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
-
-MAX_SAG = 0.15
-"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-for a candidate not to count as collapsing.  The reference's own matching example (e547, at
-its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
-(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
-between 10 and 40 %."""
-
-
-@dataclass(frozen=True)
-class MaterialRuleSettings:
-    """How the rule judges a candidate (the candidates themselves come with the material)."""
-
-    max_sag: float = MAX_SAG
-    """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-    at which a candidate E still holds (:data:`MAX_SAG`)."""
-
-    hold_target: bool = True
-    """Also reject a candidate, while a stiffer one remains, at which the shape is an unstable
-    equilibrium of the rest shape inverse statics finds for it (module docstring)."""
-
-    def __post_init__(self):
-        if not 0 < self.max_sag < float("inf"):
-            raise ValueError(f"max_sag must be a positive number, got {self.max_sag}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,9 +11,6 @@ symmetric Hausdorff distance between two triangle surfaces.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from physcomp.mesh.tetmesh import _TET_FACES, signed_volumes
 
@@ -74,6 +71,9 @@ def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray
     component. Merge duplicate vertex positions first where that is meant
     (:func:`physcomp.mesh.surface.weld`).
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     cells = np.asarray(cells, dtype=np.int64)
     if len(cells) == 0:
         return 0, np.zeros(0, dtype=np.int64)
@@ -115,6 +115,8 @@ def distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.nda
     circumradius (about its centroid) can be nearest; the exact point-triangle
     distance is taken over those.
     """
+    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
+
     from trimesh.triangles import closest_point
 
     tri = vertices[faces]

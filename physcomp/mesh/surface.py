@@ -19,9 +19,6 @@ these functions make them ready for the mesher and the SPEC section 2 convention
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from physcomp.mesh.quality import cell_components
 from physcomp.settings import check_choice
@@ -161,6 +158,8 @@ def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
     verdict of the nearest sampled face centroid. Thin but closed parts are solids
     here: their thickness is left to the mesher's envelope.
     """
+    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
+
     area = face_areas(vertices, faces)
     good = np.flatnonzero(area > 0)
     if len(good) == 0:
@@ -237,6 +236,9 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     choices agree) every orientable patch splits into two components, one per
     global orientation; each face keeps the choice of the lower-labelled one.
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     m = len(faces)
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     owner = np.repeat(np.arange(m), 3)
@@ -305,6 +307,9 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     not made of such loops are returned unchanged. The caps may cut the surface where a
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = np.sort(directed, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)

@@ -5,16 +5,21 @@
 3. standability: :mod:`physcomp.metrics.standability`;
 4. image L1: :mod:`physcomp.metrics.image` with the renderer :mod:`physcomp.metrics.render`;
 5. fracture rate curve and area: :mod:`physcomp.metrics.fracture`.
+
+The public names below are imported on first use (:mod:`physcomp.lazy`).
 """
 
-from physcomp.metrics.fracture import fracture_auc, fracture_curve, fracture_thresholds
-from physcomp.metrics.image import image_l1, load_target_image
-from physcomp.metrics.settings import EvaluateSettings
-from physcomp.metrics.standability import (center_of_mass, stand_margin, stand_verdict,
-                                           standability, support_polygon, tet_masses)
-from physcomp.metrics.stress_stats import von_mises_stats
-from physcomp.mesh.surface import count_components
+from physcomp.lazy import lazy_attributes
 
-__all__ = ["EvaluateSettings", "center_of_mass", "count_components", "fracture_auc", "fracture_curve",
-           "fracture_thresholds", "image_l1", "load_target_image", "stand_margin", "stand_verdict", "standability",
-           "support_polygon", "tet_masses", "von_mises_stats"]
+_SOURCES = {
+    **dict.fromkeys(("fracture_auc", "fracture_curve", "fracture_thresholds"),
+                    "physcomp.metrics.fracture"),
+    **dict.fromkeys(("image_l1", "load_target_image"), "physcomp.metrics.image"),
+    "EvaluateSettings": "physcomp.metrics.settings",
+    **dict.fromkeys(("center_of_mass", "stand_margin", "stand_verdict", "standability",
+                     "support_polygon", "tet_masses"), "physcomp.metrics.standability"),
+    "von_mises_stats": "physcomp.metrics.stress_stats",
+    "count_components": "physcomp.mesh.surface",
+}
+__getattr__ = lazy_attributes(__name__, _SOURCES)
+__all__ = sorted(_SOURCES)

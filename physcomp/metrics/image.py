@@ -8,7 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from physcomp.errors import InputError
 
@@ -31,6 +30,8 @@ def foreground_mask(rgba: np.ndarray, background_tol: float) -> np.ndarray:
     (4-neighbours) to the border; so object parts of the background's colour
     inside the silhouette stay foreground.
     """
+    from scipy import ndimage  # heavy: scipy, imported where needed
+
     if rgba.shape[2] == 4:
         return rgba[..., 3] > 0.5
     rgb = rgba[..., :3]
@@ -54,6 +55,8 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
 def silhouette(mask: np.ndarray) -> np.ndarray:
     """The mask (H, W) bool with its enclosed holes filled: what a picture's foreground can show
     (:func:`foreground_mask` keeps background seen through closed holes as foreground)."""
+    from scipy import ndimage  # heavy: scipy, imported where needed
+
     return ndimage.binary_fill_holes(np.asarray(mask, dtype=bool))
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from physcomp.fem.scene import GRAVITY
 
@@ -85,6 +84,8 @@ def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody
     Each tet carries its (rest) mass spread uniformly over its current shape, so its second
     moment about the origin is m/20 (sum_i p_i p_i^T + s s^T), s = sum_i p_i, exactly.
     """
+    from scipy.spatial import ConvexHull, QhullError  # heavy: scipy, imported where needed
+
     x = np.asarray(x, dtype=np.float64)
     masses = np.asarray(masses, dtype=np.float64)
     p = x[tets]  # (Z, 4, 3)

@@ -17,7 +17,6 @@ so that the verdicts ``stands`` and ``topples`` are ones that mesh noise does no
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from physcomp.fem.scene import CONTACT_TOL
 from physcomp.mesh.tetmesh import signed_volumes
@@ -34,6 +33,8 @@ def support_polygon(x: np.ndarray, tol: float = CONTACT_TOL) -> np.ndarray:
     vertices for K >= 3, the two end points of a segment (K = 2) when the contacts
     are collinear, or one point (K = 1) when they coincide.
     """
+    from scipy.spatial import ConvexHull, QhullError  # heavy: scipy, imported where needed
+
     x = np.asarray(x, dtype=np.float64)
     pts = np.unique(x[x[:, 2] <= x[:, 2].min() + tol, :2], axis=0)
     if len(pts) == 1:

@@ -1,0 +1,100 @@
+"""Start-up stays light: the command line's help, its options' defaults and every command's
+``--help`` come from the settings dataclasses without importing the solver stack (numba,
+scipy.sparse.linalg, CHOLMOD, the meshers, MuJoCo, the table and plot libraries: seconds at
+start-up); each command imports what its work needs in its body.
+
+Each check runs in a fresh interpreter (this process has long imported everything).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Modules a command imports only where its work needs them.
+HEAVY = ("numba", "scipy.sparse.linalg", "sksparse", "gmsh", "mujoco", "trimesh", "h5py",
+         "pandas", "matplotlib", "meshio", "igl", "mmgpy", "pytetwild", "dask", "joblib")
+
+COMMANDS = ("tetrahedralize", "simulate", "optimize", "evaluate", "run", "report", "tradeoff",
+            "ablation")
+
+#: Imports the app, shows the root's and every command's help (through Typer, in process),
+#: and prints which heavy modules got imported, with each help's exit code.
+_PROBE = """
+import json, sys
+from typer.testing import CliRunner
+from physcomp_cli.app import app
+after_import = sorted(m for m in {heavy} if m in sys.modules)
+codes = {{c: CliRunner().invoke(app, [*c.split(), "--help"]).exit_code for c in {commands}}}
+print(json.dumps({{"import": after_import, "help": sorted(m for m in {heavy} if m in sys.modules),
+                  "codes": codes}}))
+"""
+
+
+def _python(code: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
+                          timeout=300)
+
+
+def test_app_import_and_every_help_skip_the_solver_stack():
+    out = _python(_PROBE.format(heavy=repr(HEAVY), commands=repr(("",) + COMMANDS)))
+    assert out.returncode == 0, out.stderr
+    probe = json.loads(out.stdout.strip().splitlines()[-1])
+    assert probe["import"] == [], f"importing the CLI app pulls in {probe['import']}"
+    assert probe["help"] == [], f"--help pulls in {probe['help']}"
+    assert probe["codes"] == {c: 0 for c in ("",) + COMMANDS}
+
+
+def test_physcomp_help_in_a_subprocess():
+    out = subprocess.run([sys.executable, "-m", "physcomp_cli.app", "--help"], capture_output=True,
+                         text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert all(command in out.stdout for command in COMMANDS)
+
+
+@pytest.mark.parametrize("package, names", [
+    ("physcomp.inverse", ("OptimizeSettings", "StandSettings", "optimize_rest_shape")),
+    ("physcomp.metrics", ("EvaluateSettings", "image_l1", "standability", "count_components")),
+])
+def test_lazy_public_names_resolve(package, names):
+    """The packages' public names are imported on first use and are the defining modules'."""
+    code = (f"import importlib, sys; p = importlib.import_module({package!r}); "
+            f"print(all(getattr(p, n).__name__ == n for n in {names!r}))")
+    out = _python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "True"
+    missing = _python(f"import {package} as p; p.no_such_name")
+    assert missing.returncode != 0 and "has no attribute 'no_such_name'" in missing.stderr
+
+
+def test_settings_modules_skip_the_solver_stack():
+    """The modules the command line takes its defaults from stay light."""
+    modules = ("pipelines.config", "pipelines.manifest", "pipelines.run", "pipelines.backends",
+               "pipelines.ablation_settings", "pipelines.tradeoff_settings",
+               "physcomp.inverse.settings", "physcomp.metrics.settings",
+               "physcomp.mesh.tetrahedralize", "physcomp.mesh.io")
+    code = (f"import importlib, sys\nfor m in {modules!r}: importlib.import_module(m)\n"
+            f"print(sorted(m for m in {HEAVY!r} + ('scipy',) if m in sys.modules))")
+    out = _python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_an_empty_kernel_cache_is_announced(tmp_path):
+    """With nothing in numba's cache (NUMBA_CACHE_DIR: an empty folder) the compiled loops
+    are not cached, and the commands say that they compile them first."""
+    code = ("from physcomp.fem.kernels import kernels_cached\n"
+            "from physcomp_cli.common import compile_note\n"
+            "print(kernels_cached(), compile_note(), sep='|')")
+    out = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False|compiling kernels (first run only)"
