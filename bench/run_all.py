@@ -2,6 +2,11 @@
 
     python bench/run_all.py [--quick] [--only tetrahedralize,simulate,optimize,evaluate,scaling]
                             [--meshes spot.obj,bob_tri.obj] [--profile paper] [--opt-iter N]
+    python bench/run_all.py --check [--figures ID,...]
+
+``--check`` reruns the README's timed figures (bench/expected_times.yaml) and prints each
+measured time beside the README's, scaled by this machine's factor (bench/calibrate.py), and
+their ratio (bench/check.py).
 
 Each measurement runs in a fresh child process (bench/measure.py): ``wall s`` is the whole call,
 ``peak MB`` the child's peak resident memory (ru_maxrss, interpreter included).  Stages:
@@ -133,7 +138,15 @@ def main():
     parser.add_argument("--meshes", default="spot.obj", help="meshes of ../shared/data/meshes")
     parser.add_argument("--profile", default="paper", help="profile of optimize (fast with --quick)")
     parser.add_argument("--opt-iter", type=int, default=None, help="Fp iteration budget override")
+    parser.add_argument("--check", action="store_true",
+                        help="rerun the README's timed figures against bench/expected_times.yaml")
+    parser.add_argument("--figures", default="", help="with --check: the figure ids to rerun")
     args = parser.parse_args()
+    if args.check:
+        import check
+
+        check.check([f.strip() for f in args.figures.split(",") if f.strip()] or None)
+        return
     stages = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = sorted(set(stages) - set(STAGES))
     if unknown:

@@ -396,14 +396,17 @@ def sparsity_pattern(tets, elem_local, n_free):
     return indptr, indices, _pattern_slots(tets, elem_local, indptr, col_start, cols)
 
 
-def kernels_cached() -> bool:
-    """Whether every compiled loop of this module and :mod:`physcomp.fem.eigensystem` has a
-    fresh entry in numba's on-disk cache (``cache=True``: ``__pycache__`` beside the source,
-    else the user's cache folder), so that this process loads them instead of compiling them
-    (about 15-30 s of CPU on the first run after an install or a change of the source)."""
-    from physcomp.fem import eigensystem
 
-    dispatchers = [obj for module in (globals(), vars(eigensystem)) for obj in module.values()
-                   if isinstance(obj, numba.core.registry.CPUDispatcher)]
-    # numba's cache has no public query; its index is empty when missing or stale
-    return all(d._cache._cache_file._load_index() for d in dispatchers)
+#: The loops every Newton solve calls (physcomp.fem.energy, physcomp.fem.steps): what a first
+#: run compiles before its first solve (with the eigensystem loops they call).
+SOLVE_KERNELS = ("sparsity_pattern", "assemble", "elastic_energy", "element_forces",
+                 "vertex_rotations")
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache (``cache=True``: ``__pycache__`` beside the source, else
+    the user's cache folder) holds a fresh compiled form of every loop of
+    :data:`SOLVE_KERNELS`, so that this process loads them instead of compiling them (15-30 s
+    of CPU on the first run after an install or a change of this file)."""
+    # numba's cache has no public query: a dispatcher's index is empty when missing or stale
+    return all(globals()[name]._cache._cache_file._load_index() for name in SOLVE_KERNELS)

@@ -25,7 +25,7 @@ from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.inverse.rest_shape import inverse_rest_positions
+from physcomp.inverse.rest_shape import confirm_steps, inverse_steps
 from physcomp.inverse.settings import (DEFAULT_CANDIDATES, MAX_SAG,  # noqa: F401 (re-exported)
                                        MaterialRuleSettings, OptimizeSettings)
 from physcomp.mesh.tetmesh import TetMesh
@@ -121,9 +121,16 @@ def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
 
 def _buckles(newton: NewtonSolver, problem: StaticProblem) -> str:
     """:func:`unstable_target` with the baseline's problem and its solver (its factorization
-    analysed once for both)."""
-    target = problem.mesh.vertices
-    ref = inverse_rest_positions(newton, problem, target, target, OptimizeSettings())
+    analysed once for both).  Where inverse statics reaches the target as an equilibrium, the
+    exact Newton matrix there was factorized last: when that Cholesky factorization succeeded
+    the equilibrium is stable and nothing more is solved; only where it failed does the static
+    solve from the target say how the shape buckles (inverse_rest_positions' verdict)."""
+    target, settings = problem.mesh.vertices, OptimizeSettings()
+    steps = inverse_steps(newton, problem, target, target, settings)
+    if (steps is None or steps.gap_m > settings.refine_rms_tol
+            or newton.is_stable(steps.problem, target)):
+        return ""
+    ref = confirm_steps(newton, steps, target, settings)
     return ref.message if ref.unstable else ""
 
 

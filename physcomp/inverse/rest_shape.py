@@ -128,6 +128,22 @@ def _gap(solver, problem, target, below, X_try, t=None):
     return (g, r, trial) if g < below else None
 
 
+@dataclass(eq=False)
+class InverseSteps:
+    """Where the Newton steps of inverse statics stopped (:func:`inverse_steps`)."""
+
+    X: np.ndarray
+    """Rest positions (N, 3) [m]."""
+    gap_m: float
+    """RMS of the forward Newton move K^-1 f_net from the target under X [m]."""
+    problem: StaticProblem
+    """The static problem of X (its f_net at the target is the gap's)."""
+    history: list
+    """One row per accepted step, after the start's."""
+    message: str
+    """Why the steps stopped where they did not reach ``refine_rms_tol``."""
+
+
 def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
                            X: np.ndarray, settings: OptimizeSettings) -> RefineResult:
     """Rest positions (N, 3) whose stress-free equilibrium is ``target`` (N, 3), by Newton on
@@ -138,13 +154,26 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
     ``rms_m`` are that stable static shape, which a forward solve confirms rather than assumes.
     ``problem`` gives the mesh, material, attachment and loads (its rest data is not used).
     """
+    steps = inverse_steps(solver, problem, target, X, settings)
+    if steps is None:
+        return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces",
+                            solved=False)
+    return confirm_steps(solver, steps, target, settings)
+
+
+def inverse_steps(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
+                  X: np.ndarray, settings: OptimizeSettings) -> InverseSteps | None:
+    """The Newton steps of :func:`inverse_rest_positions` without the forward solve that
+    confirms them; None where the target has no finite forces.  Where they reach the gap
+    ``refine_rms_tol``, the exact Newton matrix at the target was factorized (or found not
+    positive definite) last: ``solver.is_stable(steps.problem, target)`` then costs nothing
+    more in the usual case."""
     t0 = time.perf_counter()
     tets = problem.mesh.tets
     v_start = signed_volumes(X, tets)
     start = _gap(solver, problem, target, np.inf, X)
     if start is None:
-        return RefineResult(X.copy(), target.copy(), False, 0, [], "the target has no finite forces",
-                            solved=False)
+        return None
     (g, r, current), X = start, X.copy()
     history = [_row(t0, iteration=0, gap_m=g)]
     message = ITERATION_BUDGET
@@ -158,6 +187,14 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
             break
         t, X, (g, r, current) = step
         history.append(_row(t0, iteration=it, gap_m=g, step=t))
+    return InverseSteps(X, g, current, history, message)
+
+
+def confirm_steps(solver: NewtonSolver, steps: InverseSteps, target: np.ndarray,
+                  settings: OptimizeSettings) -> RefineResult:
+    """:func:`inverse_rest_positions`' result from its steps: the static solve from the
+    target under their rest positions, and whether it lands there."""
+    current, g, history, message = steps.problem, steps.gap_m, steps.history, steps.message
     res = _confirm(solver, current, target, settings)
     err = rms(res.x, target) if res.converged else float("inf")
     history[-1].update(rms_m=err, newton_iterations=res.iterations)
@@ -172,7 +209,7 @@ def inverse_rest_positions(solver: NewtonSolver, problem: StaticProblem, target:
                    if unstable else f"static solve failed: {res.message}")
     elif converged:
         message = "converged"
-    return RefineResult(X, res.x, converged, len(history) - 1, history, message,
+    return RefineResult(steps.X, res.x, converged, len(history) - 1, history, message,
                         solved=res.converged, unstable=unstable)
 
 
