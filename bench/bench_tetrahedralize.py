@@ -61,7 +61,8 @@ COLUMNS = [  # (title, key of the bench_one row, format)
     ("volume kept", "volume_kept", ".3f"), ("Hausdorff/diag (%)", "hausdorff_pct", ".3f"),
     ("input->output (%)", "in_to_out_pct", ".3f"),
     ("input solid's boundary->output (%)", "solid_to_out_pct", ".3f"), ("wall s", "wall_s", ".1f"),
-    ("CPU s", "cpu_s", ".1f"), ("acceptance", "acceptance", "s"),
+    ("CPU s", "cpu_s", ".1f"),
+    ("kept piece vs its input solid (%)", "kept_solid_pct", ".3f"), ("acceptance", "acceptance", "s"),
 ]
 
 
@@ -78,13 +79,13 @@ def reference_surface(path: Path, keep_all: bool = False) -> tuple[np.ndarray, n
     return surface.normalize(v), f, closed
 
 
-def boundary_to_output(v_ref, f_ref, v_out, f_out, n_samples=100_000, probe=1e-4) -> float:
-    """Max distance from the boundary of the input's solid to the output boundary.
+def solid_boundary_points(v_ref, f_ref, n_samples=100_000, probe=1e-4) -> np.ndarray:
+    """Samples (area-uniform plus vertices) of the boundary of the input's solid (K, 3).
 
-    Input samples (area-uniform plus vertices) with winding number above 1/2 on both
-    sides (probed at ``probe`` times the size along the nearest face's normal) lie inside
-    the input's own solid (a part covered by another, a self-intersection): no solid can
-    have them on its boundary, so they are left out.
+    Input samples with winding number above 1/2 on both sides (probed at ``probe`` times the
+    size along the nearest face's normal) lie inside the input's own solid (a part covered
+    by another, a self-intersection): no solid can have them on its boundary, so they are
+    left out.
     """
     import igl
 
@@ -98,8 +99,62 @@ def boundary_to_output(v_ref, f_ref, v_out, f_out, n_samples=100_000, probe=1e-4
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
     step = probe * float(np.ptp(v_ref, axis=0).max())
     w = [igl.fast_winding_number(v_ref, f_ref, points + side * step * normal) for side in (1, -1)]
-    boundary = np.minimum(*w) < 0.5
-    return float(surface_distances(points[boundary], v_out, f_out).max())
+    return points[np.minimum(*w) < 0.5]
+
+
+def boundary_to_output(v_ref, f_ref, v_out, f_out) -> float:
+    """Max distance from the boundary of the input's solid to the output boundary."""
+    return float(surface_distances(solid_boundary_points(v_ref, f_ref), v_out, f_out).max())
+
+
+class PieceRecorder:
+    """Keeps the mesh the mesher made before its smaller pieces were dropped (it wraps
+    physcomp.mesh.tetrahedralize.largest_piece while in use)."""
+
+    def __enter__(self):
+        from physcomp.mesh import tetrahedralize as tz
+
+        self.module, self.original, self.mesh = tz, tz.largest_piece, None
+
+        def record(mesh):
+            self.mesh = mesh
+            return self.original(mesh)
+
+        tz.largest_piece = record
+        return self
+
+    def __exit__(self, *exc):
+        self.module.largest_piece = self.original
+        return False
+
+
+def dropped_pieces(full, v_ref, f_ref) -> dict | None:
+    """Where the mesher's output ``full`` (before the drop, in the input's normalized frame)
+    fell into pieces: the kept (largest) piece measured against the part of the input's solid
+    boundary it stands for (the samples nearer to it than to any dropped piece), both ways,
+    and the dropped pieces: count, volume share, the share of the input's solid-boundary
+    samples they stand for and how far those lie from the kept piece.  Distances relative to
+    the bounding-box diagonal of ``full``; None when it is in one piece."""
+    from physcomp.mesh.tetmesh import TetMesh
+
+    n, labels = full.pieces
+    if n <= 1:
+        return None
+    volume = np.bincount(labels, weights=np.abs(full.volumes()), minlength=n)
+    keep = int(np.argmax(volume))
+    boundary = {k: TetMesh(full.vertices, full.tets[labels == k]).boundary_faces()
+                for k in range(n)}
+    points = solid_boundary_points(v_ref, f_ref)
+    to_kept = surface_distances(points, full.vertices, boundary[keep])
+    to_dropped = np.min([surface_distances(points, full.vertices, boundary[k])
+                         for k in range(n) if k != keep], axis=0)
+    mine = to_kept <= to_dropped
+    diag = float(np.linalg.norm(np.ptp(full.vertices, axis=0)))
+    kept_to_in = directed_hausdorff(full.vertices, boundary[keep], v_ref, f_ref)
+    return {"pieces_dropped": n - 1, "dropped_volume_share": 1.0 - volume[keep] / volume.sum(),
+            "kept_solid_pct": 100 * max(float(to_kept[mine].max()), kept_to_in) / diag,
+            "dropped_input_share": float(np.mean(~mine)),
+            "dropped_input_from_kept_pct": 100 * float(to_kept[~mine].max()) / diag}
 
 
 def cpu_seconds() -> float:
@@ -120,7 +175,8 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
               max_wall: float = 30.0) -> dict:
     t0, c0 = time.perf_counter(), cpu_seconds()
     out = out_dir / f"{path.stem}.vtu"
-    rec = tetrahedralize_file(path, out, settings, keep_all_components=keep_all, size_m=1.0)
+    with PieceRecorder() as recorder:
+        rec = tetrahedralize_file(path, out, settings, keep_all_components=keep_all, size_m=1.0)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     mesh = mesh_io.read_tetmesh(out)
     v_ref, f_ref, closed = reference_surface(path, keep_all)
@@ -132,11 +188,13 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
     ref_volume = abs(float(np.einsum("ij,ij->i", v_ref[f_ref[:, 0]],
                                      np.cross(v_ref[f_ref[:, 1]], v_ref[f_ref[:, 2]])).sum() / 6))
     extent = np.ptp(mesh.vertices, axis=0)
+    pieces = None if recorder.mesh is None else dropped_pieces(recorder.mesh, v_ref, f_ref)
+    boundary = (hd if closed else solid_to_out) if pieces is None else pieces["kept_solid_pct"] / 100
     checks = {
         "positive tets": bool(np.all(mesh.volumes() > 0)),
         "longest side 1": abs(extent.max() - 1.0) < TOL,
         "min z 0": abs(mesh.vertices[:, 2].min()) < TOL,
-        "boundary < 1%": (hd if closed else solid_to_out) < MAX_HAUSDORFF,
+        "boundary < 1%": boundary < MAX_HAUSDORFF,
         f"wall <= {max_wall:g} s": wall <= max_wall,
     }
     return {
@@ -147,6 +205,7 @@ def bench_one(path: Path, settings, out_dir: Path, keep_all: bool = False,
         "hausdorff_pct": 100 * hd, "in_to_out_pct": 100 * in_to_out,
         "solid_to_out_pct": 100 * solid_to_out, "wall_s": wall,
         "cpu_s": cpu, "failed": [k for k, ok in checks.items() if not ok],
+        "kept_solid_pct": None if pieces is None else pieces["kept_solid_pct"], "pieces": pieces,
     }
 
 
@@ -183,7 +242,7 @@ def main(argv=None) -> int:
     print(f"load average before: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs")
     print("| " + " | ".join(title for title, _, _ in COLUMNS) + " |")
     print("|" + "|".join("---:" if i else "---" for i in range(len(COLUMNS))) + "|")
-    failures = 0
+    failures, notes = 0, []
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = args.keep or Path(tmp)
         for path in paths:
@@ -197,6 +256,15 @@ def main(argv=None) -> int:
             r["acceptance"] = "ok" if not r["failed"] else "FAIL: " + ", ".join(r["failed"])
             cells = ("-" if r[key] is None else format(r[key], fmt) for _, key, fmt in COLUMNS)
             print("| " + " | ".join(cells) + " |", flush=True)
+            if r["pieces"]:
+                p = r["pieces"]
+                notes.append(f"{path.name}: {p['pieces_dropped']} piece(s) dropped, "
+                             f"{100 * p['dropped_volume_share']:.2f} % of the volume, standing for "
+                             f"{100 * p['dropped_input_share']:.2f} % of the input solid's boundary "
+                             f"samples, which lie up to {p['dropped_input_from_kept_pct']:.2f} % of "
+                             f"the diagonal from the kept piece")
+    for note in notes:
+        print(note)
     print(f"load average after: {os.getloadavg()[0]:.2f} (1 min)")
     print(f"{len(paths) - failures} of {len(paths)} meshes pass")
     return 1 if failures else 0

@@ -11,7 +11,9 @@ from typing import Callable, Mapping
 
 def lazy_attributes(package: str, sources: Mapping[str, str]) -> Callable[[str], object]:
     """A module ``__getattr__`` for ``package`` that imports each public name of ``sources``
-    (name -> module it is defined in) when it is first asked for, and keeps it."""
+    (name -> module it is defined in) when it is first asked for, and keeps it.  A name that
+    is also a submodule's must be imported eagerly instead: importing the submodule binds
+    the name to it in the package before ``__getattr__`` is ever asked."""
 
     def __getattr__(name: str):
         if name not in sources:

@@ -66,9 +66,12 @@ def test_physcomp_help_in_a_subprocess():
     ("physcomp.metrics", ("EvaluateSettings", "image_l1", "standability", "count_components")),
 ])
 def test_lazy_public_names_resolve(package, names):
-    """The packages' public names are imported on first use and are the defining modules'."""
+    """The packages' public names are imported on first use and are the defining modules'
+    (functions and classes, also after their submodules are imported: ``standability``)."""
     code = (f"import importlib, sys; p = importlib.import_module({package!r}); "
-            f"print(all(getattr(p, n).__name__ == n for n in {names!r}))")
+            f"[importlib.import_module(m) for m in sorted(sys.modules) if m.startswith(p.__name__)]; "
+            f"import physcomp.metrics.standability, physcomp.metrics.image; "
+            f"print(all(getattr(p, n).__name__ == n and callable(getattr(p, n)) for n in {names!r}))")
     out = _python(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "True"
