@@ -20,7 +20,6 @@ from __future__ import annotations
 import datetime
 import functools
 import platform
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -37,6 +36,8 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
+    from importlib.metadata import PackageNotFoundError, version  # ~0.1 s: the email package
+
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
