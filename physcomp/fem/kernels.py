@@ -409,4 +409,7 @@ def kernels_cached() -> bool:
     :data:`SOLVE_KERNELS`, so that this process loads them instead of compiling them (15-30 s
     of CPU on the first run after an install or a change of this file)."""
     # numba's cache has no public query: a dispatcher's index is empty when missing or stale
-    return all(globals()[name]._cache._cache_file._load_index() for name in SOLVE_KERNELS)
+    try:
+        return all(globals()[name]._cache._cache_file._load_index() for name in SOLVE_KERNELS)
+    except (AttributeError, OSError):     # another numba's internals, an unreadable cache
+        return True                       # (unknown: say nothing rather than something wrong)
