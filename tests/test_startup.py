@@ -81,7 +81,7 @@ def test_lazy_public_names_resolve(package, names):
 
 def test_settings_modules_skip_the_solver_stack():
     """The modules the command line takes its defaults from stay light."""
-    modules = ("pipelines.config", "pipelines.manifest", "pipelines.run", "pipelines.backends",
+    modules = ("pipelines.config", "pipelines.manifest", "pipelines.stages", "pipelines.backends",
                "pipelines.ablation_settings", "pipelines.tradeoff_settings",
                "physcomp.inverse.settings", "physcomp.metrics.settings",
                "physcomp.mesh.tetrahedralize", "physcomp.mesh.io")

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from physcomp.mesh.quality import cell_components
+from physcomp.mesh.components import cell_components
 from physcomp.settings import check_choice
 
 

@@ -19,7 +19,8 @@ from conftest import box_mesh
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh import surface
 from physcomp.errors import ConfigError, InputError, MeshingError
-from physcomp.mesh.quality import cell_components, directed_hausdorff, hausdorff_distance
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.quality import directed_hausdorff, hausdorff_distance
 from physcomp.mesh.tetrahedralize import (PROFILES, TetrahedralizeSettings, load_profile, run_mesher,
                                           tetrahedralize_surface)
 from physcomp_cli.app import app
@@ -28,7 +29,7 @@ from pipelines.tetrahedralize import tetrahedralize_file
 FAST = load_profile("fast")
 FTETWILD = load_profile("fast", {"mesher": "ftetwild"})
 TOL = 1e-9
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def assert_normalized(mesh, size=1.0):
