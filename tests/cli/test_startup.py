@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: Modules a command imports only where its work needs them.
 HEAVY = ("numba", "scipy.sparse.linalg", "sksparse", "gmsh", "mujoco", "trimesh", "h5py",
