@@ -25,37 +25,11 @@ from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.inverse.rest_shape import inverse_rest_positions
-from physcomp.inverse.settings import OptimizeSettings
+from physcomp.inverse.rest_shape import confirm_steps, inverse_steps
+from physcomp.inverse.settings import (DEFAULT_CANDIDATES, MAX_SAG,  # noqa: F401 (re-exported)
+                                       MaterialRuleSettings, OptimizeSettings)
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import scene_constraints
-
-DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
-"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
-
-MAX_SAG = 0.15
-"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-for a candidate not to count as collapsing.  The reference's own matching example (e547, at
-its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
-(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
-between 10 and 40 %."""
-
-
-@dataclass(frozen=True)
-class MaterialRuleSettings:
-    """How the rule judges a candidate (the candidates themselves come with the material)."""
-
-    max_sag: float = MAX_SAG
-    """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-    at which a candidate E still holds (:data:`MAX_SAG`)."""
-
-    hold_target: bool = True
-    """Also reject a candidate, while a stiffer one remains, at which the shape is an unstable
-    equilibrium of the rest shape inverse statics finds for it (module docstring)."""
-
-    def __post_init__(self):
-        if not 0 < self.max_sag < float("inf"):
-            raise ValueError(f"max_sag must be a positive number, got {self.max_sag}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,9 +122,16 @@ def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
 
 def _buckles(newton: NewtonSolver, problem: StaticProblem) -> str:
     """:func:`unstable_target` with the baseline's problem and its solver (its factorization
-    analysed once for both)."""
-    target = problem.mesh.vertices
-    ref = inverse_rest_positions(newton, problem, target, target, OptimizeSettings())
+    analysed once for both).  Where inverse statics reaches the target as an equilibrium, the
+    exact Newton matrix there was factorized last: when that Cholesky factorization succeeded
+    the equilibrium is stable and nothing more is solved; only where it failed does the static
+    solve from the target say how the shape buckles (inverse_rest_positions' verdict)."""
+    target, settings = problem.mesh.vertices, OptimizeSettings()
+    steps = inverse_steps(newton, problem, target, target, settings)
+    if (steps is None or steps.gap_m > settings.refine_rms_tol
+            or newton.is_stable(steps.problem, target)):
+        return ""
+    ref = confirm_steps(newton, steps, target, settings)
     return ref.message if ref.unstable else ""
 
 
