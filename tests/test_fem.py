@@ -347,7 +347,12 @@ def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monke
     solver = NewtonSolver.for_problem(problem, straight)
     calls = []
     real = solver._ends_stable
-    monkeypatch.setattr(solver, "_ends_stable", lambda *a: bool(calls.append(1)) and real(*a))
+
+    def fails_once(*a):
+        calls.append(1)
+        return len(calls) > 1 and real(*a)
+
+    monkeypatch.setattr(solver, "_ends_stable", fails_once)
     res = solver.solve(problem)
     assert calls and res.converged and "unstable equilibrium" in res.message
     monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed,

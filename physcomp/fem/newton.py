@@ -8,10 +8,12 @@ the watchdog line search (:mod:`physcomp.fem.linesearch`), on the rotation-aware
 step where that is the better one.  Converged when |r_free| < tol * |f_gravity| (norm over
 all DOFs).  The iteration works on the displacements u = x - X from the problem's reference
 positions, so that a stiff material's displacement of 1e-12 of the object's size keeps its
-digits.  A solve that took watchdog steps must end on a stable equilibrium: where its last
-step came from a factorization of the exact Newton matrix (positive definite, next to the
-end point) that holds; otherwise the exact matrix at the end point is factorized, and a solve
-that ended on a saddle is solved again with the monotone search.
+digits.  Every solve must end on a stable equilibrium (SPEC section 4), a start already in
+equilibrium included: where its last step came from a factorization of the exact Newton
+matrix (positive definite, next to the end point) that holds; otherwise the exact matrix at
+the end point is factorized.  An equilibrium that is not stable is a failed solve
+(``unstable``); one reached by watchdog steps is solved again with the monotone search,
+which descends to a minimum.
 
 :class:`NewtonSolver` owns the iteration and the factorization state of one free-DOF pattern,
 so the problems derived from one another by ``with_rest`` (a plastic Fp, refined rest
@@ -143,13 +145,14 @@ class NewtonSolver:
         cur, message, nonmonotone = self._iterate(problem, cur, log, with_gravity, tol,
                                                   max_iter, watchdog)
         converged = log.history[-1] <= tol and np.isfinite(log.history[-1])
-        unstable = converged and nonmonotone and not self._ends_stable(problem, cur.u, log)
+        unstable = converged and not self._ends_stable(problem, cur.u, log)
         if unstable:
             converged, message = False, "unstable equilibrium (saddle of the potential)"
         elif converged:
             message = f"converged in {log.iterations} iterations"
         res = _result(self.factorization, problem, cur.u, converged, log, message)
-        return (res if converged else failure(problem, res, s.soft_strain)), unstable
+        res = dataclasses.replace(res, unstable=unstable)
+        return (res if converged else failure(problem, res, s.soft_strain)), unstable and nonmonotone
 
     def _ends_stable(self, problem: StaticProblem, u: np.ndarray, log: _Progress) -> bool:
         """Whether the converged u is a stable equilibrium: yes where the last step came from

@@ -1,15 +1,20 @@
 """Scenes: the external forces and constraints a simulation models.
 
-Gravity is always on.  A scene fixes vertices by rule (``fix_below``: within that
-height of the lowest point), by explicit vertex indices, or not at all; a scene
-with no fixed vertex needs ground contact, otherwise the body floats freely and
-has no static equilibrium (refused with a clear error).  The library reads no
-files here: a vertex-list file is read by ``pipelines.scenes.read_vertex_list``.
+Gravity is always on.  The default scene (``kind: resting``, SPEC section 2) is the object
+resting on the floor z = 0 under its lowest point, nothing glued: unilateral contact by an
+active set with sticking friction (:mod:`physcomp.fem.resting`).  The reference code's scene
+(``kind: glued``) fixes vertices by rule (``fix_below``: within that height of the lowest
+point) or by explicit vertex indices (``fixed_vertices``, which make a scene glued whatever
+its kind), optionally with penalty ground contact for the rest; a glued scene with no fixed
+vertex needs that contact, otherwise the body floats freely and has no static equilibrium
+(refused with a clear error).  The library reads no files here: a vertex-list file is read
+by ``pipelines.scenes.read_vertex_list``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -25,6 +30,12 @@ CONTACT_TOL = 1.0e-3
 """Height above the lowest point within which a vertex touches the ground [m] (SPEC metric 3):
 the default of Scene.contact_tol, which the contact penalty, the standing loss and the
 standability metric all take."""
+
+
+FRICTION = 0.5
+"""Default sticking-friction coefficient of the floor [-] (SPEC section 2): a mid value for
+plastics and resins on wood or laminate (dry static coefficients 0.3-0.6); the reference used
+0.1 in rigid-IPC, which lets bases slide that a table would hold.  A recorded setting."""
 
 
 @dataclass(frozen=True)
@@ -47,8 +58,39 @@ class Scene:
     and of the standability metric (the static shape)."""
     contact_stiffness: float = 100.0
     """Penalty stiffness per vertex, as a multiple of E times the mean edge length [-]."""
+    kind: Literal["resting", "glued"] = "resting"
+    """``resting``: on the floor, nothing glued (physcomp.fem.resting; fix_below and contact
+    are then unused); ``glued``: the reference's attachment (fix_below or fixed_vertices)."""
+    friction: float = FRICTION
+    """Sticking-friction coefficient of the floor [-] (:data:`FRICTION`); a contact whose
+    tangential reaction exceeds it times the normal one is reported as a slip."""
+    touch_tol: float = 1.0e-6
+    """A vertex within this fraction of the size (longest bounding-box side) of the floor
+    touches it, in the rigid settling and for the first contact set [-] (50 nm at 5 cm)."""
+    pull_tol: float = 1.0e-6
+    """A contact whose normal reaction is below minus this fraction of the weight pulls
+    and is released [-]; the same bound on a penetration (as a fraction of the size) adds
+    a free vertex to the contacts."""
+    active_set_rounds: int = 40
+    """Largest number of contact-set changes (releases, joins, rolls) of one resting solve."""
+    max_tilt_deg: float = 20.0
+    """A body that settles more than this from its depicted pose topples (DSO's rule) [deg];
+    the rigid settling stops there and says so."""
+    gravity_ramp: int = 4
+    """Load steps of gravity (1/n .. n/n) where a resting solve in one step fails [-]."""
+
+    @property
+    def glued(self) -> bool:
+        """Whether the scene attaches vertices (kind glued, or explicit fixed vertices)."""
+        return self.kind == "glued" or self.fixed_vertices is not None
 
     def __post_init__(self):
+        if self.kind not in ("resting", "glued"):
+            raise ValueError(f"scene kind must be resting or glued, got {self.kind!r}")
+        if not self.friction >= 0 or not self.touch_tol > 0 or not self.pull_tol > 0:
+            raise ValueError("friction must be >= 0, touch_tol and pull_tol > 0")
+        if self.active_set_rounds < 1 or self.gravity_ramp < 1 or not 0 < self.max_tilt_deg < 90:
+            raise ValueError("active_set_rounds, gravity_ramp >= 1 and max_tilt_deg in (0, 90)")
         if len(self.gravity) != 3:
             raise ValueError("gravity must have 3 components")
         if self.fix_below is not None and not self.fix_below >= 0:

@@ -117,6 +117,9 @@ class StaticResult:
     max_strain: float | None = None
     """Largest principal Green strain [-] of a linear solution, or of the last iterate of a
     solve that did not converge; None for a converged Newton solve."""
+    unstable: bool = False
+    """The iteration reached an equilibrium that is not stable (the exact Newton matrix there
+    is not positive definite: a saddle of the potential); ``converged`` is then False."""
     timings: dict = field(default_factory=dict)
     """Seconds spent in 'assembly' (element Hessians and the sparse fill) and in
     'factorization' (every numeric factorization, the PSD fallbacks included) [s]."""

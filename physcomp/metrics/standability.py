@@ -17,47 +17,20 @@ so that the verdicts ``stands`` and ``topples`` are ones that mesh noise does no
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
-
 from physcomp.fem.scene import CONTACT_TOL
+from physcomp.fem.support import hull_2d, signed_margin
 from physcomp.mesh.tetmesh import signed_volumes
-
-#: Relative size (of the contact patch) below which contacts count as collinear.
-_COLLINEAR_RTOL = 1e-9
-
 
 def support_polygon(x: np.ndarray, tol: float = CONTACT_TOL) -> np.ndarray:
     """Support polygon of a shape resting on z = min z.
 
     x: vertices (N, 3) [m]; tol: contact tolerance [m].  Returns the convex hull
-    of the contact vertices' xy coordinates as (K, 2) [m]: counter-clockwise hull
-    vertices for K >= 3, the two end points of a segment (K = 2) when the contacts
-    are collinear, or one point (K = 1) when they coincide.
+    of the contact vertices' xy coordinates (:func:`physcomp.fem.support.hull_2d`):
+    counter-clockwise hull vertices (K, 2) for K >= 3, a segment's end points (K = 2)
+    or one point (K = 1).
     """
     x = np.asarray(x, dtype=np.float64)
-    pts = np.unique(x[x[:, 2] <= x[:, 2].min() + tol, :2], axis=0)
-    if len(pts) == 1:
-        return pts
-    centred = pts - pts.mean(axis=0)
-    _, sing, vt = np.linalg.svd(centred, full_matrices=False)
-    if len(pts) >= 3 and sing[1] > _COLLINEAR_RTOL * sing[0]:
-        try:
-            hull = ConvexHull(pts)
-            return pts[hull.vertices]  # scipy orders 2-D hull vertices counter-clockwise
-        except QhullError:
-            pass
-    # Collinear: the segment between the extreme points along the principal direction.
-    t = centred @ vt[0]
-    return pts[[np.argmin(t), np.argmax(t)]]
-
-
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (K,) from point p (2,) to segments a[k]-b[k] (K, 2)."""
-    ab = b - a
-    length2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(length2 > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(length2 > 0, length2, 1), 0)
-    closest = a + np.clip(t, 0.0, 1.0)[:, None] * ab
-    return np.linalg.norm(p - closest, axis=1)
+    return hull_2d(x[x[:, 2] <= x[:, 2].min() + tol, :2])
 
 
 def stand_margin(com_xy: np.ndarray, polygon: np.ndarray) -> float:
@@ -66,17 +39,7 @@ def stand_margin(com_xy: np.ndarray, polygon: np.ndarray) -> float:
     polygon is the output of :func:`support_polygon` (counter-clockwise for K >= 3).
     For a point or segment (K <= 2) the result is minus the distance to it.
     """
-    p = np.asarray(com_xy, dtype=np.float64)[:2]
-    poly = np.asarray(polygon, dtype=np.float64)
-    if len(poly) == 1:
-        return -float(np.linalg.norm(p - poly[0]))
-    a, b = (poly[:1], poly[1:]) if len(poly) == 2 else (poly, np.roll(poly, -1, axis=0))
-    dist = float(_point_segment_distance(p, a, b).min())
-    if len(poly) == 2:
-        return -dist
-    edge, rel = b - a, p - a
-    inside = np.all(edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0] > 0)
-    return dist if inside else -dist
+    return signed_margin(com_xy, polygon)
 
 
 def tet_masses(rest_vertices: np.ndarray, tets: np.ndarray, rho: float) -> np.ndarray:
