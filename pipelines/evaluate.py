@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.newton import solve_static
+from physcomp.fem.scene import Scene, fixed_mask
+from physcomp.fem.simulation import Simulated, simulate
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
@@ -130,23 +130,23 @@ def failed_variant(shape_id: str, method: str, variant: str, material: Material,
 def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
                      target: Target, material: Material, scene: Scene,
                      solver: SolverSettings, settings: EvaluateSettings,
-                     n_components: int | None,
-                     initial_guess: np.ndarray | None = None,
+                     n_components: int | None, target_shape: np.ndarray | None = None,
                      solved: StaticResult | None = None) -> VariantEvaluation:
-    """Simulate ``rest`` stress-free under gravity and compute every metric of one variant.
+    """Simulate ``rest`` stress-free under gravity, on its own from itself
+    (physcomp.fem.simulation.simulate), and compute every metric of one variant.
 
-    target: from :func:`target_view` (images of settings.image_size); initial_guess: (N, 3) [m]
-    starting point of the free vertices (default: the rest shape; fixed vertices always
-    stay at rest); solved: this very solve made already (from the rest shape, with the same
-    material, scene and solver: the material stage's baseline solve), used instead of
-    solving again.  A non-converged solve, a shape hanging through the ground and a
-    non-finite metric give a failed row saying so; other errors propagate.
+    target: from :func:`target_view` (images of settings.image_size); target_shape: the
+    target geometry (N, 3) [m] where it shares ``rest``'s vertices (``target_gap_*``
+    columns); solved: this very solve made already in a glued scene (from the rest shape,
+    with the same material, scene and solver: the material stage's baseline solve), used
+    instead of solving again.  A solve that finds no stable equilibrium, a shape hanging
+    through the ground and a non-finite metric give a failed row saying so; a shape that
+    topples is an ok row that says so.  Other errors propagate.
     """
     clock = _Laps()
-    fixed, ground = build_constraints(rest, scene, material.E, f"{shape_id}/{variant}")
-    x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
-    result = solved if solved is not None else solve_static(
-        rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
+    where = f"{shape_id}/{variant}"
+    sim = (_reused(rest, scene, material, solved, where) if solved is not None and scene.glued
+           else simulate(rest, material, scene, solver, where))
     clock.lap("solve")
 
     def failed(error: str, converged: bool) -> VariantEvaluation:
@@ -154,23 +154,44 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
                               n_components=n_components, mesh=rest, wall_s=clock.total(),
                               converged=converged)
 
-    if not result.converged:
-        return failed(f"static solve did not converge: {result.message}", False)
-    problem = _sinks_through_ground(rest, result.x, fixed, material, settings)
+    if not sim.converged:
+        what = "no stable equilibrium" if sim.unstable else "static solve did not converge"
+        return failed(f"{what}: {sim.message}", False)
+    problem = _sinks_through_ground(rest, sim.x, sim.held, material, settings) if scene.glued else ""
     if problem:
         return failed(problem, True)
-    metrics, extra, arrays = _metrics(rest, result.x, material, scene, settings, target, clock)
-    bad = [k for k, v in metrics.items() if not isinstance(v, str) and not np.isfinite(float(v))]
+    metrics, extra, arrays = _metrics(rest, sim, material, scene, settings, target, clock)
+    bad = [k for k, v in metrics.items()
+           if isinstance(v, float) and not np.isfinite(v)]
     if bad:
         return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
     row = _base_row(shape_id, method, variant, material, n_components, rest)
-    row.update(metrics, status="ok", converged=True)
-    extra.update(wall_s=clock.total(), iterations=result.iterations,
-                 rel_residual=result.rel_residual, linear_solver=result.linear_solver,
-                 warm_started=x0 is not None, solve_reused=solved is not None,
-                 max_displacement_m=float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
+    row.update(metrics, status="ok", converged=True, scene="glued" if scene.glued else "resting",
+               **_gaps(sim.x, target_shape))
+    extra.update(wall_s=clock.total(), iterations=sim.iterations,
+                 rel_residual=sim.rel_residual, solve_message=sim.message,
+                 solve_reused=solved is not None and scene.glued,
+                 max_displacement_m=float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
                  **clock.timings)
     return VariantEvaluation(row=row, extra=extra, arrays=arrays)
+
+
+def _reused(rest: TetMesh, scene: Scene, material: Material, res: StaticResult,
+            where: str) -> Simulated:
+    """The glued solve the material stage made, as a :class:`Simulated`."""
+    fixed = fixed_mask(rest, scene, where)
+    return Simulated(res.x, rest.vertices, res.converged, res.message, fixed, res.iterations,
+                     res.rel_residual, None, res)
+
+
+def _gaps(x: np.ndarray, target_shape: np.ndarray | None) -> dict:
+    """``target_gap_rms_m``, ``target_gap_max_m``: how far the static shape x (N, 3) lands
+    from the target (N, 3) [m] (None without a target sharing the vertices)."""
+    if target_shape is None or target_shape.shape != x.shape:
+        return {}
+    d = np.linalg.norm(x - target_shape, axis=1)
+    return {"target_gap_rms_m": float(np.sqrt(np.mean(d ** 2))),
+            "target_gap_max_m": float(d.max())}
 
 
 class _Laps:
@@ -203,20 +224,20 @@ def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, mater
             "attachment")
 
 
-def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
+def _metrics(rest: TetMesh, sim: Simulated, material: Material, scene: Scene,
              settings: EvaluateSettings,
              target: Target, clock: _Laps) -> tuple[dict, dict, dict]:
-    """The metrics of the static shape x (N, 3) [m] of ``rest``: (metrics.csv values,
+    """The metrics of the static shape sim.x (N, 3) [m] of ``rest``: (metrics.csv values,
     further scalars, per-shape arrays), each step timed on ``clock``."""
+    x = sim.x
     vm = von_mises(rest, x, material)
     stats = von_mises_stats(vm, rest.volumes())
     clock.lap("stress")
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
-    stand = standability(x, rest.tets, masses, scene.contact_tol)
-    verdict = stand_verdict(stand["stand_margin_m"],
-                            settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max()))
+    stand = _standing(sim, rest, masses, scene, settings)
     clock.lap("standability")
-    dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
+    dynamic = dynamic_standability(_depicted(sim), rest.tets, masses, settings.rigid,
+                                   scene.gravity)
     clock.lap("dynamic")
     rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
     l1 = image_l1(rgb, target.image)
@@ -226,19 +247,44 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
     curve = fracture_curve(vm, thresholds)
     auc = fracture_auc(curve, thresholds)
     clock.lap("fracture")
-    metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"], "standable": stand["standable"],
-               "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
+    metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"],
+               "vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
+               **{k: v for k, v in stand.items() if k not in ("com", "support_polygon")},
                "image_l1": l1, "fracture_auc": auc,
                "standable_dynamic": dynamic["standable_dynamic"],
-               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
-    extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
-             "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
-             "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
+               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"],
+               "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"], "mask_iou": iou}
+    extra = {"max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
              "dynamic_slide_m": dynamic["dynamic_slide_m"]}
     arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
               "image": rgb, "mask": mask, "static_vertices": x,
               "support_polygon": stand["support_polygon"]}
     return metrics, extra, arrays
+
+
+def _standing(sim: Simulated, rest: TetMesh, masses: np.ndarray, scene: Scene,
+              settings: EvaluateSettings) -> dict:
+    """The standability columns (SPEC 4.3): resting, the resting equilibrium's verdict,
+    margin on the support carrying the reactions, tilt and slips; glued, the support band."""
+    tol = settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max())
+    r = sim.resting
+    if r is None:
+        stand = standability(sim.x, rest.tets, masses, scene.contact_tol)
+        return {**stand, "stand_verdict": stand_verdict(stand["stand_margin_m"], tol),
+                "tilt_deg": 0.0}
+    return {"standable": r.standable, "stand_margin_m": float(r.margin_m),
+            "stand_verdict": "topples" if not r.standable else stand_verdict(r.margin_m, tol),
+            "tilt_deg": r.tilt_deg, "max_tilt_deg": r.pose.max_tilt_deg, "slips": r.slips,
+            "n_contacts": int(r.contacts.sum()), "com": r.com, "support_polygon": r.support}
+
+
+def _depicted(sim: Simulated) -> np.ndarray:
+    """The static shape (N, 3) [m] turned back to the depicted orientation (the rigid-body
+    cross-check settles it on its own, as DSO's protocol does)."""
+    if sim.resting is None:
+        return sim.x
+    pose = sim.resting.pose
+    return (sim.x - pose.t) @ pose.R
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
@@ -300,8 +346,7 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
     out = []
     for variant, mesh in variants:
         start = time.perf_counter()
-        warm = (variant == OURS and settings.warm_start_ours
-                and np.array_equal(mesh.tets, baseline.tets))
+        same = variant == OURS and np.array_equal(mesh.tets, baseline.tets)
         # #CC: the raw output's count for the baseline; for ours, the pieces of the optimized
         # rest shape itself (the tetrahedralize stage kept the largest component).
         count = cell_components(mesh.tets, mesh.n_vertices)[0] if variant == OURS else n_components
@@ -310,7 +355,7 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                                         material=material, scene=scene,
                                         solver=solver, settings=settings,
                                         n_components=count,
-                                        initial_guess=baseline.vertices if warm else None,
+                                        target_shape=baseline.vertices if same else None,
                                         solved=baseline_solve if variant == BASELINE else None))
         except Exception as exc:
             out.append(failed_variant(shape_id, method, variant, material, one_line(exc),

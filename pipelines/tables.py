@@ -47,6 +47,8 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
+                  "scene", "tilt_deg", "max_tilt_deg", "dynamic_max_tilt_deg", "slips",
+                  "n_contacts", "vw_mean_von_mises_kpa", "target_gap_rms_m", "target_gap_max_m",
                   "optimize_status", "lever", "change_rms_m")
 
 #: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.

@@ -68,20 +68,6 @@ def test_fracture_curve_of_a_simulated_shape():
         np.trapezoid(curve, arrays["fracture_thresholds_kpa"]))
 
 
-def test_warm_started_ours_reaches_the_same_equilibrium():
-    base = column(n=4)
-    pre = base.with_vertices(base.vertices * [1.0, 1.0, 1.05])  # a pre-stretched rest shape
-    x = {}
-    for warm in (False, True):
-        settings = EvaluateSettings(image_size=32, warm_start_ours=warm)
-        shape = evaluate_shape("c", "M", base, ours=pre, material=Material(E=2e5), settings=settings)
-        ours = shape.variants[1]
-        assert ours.row["status"] == "ok" and ours.extra["warm_started"] == warm
-        x[warm] = ours.arrays["static_vertices"]
-    assert np.abs(x[True] - pre.vertices).max() > 0.01  # it sags visibly
-    np.testing.assert_allclose(x[True], x[False], atol=1e-7)
-
-
 def test_non_converged_solve_is_a_failed_row_with_the_message():
     shape = evaluate_shape("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
                            solver=SolverSettings(max_iter=1))
@@ -92,7 +78,8 @@ def test_non_converged_solve_is_a_failed_row_with_the_message():
 
 
 def test_unconstrained_scene_fails_clearly():
-    shape = evaluate_shape("free", "M", column(), scene=Scene(fix_below=None), settings=SMALL)
+    shape = evaluate_shape("free", "M", column(), scene=Scene(kind="glued", fix_below=None),
+                           settings=SMALL)
     row = shape.variants[0].row
     assert row["status"] == "failed" and "no vertex is fixed" in row["error"]
 
@@ -220,7 +207,7 @@ def two_shapes():
     ok = evaluate_shape("col", "A", column(), ours=column(height=0.8), n_components=3,
                         material=Material(E=1e7), settings=SMALL,
                         recorded_settings={"size_m": 1.0})
-    bad = evaluate_shape("bad", "B", column(), scene=Scene(fix_below=None), n_components=1,
+    bad = evaluate_shape("bad", "B", column(), scene=Scene(kind="glued", fix_below=None), n_components=1,
                          settings=SMALL)
     return from_evaluations([ok, bad])
 
@@ -296,7 +283,8 @@ def test_e547_reference_images_rank_opt_above_static(shared_data):
 @pytest.mark.slow
 def test_e547_baseline_reproduces_the_reference_forward_solve(shared_data):
     base = _e547(shared_data, "reconstruct_res")
-    shape = evaluate_shape("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000))
+    shape = evaluate_shape("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000),
+                           scene=Scene(kind="glued"))
     v = shape.variants[0]
     assert v.row["status"] == "ok", v.row["error"]
     reference = _e547(shared_data, "static_eq_debug").vertices
@@ -371,7 +359,7 @@ def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
     keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
     arm = TetMesh(mesh.vertices[used] * scale, tets.reshape(-1, 4))
-    scene = Scene(fix_below=5e-3 * scale)
+    scene = Scene(kind="glued", fix_below=5e-3 * scale)
     soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
                           scene=scene)
     row = soft.variants[0].row

@@ -100,10 +100,14 @@ class Scene:
 
 
 def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
-    """Boolean mask (N,) of the vertices held at their position; an index beyond the mesh is
-    a ConfigError naming ``where``."""
+    """Boolean mask (N,) of the vertices held at their position (resting: the holding model's
+    floor vertices, :func:`build_constraints`); an index beyond the mesh is a ConfigError
+    naming ``where``."""
     mask = np.zeros(mesh.n_vertices, dtype=bool)
-    if scene.fixed_vertices is not None:
+    if not scene.glued:
+        z = mesh.vertices[:, 2]
+        mask = z <= z.min() + scene.contact_tol
+    elif scene.fixed_vertices is not None:
         idx = np.asarray(scene.fixed_vertices, dtype=np.int64)
         if idx.size and idx.max() >= mesh.n_vertices:
             raise ConfigError(f"{where}: fixed vertex index {int(idx.max())} is out of range "
@@ -125,9 +129,17 @@ def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = 
 def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene"):
     """What the scene declares for this mesh: (fixed (N,) bool, GroundContact or None).
 
-    Only the terms the scene declares are built; an under-constrained scene is refused.
+    Glued: only the terms the scene declares are built; an under-constrained scene is refused.
+    Resting: the holding model the optimizer works in (SPEC section 3, inverse statics in
+    this scene): the floor vertices (within ``contact_tol`` of the lowest point, the support
+    band of the standing search) held, penalty contact for the others.  The resting
+    equilibrium itself, which every verdict and metric comes from, is
+    :func:`physcomp.fem.resting.rest_on_floor`.
     """
     fixed = fixed_mask(mesh, scene, where)
+    if not scene.glued:
+        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=scene.contact_tol,
+                                     stiffness=scene.contact_stiffness)
     require_constrained(fixed, where, scene.contact)
     ground = None
     if scene.contact:

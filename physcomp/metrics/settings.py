@@ -44,11 +44,6 @@ class EvaluateSettings:
     over remeshings"); the same as the optimize stage's safe margin
     (physcomp.inverse.settings.StandSettings.safe_margin), so that ``stands`` means standing
     with the margin the optimization aims for [-]."""
-    warm_start_ours: bool = True
-    """Start the ``ours`` static solve from the target geometry (its intended equilibrium;
-    fixed vertices at their rest positions) when it has the baseline's connectivity, instead
-    of from its rest shape.  Same equilibrium to the solver tolerance, far fewer Newton
-    iterations (e547: 15 instead of 56, results 2e-11 m apart)."""
     camera: CameraSettings = field(default_factory=CameraSettings)
     """Camera framing and shading (physcomp.metrics.render)."""
     rigid: RigidSettings = field(default_factory=RigidSettings)

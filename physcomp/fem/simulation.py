@@ -1,0 +1,81 @@
+"""A stress-free rest shape simulated under gravity in its scene: the one entry point that
+``physcomp simulate``, the material rule and the evaluate stage share.
+
+Resting (the default): :func:`physcomp.fem.resting.rest_on_floor`, the active-set
+equilibrium on the floor in the settled pose.  A shape that topples has no resting
+equilibrium; what gravity does to it is then reported as the static shape held at its floor
+vertices (the holding model of :func:`physcomp.fem.scene.build_constraints`) in its depicted
+pose, and the verdict says it topples.  Glued: the reference's attachment, one Newton solve
+from the rest shape.  Every solve starts from the rest shape itself and counts only at a
+stable equilibrium (:class:`~physcomp.fem.newton.NewtonSolver`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from physcomp.fem.material import Material
+from physcomp.fem.newton import NewtonSolver
+from physcomp.fem.problem import StaticProblem
+from physcomp.fem.resting import Resting, rest_on_floor
+from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.mesh.tetmesh import TetMesh
+
+
+@dataclass(frozen=True, eq=False)
+class Simulated:
+    """The static shape of a rest shape in a scene."""
+
+    x: np.ndarray
+    """Static shape (N, 3) [m] (resting: in the settled pose, the floor at z = 0)."""
+    reference: np.ndarray
+    """The rest shape moved rigidly as the body settled (N, 3) [m]: x minus this is the
+    elastic displacement (the rest shape itself where nothing rolled)."""
+    converged: bool
+    """A stable equilibrium was found (a topple with its held static shape counts)."""
+    message: str
+    held: np.ndarray
+    """(N,) bool: the vertices held (floor contacts, or the glued attachment)."""
+    iterations: int
+    rel_residual: float
+    resting: Resting | None = None
+    """The resting solve (None in a glued scene)."""
+    newton: StaticResult | None = None
+    """The last Newton solve."""
+
+    @property
+    def unstable(self) -> bool:
+        """The solve ended on a saddle (an equilibrium that does not hold)."""
+        return self.newton is not None and self.newton.unstable
+
+
+def simulate(rest: TetMesh, material: Material, scene: Scene = Scene(),
+             solver: SolverSettings = SolverSettings(), where: str = "scene") -> Simulated:
+    """The static shape of ``rest`` (its vertices the stress-free rest shape [m]) under
+    gravity in ``scene`` (module docstring); never raises for a solve that fails."""
+    if scene.glued:
+        res, fixed = held_solve(rest, material, scene, solver, where)
+        return Simulated(res.x, rest.vertices, res.converged, res.message, fixed,
+                         res.iterations, res.rel_residual, None, res)
+    resting = rest_on_floor(rest, material, scene, solver)
+    if not resting.toppled:
+        return Simulated(resting.x, resting.rest_pose, resting.converged, resting.message,
+                         resting.contacts, resting.iterations, resting.rel_residual, resting,
+                         resting.newton)
+    res, fixed = held_solve(rest, material, scene, solver, where)
+    message = (f"{resting.message}; static shape held at its {int(fixed.sum())} floor "
+               f"vertices: {res.message}")
+    return Simulated(res.x, rest.vertices, res.converged, message, fixed,
+                     resting.iterations + res.iterations, res.rel_residual, resting, res)
+
+
+def held_solve(rest: TetMesh, material: Material, scene: Scene, solver: SolverSettings,
+               where: str = "scene") -> tuple[StaticResult, np.ndarray]:
+    """(the Newton solve of ``rest`` from itself with the vertices ``scene`` holds
+    (:func:`~physcomp.fem.scene.build_constraints`), that fixed mask (N,) bool)."""
+    fixed, ground = build_constraints(rest, scene, material.E, where)
+    problem = StaticProblem.create(rest, material, fixed, gravity=scene.gravity, ground=ground)
+    return NewtonSolver.for_problem(problem, solver).solve(problem), fixed
