@@ -65,16 +65,17 @@ def material_from_options(name, E, nu, rho) -> Material:
 
 def scene_options(fixed: Path | None, fix_below: float | None,
                   contact: bool | None = None) -> dict:
-    """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` and ``--contact/
-    --no-contact`` (unset options keep the profile's), as overrides for
+    """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` (both make the scene
+    glued) and ``--contact/--no-contact`` (unset options keep the profile's; ``--set
+    scene.kind=glued`` is the band rule alone), as overrides for
     :func:`pipelines.config.shape_settings`."""
     from pipelines.checks import input_file
 
     out: dict = {}
-    if fixed is not None:
-        out["fixed_vertices"] = str(input_file(fixed))
+    if fixed is not None:   # an explicit attachment is the glued scene (the reference's)
+        out.update(kind="glued", fixed_vertices=str(input_file(fixed)))
     if fix_below is not None:
-        out["fix_below"] = fix_below
+        out.update(kind="glued", fix_below=fix_below)
     if contact is not None:
         out["contact"] = contact
     return out
@@ -167,8 +168,8 @@ EOption = Annotated[Optional[float], typer.Option("--E", help=field_docs(Materia
 NuOption = Annotated[Optional[float], typer.Option("--nu", help=field_docs(Material)["nu"])]
 RhoOption = Annotated[Optional[float], typer.Option("--rho", help=field_docs(Material)["rho"])]
 FixedOption = Annotated[Optional[Path], typer.Option(
-    "--fixed", help="File of 0-based vertex indices to fix, one per line (replaces the "
-    "--fix-below rule).")]
+    "--fixed", help="File of 0-based vertex indices to fix, one per line: the glued scene "
+    "(replaces the --fix-below rule; the default scene rests on the floor).")]
 FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(

@@ -39,7 +39,8 @@ def simulate(
     """Solve the static equilibrium of TET under gravity and write it with von Mises stress.
 
     The scene and solver are the profile's (as `physcomp optimize` and `physcomp run` use
-    them), with the options given.  Exits with code 3 when Newton does not converge (too
+    them), with the options given: by default the shape rests on the floor (active-set
+    contact, sticking friction); --fixed / --fix-below glue it as the reference code does.  Exits with code 3 when Newton does not converge (too
     soft a material, say)."""
     from pipelines.config import load_settings, shape_settings
     from pipelines.simulate import simulate_file
@@ -58,6 +59,12 @@ def simulate(
         f"von Mises mean {summary['mean_von_mises_kpa']:.4g} kPa / max "
         f"{summary['max_von_mises_kpa']:.4g} kPa, {summary['wall_s']:.2f} s "
         f"({summary['linear_solver']})", markup=False, soft_wrap=True)
+    if summary["scene"] == "resting":
+        console.print(
+            f"resting on the floor: {'stands' if summary['standable'] else 'does not stand'}, "
+            f"margin {summary['stand_margin_m']:.3g} m, tilt {summary['tilt_deg']:.3g} deg, "
+            f"{summary['n_contacts']} contacts, {summary['slips']} slips; {summary['message']}",
+            markup=False, soft_wrap=True)
     return summary
 
 

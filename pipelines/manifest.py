@@ -10,7 +10,7 @@ A manifest is a YAML file (paths relative to it)::
       profile: paper           # fast | paper | accurate (configs/profiles.yaml)
       task: both               # match | stand | both
       up: z                    # up axis of the outputs: x y z -x -y -z
-      scene: {fix_below: 5.0e-3}                  # overrides of physcomp.fem.scene.Scene
+      scene: resting                              # or glued, or overrides of physcomp.fem.scene.Scene
       camera: {margin: 0.1}                       # overrides of physcomp.metrics.render.CameraSettings
     entries:
       - id: bunny_triposr      # unique; letters, digits, . _ -; used in file names
@@ -292,9 +292,12 @@ def _section(cls: type, value: Any, key: str):
 
 def _scene(value: Any, folder: Path) -> dict:
     """Scene overrides, validated against Scene; a ``fixed_vertices`` file path made absolute
-    (it is read when the stage runs: pipelines.scenes)."""
+    (it is read when the stage runs: pipelines.scenes); ``resting`` or ``glued`` alone names
+    the kind."""
+    if isinstance(value, str):
+        value = {"kind": value}
     if not isinstance(value, Mapping):
-        raise ConfigError("scene: expected a mapping")
+        raise ConfigError("scene: expected a mapping, or resting | glued")
     path = value.get("fixed_vertices")
     _section(Scene, {k: v for k, v in value.items() if not (k == "fixed_vertices" and isinstance(path, str))},
              "scene")

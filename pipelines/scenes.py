@@ -33,8 +33,8 @@ def read_vertex_list(path: str | Path) -> tuple[int, ...]:
 
 def scene_with_overrides(base: Scene, overrides: Mapping, where: str) -> Scene:
     """``base`` with (manifest) overrides applied; a ``fixed_vertices`` given as a file path
-    is read as the vertex list."""
-    overrides = dict(overrides)
+    is read as the vertex list; ``resting`` or ``glued`` alone names the scene's kind."""
+    overrides = {"kind": overrides} if isinstance(overrides, str) else dict(overrides)
     if isinstance(overrides.get("fixed_vertices"), (str, Path)):
         overrides["fixed_vertices"] = read_vertex_list(overrides["fixed_vertices"])
     return replace(base, overrides, where)

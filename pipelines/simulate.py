@@ -1,4 +1,5 @@
-"""The simulate stage: static equilibrium of one tet mesh under gravity, written as .vtu."""
+"""The simulate stage: static equilibrium of one tet mesh under gravity in its scene (default:
+resting on the floor, physcomp.fem.simulation), written as .vtu."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, build_constraints
-from physcomp.fem.newton import solve_static
-from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.fem.scene import Scene
+from physcomp.fem.simulation import Simulated, simulate
+from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.io import read_tetmesh, write_text, write_vtu
 from physcomp.mesh.tetmesh import TetMesh
@@ -20,25 +21,32 @@ from pipelines.provenance import provenance
 from pipelines.store import to_json
 
 
-def static_summary(mesh: TetMesh, res: StaticResult, vm: np.ndarray, fixed: np.ndarray) -> dict:
-    """JSON-safe figures of a static solve: iterations, residual, displacement, stress."""
-    disp = np.linalg.norm(res.x - mesh.vertices, axis=1)
-    return {
-        "converged": res.converged,
-        "iterations": res.iterations,
-        "rel_residual": res.rel_residual,
-        "projected_iterations": res.projected_iterations,
-        "linear_solver": res.linear_solver,
-        "message": res.message,
+def static_summary(mesh: TetMesh, sim: Simulated, vm: np.ndarray) -> dict:
+    """JSON-safe figures of a static solve: iterations, residual, displacement (from the rest
+    shape in the settled pose), stress, and the resting verdict where the scene rests."""
+    disp = np.linalg.norm(sim.x - sim.reference, axis=1)
+    res, r = sim.newton, sim.resting
+    out = {
+        "converged": sim.converged,
+        "iterations": sim.iterations,
+        "rel_residual": sim.rel_residual,
+        "projected_iterations": res.projected_iterations if res is not None else 0,
+        "linear_solver": res.linear_solver if res is not None else "",
+        "message": sim.message,
         "max_displacement_m": float(disp.max()),
         "mean_displacement_m": float(disp.mean()),
         "mean_von_mises_kpa": float(vm.mean() / 1e3),
         "max_von_mises_kpa": float(vm.max() / 1e3),
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
-        "n_fixed": int(fixed.sum()),
-        "wall_s": res.wall_s,
+        "n_fixed": int(sim.held.sum()),
+        "wall_s": res.wall_s if res is not None else 0.0,
+        "scene": "resting" if r is not None else "glued",
     }
+    if r is not None:
+        out.update(standable=r.standable, toppled=r.toppled, stand_margin_m=float(r.margin_m),
+                   tilt_deg=r.tilt_deg, slips=r.slips, n_contacts=int(r.contacts.sum()))
+    return out
 
 
 def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Material = Material(),
@@ -54,16 +62,15 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
     output_file(Path(out_vtu).with_suffix(".json"))
     mesh = read_tetmesh(tet_path)
     check_tetmesh(tet_path, mesh)
-    fixed, ground = build_constraints(mesh, scene, material.E, str(tet_path))
-    res = solve_static(mesh, material, fixed, solver, gravity=scene.gravity, ground=ground)
+    res = simulate(mesh, material, scene, solver, str(tet_path))
     if not res.converged:
-        raise NotConvergedError(f"{tet_path}: static solve did not converge: {res.message} "
-                                f"(relative residual {res.rel_residual:.2e} > tol {solver.tol:g})")
+        raise NotConvergedError(f"{tet_path}: no stable static equilibrium: {res.message} "
+                                f"(relative residual {res.rel_residual:.2e}, tol {solver.tol:g})")
     vm = von_mises(mesh, res.x, material)
-    summary = static_summary(mesh, res, vm, fixed)
+    summary = static_summary(mesh, res, vm)
     summary.update(input=str(tet_path), provenance=provenance(
         {"material": material, "scene": scene, "solver": solver}, {"input": tet_path}))
     write_vtu(out_vtu, mesh.with_vertices(res.x), cell_data={"von_mises": vm},
-              point_data={"displacement": res.x - mesh.vertices})
+              point_data={"displacement": res.x - res.reference})
     write_text(Path(out_vtu).with_suffix(".json"), to_json(summary))
     return summary
