@@ -35,6 +35,7 @@ from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               stand_verdict, standability, tet_masses, von_mises_stats)
+from physcomp.metrics.change import hausdorff, removed_volume_fraction
 from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
 from physcomp.metrics.render import Camera, render
 from physcomp.metrics.rigid import dynamic_standability
@@ -167,7 +168,7 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
         return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
     row = _base_row(shape_id, method, variant, material, n_components, rest)
     row.update(metrics, status="ok", converged=True, scene="glued" if scene.glued else "resting",
-               **_gaps(sim.x, target_shape))
+               **_gaps(sim.x, target_shape, rest))
     extra.update(wall_s=clock.total(), iterations=sim.iterations,
                  rel_residual=sim.rel_residual, solve_message=sim.message,
                  solve_reused=solved is not None and scene.glued,
@@ -184,14 +185,18 @@ def _reused(rest: TetMesh, scene: Scene, material: Material, res: StaticResult,
                      res.rel_residual, None, res)
 
 
-def _gaps(x: np.ndarray, target_shape: np.ndarray | None) -> dict:
-    """``target_gap_rms_m``, ``target_gap_max_m``: how far the static shape x (N, 3) lands
-    from the target (N, 3) [m] (None without a target sharing the vertices)."""
+def _gaps(x: np.ndarray, target_shape: np.ndarray | None, rest: TetMesh) -> dict:
+    """How far the static shape x (N, 3) lands from the target (N, 3) [m] (nothing without
+    a target sharing the vertices): ``target_gap_rms_m``, ``target_gap_max_m`` (vertex by
+    vertex), ``change_max_m`` (symmetric Hausdorff distance of the boundaries) and
+    ``removed_volume_fraction`` (physcomp.metrics.change)."""
     if target_shape is None or target_shape.shape != x.shape:
         return {}
     d = np.linalg.norm(x - target_shape, axis=1)
     return {"target_gap_rms_m": float(np.sqrt(np.mean(d ** 2))),
-            "target_gap_max_m": float(d.max())}
+            "target_gap_max_m": float(d.max()),
+            "change_max_m": hausdorff(target_shape, x, rest.boundary_faces()),
+            "removed_volume_fraction": removed_volume_fraction(target_shape, x, rest.tets)}
 
 
 class _Laps:
@@ -236,7 +241,7 @@ def _metrics(rest: TetMesh, sim: Simulated, material: Material, scene: Scene,
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
     stand = _standing(sim, rest, masses, scene, settings)
     clock.lap("standability")
-    dynamic = dynamic_standability(_depicted(sim), rest.tets, masses, settings.rigid,
+    dynamic = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid,
                                    scene.gravity)
     clock.lap("dynamic")
     rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
@@ -276,15 +281,6 @@ def _standing(sim: Simulated, rest: TetMesh, masses: np.ndarray, scene: Scene,
             "stand_verdict": "topples" if not r.standable else stand_verdict(r.margin_m, tol),
             "tilt_deg": r.tilt_deg, "max_tilt_deg": r.pose.max_tilt_deg, "slips": r.slips,
             "n_contacts": int(r.contacts.sum()), "com": r.com, "support_polygon": r.support}
-
-
-def _depicted(sim: Simulated) -> np.ndarray:
-    """The static shape (N, 3) [m] turned back to the depicted orientation (the rigid-body
-    cross-check settles it on its own, as DSO's protocol does)."""
-    if sim.resting is None:
-        return sim.x
-    pose = sim.resting.pose
-    return (sim.x - pose.t) @ pose.R
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
@@ -369,13 +365,15 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
 
 
 def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
-                      mesher: str | None = None, optimize: dict | None = None) -> None:
+                      mesher: str | None = None, dropped: float | None = None,
+                      optimize: dict | None = None) -> None:
     """Fill the rows' columns that come from the other stages (in place): ``E_reason`` (the
-    material stage's reason for the E taken) and ``mesher`` (the tetrahedralize stage's) on
-    every row, and on the ``ours`` rows :data:`pipelines.tables.OPTIMIZE_COLUMNS` from the
-    optimize stage's summary ``optimize`` (None: it did not succeed; the cells stay empty)."""
+    material stage's reason for the E taken), ``mesher`` and ``dropped_volume_fraction``
+    (the tetrahedralize stage's: what ours leaves out of the raw output) on every row, and
+    on the ``ours`` rows :data:`pipelines.tables.OPTIMIZE_COLUMNS` from the optimize stage's
+    summary ``optimize`` (None: it did not succeed; the cells stay empty)."""
     for row in rows:
-        row.update(E_reason=E_reason, mesher=mesher)
+        row.update(E_reason=E_reason, mesher=mesher, dropped_volume_fraction=dropped)
         if row["variant"] == OURS and optimize is not None:
             row.update({c: optimize.get(c) for c in OPTIMIZE_COLUMNS})
 
@@ -393,8 +391,7 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
                    solver: SolverSettings = SolverSettings(),
                    settings: EvaluateSettings = EvaluateSettings(),
                    recorded_settings: dict | None = None, material: Material | None = None,
-                   baseline_solve: StaticResult | None = None,
-                   unmeasured: str | None = None) -> ShapeEvaluation:
+                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
     tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
@@ -402,20 +399,18 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
     stage's count of the raw output's components, or None to count them from entry.path.
     ``scene`` is the entry's scene (the run's with the entry's overrides:
     pipelines.run.entry_settings); ``material`` the one the material stage took (default:
-    the entry's), ``baseline_solve`` that stage's baseline solve (reused); ``unmeasured``:
-    why the shape cannot be measured (no candidate E holds it), which every row then says.
+    the entry's), ``baseline_solve`` that stage's baseline solve (reused).
     """
     material = material or entry.material
     more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
     inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
-    error = unmeasured
+    error = None
     try:
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
-        if error is None:
-            baseline = read_tetmesh(tet_path)
-            ours = read_tetmesh(rest_path) if rest_path is not None else None
+        baseline = read_tetmesh(tet_path)
+        ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
     if error is not None:

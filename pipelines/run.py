@@ -515,13 +515,12 @@ def _material_choice(call: StageCall):
 def _optimize(call: StageCall) -> dict:
     """The rest shape for the entry's task at the E the material stage took (its baseline
     solve reused); the target is the tetrahedralized baseline.  A shape for which no
-    candidate E holds is not optimized: the stage fails with the rule's reason."""
+    candidate E holds is optimized at the stiffest candidate all the same (its E_reason says
+    so; SPEC section 4: no shape leaves the table for a physical reason)."""
     from pipelines.optimize import optimize_file
 
     s = entry_settings(call.entry, call.settings)
-    choice = _material_choice(call)
-    if not choice.held:
-        raise PhyscompError(f"material: {choice.reason}")
+    choice = _material_choice(call)   # held or not: no shape leaves the table for its physics
     summary = optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
                             material=choice.material, scene=s.scene, settings=s.optimize,
                             solver=s.solver, material_choice=choice)
@@ -547,8 +546,6 @@ def _evaluate(call: StageCall) -> dict:
                            rest_path=rest, n_components=n_components, scene=s.scene,
                            solver=s.solver, settings=s.evaluate, material=choice.material,
                            baseline_solve=choice.baseline,
-                           # no candidate E holds the shape: nothing to measure, rows say why
-                           unmeasured=None if choice.held else f"material: {choice.reason}",
                            recorded_settings={"profile": s.profile,
                                               "size_m": entry_size(entry, s), "pipeline": s})
     if optimized is not None and not optimized.ok:
@@ -556,6 +553,7 @@ def _evaluate(call: StageCall) -> dict:
                                              optimized.error, n_components=n_components))
     add_stage_columns([v.row for v in shape.variants], E_reason=choice.reason,
                   mesher=meshed.get("mesher_name"),
+                  dropped=(meshed.get("mesher") or {}).get("dropped_volume_fraction"),
                   optimize=optimized.result if optimized is not None and optimized.ok else None)
     write_metrics_h5(call.outdir / "metrics.h5", from_evaluations([shape]))
     newton = [v.extra["iterations"] for v in shape.variants if "iterations" in v.extra]

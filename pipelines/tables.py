@@ -49,10 +49,13 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
                   "scene", "tilt_deg", "max_tilt_deg", "dynamic_max_tilt_deg", "slips",
                   "n_contacts", "vw_mean_von_mises_kpa", "target_gap_rms_m", "target_gap_max_m",
-                  "optimize_status", "lever", "change_rms_m")
+                  "optimize_status", "lever", "change_rms_m", "change_max_m",
+                  "change_allowed_m", "removed_volume_fraction", "dropped_volume_fraction")
 
-#: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.
-OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
+#: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only
+#: (``change_max_m`` and ``removed_volume_fraction`` are the evaluate stage's own, measured
+#: between the target and ours's static shape).
+OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "change_allowed_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",

@@ -46,6 +46,13 @@ class Simulated:
     newton: StaticResult | None = None
     """The last Newton solve."""
 
+    def depicted(self) -> np.ndarray:
+        """The static shape (N, 3) [m] turned back to the depicted orientation (for the
+        rigid-body cross-check, which settles it on its own as DSO's protocol does)."""
+        if self.resting is None:
+            return self.x
+        return (self.x - self.resting.pose.t) @ self.resting.pose.R
+
     @property
     def unstable(self) -> bool:
         """The solve ended on a saddle (an equilibrium that does not hold)."""

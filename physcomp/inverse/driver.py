@@ -46,7 +46,7 @@ from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.inverse.standing import (Candidate, StandContext, StandingChoice, Verdict,
-                                       nearest_standing)
+                                       nearest_standing, within)
 from physcomp.inverse.summary import summarize
 from physcomp.mesh.tetmesh import TetMesh
 
@@ -147,22 +147,27 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         feasible = list(search.feasible)
         if stage.settings.task == "both" and search.tried[0] not in feasible:
             feasible = _with_baseline(ctx, base, feasible)
-    attempts = []
+    attempts, thin, safe = [], None, stage.settings.stand.safe_margin * stage.size
     for cand in feasible:
         if stage.out_of_time():
             attempts.append("time budget reached before the next candidate")
             break
         r = _realize_candidate(stage, base, cand, progress)
         v = verdict_of(stage, r.X, r.x)
-        if r.converged and v.stands(0.0):
-            how = "stands as it is" if cand.deformation.lever == "none" else \
-                f"made to stand by the lever {cand.deformation.lever}"
+        how = "stands as it is" if cand.deformation.lever == "none" else \
+            f"made to stand by the lever {cand.deformation.lever}"
+        if r.converged and v.stands(safe):
             return Outcome(r, "converged", f"{how}: margin {v.margin:.3g} m, rigid-body test "
                            f"stands", cand, search, attempts)
+        if r.converged and v.stands(0.0) and thin is None:   # 'converged' only at the safe margin
+            thin = Outcome(r, "thin", f"{how} below the safe margin {safe:.3g} m: margin "
+                           f"{v.margin:.3g} m, rigid-body test stands", cand, search, attempts)
         attempts.append(f"{cand.deformation.lever}: " + (
             f"its rest shape was not found ({r.message})" if not r.converged else
             f"its verified static shape does not stand (margin {v.margin:.3g} m, rigid-body "
             f"test {'stands' if v.dynamic else 'topples'})"))
+    if thin is not None:
+        return thin
     return _cannot_stand(stage, base, search, attempts, progress)
 
 
@@ -171,11 +176,10 @@ def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
     the safe margin within the allowed change, in order of change."""
     x = base.get().x
     v = base.verdict()
-    change = rms(x, ctx.S)
-    if not (v.stands(ctx.safe) and change <= ctx.settings.max_change * ctx.size):
-        return feasible
     dist = float(np.sqrt(((x - ctx.S) ** 2).sum(axis=1)).max())
-    cand = Candidate(levers.Deformation("baseline", x, True), v, change, dist)
+    cand = Candidate(levers.Deformation("baseline", x, True), v, rms(x, ctx.S), dist)
+    if not (v.stands(ctx.safe) and within(ctx, cand)):
+        return feasible
     return sorted(feasible + [cand], key=lambda c: c.change_rms_m)
 
 

@@ -9,7 +9,8 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
-from physcomp.inverse.standing import Candidate, StandingChoice, Verdict, verdict
+from physcomp.inverse.standing import (Candidate, StandingChoice, Verdict, resting_verdict,
+                                       verdict)
 from physcomp.metrics.standability import tet_masses
 
 
@@ -56,7 +57,12 @@ class Baseline:
 
 
 def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
-    """Both standing verdicts of the static shape x of the rest shape X (its masses)."""
+    """Both standing verdicts of the rest shape X: resting, those of the evaluate stage (its
+    own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
+    glued, of its static shape x (support band, masses of X)."""
+    if not stage.scene.glued:
+        return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
+                               stage.solver, stage.settings.stand)
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
     return verdict(x, stage.mesh.tets, masses, stage.settings.stand, stage.scene.contact_tol,
                    stage.scene.gravity)

@@ -19,8 +19,12 @@ class StandSettings:
     """Safe margin of the centre of mass inside the support polygon, as a fraction of the
     size [-] (1 mm at 5 cm): a verdict that mesh noise cannot flip."""
     max_change: float = 0.05
-    """Allowed change of the shape to make it stand: RMS vertex distance from the target, as
-    a fraction of the size [-]; beyond it the shape 'cannot stand'."""
+    """Allowed change of the shape to make it stand: the largest vertex distance from the
+    target (which bounds the symmetric Hausdorff distance of the surfaces), as a fraction of
+    the size [-] (2.5 mm at 5 cm); beyond it the shape 'cannot stand'."""
+    max_removed_volume: float = 0.05
+    """Allowed change of the volume to make it stand: the volume a lever removes (the
+    squash's flattened band), as a fraction of the shape's volume [-]."""
     levers: tuple[str, ...] = ("feet", "squash", "lean", "squash+lean")
     """Lever families tried when the target does not stand (physcomp.inverse.levers): lower
     the feet, squash-flatten the sole, lean by a uniform horizontal body force; a band lever
@@ -51,8 +55,8 @@ class StandSettings:
     that the optimized shape is judged as the evaluate stage will judge it."""
 
     def __post_init__(self):
-        if not (self.safe_margin >= 0 and self.max_change >= 0):
-            raise ValueError("stand: safe_margin and max_change must be >= 0")
+        if not (self.safe_margin >= 0 and self.max_change >= 0 and self.max_removed_volume >= 0):
+            raise ValueError("stand: safe_margin, max_change and max_removed_volume must be >= 0")
         known = {"feet", "squash", "lean", "feet+lean", "squash+lean"}
         unknown = set(self.levers) - known
         if unknown:

@@ -10,7 +10,8 @@ the rest shape found for S' by inverse statics differs from it only by the sag s
 :func:`nearest_standing` tries, in order: S itself (lever 'none'); for each lever family of the
 settings, its heights from the smallest up until one stands ('feet', 'squash'); the lean,
 root-found so that the centre of mass reaches the safe margin.  It takes the candidate with the
-least change (RMS of S' - S) within the allowed change; the rows of every candidate tried are
+least change (RMS of S' - S) within the allowed change (its largest vertex distance and
+removed volume); the rows of every candidate tried are
 kept for the summary.
 """
 
@@ -24,11 +25,13 @@ from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import GRAVITY, Scene, fixed_mask
+from physcomp.fem.simulation import simulate
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import levers
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.settings import StandSettings
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.change import removed_volume_fraction
 from physcomp.metrics.rigid import dynamic_standability
 from physcomp.metrics.standability import center_of_mass, standability, tet_masses
 
@@ -54,6 +57,21 @@ def verdict(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, settings: Stand
     """Both verdicts of the static shape x (N, 3) [m] with element masses (Z,) [kg]."""
     margin = standability(x, tets, masses, contact_tol)["stand_margin_m"]
     dyn = dynamic_standability(x, tets, masses, settings.rigid, gravity)
+    return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
+
+
+def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: SolverSettings,
+                    settings: StandSettings) -> Verdict:
+    """Both verdicts of a rest shape as the evaluate stage gives them: its resting
+    equilibrium (physcomp.fem.simulation.simulate; the margin where it stands, else at most
+    -0.0, -inf where no equilibrium was found) and the rigid-body test of that static shape."""
+    sim = simulate(rest, material, scene, solver)
+    r = sim.resting
+    if not sim.converged or r is None:
+        return Verdict(float("-inf"), False, float("nan"))
+    margin = r.margin_m if r.standable else min(float(np.nan_to_num(r.margin_m, nan=-np.inf)), -0.0)
+    masses = tet_masses(rest.vertices, rest.tets, material.rho)
+    dyn = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid, scene.gravity)
     return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
 
 
@@ -104,6 +122,8 @@ class Candidate:
     """None when the deformation failed."""
     change_rms_m: float
     change_max_m: float
+    removed_volume_fraction: float = 0.0
+    """Volume removed from S, as a fraction of S's volume [-] (negative: added)."""
 
     def stands(self, safe: float) -> bool:
         return self.verdict is not None and self.verdict.stands(safe)
@@ -113,7 +133,9 @@ class Candidate:
         d, v = self.deformation, self.verdict
         return {"lever": d.lever, "height_m": d.height_m, "accel_m_s2": d.accel, "ok": d.ok,
                 "message": d.message, "change_rms_m": self.change_rms_m,
-                "change_max_m": self.change_max_m, "margin_m": v.margin if v else None,
+                "change_max_m": self.change_max_m,
+                "removed_volume_fraction": self.removed_volume_fraction,
+                "margin_m": v.margin if v else None,
                 "standable_dynamic": v.dynamic if v else None}
 
 
@@ -132,8 +154,16 @@ class StandingChoice:
 def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
     """The verdicts of a deformation and its change from S."""
     dist = np.sqrt(((d.shape - ctx.S) ** 2).sum(axis=1))
-    change = (rms(d.shape, ctx.S), float(dist.max()))
-    return Candidate(d, ctx.verdict(d.shape) if d.ok else None, *change)
+    return Candidate(d, ctx.verdict(d.shape) if d.ok else None, rms(d.shape, ctx.S),
+                     float(dist.max()), removed_volume_fraction(ctx.S, d.shape, ctx.mesh.tets))
+
+
+def within(ctx: StandContext, c: Candidate) -> bool:
+    """Whether a candidate's change is allowed: its largest vertex distance and its removed
+    volume within the settings' bounds."""
+    s = ctx.settings
+    return (c.change_max_m <= s.max_change * ctx.size
+            and c.removed_volume_fraction <= s.max_removed_volume)
 
 
 def nearest_standing(ctx: StandContext) -> StandingChoice:
@@ -144,7 +174,7 @@ def nearest_standing(ctx: StandContext) -> StandingChoice:
     if none.stands(safe):
         return StandingChoice([none], [none])
     tried = [none]
-    fits = lambda c: c.stands(safe) and c.change_rms_m <= allowed  # noqa: E731
+    fits = lambda c: c.stands(safe) and within(ctx, c)  # noqa: E731
     for family in (f for f in s.levers if "+" not in f):
         tried += _family(ctx, family)
     if not any(fits(c) for c in tried):
@@ -190,9 +220,11 @@ def _why_not(tried: list, safe: float, allowed: float) -> str:
     judged = [c for c in tried if c.verdict is not None]
     standing = [c for c in judged if c.stands(safe)]
     if standing:
-        least = min(standing, key=lambda c: c.change_rms_m)
-        return (f"the least change that stands ({least.deformation.lever}, "
-                f"{least.change_rms_m:.3g} m RMS) exceeds the allowed {allowed:.3g} m")
+        least = min(standing, key=lambda c: c.change_max_m)
+        return (f"the least change that stands ({least.deformation.lever}, largest distance "
+                f"{least.change_max_m:.3g} m, removed volume "
+                f"{100 * least.removed_volume_fraction:.2g} %) exceeds the allowed "
+                f"{allowed:.3g} m or volume")
     best = max(judged, key=lambda c: (c.verdict.dynamic, c.verdict.margin))
     dyn = "stands" if best.verdict.dynamic else "topples"
     return (f"no lever within the allowed change reaches the safe margin {safe:.3g} m by both "
@@ -235,10 +267,10 @@ def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
         x, com = d.shape, center_of_mass(d.shape, tets, masses)[:2]
         if np.linalg.norm(com - aim) <= s.lean_tol * ctx.safe:
             return d
-        change = rms(x, ctx.S)
+        change = float(np.sqrt(((x - ctx.S) ** 2).sum(axis=1)).max())
         if change > s.max_change * ctx.size:  # no candidate any more: stop paying for it
             return levers.Deformation("lean", x, False, f"the lean needs more than the allowed "
-                                      f"change ({change:.3g} m RMS)",
+                                      f"change ({change:.3g} m largest distance)",
                                       accel=float(np.linalg.norm(a)))
     return levers.Deformation("lean", x, False, f"the centre of mass did not reach the aim in "
                               f"{s.lean_max_iter} steps", accel=float(np.linalg.norm(a)))

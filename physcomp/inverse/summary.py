@@ -72,6 +72,7 @@ def _standing(stage: Stage, out: Outcome) -> dict:
         "lever_accel_m_s2": d.accel if d is not None else None,
         "change_rms_m": rms(out.final.goal, stage.target),
         "change_max_m": _max_distance(out.final.goal, stage.target),
+        "change_allowed_m": stage.settings.stand.max_change * stage.size,
         "safe_margin_m": stage.settings.stand.safe_margin * stage.size,
         "target_margin_m": target.margin if target is not None else None,
         "target_standable_dynamic": target.dynamic if target is not None else None,

@@ -69,6 +69,21 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     return remove_unreferenced(vertices, faces)
 
 
+def dropped_volume_share(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """The volume fraction [-] of a surface (V (N, 3), F (M, 3)) outside the component that
+    :func:`largest_component` keeps; each component's volume by the divergence theorem (its
+    absolute value: exact for a closed piece, an estimate for an open one)."""
+    n, labels = cell_components(faces, len(vertices))
+    if n <= 1:
+        return 0.0
+    t = vertices[faces] - vertices.mean(axis=0)
+    signed = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
+    volume = np.abs(np.bincount(labels, weights=signed, minlength=n))
+    area = np.bincount(labels, weights=face_areas(vertices, faces), minlength=n)
+    total = volume.sum()
+    return float(1.0 - volume[np.argmax(area)] / total) if total > 0 else 0.0
+
+
 #: Proper rotations (det +1) taking the named axis of a file to +z.
 UP_ROTATIONS = {
     "z": np.eye(3),

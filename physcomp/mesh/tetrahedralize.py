@@ -286,9 +286,11 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
 
     vertices (N, 3) welded, faces (M, 3). ``flatten_base`` is a depth in metres of
     the normalized shape (of the input's units with normalize=False). Returns
-    (V, F, info) with info: n_faces_kept, n_sheet_faces, n_inflated_faces (of closed
+    (V, F, info) with info: n_faces_kept, raw_dropped_volume_fraction (of the pieces left
+    out: surface.dropped_volume_share), n_sheet_faces, n_inflated_faces (of closed
     pieces thinner than the minimum thickness), min_thickness_m (absolute).
     """
+    dropped = 0.0 if keep_all_components else surface.dropped_volume_share(vertices, faces)
     if not keep_all_components:
         vertices, faces = surface.largest_component(vertices, faces)
     else:
@@ -309,7 +311,8 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
         sheet = surface.sheet_faces((vertices - vertices.mean(axis=0)) / length, faces,
                                     probe=settings.sheet_probe,
                                     max_samples=settings.sheet_samples)
-    info = {"n_faces_kept": int(len(faces)), "n_sheet_faces": int(sheet.sum()),
+    info = {"n_faces_kept": int(len(faces)), "raw_dropped_volume_fraction": dropped,
+            "n_sheet_faces": int(sheet.sum()),
             "n_inflated_faces": int(inflated.sum()), "min_thickness_m": thickness}
     if sheet.any():
         vertices, faces = surface.thicken_sheets(vertices, faces, sheet, thickness)
@@ -370,7 +373,9 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
         tets, pieces, share = largest_piece(mesh)
         if pieces:
             mesh = finish_tetmesh(mesh.vertices, tets, normalize=normalize, size_m=size_m)
-    info.update(tet_pieces_dropped=pieces, dropped_volume_fraction=share)
+    raw = info.get("raw_dropped_volume_fraction", 0.0)
+    info.update(tet_pieces_dropped=pieces, tet_dropped_volume_fraction=share,
+                dropped_volume_fraction=1.0 - (1.0 - raw) * (1.0 - share))
     # CPU time of the mesher process: a measure of its cost that a busy machine does not inflate
     info.update(record, num_threads=threads, prepare_s=t1 - t0, mesher_s=result.wall_s,
                 mesher_cpu_s=result.cpu_s)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from physcomp.fem.scene import GRAVITY
+from physcomp.fem.scene import FRICTION, GRAVITY
 
 
 @dataclass(frozen=True)
@@ -40,9 +40,20 @@ class RigidSettings:
     """Simulated time [s]."""
     time_step_s: float = 1e-3
     """Integration time step [s]."""
-    friction: float = 0.8
-    """Sliding (Coulomb) friction coefficient between body and plane [-]; no rolling or
-    torsional friction (MuJoCo condim 3)."""
+    friction: float = FRICTION
+    """Sliding (Coulomb) friction coefficient between body and plane [-], the resting scene's
+    (physcomp.fem.scene.FRICTION, 0.5: plastics on a table); no rolling or torsional friction
+    (MuJoCo condim 3).  The reference's rigid-IPC used 0.1; what matters for a tilt is that the
+    base does not slide while it rocks, which 0.5 ensures for tilts below atan(0.5) = 27 deg."""
+    roll_damping_ratio: float = 1.0
+    """Damping of the body's rotation (a ball joint at its centre of mass; translations are
+    free), as a fraction of the critical damping of rocking about its lowest point,
+    2 sqrt(I m g h) with I the largest moment of inertia about that point and h the height of
+    the centre of mass [-].  A rigid body that rolls without slipping on a rigid plane never
+    comes to rest (no rolling resistance), so the final tilt of an undamped run is wherever
+    its rocking is at the end; damped, it settles at its resting tilt, while a body that
+    topples still falls (the damped inverted pendulum diverges at 0.41 of its rocking
+    frequency: tens of milliseconds at 5 cm).  0: the free joint, undamped."""
     contact_timeconst_s: float = 5e-3
     """Time constant of MuJoCo's soft contact (solref[0]) [s]; at least 2 time steps. Smaller is
     stiffer: the resting penetration grows with its square (3.2e-7 m at 5e-3 s)."""
@@ -57,8 +68,10 @@ class RigidSettings:
     """Toppled when the final tilt from the start exceeds this [deg]."""
 
     def __post_init__(self):
-        if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0):
-            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction >= 0")
+        if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0
+                and self.roll_damping_ratio >= 0):
+            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction and "
+                             "roll_damping_ratio >= 0")
         if not self.contact_timeconst_s >= 2 * self.time_step_s:
             raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
         if not 0.0 < self.contact_impedance < 1.0:
@@ -119,13 +132,28 @@ def _model_xml(body: RigidBody, settings: RigidSettings, gravity) -> str:
   <worldbody>
     <geom name="ground" type="plane" size="0 0 1" {contact}/>
     <body name="shape">
-      <freejoint/>
+      {_joints(body, settings, gravity, shift)}
       <inertial pos="{_numbers(body.com + shift)}" mass="{body.mass:.17g}"
                 fullinertia="{_numbers([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])}"/>
       <geom type="mesh" mesh="hull" {contact}/>
     </body>
   </worldbody>
 </mujoco>"""
+
+
+def _joints(body: RigidBody, settings: RigidSettings, gravity, shift: np.ndarray) -> str:
+    """The body's joints: free (undamped), or three slides and a damped ball at the centre of
+    mass (RigidSettings.roll_damping_ratio)."""
+    if settings.roll_damping_ratio == 0:
+        return "<freejoint/>"
+    h = max(float(body.com[2] - body.hull[:, 2].min()), 1e-12)
+    about_base = body.inertia + body.mass * h * h * np.eye(3)
+    inertia = float(np.linalg.eigvalsh(about_base).max())
+    g = float(np.linalg.norm(gravity))
+    damping = settings.roll_damping_ratio * 2.0 * np.sqrt(inertia * body.mass * g * h)
+    slides = "".join(f'<joint type="slide" axis="{a}"/>' for a in ("1 0 0", "0 1 0", "0 0 1"))
+    return (f'{slides}<joint type="ball" pos="{_numbers(body.com + shift)}" '
+            f'damping="{damping:.17g}"/>')
 
 
 def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings(),
