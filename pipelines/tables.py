@@ -58,9 +58,14 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
 OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "change_allowed_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
-SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
-                   "mask_iou",
-                   "fracture_auc")
+SUMMARY_METRICS = ("n_components", "dropped_volume_fraction", "mean_von_mises_kpa",
+                   "vw_mean_von_mises_kpa", "stand_margin_m", "tilt_deg", "image_l1",
+                   "mask_iou", "fracture_auc", "change_max_m", "target_gap_rms_m")
+
+#: Metrics of the raw output, reported once per method (SPEC 4.1: ours is one piece by
+#: construction): ``n_components`` on the baseline row, on the ours row the volume fraction
+#: of the raw output its tetrahedralization left out.
+PER_METHOD = {"baseline": ("dropped_volume_fraction",), "ours": ("n_components",)}
 
 #: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, the
 #: rows where the support-polygon and rigid-body verdicts agree, and the rows that stand
@@ -69,6 +74,8 @@ PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
                "stands_pct": lambda ok: ok["stand_verdict"] == "stands",
                "marginal_pct": lambda ok: ok["stand_verdict"] == "marginal",
                "standable_dynamic_pct": lambda ok: ok["standable_dynamic"].astype(bool),
+               "standable_both_pct": lambda ok: (ok["standable"].astype(bool)
+                                                 & ok["standable_dynamic"].astype(bool)),
                "stand_agreement_pct": lambda ok: (ok["standable"].astype(bool)
                                                   == ok["standable_dynamic"].astype(bool))}
 
@@ -80,14 +87,20 @@ OPTIMIZE_STATUSES = ("converged", "thin", "stalled", "budget", "dropped", "canno
 #: fracture AUC, margins and the status counts are in summary.csv):
 #: (Markdown header, LaTeX header, summary.csv column(s), number format).
 TABLE_COLUMNS = (
-    ("#CC ↓", r"\#CC $\downarrow$", ("n_components",), "{:.2f}"),
-    ("Mean stress (kPa) ↓", r"Mean stress (kPa) $\downarrow$", ("mean_von_mises_kpa",), "{:.3f}"),
+    ("#CC ↓ / dropped vol.", r"\#CC $\downarrow$ / dropped vol.",
+     ("n_components", "dropped_volume_fraction"), "{:.2f}"),
+    ("Mean stress (kPa) ↓ tets / vol.-weighted",
+     r"Mean stress (kPa) $\downarrow$ tets / vol.-weighted",
+     ("mean_von_mises_kpa", "vw_mean_von_mises_kpa"), "{:.3f}"),
     ("Standable (%) ↑ polygon / rigid", r"Standable (\%) $\uparrow$ polygon / rigid",
      ("standable_pct", "standable_dynamic_pct"), "{:.1f}"),
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
     ("Beyond tol. (%) stands / marginal", r"Beyond tol.\ (\%) stands / marginal",
      ("stands_pct", "marginal_pct"), "{:.1f}"),
     ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
+    ("Tilt (deg)", "Tilt (deg)", ("tilt_deg",), "{:.2f}"),
+    ("Change max (mm) / allowed", "Change max (mm) / allowed",
+     ("change_max_mm", "change_allowed_mm"), "{:.2f}"),
     ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
     ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),
 )
@@ -238,32 +251,61 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> None:
 def summarize(frame: pd.DataFrame) -> pd.DataFrame:
     """summary.csv: one row per (method, variant): counts, mean and std of each metric.
 
-    Statistics over the ``ok`` rows; std is the population std (ddof = 0, so one shape
-    gives 0); ``standable_pct`` is the percentage of ok rows that stand.  Methods keep their
-    first-appearance order, baseline before ours.  Groups with no ok row have empty metrics.
+    Statistics are paired: over the shapes of the method whose variants are all ``ok``
+    (``n_paired``; ``n_unpaired`` ok rows left out because the other variant failed), so
+    that baseline and ours are compared on the same shapes; std is the population std
+    (ddof = 0, so one shape gives 0); ``standable_pct`` is the percentage of those rows that
+    stand.  #CC is reported once per method (:data:`PER_METHOD`).  Methods keep their
+    first-appearance order, baseline before ours.  Groups with no paired row have empty
+    metrics; ``n_ok`` / ``n_failed`` count every row.
     """
     out = []
     methods = list(dict.fromkeys(frame["method"]))
     for method in methods:
+        paired = _paired(frame[frame["method"] == method])
         for variant in VARIANT_ORDER:
             group = frame[(frame["method"] == method) & (frame["variant"] == variant)]
             if group.empty:
                 continue
             ok = group[group["status"] == "ok"]
+            both = ok[ok["shape_id"].isin(paired)]
             row = {"method": method, "variant": variant, "n_ok": len(ok),
-                   "n_failed": len(group) - len(ok)}
+                   "n_failed": len(group) - len(ok), "n_paired": len(both),
+                   "n_unpaired": len(ok) - len(both)}
             for metric in SUMMARY_METRICS:
-                values = ok[metric].astype(float).to_numpy()
-                row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
-                row[f"{metric}_std"] = float(values.std()) if len(values) else None
+                values = _values(both, metric)
+                unused = metric in PER_METHOD.get(variant, ())
+                row[f"{metric}_mean"] = float(values.mean()) if len(values) and not unused else None
+                row[f"{metric}_std"] = float(values.std()) if len(values) and not unused else None
             for name, counted in PERCENTAGES.items():
-                row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
+                row[name] = 100.0 * float(counted(both).mean()) if len(both) else None
+            row.update(_millimetres(both))
             row.update(_taken(group, variant))
             out.append(row)
-    columns = (["method", "variant", "n_ok", "n_failed"]
+    columns = (["method", "variant", "n_ok", "n_failed", "n_paired", "n_unpaired"]
                + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
+               + ["change_max_mm", "change_allowed_mm"]
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
+
+
+def _paired(rows: pd.DataFrame) -> set:
+    """The shape ids of one method's rows whose every variant is ok."""
+    ok = rows.groupby("shape_id")["status"].apply(lambda s: bool((s == "ok").all()))
+    return set(ok[ok].index)
+
+
+def _values(rows: pd.DataFrame, metric: str) -> np.ndarray:
+    """The metric's finite values over the rows (empty cells left out)."""
+    values = pd.to_numeric(rows[metric], errors="coerce").astype(float).to_numpy()
+    return values[np.isfinite(values)]
+
+
+def _millimetres(rows: pd.DataFrame) -> dict:
+    """The largest change over the rows and the smallest allowed, in mm (Table 1)."""
+    change, allowed = _values(rows, "change_max_m"), _values(rows, "change_allowed_m")
+    return {"change_max_mm": 1e3 * float(change.max()) if len(change) else None,
+            "change_allowed_mm": 1e3 * float(allowed.min()) if len(allowed) else None}
 
 
 def _counts(values) -> str:
@@ -297,13 +339,14 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
 
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
-    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
+    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS),
+              "Shapes ok/failed (paired)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     previous = None
     for row in summary.to_dict("records"):
         cells = [row["method"] if row["method"] != previous else "", row["variant"],
                  *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                 f"{row['n_ok']}/{row['n_failed']}"]
+                 f"{row['n_ok']}/{row['n_failed']} ({row['n_paired']})"]
         previous = row["method"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
