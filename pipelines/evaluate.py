@@ -46,6 +46,11 @@ from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
 
 BASELINE = "baseline"
 OURS = "ours"
+COLLAPSED = "collapsed"
+"""The status of a row whose shape has no stable equilibrium under its weight (a collapse or
+a saddle): it stays in the table with its verdict (not standable) and the solver's message,
+without the metrics of an equilibrium; ``ok`` and ``failed`` (unreadable, unmeshable, a
+solver failure) are the others."""
 
 
 @dataclass(eq=False)
@@ -140,9 +145,10 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
     target geometry (N, 3) [m] where it shares ``rest``'s vertices (``target_gap_*``
     columns); solved: this very solve made already in a glued scene (from the rest shape,
     with the same material, scene and solver: the material stage's baseline solve), used
-    instead of solving again.  A solve that finds no stable equilibrium, a shape hanging
-    through the ground and a non-finite metric give a failed row saying so; a shape that
-    topples is an ok row that says so.  Other errors propagate.
+    instead of solving again.  A shape with no stable equilibrium under its weight is a
+    ``collapsed`` row (:data:`COLLAPSED`); a solver failure, a shape hanging through the
+    ground and a non-finite metric give a failed row saying so; a shape that topples is an
+    ok row that says so.  Other errors propagate.
     """
     clock = _Laps()
     where = f"{shape_id}/{variant}"
@@ -157,7 +163,11 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
 
     if not sim.converged:
         what = "no stable equilibrium" if sim.unstable else "static solve did not converge"
-        return failed(f"{what}: {sim.message}", False)
+        out = failed(f"{what}: {sim.message}", False)
+        if _collapses(sim, solver):     # what gravity does to it: in the table, not failed
+            out.row.update(status=COLLAPSED, standable=False, stand_verdict="topples",
+                           scene="glued" if scene.glued else "resting")
+        return out
     problem = _sinks_through_ground(rest, sim.x, sim.held, material, settings) if scene.glued else ""
     if problem:
         return failed(problem, True)
@@ -175,6 +185,14 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
                  max_displacement_m=float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
                  **clock.timings)
     return VariantEvaluation(row=row, extra=extra, arrays=arrays)
+
+
+def _collapses(sim: Simulated, solver: SolverSettings) -> bool:
+    """Whether a solve that found no stable equilibrium failed for a physical reason: a
+    saddle, or a last iterate strained past ``solver.soft_strain`` (the shape gives way
+    under its weight), rather than a budget or a solver failure."""
+    strain = sim.newton.max_strain if sim.newton is not None else None
+    return sim.unstable or (strain is not None and strain > solver.soft_strain)
 
 
 def _reused(rest: TetMesh, scene: Scene, material: Material, res: StaticResult,

@@ -257,7 +257,7 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
     (ddof = 0, so one shape gives 0); ``standable_pct`` is the percentage of those rows that
     stand.  #CC is reported once per method (:data:`PER_METHOD`).  Methods keep their
     first-appearance order, baseline before ours.  Groups with no paired row have empty
-    metrics; ``n_ok`` / ``n_failed`` count every row.
+    metrics; ``n_ok`` / ``n_collapsed`` / ``n_failed`` count the rows per status.
     """
     out = []
     methods = list(dict.fromkeys(frame["method"]))
@@ -269,8 +269,10 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 continue
             ok = group[group["status"] == "ok"]
             both = ok[ok["shape_id"].isin(paired)]
+            collapsed = int((group["status"] == "collapsed").sum())
             row = {"method": method, "variant": variant, "n_ok": len(ok),
-                   "n_failed": len(group) - len(ok), "n_paired": len(both),
+                   "n_collapsed": collapsed, "n_failed": len(group) - len(ok) - collapsed,
+                   "n_paired": len(both),
                    "n_unpaired": len(ok) - len(both)}
             for metric in SUMMARY_METRICS:
                 values = _values(both, metric)
@@ -282,7 +284,7 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
             row.update(_millimetres(both))
             row.update(_taken(group, variant))
             out.append(row)
-    columns = (["method", "variant", "n_ok", "n_failed", "n_paired", "n_unpaired"]
+    columns = (["method", "variant", "n_ok", "n_collapsed", "n_failed", "n_paired", "n_unpaired"]
                + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
                + ["change_max_mm", "change_allowed_mm"]
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
@@ -340,13 +342,13 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
     header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS),
-              "Shapes ok/failed (paired)"]
+              "Shapes ok/collapsed/failed (paired)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     previous = None
     for row in summary.to_dict("records"):
         cells = [row["method"] if row["method"] != previous else "", row["variant"],
                  *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                 f"{row['n_ok']}/{row['n_failed']} ({row['n_paired']})"]
+                 f"{row['n_ok']}/{row['n_collapsed']}/{row['n_failed']} ({row['n_paired']})"]
         previous = row["method"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

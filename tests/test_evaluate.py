@@ -197,7 +197,7 @@ def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
     assert (ours["n_converged"], ours["n_cannot_stand"], ours["n_thin"]) == (2, 1, 0)
     assert base["optimize_status_counts"] == "" and base["n_converged"] is None
     md = summary_markdown(summary)
-    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/1 (3) |" in md
+    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/0/1 (3) |" in md
     assert r"converged (2), cannot\_stand (1)" in summary_latex(summary)
 
 

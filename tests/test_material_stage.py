@@ -50,7 +50,8 @@ def test_a_soft_candidate_that_collapses_is_skipped_and_both_stages_use_the_choi
     assert [s["E"] for s in choice["sags"]] == [1e3, 5e5]
     assert choice["sags"][0]["sag_fraction"] > 0.15 > choice["sags"][1]["sag_fraction"]
     extra = read_metrics_h5(out / "metrics.h5").extra
-    assert extra[("col", "baseline")]["solve_reused"]          # the rule's solve, not a new one
+    # resting: the baseline is simulated on its own (the rule judged the holding model)
+    assert not extra[("col", "baseline")]["solve_reused"]
     summary = run_manifest(load_manifest(manifest), out, load_settings("fast"))
     assert summary.failed == []
     assert summary.outcomes[0].stages["material"] == "cached"
@@ -61,21 +62,27 @@ def test_a_soft_candidate_that_collapses_is_skipped_and_both_stages_use_the_choi
     assert table.loc["baseline", "optimize_status"] == ""
 
 
-def test_a_shape_no_candidate_holds_is_recorded_and_the_batch_goes_on(tmp_path):
+def test_a_shape_too_soft_at_every_candidate_keeps_both_rows_at_the_stiffest(tmp_path):
+    """No shape leaves the table for a physical reason (SPEC 4; issue 19): the column
+    collapses at its only candidate (1e3 Pa), so it is evaluated there all the same, its
+    E_reason says no candidate holds, the optimize stage attempts it, and both rows stay
+    with their status: 'collapsed' (no stable equilibrium under its weight, the solver's
+    message), or ok where ours found one; the batch goes on."""
     manifest = _manifest(tmp_path, "  - {id: col, method: M, path: column.vtu, "
                                    "material: {E: [1.0e+3]}}\n"
                                    "  - {id: block, method: M, path: block.vtu, "
                                    "material: {E: 5.0e+5}}\n")
-    summary = run_manifest(load_manifest(manifest), tmp_path / "out", load_settings("fast"))
-    assert summary.failed == ["col"]
+    run_manifest(load_manifest(manifest), tmp_path / "out", load_settings("fast"))
     store = Store(tmp_path / "out")
     assert store.load("col", "material").ok and not store.load("col", "material").result["held"]
-    assert store.load("col", "optimize").error.startswith("optimize: material: no candidate of "
-                                                          "1e+03 holds")
     table = _table(tmp_path / "out")
-    col = table[table["shape_id"] == "col"]
-    assert list(col["status"]) == ["failed", "failed"]
-    assert all("no candidate of 1e+03 holds" in e and "collapses" in e for e in col["error"])
+    col = table[table["shape_id"] == "col"].set_index("variant")
+    assert list(col.index) == ["baseline", "ours"]
+    assert col.loc["baseline", "status"] == "collapsed"
+    assert col.loc["baseline", "standable"] == "False" and col.loc["baseline", "error"]
+    assert col.loc["ours", "status"] in ("ok", "collapsed", "failed")
+    if col.loc["ours", "status"] == "failed":        # the optimize stage's own failure
+        assert col.loc["ours", "error"]
     assert set(col["E"]) == {"1000.0"} and all("no candidate" in r for r in col["E_reason"])
     block = table[table["shape_id"] == "block"]
     assert list(block["status"]) == ["ok", "ok"]
