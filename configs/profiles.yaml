@@ -5,9 +5,11 @@
 # `tetrahedralize` section.  Iteration caps rather than wall-time budgets keep results
 # independent of the machine's speed.  Measured trade: docs/tradeoff.md.
 #
-# All profiles model ground contact (physcomp.fem.contact): normalized raw outputs often touch
-# the ground at a few vertices only, and without contact their thin parts would hang through
-# the floor from that attachment.  Contact terms cost nothing where nothing touches.
+# Every profile's scene is the default, resting on the floor (physcomp.fem.resting: active-set
+# contact, sticking friction, nothing glued).  `contact: true` is for the glued scene
+# (`--fixed`, `--fix-below`, `scene: glued`) and for the optimizer's holding model: penalty
+# ground contact (physcomp.fem.contact), so that thin parts cannot hang through the floor
+# from the attachment.  Contact terms cost nothing where nothing touches.
 profiles:
   fast:        # a first look, the embedded default data, CI: coarse meshes, few iterations
     resolution: fast
@@ -20,9 +22,9 @@ profiles:
       refine_max_iter: 8    # inverse-statics steps over the rest positions (e547: 4 to a
                             # 2e-13 m gap; 2-5 on the shared meshes), then as many
                             # Gauss-Newton steps if it fails
-      verify_cold: false    # the evaluate stage re-simulates the rest shape anyway; the
-                            # standing candidates are then judged on the static solve that
-                            # confirms inverse statics (from the goal shape)
+      verify_cold: false    # the evaluate stage simulates the rest shape on its own, from
+                            # itself (never from the target), and the standing candidates are
+                            # judged by their own resting equilibrium (from the rest shape)
     evaluate:
       image_size: 256
   paper:       # the paper's tolerances and image size; L-BFGS instead of 1000 gradient steps

@@ -205,7 +205,7 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
 def test_free_floating_scene_is_refused():
     mesh = column()
     with pytest.raises(ConfigError, match="free-floating"):
-        build_constraints(mesh, Scene(fix_below=None), 5e5)
+        build_constraints(mesh, Scene(kind="glued", fix_below=None), 5e5)
 
 
 def test_fixed_vertices_are_indices_and_the_file_is_read_outside_the_library(tmp_path):
@@ -246,7 +246,7 @@ def test_ground_contact_scene_stands_without_attachment():
     attached one (within the penalty's sink), with the ground force equal to its weight."""
     mesh = column()
     material = Material(E=1e7, nu=0.0)
-    fixed, ground = build_constraints(mesh, Scene(fix_below=None, contact=True), material.E)
+    fixed, ground = build_constraints(mesh, Scene(kind="glued", fix_below=None, contact=True), material.E)
     assert not fixed.any() and ground is not None and len(ground.stick) == 4
     pb = StaticProblem.create(mesh, material, fixed, ground=ground)
     res = NewtonSolver.for_problem(pb).solve(pb)
@@ -288,9 +288,9 @@ def test_a_piece_nothing_holds_is_said_at_once(contact):
     b = TetMesh(a.vertices + [0.5, 0.0, 0.5], a.tets)
     mesh = TetMesh(np.concatenate([a.vertices, b.vertices]),
                    np.concatenate([a.tets, b.tets + a.n_vertices]))
-    fixed, ground = build_constraints(mesh, Scene(contact=contact), 1e6)
+    fixed, ground = build_constraints(mesh, Scene(kind="glued", contact=contact), 1e6)
     res = solve_static(mesh, Material(E=1e6), fixed, ground=ground)
     assert not res.converged and res.iterations == 0
     assert "1 of the mesh's 2 pieces" in res.message and "no static equilibrium" in res.message
-    fixed, ground = build_constraints(a, Scene(contact=contact), 1e6)
+    fixed, ground = build_constraints(a, Scene(kind="glued", contact=contact), 1e6)
     assert solve_static(a, Material(E=1e6), fixed, ground=ground).converged  # one piece alone

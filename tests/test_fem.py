@@ -310,7 +310,7 @@ def test_reference_forward_solve(shared_data):
     folder = shared_data / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
     mesh = read_tetmesh(folder / "reconstruct_res.veg")
     reference = read_tetmesh(folder / "static_eq_debug.veg").vertices
-    fixed = fixed_mask(mesh, Scene())
+    fixed = fixed_mask(mesh, Scene(kind="glued"))
     np.testing.assert_array_equal(np.flatnonzero(fixed), np.sort(np.loadtxt(folder / "fixed.txt", dtype=int)))
     res = solve_static(mesh, Material(E=5e5, nu=0.45, rho=1000), fixed)
     assert res.converged and res.iterations <= 200

@@ -408,7 +408,7 @@ def test_optimize_file_takes_the_material_rules_choice(tmp_path):
 
     mesh = box_mesh(2, 2, 3, size=(0.02, 0.02, 0.03))
     write_vtu(tmp_path / "box.vtu", mesh)
-    scene = Scene(contact=True)
+    scene = Scene(kind="glued", contact=True)
     choice = choose_material(mesh, scene)
     s = optimize_file(tmp_path / "box.vtu", tmp_path / "opt", scene=scene,
                       settings=OptimizeSettings(task="both"), material_choice=choice)

@@ -17,7 +17,7 @@ from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
 from physcomp.metrics.standability import standability, tet_masses
 
-SCENE = Scene(contact=True)          # the profiles' scene: attachment band and ground contact
+SCENE = Scene(kind="glued", contact=True)   # the reference's band with ground contact
 MATERIAL = Material(E=5e5, nu=0.45, rho=1000.0)
 
 
@@ -254,7 +254,7 @@ def soft_cantilever() -> TetMesh:
 def test_material_rule_takes_the_softest_candidate_that_holds():
     """A short block holds at 5e4: the softest candidate is taken, no other is tried."""
     mesh = box_mesh(2, 2, 2, size=(0.02, 0.02, 0.02))
-    choice = choose_material(mesh, Scene(), candidates=[5e5, 5e4])
+    choice = choose_material(mesh, Scene(kind="glued"), candidates=[5e5, 5e4])
     assert choice.held and choice.material.E == 5e4 and choice.rejected == ()
     assert choice.baseline.converged and choice.sag_rms_m < 0.15 * 0.02
     assert "softest of" in choice.reason
@@ -283,7 +283,7 @@ def test_material_rule_rejects_a_candidate_too_soft_to_hold_the_target():
     baseline counts as held, the rule still rejects 5e4 for it and takes 5e6 (29 cm critical
     height); without ``hold_target`` it takes 5e4."""
     mesh = box_mesh(1, 1, 20, size=(0.001, 0.001, 0.05))
-    scene = Scene(contact=False)
+    scene = Scene(kind="glued", contact=False)
     assert "not a stable one" in unstable_target(mesh, Material(E=5e4), scene)
     assert unstable_target(mesh, Material(E=5e6), scene) == ""
     lifted = MaterialRuleSettings(max_sag=10.0)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from physcomp.fem import kernels
+from physcomp.fem.contact import GroundContact, ground_contact
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
@@ -247,8 +248,8 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
 def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
     """The elastic active-set rounds from the rigidly settled pose (module docstring, 2-3)."""
     Xp = pose.apply(floor.mesh.vertices)
-    x, contacts = _touching(Xp, floor.touch)
-    seen, iterations, tets = set(), 0, floor.mesh.tets
+    x, contacts, iterations = _predicted(floor, Xp)
+    seen, tets = set(), floor.mesh.tets
     for rounds in range(1, floor.scene.active_set_rounds + 1):
         com = mass_centre(x, tets, floor.masses)
         if closest_point(com[:2], hull_2d(x[contacts, :2]))[1] <= 0:
@@ -273,8 +274,8 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
             return _failed(floor, pose, res.x, contacts, rounds, iterations,
                            f"static solve did not converge: {res.message}", res)
         x, R = res.x, np.where(contacts[:, None], reactions(problem, res.x), 0.0)
-        pulling = contacts & (R[:, 2] < -floor.pull)
         below = ~contacts & (x[:, 2] < -floor.sink)
+        pulling = _releases(contacts, R[:, 2], floor.pull) if not below.any() else below & False
         if not pulling.any() and not below.any():
             return _accepted(floor, pose, x, Xp, contacts, R, rounds, iterations, res)
         contacts = (contacts & ~pulling) | below
@@ -282,6 +283,47 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
         x[below, 2] = 0.0
     return _failed(floor, pose, x, contacts, rounds, iterations,
                    f"the contact set did not settle in {floor.scene.active_set_rounds} rounds")
+
+
+def _predicted(floor: _Floor, Xp: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The first contact set: from a penalty solve of the settled pose Xp (N, 3), the floor a
+    stiff one-sided spring (physcomp.fem.contact, ``contact_stiffness`` E h per vertex) and
+    the vertices touching it held against sliding by springs (the others slide freely here:
+    a spring on a vertex above the floor would hold a moment); the vertices it pushes into
+    the floor carry load.  Returns (the start of the active set: that shape
+    with its contacts put on the floor, the contacts (N,) bool, Newton iterations).  Where it
+    does not converge, the vertices touching the settled pose start the active set.  Saves
+    the active set the many rounds of a near-flat sole (a raw scan's base within tens of
+    micrometres of flat), which held on three points sinks into the floor everywhere."""
+    band = np.flatnonzero(Xp[:, 2] <= floor.touch)
+    k = ground_contact(Xp, floor.mesh.tets, floor.material.E, tol=0.0,
+                       stiffness=floor.scene.contact_stiffness).k_normal
+    ground = GroundContact(0.0, k, k, band, Xp[band, :2].copy())
+    problem = StaticProblem.create(floor.mesh.with_vertices(Xp), floor.material,
+                                   np.zeros(len(Xp), dtype=bool), gravity=floor.scene.gravity,
+                                   ground=ground)
+    # Straight Newton steps: the rotation-aware path does not see the penalty's kinks (the
+    # chair of the shared meshes: 200 iterations unconverged with it, 55 converged without).
+    settings = dataclasses.replace(floor.solver, rotation_aware=False)
+    res = NewtonSolver.for_problem(problem, settings).solve(problem, Xp)
+    if not res.converged:
+        return (*_touching(Xp, floor.touch), res.iterations)
+    x = res.x.copy()
+    contacts = x[:, 2] < 0.0
+    x[contacts, 2] = 0.0
+    return x, contacts, res.iterations
+
+
+def _releases(contacts: np.ndarray, normal: np.ndarray, pull: float) -> np.ndarray:
+    """The contacts (N,) bool to release: of those pulling (normal reaction below -pull [N]),
+    the ones pulling at least half as hard as the hardest.  Penetrations are resolved first
+    (no release in a round that adds contacts), and the weak pulls wait for the strong ones'
+    release, which often lifts them too: releasing every pulling contact at once overshoots
+    (the body tips, released vertices come back) and can cycle."""
+    pulling = contacts & (normal < -pull)
+    if not pulling.any():
+        return pulling
+    return pulling & (normal <= 0.5 * normal[pulling].min())
 
 
 def _touching(x: np.ndarray, touch: float) -> tuple[np.ndarray, np.ndarray]:
