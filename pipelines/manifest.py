@@ -293,11 +293,13 @@ def _section(cls: type, value: Any, key: str):
 def _scene(value: Any, folder: Path) -> dict:
     """Scene overrides, validated against Scene; a ``fixed_vertices`` file path made absolute
     (it is read when the stage runs: pipelines.scenes); ``resting`` or ``glued`` alone names
-    the kind."""
+    the kind, and an attachment (``fix_below``, ``fixed_vertices``) without a kind is glued."""
     if isinstance(value, str):
         value = {"kind": value}
     if not isinstance(value, Mapping):
         raise ConfigError("scene: expected a mapping, or resting | glued")
+    if "kind" not in value and ("fix_below" in value or "fixed_vertices" in value):
+        value = {**value, "kind": "glued"}      # an attachment is the glued scene, as --fix-below
     path = value.get("fixed_vertices")
     _section(Scene, {k: v for k, v in value.items() if not (k == "fixed_vertices" and isinstance(path, str))},
              "scene")

@@ -41,7 +41,10 @@ def assert_clear_outcome(res):
 def test_youngs_modulus_range(E):
     """A 1 m column: stiff ones converge with the bar-theory settlement; a soft one (E 1e2 Pa
     cannot carry 1 m of its own weight) either converges to a crushed state or says it did
-    not converge, within the iteration cap."""
+    not converge, within the iteration cap.  Below E = 3.8e5 Pa the 1 m column is longer than
+    its self-weight buckling length (7.84 E I / (rho g A))^(1/3): its straight equilibrium is
+    a saddle, which the solve reports as unstable (not converged) unless it finds a stable
+    bent one."""
     mesh = column()
     res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), SolverSettings(max_iter=100))
     assert_clear_outcome(res)
@@ -51,8 +54,10 @@ def test_youngs_modulus_range(E):
         settle = -(res.x - mesh.vertices)[top, 2].mean()
         bar = 1000 * 9.8 / (2 * E)
         assert 0.8 * bar < settle < 1.05 * bar  # lateral constraint at the base stiffens it a bit
-    if E >= 5e3:
+    if E >= 5e5:
         assert res.converged
+    elif E >= 5e3:
+        assert res.converged or res.unstable
 
 
 @pytest.mark.parametrize("E", [1e9, 1e11, 1e12])
@@ -110,7 +115,7 @@ def test_solver_settings_are_range_checked():
 def test_poisson_ratio_range(nu):
     """Converges up to nu = 0.499; near incompressibility the volume is kept."""
     mesh = column()
-    res = solve_static(mesh, Material(E=1e5, nu=nu), base(mesh))
+    res = solve_static(mesh, Material(E=1e6, nu=nu), base(mesh))   # below its buckling E
     assert res.converged, res.message
     from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
     from physcomp.fem.neohookean import det3
@@ -191,8 +196,9 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
     try:
         res = optimize_rest_shape(mesh, Material(E=3e4), holding(mesh.vertices[:, 0] < 1e-9),
                                   settings)
-    except NotConvergedError as exc:
-        assert not refine and "invert" in str(exc)
+    except NotConvergedError as exc:   # a clear failure: inverted steps, or (every solve
+        # now ending on a stable equilibrium) no stable equilibrium to refine from
+        assert "\n" not in str(exc) and ("invert" in str(exc) or "no rest shape" in str(exc))
         return
     assert np.linalg.eigvalsh(fp.to_matrix(res.p)).min() >= settings.eig_floor * (1 - 1e-9)
     assert all(np.isfinite(h["loss"]) for h in res.history)
@@ -261,7 +267,7 @@ def test_ground_contact_scene_stands_without_attachment():
     np.testing.assert_allclose(res.x[top, 2] + sink, attached.x[top, 2], atol=2e-5)
 
 
-@pytest.mark.parametrize("E", [1e9, 1e5])
+@pytest.mark.parametrize("E", [1e9, 1e6])
 def test_automatic_linear_model(E):
     """'auto' keeps the one-factorization linear solution only in the small-strain range; its
     error against the nonlinear solve is then of the order of the strain limit."""

@@ -67,9 +67,26 @@ def cube_on_a_corner() -> TetMesh:
     return mesh.with_vertices(V - np.array([0.0, 0.0, V[:, 2].min()]))
 
 
+#: An allowed change large enough for the levers' mechanics (the leaning column's lean moves
+#: its top 8 % of its size; the default bound, 5 %, is tested on its own below).
+WIDE = 0.2
+
+
 def context(mesh: TetMesh, levers, **stand) -> StandContext:
+    stand = {"max_change": WIDE, **stand}
     return StandContext(mesh, mesh.vertices, MATERIAL, SCENE,
                         StandSettings(levers=levers, **stand), SolverSettings())
+
+
+def test_the_allowed_change_bounds_the_largest_move_not_the_rms():
+    """The cube on its corner stands only once its corner is squashed flat; at the default
+    bound (5 % of the size, a maximum) no squash that moves a vertex farther is taken, however
+    small its RMS (issue 19: a sole crushed by 10-50x within an RMS bound)."""
+    ctx = context(cube_on_a_corner(), ("squash",), max_change=0.05)
+    choice = nearest_standing(ctx)
+    allowed = 0.05 * ctx.size
+    assert all(c.change_max_m <= allowed for c in choice.feasible)
+    assert any(c.change_max_m > allowed and c.change_rms_m < allowed for c in choice.tried)
 
 
 def test_the_lean_makes_a_leaning_column_stand():
@@ -136,7 +153,8 @@ def test_both_task_realizes_the_lever_and_the_evaluators_scene_confirms_it():
     from physcomp.fem.scene import build_constraints
 
     mesh = leaning_column()
-    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="both"))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE,
+                              OptimizeSettings(task="both", stand=StandSettings(max_change=WIDE)))
     s = res.summary
     assert s["optimize_status"] == "converged" and s["lever"] == "lean"
     assert s["standable"] and s["standable_dynamic"] and s["stand_margin_m"] >= s["safe_margin_m"]
@@ -311,7 +329,8 @@ def test_the_stand_task_changes_the_rest_shape_by_the_lever_only():
     """Task stand on the leaning column: the lean deforms the baseline's static shape (sag
     allowed), and the rest shape found is X_init changed by about as much, not the sag too."""
     mesh = leaning_column()
-    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="stand"))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE,
+                              OptimizeSettings(task="stand", stand=StandSettings(max_change=WIDE)))
     s = res.summary
     assert s["optimize_status"] == "converged" and s["lever"] == "lean"
     assert s["standable"] and s["standable_dynamic"]
