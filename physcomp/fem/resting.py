@@ -173,16 +173,29 @@ class Resting:
     newton: StaticResult | None = field(default=None, repr=False)
     """The last elastic solve."""
 
+    tilt: float | None = None
+    """Tilt of the static shape from the depicted rest shape [deg]: the rotation of the
+    best-fit rigid motion between them (:func:`shape_tilt`), which adds to the rigid
+    settling the rotation of the elastic solve (None: the rigid pose's)."""
+
     @property
     def tilt_deg(self) -> float:
-        """Tilt of the settled pose from the depicted one [deg]."""
-        return self.pose.tilt_deg
+        """Tilt of the settled static shape from the depicted pose [deg]."""
+        return self.pose.tilt_deg if self.tilt is None else self.tilt
 
     @property
     def standable(self) -> bool:
         """SPEC 4.3: a stable equilibrium on compressive reactions within the tilt allowed,
         the centre of mass strictly inside the support."""
         return bool(self.converged and not self.toppled and self.margin_m > 0)
+
+
+def shape_tilt(X: np.ndarray, x: np.ndarray) -> float:
+    """Tilt [deg] of the best-fit rotation (Kabsch) taking the shape X (N, 3) to x (N, 3)."""
+    A, B = X - X.mean(axis=0), x - x.mean(axis=0)
+    U, _, Vt = np.linalg.svd(B.T @ A)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return tilt_of(U @ D @ Vt)
 
 
 def element_masses(X: np.ndarray, tets: np.ndarray, rho: float) -> np.ndarray:
@@ -357,7 +370,18 @@ def solve_ramped(problem: StaticProblem, x0: np.ndarray, settings: SolverSetting
 
 def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts: np.ndarray,
               R: np.ndarray, rounds: int, iterations: int, res: StaticResult) -> Resting:
-    """The resting equilibrium found: its support, margin and slips."""
+    """The resting equilibrium found: its support, margin and slips; a topple where the
+    static shape turned more than ``max_tilt_deg`` from the depicted pose (a body held at a
+    few sticking points that swings down about them: it falls over)."""
+    tilt = shape_tilt(floor.mesh.vertices, x)
+    if tilt > floor.scene.max_tilt_deg:
+        first = closest_point(mass_centre(Xp, floor.mesh.tets, floor.masses)[:2],
+                              hull_2d(x[contacts, :2]))[1]
+        out = _toppled(floor, pose, x, min(first, -0.0), rounds, iterations,
+                       f"topples: the static shape on its {int(contacts.sum())} contacts turns "
+                       f"{tilt:.3g} deg from its depicted pose (more than "
+                       f"{floor.scene.max_tilt_deg:g})")
+        return dataclasses.replace(out, tilt=tilt)
     carrying = contacts & (R[:, 2] > floor.pull)
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     support = hull_2d(x[carrying if carrying.any() else contacts, :2])
@@ -366,7 +390,7 @@ def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts
                                    > floor.scene.friction * R[:, 2] + floor.pull)))
     return Resting(x=x, rest_pose=Xp, pose=pose, converged=True, toppled=False, stable=True,
                    message=f"rests on {int(carrying.sum())} of {int(contacts.sum())} contacts "
-                           f"after {rounds} round(s), tilted {pose.tilt_deg:.3g} deg",
+                           f"after {rounds} round(s), tilted {tilt:.3g} deg", tilt=tilt,
                    contacts=contacts, reactions=R, margin_m=margin, support=support, com=com,
                    slips=slips, rounds=rounds, iterations=iterations,
                    rel_residual=res.rel_residual, newton=res)
