@@ -83,6 +83,8 @@ def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
     table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
     assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e4}
     assert "softest of 5e+04, 5e+05 that holds" in table.loc["baseline", "E_reason"]
+    print(table[["status", "standable", "stand_margin_m", "tilt_deg", "standable_dynamic",
+                 "dynamic_tilt_deg", "optimize_status", "lever", "image_l1"]].to_string())
     assert not table.loc["baseline", "standable"] and not table.loc["baseline", "standable_dynamic"]
     assert table.loc["ours", "standable"] and table.loc["ours", "standable_dynamic"]
     assert table.loc["ours", "optimize_status"] == "converged"

@@ -160,7 +160,7 @@ def stool(short: float, cell: float = 0.05 / 7) -> tuple[TetMesh, np.ndarray]:
 @pytest.mark.parametrize("E,four", [(3e4, True), (2e5, False)])
 def test_a_stool_with_a_short_leg_rests_on_the_legs_the_physics_says(E, four):
     """One leg 1.5 mm short.  Rigid, the stool stands on its three long legs (the centre of
-    mass is inside their triangle, 0 deg tilt).  Elastic, the seat corner over the short leg
+    mass is inside their triangle: no roll; the sag alone tilts it below 1 deg).  Elastic, the seat corner over the short leg
     sags under its own weight; the short leg reaches the floor exactly where that sag, on
     three legs, exceeds 1.5 mm (measured here with the leg 10 mm short, which never
     touches): at E 3e4 Pa the corner sags 3.5 mm, so the stool rests on all four legs with
@@ -173,7 +173,7 @@ def test_a_stool_with_a_short_leg_rests_on_the_legs_the_physics_says(E, four):
     assert bool(sag > 1.5e-3) == four
     mesh, foot = stool(1.5e-3)
     r = rest_on_floor(mesh, Material(E=E), Scene())
-    assert r.converged and r.standable and r.tilt_deg == 0.0
+    assert r.converged and r.standable and r.pose.tilt_deg == 0.0 and r.tilt_deg < 2.0
     if four:
         assert r.contacts[foot].any() and r.reactions[foot, 2].sum() > 0
     else:

@@ -106,7 +106,7 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
     mask = np.zeros(mesh.n_vertices, dtype=bool)
     if not scene.glued:
         z = mesh.vertices[:, 2]
-        mask = z <= z.min() + scene.contact_tol
+        mask = z < z.min() + (scene.fix_below if scene.fix_below is not None else scene.contact_tol)
     elif scene.fixed_vertices is not None:
         idx = np.asarray(scene.fixed_vertices, dtype=np.int64)
         if idx.size and idx.max() >= mesh.n_vertices:
@@ -131,8 +131,10 @@ def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene
 
     Glued: only the terms the scene declares are built; an under-constrained scene is refused.
     Resting: the holding model the optimizer works in (SPEC section 3, inverse statics in
-    this scene): the floor vertices (within ``contact_tol`` of the lowest point, the support
-    band of the standing search) held, penalty contact for the others.  The resting
+    this scene): the target's floor vertices -- the band within ``fix_below`` of the lowest
+    point (``contact_tol`` where that is null); a narrower band holds a single vertex of many
+    raw outputs, whose inverse statics is then singular -- held, penalty contact for the
+    others.  The resting
     equilibrium itself, which every verdict and metric comes from, is
     :func:`physcomp.fem.resting.rest_on_floor`.
     """
