@@ -45,6 +45,11 @@ from physcomp.mesh.tetmesh import TetMesh
 #: Rolls of one rigid settling before it gives up (each turns onto a new hull vertex).
 MAX_ROLLS = 500
 
+#: Largest vertex move of one Newton step of the resting solves, a fraction of the mesh's
+#: bounding-box diagonal (SolverSettings.max_step_ratio, at most): the steps stay on the
+#: near side of the barrier of tipping over.
+MAX_STEP = 0.01
+
 
 @dataclass(frozen=True)
 class Pose:
@@ -281,7 +286,9 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
         seen.add(key)
         problem = StaticProblem.create(floor.mesh.with_vertices(Xp), floor.material, contacts,
                                        gravity=floor.scene.gravity)
-        res = solve_ramped(problem, x, floor.solver, floor.scene.gravity_ramp)
+        res = solve_ramped(problem, x, dataclasses.replace(
+            floor.solver, max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio)),
+            floor.scene.gravity_ramp)
         iterations += res.iterations
         if not res.converged:
             return _failed(floor, pose, res.x, contacts, rounds, iterations,
@@ -317,9 +324,13 @@ def _predicted(floor: _Floor, Xp: np.ndarray) -> tuple[np.ndarray, np.ndarray, i
                                    ground=ground)
     # Straight Newton steps: the rotation-aware path does not see the penalty's kinks (the
     # chair of the shared meshes: 200 iterations unconverged with it, 55 converged without).
-    settings = dataclasses.replace(floor.solver, rotation_aware=False)
+    # Short steps (MAX_STEP of the size): a long Newton step can carry the body over the
+    # barrier of tipping to a lower minimum, lying on its side (the ogre of the shared
+    # meshes, 84 deg, with steps of a quarter of its size).
+    settings = dataclasses.replace(floor.solver, rotation_aware=False,
+                                   max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio))
     res = NewtonSolver.for_problem(problem, settings).solve(problem, Xp)
-    if not res.converged:
+    if not res.converged or shape_tilt(Xp, res.x) > floor.scene.max_tilt_deg:
         return (*_touching(Xp, floor.touch), res.iterations)
     x = res.x.copy()
     contacts = x[:, 2] < 0.0
