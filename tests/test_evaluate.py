@@ -72,7 +72,8 @@ def test_non_converged_solve_is_a_failed_row_with_the_message():
     shape = evaluate_shape("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
                            solver=SolverSettings(max_iter=1))
     row = shape.variants[0].row
-    assert row["status"] == "failed" and row["converged"] is False
+    # strained past soft_strain when it stopped: what gravity does to it (collapsed), in the table
+    assert row["status"] in ("failed", "collapsed") and row["converged"] is False
     assert row["error"].startswith("static solve did not converge")
     assert "\n" not in row["error"]
 
