@@ -49,13 +49,14 @@ entries:
     assert a.image == (tmp_path / "images/bunny.png").resolve()
     assert (a.up, a.task, a.size_m, a.rotation) == ("y", "match", 0.5, None)
     assert a.material == Material(E=1e5, nu=0.4, rho=900, name="custom")
-    assert a.scene == {"fix_below": 0.01}
+    assert a.scene == {"fix_below": 0.01, "kind": "glued"}
     assert b.path == (tmp_path.parent / "elsewhere/plant.veg").resolve()
     assert b.image is None
     assert (b.up, b.task, b.size_m, b.rotation) == ("z", "stand", 0.025, (0.0, 0.0, 90.0))
     # A material override changes only the fields it names.
     assert (b.material.E, b.material.nu, b.material.rho) == (5e4, 0.4, 900)
-    assert b.scene == {"fix_below": 0.01, "fixed_vertices": str((tmp_path / "fixed.txt").resolve())}
+    assert b.scene == {"fix_below": 0.01, "kind": "glued",
+                       "fixed_vertices": str((tmp_path / "fixed.txt").resolve())}
     assert m.settings_overrides == {"size_m": 0.5, "evaluate": {"camera": {"margin": 0.2}}}
 
 
