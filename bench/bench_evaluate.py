@@ -23,13 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene
 from physcomp.mesh.io import read_tetmesh
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse.scene_rule import holding
 from physcomp.metrics import EvaluateSettings, image_l1
+from physcomp.metrics.evaluation import Conditions
 from physcomp.metrics.render import frame_camera, render
 from pipelines.scenes import read_vertex_list
-from pipelines.evaluate import evaluate_shape
+from pipelines.evaluate import ShapeInputs, evaluate_shape
 
 E547 = (Path(__file__).resolve().parents[2] / "shared" / "data" / "physcomp_examples"
         / "e547b70f8bb549e3ad5cea9a4eed800d")
@@ -68,8 +70,8 @@ def main():
 
     for run in range(args.repeat):
         t0 = time.perf_counter()
-        shape = evaluate_shape("e547", "reference", base, ours=ours, n_components=1,
-                               material=material, settings=settings)
+        shape = evaluate_shape(ShapeInputs("e547", "reference", base, ours=ours, n_components=1),
+                               Conditions(material, Scene(contact=False), evaluate=settings))
         total = time.perf_counter() - t0
         rest = total - sum(v.row["wall_s"] for v in shape.variants)
         print(f"\nrun {run + 1}: total {total:.2f} s (target render and set-up {rest:.3f} s)")

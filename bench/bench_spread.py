@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from physcomp.settings import merge  # noqa: E402
 from pipelines.config import load_settings  # noqa: E402
 from pipelines.manifest import load_manifest  # noqa: E402
-from pipelines.runner import run_manifest, run_settings  # noqa: E402
+from pipelines.runner import RunOptions, run_manifest, run_settings  # noqa: E402
 
 #: Metrics whose spread is reported (metrics.csv columns).
 METRICS = ("n_tets", "mean_von_mises_kpa", "stand_margin_m", "dynamic_tilt_deg", "image_l1",
@@ -54,7 +54,7 @@ def run_variants(manifest_path: Path, out: Path, knob: str, factors: list[float]
         folder = out / f"run_{factor:g}"
         overrides = merge(manifest.settings_overrides, nested(knob, value * factor))
         settings = load_settings(manifest.profile, overrides)
-        summary = run_manifest(manifest, folder, settings, jobs=jobs)
+        summary = run_manifest(manifest, folder, settings, RunOptions(jobs=jobs))
         print(f"{knob} = {value * factor:.4g} (x{factor:g}): {folder}, "
               f"{len(summary.failed)} failed", flush=True)
         folders[factor] = folder

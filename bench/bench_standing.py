@@ -36,7 +36,8 @@ from physcomp.mesh.io import read_tetmesh
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.settings import replace
 from pipelines.config import load_settings
-from pipelines.evaluate import evaluate_shape
+from physcomp.metrics.evaluation import Conditions
+from pipelines.evaluate import ShapeInputs, evaluate_shape
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -77,9 +78,10 @@ def run_one(entry: dict, mesh, profile: str) -> dict:
     res = optimize_rest_shape(mesh, choice.material, s.scene, settings, s.solver,
                               baseline=choice.baseline)
     t_opt = time.perf_counter() - t0
-    ev = evaluate_shape(entry["id"], entry["method"], mesh, ours=mesh.with_vertices(res.X_rest),
-                        material=choice.material, scene=s.scene, solver=s.solver,
-                        settings=EvaluateSettings(image_size=256))
+    ev = evaluate_shape(ShapeInputs(entry["id"], entry["method"], mesh,
+                                    ours=mesh.with_vertices(res.X_rest)),
+                        Conditions(choice.material, s.scene, s.solver,
+                                   EvaluateSettings(image_size=256)))
     rows = {v.row["variant"]: v.row for v in ev.variants}
     b, o, m = rows["baseline"], rows["ours"], res.summary
     return {"shape": entry["id"], "task": entry["task"], "tets": mesh.n_tets,

@@ -75,7 +75,7 @@ def reference_surface(path: Path, keep_all: bool = False) -> tuple[np.ndarray, n
     v, f = surface.remove_unreferenced(v, f) if keep_all else surface.largest_component(v, f)
     edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     closed = bool(np.all(np.unique(edges, axis=0, return_counts=True)[1] == 2))
-    return surface.normalize(v), f, closed
+    return surface.normalize(v, 1.0), f, closed
 
 
 def boundary_to_output(v_ref, f_ref, v_out, f_out, n_samples=100_000, probe=1e-4) -> float:

@@ -110,12 +110,14 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
 def job_evaluate_e547() -> dict:
     warm_up()
     from physcomp.mesh.io import read_tetmesh
-    from pipelines.evaluate import evaluate_shape
+    from physcomp.fem.scene import Scene
+    from physcomp.metrics.evaluation import Conditions
+    from pipelines.evaluate import ShapeInputs, evaluate_shape
 
     base = read_tetmesh(E547 / "reconstruct_res.veg")
     ours = read_tetmesh(E547 / "opt_rest.veg")
-    shape = evaluate_shape("e547", "reference", base, ours=ours, n_components=1,
-                           material=E547_MATERIAL)
+    shape = evaluate_shape(ShapeInputs("e547", "reference", base, ours=ours, n_components=1),
+                           Conditions(E547_MATERIAL, Scene(contact=False)))
     parts = []
     for v in shape.variants:
         r = v.row

@@ -1,17 +1,19 @@
-# Speed/accuracy profiles of `physcomp run --profile NAME` (pipelines.config.load_settings).
-# Each profile overrides fields of the sections of pipelines.config.PipelineSettings; a field
-# not named keeps its documented default (the dataclass defaults).  `resolution` names a
+# Speed/accuracy profiles of `physcomp run --profile NAME` (physcomp.profiles.load_settings).
+# Each profile overrides fields of the sections of physcomp.profiles.PipelineSettings; a field
+# not named keeps its documented default (the dataclass defaults).  The default profile,
+# paper, is the dataclass defaults: it overrides nothing (tests/test_defaults.py), so a Python
+# caller gets what `physcomp run` uses.  `resolution` names a
 # mesh-resolution profile of configs/tetrahedralize.yaml, the starting point of the
 # `tetrahedralize` section.  Iteration caps rather than wall-time budgets keep results
 # independent of the machine's speed.  Measured trade: docs/tradeoff.md.
 #
-# All profiles model ground contact (physcomp.fem.contact): normalized raw outputs often touch
-# the ground at a few vertices only, and without contact their thin parts would hang through
-# the floor from that attachment.  Contact terms cost nothing where nothing touches.
+# All profiles model ground contact (physcomp.fem.contact, the default of Scene.contact):
+# normalized raw outputs often touch the ground at a few vertices only, and without contact
+# their thin parts would hang through the floor from that attachment.  Contact terms cost
+# nothing where nothing touches.
 profiles:
   fast:        # a first look, the embedded default data, CI: coarse meshes, few iterations
     resolution: fast
-    scene: {contact: true}
     solver:
       tol: 1.0e-5
     optimize:
@@ -25,14 +27,11 @@ profiles:
                             # confirms inverse statics (from the goal shape)
     evaluate:
       image_size: 256
-  paper:       # the paper's tolerances and image size; L-BFGS instead of 1000 gradient steps
-    resolution: paper
-    scene: {contact: true}
-    optimize:
-      max_iter: 30
+  paper:       # the defaults: the paper's tolerances and image size; L-BFGS, 30 iterations,
+    resolution: paper      # instead of 1000 gradient steps (the paper resolution is the
+                           # TetrahedralizeSettings defaults)
   accurate:    # finer meshes and tighter tolerances, for checking that results converged
     resolution: fine
-    scene: {contact: true}
     solver:
       tol: 1.0e-8
     optimize:

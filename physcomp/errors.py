@@ -27,6 +27,12 @@ class ConfigError(PhyscompError):
     """A setting, profile or manifest entry that is invalid."""
 
 
+class InvalidValue(ConfigError, ValueError):
+    """A value given to the library (a setting, an argument, an array) outside what it may
+    be.  A ConfigError, so it reaches the user as its one line; also a ValueError, for callers
+    that catch bad values by that type."""
+
+
 class MeshingError(PhyscompError):
     """The tetrahedral mesher failed, crashed or ran out of time."""
 

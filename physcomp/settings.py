@@ -29,7 +29,7 @@ from typing import Any, Mapping, TypeVar
 
 import yaml
 
-from physcomp.errors import ConfigError
+from physcomp.errors import ConfigError, InvalidValue
 
 T = TypeVar("T")
 
@@ -265,4 +265,4 @@ def check_ranges(obj: Any, ranges: Mapping[str, str]) -> None:
         value = getattr(obj, name)
         description, test = RANGES[key]
         if value is not None and not test(value):
-            raise ValueError(f"{name}: expected {description}, got {value!r}")
+            raise InvalidValue(f"{name}: expected {description}, got {value!r}")

@@ -8,10 +8,8 @@ from typing import Annotated, Optional
 import typer
 
 from physcomp.settings import field_default, field_docs, format_value
-from physcomp_cli.common import (ContactOption, FixBelowOption, FixedOption, MaterialOption,
-                                 NuOption, RhoOption, SetsOption, add_command, console,
-                                 err_console, material_from_options, parse_sets, profile_help,
-                                 scene_options)
+from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
+                                 parse_sets, physical_options, profile_help)
 from pipelines.ablation import ABLATION_TASKS, AblationSettings
 
 #: Columns of the printed table: (ablation.csv column, header, number format).
@@ -59,6 +57,7 @@ def _default(name: str) -> str:
     return format_value(field_default(AblationSettings, name))
 
 
+@physical_options(without=("E",))     # --E is the list of moduli here
 def ablation(
     mesh: Annotated[Path, typer.Argument(
         metavar="MESH", help="Surface or tet mesh; tetrahedralized once and normalized to "
@@ -74,13 +73,8 @@ def ablation(
         "--image", help="Target picture PHOTO (default: a render of the target geometry); "
         "the view is searched once by silhouette.")] = None,
     up: Annotated[str, typer.Option("--up", help=_doc("up"))] = _default("up"),
-    material: MaterialOption = None,
-    nu: NuOption = None,
-    rho: RhoOption = None,
-    fixed: FixedOption = None,
-    fix_below: FixBelowOption = None,
-    contact: ContactOption = None,
     sets: SetsOption = None,
+    physical: PhysicalOptions = PhysicalOptions(),
 ):
     """Optimize and evaluate MESH at each Young's modulus; write OUT/ablation.csv,
     OUT/ablation.png and OUT/ablation.json.
@@ -93,8 +87,8 @@ def ablation(
 
     settings = AblationSettings(E_values=_E_values(E_values), task=task, profile=profile,
                                 size_m=size_m, up=up, overrides=parse_sets(sets))
-    frame = run_ablation(mesh, output, material=material_from_options(material, None, nu, rho),
-                         scene=scene_options(fixed, fix_below, contact), settings=settings,
+    frame = run_ablation(mesh, output, material=physical.the_material(),
+                         scene=physical.scene(), settings=settings,
                          image=image,
                          progress=lambda msg: err_console.print(f"running {msg}", markup=False))
     console.print(format_table(frame), markup=False, soft_wrap=True)

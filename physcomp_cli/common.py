@@ -8,6 +8,8 @@ default profile, so no default is typed twice.
 from __future__ import annotations
 
 import functools
+import inspect
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, List, Optional
 
@@ -173,6 +175,56 @@ FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(
     "--contact/--no-contact", help=setting_help("scene", "contact"))]
+
+
+@dataclass(frozen=True)
+class PhysicalOptions:
+    """The material and scene options of a command that simulates (:func:`physical_options`)."""
+
+    material: str | None = None
+    E: float | None = None
+    nu: float | None = None
+    rho: float | None = None
+    fixed: Path | None = None
+    fix_below: float | None = None
+    contact: bool | None = None
+
+    def the_material(self) -> Material:
+        """The Material of ``--material`` and ``--E/--nu/--rho``."""
+        return material_from_options(self.material, self.E, self.nu, self.rho)
+
+    def scene(self) -> dict:
+        """The Scene overrides of ``--fixed``, ``--fix-below`` and ``--contact``."""
+        return scene_options(self.fixed, self.fix_below, self.contact)
+
+
+#: The options of :class:`PhysicalOptions`, declared once for every command that takes them.
+_PHYSICAL = {"material": MaterialOption, "E": EOption, "nu": NuOption, "rho": RhoOption,
+             "fixed": FixedOption, "fix_below": FixBelowOption, "contact": ContactOption}
+
+
+def physical_options(*, without: tuple[str, ...] = ()):
+    """Decorator of a command: adds the material and scene options (those not ``without``)
+    after the command's own and hands them to it as its ``physical`` parameter, a
+    :class:`PhysicalOptions`."""
+    def decorate(func):
+        names = [n for n in _PHYSICAL if n not in without]
+        own = [p for p in inspect.signature(func, eval_str=True).parameters.values()
+               if p.name != "physical"]
+        extra = [inspect.Parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None,
+                                   annotation=_PHYSICAL[n]) for n in names]
+
+        @functools.wraps(func)
+        def command(*args, **kwargs):
+            physical = PhysicalOptions(**{n: kwargs.pop(n, None) for n in names})
+            return func(*args, physical=physical, **kwargs)
+
+        command.__signature__ = inspect.Signature(own + extra)
+        command.__annotations__ = {p.name: p.annotation for p in own + extra}
+        return command
+    return decorate
+
+
 BreakLockOption = Annotated[bool, typer.Option(
     "--break-lock", help="Take over the run folder's lock even from a writer that seems alive "
     "(one on another host, killed less than lock.stale_after_s ago; docs/pipeline.md).")]
@@ -181,4 +233,4 @@ JobsOption = Annotated[int, typer.Option(
     "among them).")]
 SetsOption = Annotated[Optional[List[str]], typer.Option(
     "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
-    "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]
+    "solver.tol=1e-8 (sections: the fields of physcomp.profiles.PipelineSettings).")]

@@ -7,32 +7,23 @@ from typing import Annotated, Optional
 
 import typer
 
-from physcomp_cli.common import (ContactOption, EOption, FixBelowOption,
-                                 FixedOption, MaterialOption, NuOption, RhoOption, SetsOption,
-                                 add_command, console, err_console, material_from_options,
-                                 parse_sets, profile_help, scene_options,
-                                 setting_help)
+from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
+                                 parse_sets, physical_options, profile_help, setting_help)
 
 
 def _help(name: str) -> str:
     return setting_help("optimize", name)
 
 
+@physical_options()
 def optimize(
     tet: Annotated[Path, typer.Argument(
         metavar="TET", help="Tet mesh: the initial rest shape (and the target unless "
         "--target is given).")],
     outdir: Annotated[Path, typer.Option("-o", "--output", help="Output folder OUTDIR.")],
     task: Annotated[Optional[str], typer.Option("--task", help=_help("task"))] = None,
-    material: MaterialOption = None,
-    E: EOption = None,
-    nu: NuOption = None,
-    rho: RhoOption = None,
     target: Annotated[Optional[Path], typer.Option(
         "--target", help="Target tet mesh with the same vertices (default: TET itself).")] = None,
-    fixed: FixedOption = None,
-    fix_below: FixBelowOption = None,
-    contact: ContactOption = None,
     optimizer: Annotated[Optional[str], typer.Option(
         "--optimizer", help=_help("optimizer"))] = None,
     max_iter: Annotated[Optional[int], typer.Option("--max-iter", help=_help("max_iter"))] = None,
@@ -42,6 +33,7 @@ def optimize(
         "--refine/--no-refine", help=_help("refine"))] = None,
     profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
     sets: SetsOption = None,
+    physical: PhysicalOptions = PhysicalOptions(),
 ) -> dict:
     """Optimize the rest shape of TET under gravity; writes rest.vtu, static.vtu, rest.stl,
     history.csv and summary.json to OUTDIR.
@@ -55,9 +47,9 @@ def optimize(
                                 ("max_seconds", max_seconds), ("refine", refine))
               if v is not None}
     s = shape_settings(load_settings(profile, parse_sets(sets)),
-                       scene=scene_options(fixed, fix_below, contact), optimize=chosen,
+                       scene=physical.scene(), optimize=chosen,
                        where="command line")
-    summary = optimize_file(tet, outdir, material=material_from_options(material, E, nu, rho),
+    summary = optimize_file(tet, outdir, material=physical.the_material(),
                             scene=s.scene, settings=s.optimize, solver=s.solver,
                             target_path=target, progress=_show_iteration)
     console.print(_outcome(outdir, summary), markup=False, soft_wrap=True)

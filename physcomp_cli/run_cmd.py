@@ -101,7 +101,7 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     from pipelines.backends import check_backend
     from pipelines.checks import input_file, writable_folder
     from pipelines.manifest import load_manifest
-    from pipelines.runner import run_manifest, run_settings
+    from pipelines.runner import RunOptions, run_manifest, run_settings
     from pipelines.stages import STAGES as stages   # read when called: the tests swap them
     from pipelines.sharding import resolve_shard
 
@@ -112,7 +112,8 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
                   options.get("scheduler"))
     writable_folder(out)
     with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries))) as bars:
-        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
+        summary = run_manifest(loaded, out, settings, RunOptions(shard=the_shard, **options),
+                               progress=bars)
     print_outcome(summary, out, the_shard)
     return summary
 

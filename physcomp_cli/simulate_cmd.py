@@ -8,25 +8,16 @@ from typing import Annotated, Optional
 import typer
 
 from physcomp.mesh.io import TET_SUFFIXES
-from physcomp_cli.common import (ContactOption, EOption, FixBelowOption,
-                                 FixedOption, MaterialOption, NuOption, RhoOption, SetsOption,
-                                 add_command, console, err_console, material_from_options,
-                                 parse_sets, profile_help, scene_options,
-                                 setting_help)
+from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
+                                 parse_sets, physical_options, profile_help, setting_help)
 
 
+@physical_options()
 def simulate(
     tet: Annotated[Path, typer.Argument(
         metavar="TET", help=f"Tet mesh ({' '.join(TET_SUFFIXES)}), used at its own "
         "coordinates (never rescaled).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Output STATIC.vtu.")],
-    material: MaterialOption = None,
-    E: EOption = None,
-    nu: NuOption = None,
-    rho: RhoOption = None,
-    fixed: FixedOption = None,
-    fix_below: FixBelowOption = None,
-    contact: ContactOption = None,
     tol: Annotated[Optional[float], typer.Option(
         "--tol", help=setting_help("solver", "tol"))] = None,
     max_iter: Annotated[Optional[int], typer.Option(
@@ -35,6 +26,7 @@ def simulate(
         "--linear-solver", help=setting_help("solver", "linear_solver"))] = None,
     profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
     sets: SetsOption = None,
+    physical: PhysicalOptions = PhysicalOptions(),
 ) -> dict:
     """Solve the static equilibrium of TET under gravity and write it with von Mises stress.
 
@@ -47,9 +39,9 @@ def simulate(
     solver = {k: v for k, v in (("tol", tol), ("max_iter", max_iter),
                                 ("linear_solver", linear_solver)) if v is not None}
     s = shape_settings(load_settings(profile, parse_sets(sets)),
-                       scene=scene_options(fixed, fix_below, contact), solver=solver,
+                       scene=physical.scene(), solver=solver,
                        where="command line")
-    mat = material_from_options(material, E, nu, rho)
+    mat = physical.the_material()
     with err_console.status(f"solving the static equilibrium of {tet}"):
         summary = simulate_file(tet, output, material=mat, scene=s.scene, solver=s.solver)
     console.print(

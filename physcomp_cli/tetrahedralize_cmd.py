@@ -10,8 +10,9 @@ import typer
 from physcomp.mesh.io import SURFACE_SUFFIXES, TET_SUFFIXES
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetrahedralize import PROFILES, TetrahedralizeSettings
-from physcomp.settings import field_default, field_docs
-from physcomp_cli.common import add_command, console, err_console
+from physcomp.settings import field_default, field_docs, merge
+from physcomp_cli.common import (SetsOption, add_command, console, err_console, parse_sets,
+                                 profile_help)
 from pipelines.config import DEFAULT_PROFILE, PipelineSettings
 
 
@@ -23,16 +24,15 @@ def tetrahedralize(
         "-o", "--output", help="Output OUT.vtu (a sidecar OUT.json records what was done).")],
     resolution: Annotated[Optional[str], typer.Option(
         "--resolution", "-r", help=f"Resolution profile: {', '.join(PROFILES)} "
-        "(configs/tetrahedralize.yaml). Default: the resolution of the default profile "
-        f"{DEFAULT_PROFILE} (configs/profiles.yaml).")] = None,
+        "(configs/tetrahedralize.yaml). Default: the profile's (configs/profiles.yaml).")] = None,
     up: Annotated[str, typer.Option(
         "--up", help=f"Up axis of the input: {', '.join(UP_ROTATIONS)}.")] = "z",
     normalize: Annotated[bool, typer.Option(
         "--normalize/--no-normalize", help="Scale to longest side SIZE_M, centre x/y, "
         "min z 0.")] = True,
-    size_m: Annotated[float, typer.Option(
-        "--size-m", help=field_docs(PipelineSettings)["size_m"])] = field_default(
-            PipelineSettings, "size_m"),
+    size_m: Annotated[Optional[float], typer.Option(
+        "--size-m", help=f"{field_docs(PipelineSettings)['size_m']} Default: the profile's "
+        f"({field_default(PipelineSettings, 'size_m')} m in {DEFAULT_PROFILE}).")] = None,
     keep_all_components: Annotated[bool, typer.Option(
         "--keep-all-components", help="Mesh every piece, not only the largest.")] = False,
     flatten_base: Annotated[Optional[float], typer.Option(
@@ -41,20 +41,28 @@ def tetrahedralize(
     time_limit: Annotated[Optional[float], typer.Option(
         "--time-limit", help=f"{field_docs(TetrahedralizeSettings)['time_limit_s']} Default: "
         "the resolution profile's.")] = None,
+    profile: Annotated[Optional[str], typer.Option("--profile", help=profile_help())] = None,
+    sets: SetsOption = None,
 ) -> dict:
-    """Tetrahedralize a reconstruction (or pass a tet mesh through), normalized per SPEC 2."""
+    """Tetrahedralize a reconstruction (or pass a tet mesh through), normalized per SPEC 2.
+
+    The mesher settings and size are the profile's (as `physcomp run` uses them), with the
+    options given (--resolution picks another resolution profile as the starting point)."""
     from physcomp.errors import InputError
-    from physcomp.mesh.tetrahedralize import load_profile
-    from pipelines.config import default_resolution
+    from pipelines.config import load_settings
     from pipelines.tetrahedralize import tetrahedralize_file
 
-    resolution = resolution or default_resolution()
     if output.suffix.lower() != ".vtu":
         raise InputError(output, "the output must be a .vtu file")
-    settings = load_profile(resolution, None if time_limit is None else {"time_limit_s": time_limit})
-    with err_console.status(f"tetrahedralizing {input_path} ({resolution})"):
-        rec = tetrahedralize_file(input_path, output, settings, up=up, normalize=normalize,
-                                  size_m=size_m, keep_all_components=keep_all_components,
+    chosen = {k: v for k, v in (("resolution", resolution), ("size_m", size_m)) if v is not None}
+    if time_limit is not None:
+        chosen["tetrahedralize"] = {"time_limit_s": time_limit}
+    s = load_settings(profile, merge(parse_sets(sets), chosen))
+    with err_console.status(f"tetrahedralizing {input_path} "
+                            f"({resolution or 'profile ' + s.profile})"):
+        rec = tetrahedralize_file(input_path, output, s.tetrahedralize, up=up,
+                                  normalize=normalize, size_m=s.size_m,
+                                  keep_all_components=keep_all_components,
                                   flatten_base=flatten_base)
     how = "meshed" if rec["mesher"]["remeshed"] else "passed through"
     console.print(

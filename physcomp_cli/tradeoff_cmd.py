@@ -8,9 +8,8 @@ from typing import Annotated, List, Optional
 import typer
 
 from physcomp.settings import field_default, field_docs, format_value
-from physcomp_cli.common import (ContactOption, EOption, FixBelowOption, FixedOption,
-                                 MaterialOption, NuOption, RhoOption, add_command, console,
-                                 err_console, material_from_options, parse_sets, scene_options)
+from physcomp_cli.common import (PhysicalOptions, add_command, console, err_console, parse_sets,
+                                 physical_options)
 from pipelines.manifest import TASKS
 from pipelines.tradeoff import KNOBS, TradeoffSettings
 
@@ -60,6 +59,7 @@ def _default(name: str) -> str:
     return format_value(field_default(TradeoffSettings, name))
 
 
+@physical_options()
 def tradeoff(
     meshes: Annotated[List[Path], typer.Argument(
         metavar="MESH...", help="Surfaces (tetrahedralized and normalized per resolution) or "
@@ -83,13 +83,7 @@ def tradeoff(
     sets: Annotated[Optional[List[str]], typer.Option(
         "--set", help="Override a setting at every grid point (applied before the knob): "
         "section.field=value, e.g. optimize.max_seconds=60; repeatable.")] = None,
-    material: MaterialOption = None,
-    E: EOption = None,
-    nu: NuOption = None,
-    rho: RhoOption = None,
-    fixed: FixedOption = None,
-    fix_below: FixBelowOption = None,
-    contact: ContactOption = None,
+    physical: PhysicalOptions = PhysicalOptions(),
 ):
     """Run the stages over a grid of settings; write OUT/tradeoff.csv and OUT/tradeoff.png.
 
@@ -104,8 +98,8 @@ def tradeoff(
         resolutions=_items(resolutions, str, "--resolutions"),
         tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
         task=task, overrides=parse_sets(sets))
-    frame = run_tradeoff(meshes, output, material=material_from_options(material, E, nu, rho),
-                         scene=scene_options(fixed, fix_below, contact), settings=settings,
+    frame = run_tradeoff(meshes, output, material=physical.the_material(),
+                         scene=physical.scene(), settings=settings,
                          progress=lambda msg: err_console.print(f"running {msg}", markup=False))
     console.print(format_table(frame), markup=False, soft_wrap=True)
     for line in profile_placement(frame):

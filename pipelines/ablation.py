@@ -42,13 +42,14 @@ from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.surface import UP_ROTATIONS
 from physcomp.mesh.tetmesh import TetMesh
-from physcomp.metrics.evaluation import Target
+from physcomp.metrics.evaluation import Conditions, Target
 from physcomp.metrics.render import render
 from physcomp.settings import check_choice
 from pipelines.checks import input_file, writable_folder
 from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, check_size, load_settings,
                               shape_settings)
-from pipelines.evaluate import BASELINE, OURS, evaluate_shape, target_view, view_columns
+from pipelines.evaluate import (BASELINE, OURS, ShapeInputs, evaluate_shape, target_view,
+                                view_columns)
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
 from pipelines.store import one_line, to_json
@@ -90,7 +91,7 @@ class AblationSettings:
     -y, -z)."""
     overrides: dict = field(default_factory=dict)
     """Settings applied on top of the profile (nested fields of
-    pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
+    physcomp.profiles.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
     panel_px: int = 320
     """Side of each rendered panel of ablation.png [pixels]."""
     panel_inches: float = 2.6
@@ -165,27 +166,27 @@ def _optimize_columns(summary: dict | None) -> dict:
             "optimize_rms_m": summary["final_rms_m"]}
 
 
-def run_one(E: float, mesh: TetMesh, tet_path: Path, workdir: Path, *, material: Material,
-            settings: PipelineSettings, target: Target, image: Path | None,
-            n_components: int | None, mesh_id: str) -> _Run:
-    """Optimize and evaluate the shape at Young's modulus E [Pa] (rows baseline and ours).
+def run_one(E: float, shape: ShapeInputs, workdir: Path, *, material: Material,
+            settings: PipelineSettings) -> _Run:
+    """Optimize and evaluate the shape at Young's modulus E [Pa] (rows baseline and ours):
+    ``shape`` names it, holds its tet mesh (written as WORKDIR/mesh.vtu), raw component
+    count, picture and view.
 
     An optimization that fails (a PhyscompError: no convergence, ...) gives a failed ours row
     with its one-line error; the baseline row is evaluated all the same."""
-    mat = load_material({"E": float(E)}, base=material)
+    mat, mesh = load_material({"E": float(E)}, base=material), shape.baseline
     outdir = workdir / f"E_{_pascal(E)}"
     t0 = time.perf_counter()
     try:
-        summary = optimize_file(tet_path, outdir, material=mat, scene=settings.scene,
+        summary = optimize_file(workdir / "mesh.vtu", outdir, material=mat, scene=settings.scene,
                                 settings=settings.optimize, solver=settings.solver)
         rest = read_tetmesh(outdir / "rest.vtu")
         failure = ""
     except PhyscompError as exc:
         summary, rest, failure = None, None, one_line(exc)
     optimize_s = time.perf_counter() - t0
-    shape = evaluate_shape(mesh_id, "ablation", mesh, ours=rest, n_components=n_components,
-                           image_path=image, material=mat, scene=settings.scene,
-                           solver=settings.solver, settings=settings.evaluate, view=target.view)
+    shape = evaluate_shape(dataclasses.replace(shape, ours=rest),
+                           Conditions(mat, settings.scene, settings.solver, settings.evaluate))
     rows = [_variant_row(E, v, mesh.vertices,
                          mesh.vertices if v.row["variant"] == BASELINE else rest.vertices)
             for v in shape.variants]
@@ -232,9 +233,10 @@ def run_ablation(path: str | Path, outdir: str | Path, *, material: Material = M
     for E in settings.E_values:
         if progress:
             progress(f"{path.stem}: E = {_pascal(E)} Pa")
-        runs.append(run_one(E, mesh, workdir / "mesh.vtu", workdir, material=material,
-                            settings=s, target=target, image=image,
-                            n_components=record["n_components"], mesh_id=path.stem))
+        runs.append(run_one(E, ShapeInputs(path.stem, "ablation", mesh,
+                                           n_components=record["n_components"],
+                                           image_path=image, view=target.view),
+                            workdir, material=material, settings=s))
     frame = pd.DataFrame([row for run in runs for row in run.rows]).reindex(columns=COLUMNS)
     write_text(outdir / "ablation.csv", frame.to_csv(index=False))
     plot_ablation(frame, runs, mesh, target, s, settings, outdir / "ablation.png")
@@ -285,9 +287,11 @@ def plot_ablation(frame: pd.DataFrame, runs: list[_Run], mesh: TetMesh, target: 
     (the target and each run's rest and static shapes), so that the panels compare pixel for
     pixel; the target geometry's silhouette is outlined in each.  A run whose shape is
     missing (failed) shows its title over an empty panel."""
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     faces = mesh.boundary_faces()

@@ -85,6 +85,7 @@ def check_backend(backend: str, jobs=1, scheduler: str | None = None) -> None:
 
 
 def _loky(func, items, jobs: int):
+    # heavy: the process backend, loaded when entries run in parallel
     import joblib
     from joblib.externals.loky.process_executor import TerminatedWorkerError
 
@@ -103,6 +104,7 @@ def _loky(func, items, jobs: int):
 
 def _dask(func, items, scheduler: str):
     try:
+        # optional (dask.distributed): the cluster backend
         from distributed import Client, as_completed
     except ImportError:
         raise ConfigError("--backend dask needs dask.distributed: "
@@ -121,9 +123,11 @@ def _limited_call(func, threads: int | None, item):
     """``func(item)`` with BLAS/OpenMP pools limited to ``threads`` (None: the share of the
     Dask worker running it) and :func:`worker_threads` telling that share."""
     global _worker_threads
+    # heavy: loaded when BLAS threads are capped
     from threadpoolctl import threadpool_limits
 
     if threads is None:
+        # optional (dask.distributed): the cluster backend
         from distributed import get_worker
 
         threads = threads_per_worker(get_worker().state.nthreads)

@@ -64,6 +64,7 @@ DATA = Path(__file__).resolve().parent / "data"
 
 def _move(mesh, translate=(0.0, 0.0, 0.0), angle_deg: float = 0.0, axis=(0.0, 0.0, 1.0)):
     """``mesh`` rotated about ``axis`` through the origin by ``angle_deg``, then translated."""
+    # heavy (trimesh): loaded when used
     from trimesh.transformations import rotation_matrix, translation_matrix
 
     mesh.apply_transform(translation_matrix(translate) @ rotation_matrix(np.radians(angle_deg),
@@ -73,12 +74,14 @@ def _move(mesh, translate=(0.0, 0.0, 0.0), angle_deg: float = 0.0, axis=(0.0, 0.
 
 def _rod(start, end, radius: float, sections: int = 12):
     """A closed cylinder from point ``start`` to point ``end``."""
+    # heavy (trimesh): loaded when used
     from trimesh.creation import cylinder
 
     return cylinder(radius=radius, segment=np.array([start, end], dtype=float), sections=sections)
 
 
 def plant() -> tuple[list, list]:
+    # heavy (trimesh): loaded when used
     from trimesh.creation import box, cylinder
 
     parts = [cylinder(radius=0.22, height=0.3, sections=24).apply_translation([0, 0, 0.15]),
@@ -90,6 +93,7 @@ def plant() -> tuple[list, list]:
 
 
 def mushroom() -> tuple[list, list]:
+    # heavy (trimesh): loaded when used
     from trimesh.creation import icosphere
 
     cap = icosphere(subdivisions=3, radius=1.0)
@@ -98,6 +102,7 @@ def mushroom() -> tuple[list, list]:
 
 
 def giraffe() -> tuple[list, list]:
+    # heavy (trimesh): loaded when used
     from trimesh.creation import box
 
     parts = [box([0.45, 0.22, 0.2]).apply_translation([0, 0, 0.45])]
@@ -113,6 +118,7 @@ def leaning_figure() -> tuple[list, list]:
     """Feet, a slender body leaning forward (+x) and a head: its centre of mass lies inside
     the feet's footprint, but the body is a cantilever that bends further forward under its
     own weight (and the head's).  The feet are taller than the 5 mm attachment band."""
+    # heavy (trimesh): loaded when used
     from trimesh.creation import box, icosphere
 
     lean, radius, length = np.radians(LEAN_DEG), BODY_RADIUS, 0.62
@@ -124,6 +130,7 @@ def leaning_figure() -> tuple[list, list]:
 
 
 def chair_fragments() -> tuple[list, list]:
+    # heavy (trimesh): loaded when used
     from trimesh.creation import box, icosphere
 
     parts = [box([0.5, 0.5, 0.06]).apply_translation([0, 0, 0.45])]
@@ -144,6 +151,7 @@ SHAPES = {f.__name__: f for f in (plant, mushroom, giraffe, leaning_figure, chai
 def merge_primitives(parts: list):
     """One closed surface (trimesh.Trimesh) of the union of overlapping primitives, by the
     deterministic mesher (no fTetWild fallback: a failure is an error, not a random mesh)."""
+    # heavy (trimesh): loaded when used
     import trimesh
 
     from physcomp.mesh.surface import flatten_base
@@ -161,6 +169,7 @@ def merge_primitives(parts: list):
 
 def target_picture(mesh) -> np.ndarray:
     """A (IMAGE_SIZE, IMAGE_SIZE, 3) uint8 render of the intended shape (z-up)."""
+    # heavy (physcomp.metrics.render: the mesher or solver stack): imported when used
     from physcomp.metrics.render import frame_camera, render
 
     rgb, _ = render(mesh.vertices, mesh.faces, frame_camera(mesh.vertices), IMAGE_SIZE)
@@ -170,6 +179,7 @@ def target_picture(mesh) -> np.ndarray:
 def write_entry(entry: tuple, data: Path = DATA) -> tuple[Path, Path]:
     """Write one entry of :data:`ENTRIES`: its shape (``meshes/<id>.obj``, stored with its
     ``up`` axis) and its picture (``images/<id>.png``); returns both paths."""
+    # heavy (trimesh): loaded when used
     import trimesh
     from PIL import Image
 
@@ -193,6 +203,7 @@ def write_entry(entry: tuple, data: Path = DATA) -> tuple[Path, Path]:
 def manifest_text(data: Path = DATA, manifest: Path = REPO / "data_manifest.yaml") -> str:
     """The manifest of the entries in ``data``, at the defaults users get (the size, the
     material rule's candidates), with the fast profile."""
+    # heavy (physcomp.inverse.material_rule: the mesher or solver stack): imported when used
     from physcomp.inverse.material_rule import DEFAULT_CANDIDATES
     from physcomp.settings import field_default
     from pipelines.config import PipelineSettings

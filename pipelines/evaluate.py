@@ -27,13 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene
-from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.mesh.components import cell_components
+from physcomp.fem.static import StaticResult
 from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
-from physcomp.metrics.evaluation import Target, evaluate, make_target
+from physcomp.metrics.evaluation import (Conditions, Target, evaluate_rest, make_target,
+                                         ours_start)
 from physcomp.metrics.image import read_picture
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.metrics.view import View
@@ -79,55 +78,61 @@ def view_columns(target: Target) -> dict:
             "view_distance": target.view.distance, "view_source": target.source}
 
 
-def recorded(material: Material, scene: Scene, solver: SolverSettings,
-             settings: EvaluateSettings, more: dict | None = None,
+def recorded(conditions: Conditions, more: dict | None = None,
              inputs: dict | None = None) -> dict:
     """The provenance stored with every shape's results (pipelines.provenance): the
     material, scene, solver and evaluate settings plus ``more`` (e.g. size_m, profile), and
     the ``inputs`` {name: path}."""
-    return provenance({"material": material, "scene": scene, "solver": solver,
-                       "evaluate": settings, **(more or {})}, inputs)
+    return provenance({"material": conditions.material, "scene": conditions.scene,
+                       "solver": conditions.solver, "evaluate": conditions.evaluate,
+                       **(more or {})}, inputs)
 
 
-def _base_row(shape_id: str, method: str, variant: str, material: Material,
-              n_components: int | None, mesh: TetMesh | None) -> dict:
+@dataclass(frozen=True)
+class RowId:
+    """Which row: the shape, its reconstruction method and the variant (baseline, ours)."""
+
+    shape_id: str
+    method: str
+    variant: str
+
+
+def _base_row(row_id: RowId, material: Material, n_components: int | None,
+              mesh: TetMesh | None) -> dict:
     row = dict.fromkeys(METRIC_COLUMNS)
-    row.update(shape_id=shape_id, method=method, variant=variant, status="failed", error="",
-               n_components=n_components, E=material.E, nu=material.nu, rho=material.rho)
+    row.update(shape_id=row_id.shape_id, method=row_id.method, variant=row_id.variant,
+               status="failed", error="", n_components=n_components, E=material.E,
+               nu=material.nu, rho=material.rho)
     if mesh is not None:
         row.update(n_vertices=mesh.n_vertices, n_tets=mesh.n_tets)
     return row
 
 
-def failed_variant(shape_id: str, method: str, variant: str, material: Material, error: str, *,
+def failed_variant(row_id: RowId, material: Material, error: str, *,
                    n_components: int | None = None, mesh: TetMesh | None = None,
                    wall_s: float = 0.0, converged: bool | None = None) -> VariantEvaluation:
     """A ``failed`` row with a one-line error; metric columns stay empty."""
-    row = _base_row(shape_id, method, variant, material, n_components, mesh)
+    row = _base_row(row_id, material, n_components, mesh)
     row.update(error=error, converged=converged)
     return VariantEvaluation(row=row, extra={"wall_s": wall_s})
 
 
-def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
-                     target: Target, material: Material, scene: Scene,
-                     solver: SolverSettings, settings: EvaluateSettings,
-                     n_components: int | None,
-                     initial_guess: np.ndarray | None = None,
+def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, target: Target, *,
+                     n_components: int | None, initial_guess: np.ndarray | None = None,
                      solved: StaticResult | None = None) -> VariantEvaluation:
-    """The row of one variant: ``rest`` evaluated by physcomp.metrics.evaluation.evaluate
+    """The row of one variant: ``rest`` evaluated by physcomp.metrics.evaluation.evaluate_rest
     (``initial_guess``, ``solved``: see there); a shape the library cannot measure (a
     non-converged solve, a shape hanging through the ground, a non-finite metric) gives a
     failed row saying so; other errors propagate."""
     start = time.perf_counter()
-    measured = evaluate(rest, material, scene, target, settings, solver,
-                        initial_guess=initial_guess, solved=solved,
-                        where=f"{shape_id}/{variant}")
-    result = measured.solve
+    measured = evaluate_rest(rest, conditions, target, initial_guess=initial_guess,
+                             solved=solved, where=f"{row_id.shape_id}/{row_id.variant}")
+    result, material = measured.solve, conditions.material
     if not measured.ok:
-        return failed_variant(shape_id, method, variant, material, measured.error,
-                              n_components=n_components, mesh=rest,
-                              wall_s=time.perf_counter() - start, converged=result.converged)
-    row = _base_row(shape_id, method, variant, material, n_components, rest)
+        return failed_variant(row_id, material, measured.error, n_components=n_components,
+                              mesh=rest, wall_s=time.perf_counter() - start,
+                              converged=result.converged)
+    row = _base_row(row_id, material, n_components, rest)
     row.update(measured.values, status="ok", converged=True)
     extra = {**measured.extra, "wall_s": time.perf_counter() - start,
              "iterations": result.iterations, "rel_residual": result.rel_residual,
@@ -146,60 +151,70 @@ def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Pa
     return make_target(target_mesh, settings, picture, view, where=image_path or "image")
 
 
-def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
-                   n_components: int | None = None, image_path: Path | None = None,
-                   material: Material = Material(), scene: Scene = Scene(),
-                   solver: SolverSettings = SolverSettings(),
-                   settings: EvaluateSettings = EvaluateSettings(),
+@dataclass(frozen=True, eq=False)
+class ShapeInputs:
+    """One shape to evaluate (``shape_id``, its reconstruction ``method``: labels of its
+    rows): its rest shapes and what they are compared with."""
+
+    shape_id: str
+    method: str
+    baseline: TetMesh
+    """The baseline rest shape [m]; also the target geometry."""
+    ours: TetMesh | None = None
+    """The optimized rest shape [m], or None (no ``ours`` row)."""
+    n_components: int | None = None
+    """Connected components of the raw output (SPEC metric 1) of the baseline row."""
+    image_path: Path | None = None
+    """The target picture, or None (a render of the baseline)."""
+    view: View | None = None
+    """The camera's view (default: searched for a picture, see :func:`target_view`)."""
+    baseline_solve: StaticResult | None = None
+    """The baseline's static solve made already under the same conditions (the material
+    stage's), reused."""
+
+
+def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
                    recorded_settings: dict | None = None,
-                   inputs: dict | None = None, view: View | None = None,
-                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
+                   inputs: dict | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
-    baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
-    n_components: connected components of the raw output (SPEC metric 1), shared by both
-    rows.  ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into
-    the shape's provenance besides the settings given here; ``view``: the camera's view
-    (default: searched for a picture, see :func:`target_view`); ``baseline_solve``: the
-    baseline's static solve made already with this material, scene and solver (the material
-    stage's), reused.
+    ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into the
+    shape's provenance besides the conditions.  The ours row's #CC is the pieces of the
+    optimized rest shape itself (the tetrahedralize stage kept the largest component).
     """
-    made = recorded(material, scene, solver, settings, recorded_settings,
-                    {**(inputs or {}), "image": image_path})
-    variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
+    made = recorded(conditions, recorded_settings, {**(inputs or {}), "image": shape.image_path})
+    variants = [(BASELINE, shape.baseline)]
+    if shape.ours is not None:
+        variants.append((OURS, shape.ours))
+    ids = {v: RowId(shape.shape_id, shape.method, v) for v, _ in variants}
     try:
         t0 = time.perf_counter()
-        target = target_view(baseline, settings, image_path, view)
+        target = target_view(shape.baseline, conditions.evaluate, shape.image_path, shape.view)
         view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {one_line(exc)}"
-        return ShapeEvaluation(shape_id, method, [
-            failed_variant(shape_id, method, v, material, error, n_components=n_components, mesh=m)
-            for v, m in variants], None, made)
+        return ShapeEvaluation(shape.shape_id, shape.method, [
+            failed_variant(ids[v], conditions.material, error, n_components=shape.n_components,
+                           mesh=m) for v, m in variants], None, made)
     out = []
     for variant, mesh in variants:
         start = time.perf_counter()
-        warm = (variant == OURS and settings.warm_start_ours
-                and np.array_equal(mesh.tets, baseline.tets))
-        # #CC: the raw output's count for the baseline; for ours, the pieces of the optimized
-        # rest shape itself (the tetrahedralize stage kept the largest component).
-        count = cell_components(mesh.tets, mesh.n_vertices)[0] if variant == OURS else n_components
+        count = mesh.pieces[0] if variant == OURS else shape.n_components
         try:
-            out.append(evaluate_variant(shape_id, method, variant, mesh, target=target,
-                                        material=material, scene=scene,
-                                        solver=solver, settings=settings,
-                                        n_components=count,
-                                        initial_guess=baseline.vertices if warm else None,
-                                        solved=baseline_solve if variant == BASELINE else None))
+            out.append(evaluate_variant(
+                ids[variant], mesh, conditions, target, n_components=count,
+                initial_guess=(ours_start(mesh, shape.baseline, conditions.evaluate)
+                               if variant == OURS else None),
+                solved=shape.baseline_solve if variant == BASELINE else None))
         except Exception as exc:
-            out.append(failed_variant(shape_id, method, variant, material, one_line(exc),
+            out.append(failed_variant(ids[variant], conditions.material, one_line(exc),
                                       n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
     for v in out:  # the view is the shape's, on every row (failed ones too)
         v.row.update(view_columns(target))
         v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
                                          if target.search_iou is not None else {}))
-    return ShapeEvaluation(shape_id, method, out, target.image, made)
+    return ShapeEvaluation(shape.shape_id, shape.method, out, target.image, made)
 
 
 def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
@@ -222,24 +237,21 @@ def raw_component_count(path: Path) -> int:
     return count_components(*read_surface(path))
 
 
-def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
-                   n_components: int | None = None, scene: Scene = Scene(),
-                   solver: SolverSettings = SolverSettings(),
-                   settings: EvaluateSettings = EvaluateSettings(),
-                   recorded_settings: dict | None = None, material: Material | None = None,
+def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
+                   rest_path: Path | None = None, n_components: int | None = None,
+                   recorded_settings: dict | None = None,
                    baseline_solve: StaticResult | None = None,
                    unmeasured: str | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
-    tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
+    tet_path: the tetrahedralized baseline (rest shape and target geometry); conditions: the
+    material the material stage took and the entry's scene (the run's with the entry's
+    overrides: pipelines.stages.entry_settings), solver and evaluate settings; rest_path: the
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
-    stage's count of the raw output's components, or None to count them from entry.path.
-    ``scene`` is the entry's scene (the run's with the entry's overrides:
-    pipelines.stages.entry_settings); ``material`` the one the material stage took (default:
-    the entry's), ``baseline_solve`` that stage's baseline solve (reused); ``unmeasured``:
-    why the shape cannot be measured (no candidate E holds it), which every row then says.
+    stage's count of the raw output's components, or None to count them from entry.path;
+    ``baseline_solve``: the material stage's baseline solve (reused); ``unmeasured``: why the
+    shape cannot be measured (no candidate E holds it), which every row then says.
     """
-    material = material or entry.material
     more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
     inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
@@ -254,10 +266,9 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
         error = one_line(exc)
     if error is not None:
         return ShapeEvaluation(entry.id, entry.method, [
-            failed_variant(entry.id, entry.method, v, material, error, n_components=n_components)
-            for v in variants], None,
-            recorded(material, scene, solver, settings, more, {**inputs, "image": entry.image}))
-    return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
-                          image_path=entry.image, material=material, scene=scene, solver=solver,
-                          settings=settings, recorded_settings=more, inputs=inputs,
-                          view=entry.view, baseline_solve=baseline_solve)
+            failed_variant(RowId(entry.id, entry.method, v), conditions.material, error,
+                           n_components=n_components) for v in variants], None,
+            recorded(conditions, more, {**inputs, "image": entry.image}))
+    return evaluate_shape(ShapeInputs(entry.id, entry.method, baseline, ours, n_components,
+                                      entry.image, entry.view, baseline_solve),
+                          conditions, recorded_settings=more, inputs=inputs)

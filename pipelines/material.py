@@ -30,8 +30,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.inverse.material_rule import (MaterialChoice, MaterialRuleSettings, baseline_solve,
-                                            choose_material, rms_sag)
+from physcomp.inverse.material_rule import MaterialChoice, MaterialRuleSettings, material_choice
 from physcomp.mesh.io import read_tetmesh, write_text
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.store import to_json
@@ -55,28 +54,12 @@ def choose_file(tet_path: str | Path, outdir: str | Path, *, material: Material,
     mesh = read_tetmesh(tet_path)
     check_tetmesh(tet_path, mesh)
     size = float(np.ptp(mesh.vertices, axis=0).max())
-    if candidates:
-        choice = choose_material(mesh, scene, tuple(candidates), material.nu, material.rho,
-                                 solver, settings)
-        chosen, rule = choice, "candidates"
-    else:
-        res = baseline_solve(mesh, material, scene, solver)
-        sag = rms_sag(res, mesh)
-        chosen = MaterialChoice(material, True, _fixed_reason(material, sag, size), (), res, sag,
-                                ((material.E, sag),))
-        rule = "fixed"
+    chosen = material_choice(mesh, material, candidates, scene, solver, settings)
+    rule = "candidates" if candidates else "fixed"
     record = _record(chosen, rule, tuple(candidates), size)
     np.save(outdir / BASELINE_FILE, chosen.baseline.x)
     write_text(outdir / CHOICE_FILE, to_json(record))
     return record
-
-
-def _fixed_reason(material: Material, sag: float, size: float) -> str:
-    given = f"preset {material.name}" if material.name not in ("custom", "default") else \
-        "given by the manifest"
-    held = (f"RMS sag {sag:.3g} m ({100 * sag / size:.2g} % of the size)"
-            if np.isfinite(sag) else "the baseline solve did not converge")
-    return f"E {material.E:.3g} Pa fixed ({given}, no candidates): {held}"
 
 
 def _finite(value: float) -> float | None:

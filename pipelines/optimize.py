@@ -48,18 +48,18 @@ def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:
     return frame
 
 
-def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Material = Material(),
-                  scene: Scene = Scene(), settings: OptimizeSettings = OptimizeSettings(),
+def optimize_file(tet_path: str | Path, outdir: str | Path, *,
+                  material: Material | MaterialChoice = Material(), scene: Scene = Scene(),
+                  settings: OptimizeSettings = OptimizeSettings(),
                   solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
-                  material_choice: MaterialChoice | None = None,
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
     names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary.
 
-    ``material_choice``: the material rule's choice for this mesh and scene
-    (:func:`physcomp.inverse.material_rule.choose_material`); its material replaces
-    ``material``, its baseline solve is reused, and the summary records ``E_reason`` and
-    ``E_held``.  Everything that can be checked is checked before optimizing: OUTDIR
+    ``material``: a Material, or the material rule's choice for this mesh and scene
+    (:func:`physcomp.inverse.material_rule.material_choice`), whose material is taken, whose
+    baseline solve is reused, and whose reason the summary records (``E_reason``,
+    ``E_held``).  Everything that can be checked is checked before optimizing: OUTDIR
     writable, the meshes readable and not degenerate, the solver usable."""
     outdir = writable_folder(outdir)
     check_solver(solver)
@@ -73,6 +73,7 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
+    material_choice = material if isinstance(material, MaterialChoice) else None
     baseline = None
     if material_choice is not None:
         material, baseline = material_choice.material, material_choice.baseline

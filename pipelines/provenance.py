@@ -37,6 +37,7 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
+    # heavy (physcomp.fem.linsolve: the mesher or solver stack): imported when used
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
@@ -51,6 +52,7 @@ def software_versions() -> dict:
 
 def host() -> dict:
     """The machine: its name, platform and the CPUs this process may use."""
+    # heavy (pipelines.backends: the mesher or solver stack): imported when used
     from pipelines.backends import available_cpus
 
     return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}

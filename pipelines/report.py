@@ -35,7 +35,7 @@ from physcomp.mesh.io import write_text
 from pipelines.checks import input_folder, writable_folder
 from pipelines.lock import RunLock
 from pipelines.store import StageRecord, Store, to_json
-from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
+from pipelines.tables import MetricsData, merge_metrics, metrics_frame, read_metrics_h5, write_outputs
 from pipelines.timings import stage_order, write_timings
 
 #: The stage whose results the report collects.
@@ -76,10 +76,11 @@ class _Found:
 
 
 def _failed_rows(entry: dict, error: str) -> MetricsData:
-    from pipelines.evaluate import failed_variant
+    # heavy (pipelines.evaluate: the mesher or solver stack): imported when used
+    from pipelines.evaluate import RowId, failed_variant
 
     material = Material(**entry["material"])
-    rows = [failed_variant(entry["id"], entry["method"], v, material, error).row
+    rows = [failed_variant(RowId(entry["id"], entry["method"], v), material, error).row
             for v in VARIANTS]
     if entry.get("E_candidates"):       # the E it would take is the material stage's: unknown
         for row in rows:
@@ -171,7 +172,7 @@ def collect(folders: Sequence[str | Path], manifest=None) -> tuple[MetricsData, 
         lacking = _missing(found[entry_id], entry_id, data)
         if lacking:
             incomplete[entry_id] = lacking
-    data = merge(parts)
+    data = merge_metrics(parts)
     failed = sorted(data.frame.loc[data.frame["status"] != "ok", "shape_id"].unique())
     info = {"folders": [str(Path(f).resolve()) for f in folders],
             "entries": [sid for sid in dict.fromkeys(data.frame["shape_id"])],

@@ -4,12 +4,12 @@ Each entry runs all its stages in one task (:func:`run_entry`), so the backends
 (:mod:`pipelines.backends`) parallelize over entries.  Per stage the task
 
 0. before any stage of the entry runs, checks the inputs of every stage to run
-   (:attr:`Stage.check`: the target picture is read before optimizing); a bad one
+   (:attr:`PipelineStage.check`: the target picture is read before optimizing); a bad one
    fails its stage at once and no other stage of the entry is run;
 1. computes the stage's cache key from the content of its input files (the
    entry's mesh, image and fixed-vertex list, the digests of the upstream
-   results) and the settings that affect it (:attr:`Stage.sections`,
-   :attr:`Stage.entry_fields`);
+   results) and the settings that affect it (:attr:`PipelineStage.sections`,
+   :attr:`PipelineStage.entry_fields`);
 2. skips the stage when the store holds an ``ok`` record with that key whose
    files are intact (:meth:`pipelines.store.Store.damage`; a damaged one is
    recomputed with a warning) and whose rows all succeeded (unless ``force``); a
@@ -24,7 +24,7 @@ stage whose summary holds ``rows`` (evaluate) of which any is not ``ok`` counts
 as failed for the entry, the exit code and the counts, though its good rows are
 kept.  The stage table is an argument (dependency injection): the tests run the
 machinery with small stand-in stages, :data:`pipelines.stages.STAGES` holds the real ones
-(the type of a stage, :class:`pipelines.stages.Stage`, is defined there too).
+(the type of a stage, :class:`pipelines.stages.PipelineStage`, is defined there too).
 
 The run holds the run folder's lock (:mod:`pipelines.lock`) from start to end and
 writes the tables of exactly the manifest's entries.
@@ -54,7 +54,7 @@ from pipelines.manifest import Entry, Manifest
 from pipelines.provenance import describe_file, provenance
 from pipelines.report import write_report
 from pipelines.sharding import Shard
-from pipelines.stages import Stage, StageCall
+from pipelines.stages import PipelineStage, StageCall
 from pipelines.store import FAILED, OK, StageRecord, Store, cache_key, one_line, to_json
 from pipelines.timings import write_timings
 
@@ -117,7 +117,7 @@ def _describe(value: Any, key: str = "") -> Any:
     return to_dict(value)
 
 
-def stage_inputs(stage: Stage, entry: Entry, settings: Any,
+def stage_inputs(stage: PipelineStage, entry: Entry, settings: Any,
                  upstream: Mapping[str, StageRecord]) -> dict:
     """Everything that determines the stage's result; its hash is the cache key."""
     sections = {s: to_dict(getattr(settings, s)) for s in stage.sections}
@@ -133,7 +133,7 @@ def stage_inputs(stage: Stage, entry: Entry, settings: Any,
     }
 
 
-def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Path,
+def run_entry(entry: Entry, *, settings: Any, stages: Sequence[PipelineStage], root: Path,
               selected: frozenset[str] | None = None, force: bool = False) -> EntryOutcome:
     """Run (or reuse) every stage of one entry; never raises for a stage's failure.
 
@@ -148,10 +148,10 @@ def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Pat
     bad_inputs = _check_inputs([s for s in stages if chosen[s.name]], entry, settings)
     halted = next(iter(bad_inputs.values()), None)
     for stage in stages:
-        status, record = _stage_outcome(
-            stage, entry, settings, store, done, outcome.warnings, chosen=chosen[stage.name],
-            force=force and chosen[stage.name], bad_input=bad_inputs.get(stage.name),
-            halted=halted)
+        turn = _Turn(chosen=chosen[stage.name], force=force and chosen[stage.name],
+                     bad_input=bad_inputs.get(stage.name), halted=halted)
+        status, record = _stage_outcome(stage, entry, settings, store, done, outcome.warnings,
+                                        turn)
         ran = status in (RAN, FAILED_NOW)
         rows = failed_rows(record) if record is not None else []
         if rows:        # an ok stage with failed rows: failed for the entry, rows kept
@@ -172,8 +172,8 @@ def run_entry(entry: Entry, *, settings: Any, stages: Sequence[Stage], root: Pat
     return outcome
 
 
-def _check_inputs(stages: Sequence[Stage], entry: Entry, settings: Any) -> dict[str, str]:
-    """{stage: one-line error} of the stages whose :attr:`Stage.check` refuses the entry."""
+def _check_inputs(stages: Sequence[PipelineStage], entry: Entry, settings: Any) -> dict[str, str]:
+    """{stage: one-line error} of the stages whose :attr:`PipelineStage.check` refuses the entry."""
     out = {}
     for stage in stages:
         if stage.check is None:
@@ -185,17 +185,29 @@ def _check_inputs(stages: Sequence[Stage], entry: Entry, settings: Any) -> dict[
     return out
 
 
-def _stage_outcome(stage: Stage, entry: Entry, settings: Any, store: Store,
-                   done: Mapping[str, StageRecord], warnings: list[str], *, chosen: bool,
-                   force: bool, bad_input: str | None = None,
-                   halted: str | None = None) -> tuple[str, StageRecord | None]:
-    """One stage of one entry after the stages in ``done``: its outcome (ok, cached, failed,
-    blocked, not run) and its record (None when it has none in this run).
+@dataclass(frozen=True)
+class _Turn:
+    """How one stage of one entry is to be handled in this run."""
 
-    ``bad_input``: the error of this stage's input check; ``halted``: the first such error
-    of the entry (no stage of the entry runs then, and only the checked stage's record is
-    replaced); ``warnings`` collects one-line warnings.
+    chosen: bool
+    """Selected to run (else only reused when current)."""
+    force: bool
+    """Recompute even a current result."""
+    bad_input: str | None = None
+    """The error of this stage's input check."""
+    halted: str | None = None
+    """The first input-check error of the entry: no stage of the entry runs then, and only
+    the checked stage's record is replaced."""
+
+
+def _stage_outcome(stage: PipelineStage, entry: Entry, settings: Any, store: Store,
+                   done: Mapping[str, StageRecord], warnings: list[str],
+                   turn: _Turn) -> tuple[str, StageRecord | None]:
+    """One stage of one entry after the stages in ``done``: its outcome (ok, cached, failed,
+    blocked, not run) and its record (None when it has none in this run); ``warnings``
+    collects one-line warnings.
     """
+    chosen, force, bad_input, halted = turn.chosen, turn.force, turn.bad_input, turn.halted
     if bad_input is not None:
         return FAILED_NOW, store.fail(StageRecord(entry.id, stage.name, FAILED, "",
                                                   error=bad_input))
@@ -286,23 +298,46 @@ def run_settings(manifest: Manifest, profile: str | None = None,
                                 merge(manifest.settings_overrides, overrides or {}))
 
 
-def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
-                 stages: Sequence[Stage] | None = None, selected: Sequence[str] | None = None,
-                 shard: Shard = Shard(), jobs: int = 1, backend: Backend = "loky",
-                 scheduler: str | None = None, force: bool = False,
-                 progress: Callable[[EntryOutcome], None] | None = None,
-                 report: bool = True, break_lock: bool = False,
-                 lock: LockSettings = LockSettings()) -> RunSummary:
-    """Run the entries of ``shard`` of ``manifest`` into the run folder ``out``.
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run goes (what it computes is the settings'): the parameter object of
+    :func:`run_manifest`."""
+
+    selected: Sequence[str] | None = None
+    """The stages to run (None: all); the others are only reused when current."""
+    shard: Shard = Shard()
+    """The share of the manifest's entries this run does."""
+    jobs: int = 1
+    """Entries in parallel."""
+    backend: Backend = "loky"
+    """Local processes (loky) or a dask.distributed cluster (dask)."""
+    scheduler: str | None = None
+    """Address of a dask.distributed scheduler (backend dask)."""
+    force: bool = False
+    """Recompute even current results."""
+    report: bool = True
+    """Write the report at the end (a whole-manifest run whose last stage ran)."""
+    break_lock: bool = False
+    """Take over the run folder's lock even from a live writer."""
+    lock: LockSettings = LockSettings()
+    """The lock's timings (pipelines.lock)."""
+
+
+def run_manifest(manifest: Manifest, out: str | Path, settings: Any,
+                 options: RunOptions = RunOptions(), *, stages: Sequence[PipelineStage] | None = None,
+                 progress: Callable[[EntryOutcome], None] | None = None) -> RunSummary:
+    """Run the entries of ``options.shard`` of ``manifest`` into the run folder ``out``.
 
     ``progress`` is called with each entry's outcome as it finishes.  The report
     (:func:`pipelines.report.write_report`: the tables of the manifest's entries, and
-    ``timings.csv``) is written into ``out`` at the end when ``report`` is true, the run
-    covers the whole manifest and its last stage ran; a shard leaves it to ``physcomp
+    ``timings.csv``) is written into ``out`` at the end when ``options.report`` is true, the
+    run covers the whole manifest and its last stage ran; a shard leaves it to ``physcomp
     report`` and writes only its ``timings-shard-I-of-N.csv``.  The run holds the folder's
-    lock (:class:`pipelines.lock.RunLock`; ``break_lock`` takes over a live one) and
+    lock (:class:`pipelines.lock.RunLock`; ``options.break_lock`` takes over a live one) and
     raises :class:`pipelines.lock.RunLocked` when another writer holds it.
     """
+    selected, shard, jobs, backend = options.selected, options.shard, options.jobs, options.backend
+    scheduler, force = options.scheduler, options.force
     stages = tuple(pipeline_stages.STAGES if stages is None else stages)
     names = [s.name for s in stages]
     if selected:
@@ -313,8 +348,8 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
     entries = shard.select(manifest.entries)
     task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
                              selected=frozenset(selected) if selected else None, force=force)
-    with RunLock(out, (shard.index, shard.count), break_lock=break_lock,
-                 settings=lock) as held, _logging_to(out / f"run{label}.log"):
+    with RunLock(out, (shard.index, shard.count), break_lock=options.break_lock,
+                 settings=options.lock) as held, _logging_to(out / f"run{label}.log"):
         for message in held.warnings:
             log.warning("%s", message)
         started = time.time()
@@ -333,7 +368,7 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
             "entries": {o.entry_id: o.stages for o in outcomes},
             "provenance": provenance({"pipeline": settings}, {"manifest": manifest.path})}))
         written = None
-        if report and shard.count == 1 and (not selected or names[-1] in selected):
+        if options.report and shard.count == 1 and (not selected or names[-1] in selected):
             written = write_report([out], out, manifest, take_lock=False)
             log.info("report written: %s", ", ".join(sorted(written.written)))
         else:

@@ -1,6 +1,6 @@
 """The stages of ``physcomp run``: the type of a stage and the four real ones.
 
-A :class:`Stage` is a function over files (:class:`StageCall` in, a JSON-safe summary out)
+A :class:`PipelineStage` is a function over files (:class:`StageCall` in, a JSON-safe summary out)
 with what its cache key depends on; :data:`STAGES` holds the pipeline's, in order:
 tetrahedralize -> material -> optimize -> evaluate.  Each real stage is a thin adapter over
 its pipelines module (pipelines.tetrahedralize, .material, .optimize, .evaluate); the generic
@@ -27,7 +27,7 @@ class StageCall:
 
     entry: Entry
     settings: Any
-    """The run's settings (a :class:`pipelines.config.PipelineSettings` in real runs)."""
+    """The run's settings (a :class:`physcomp.profiles.PipelineSettings` in real runs)."""
     outdir: Path
     """Empty temporary folder for the stage's files; committed atomically afterwards."""
     upstream: Mapping[str, StageRecord]
@@ -40,7 +40,7 @@ class StageCall:
 
 
 @dataclass(frozen=True)
-class Stage:
+class PipelineStage:
     """One step of the pipeline, run per entry."""
 
     name: str
@@ -71,6 +71,7 @@ def entry_size(entry: Entry, settings: Any) -> float:
 def entry_settings(entry: Entry, settings: Any):
     """The run's settings for one entry: its scene overrides and its task applied
     (:func:`pipelines.config.shape_settings`, as the single-shape commands do)."""
+    # heavy (pipelines.config: the mesher or solver stack): imported when used
     from pipelines.config import shape_settings
 
     return shape_settings(settings, scene=entry.scene, optimize={"task": entry.task},
@@ -79,6 +80,7 @@ def entry_settings(entry: Entry, settings: Any):
 
 def rotated_input(entry: Entry, folder: Path) -> Path:
     """A copy of the entry's mesh turned by ``entry.rotation``, applied after its up axis."""
+    # heavy: loaded when used
     from scipy.spatial.transform import Rotation
 
     from physcomp.mesh import io as mesh_io
@@ -101,6 +103,7 @@ def rotated_input(entry: Entry, folder: Path) -> Path:
 
 
 def _tetrahedralize(call: StageCall) -> dict:
+    # heavy (pipelines.backends: the mesher or solver stack): imported when used
     from pipelines.backends import worker_threads
     from pipelines.tetrahedralize import tetrahedralize_file
 
@@ -118,6 +121,7 @@ def _tetrahedralize(call: StageCall) -> dict:
 def _material(call: StageCall) -> dict:
     """The E the entry takes (the rule's choice among its candidates, or its fixed E) and its
     baseline static solve, which optimize and evaluate reuse (pipelines.material)."""
+    # heavy (pipelines.material: the mesher or solver stack): imported when used
     from pipelines.material import choose_file
 
     entry, s = call.entry, entry_settings(call.entry, call.settings)
@@ -130,6 +134,7 @@ def _material(call: StageCall) -> dict:
 
 def _material_choice(call: StageCall):
     """The material stage's choice for the entry (physcomp.inverse.material_rule.MaterialChoice)."""
+    # heavy (pipelines.material: the mesher or solver stack): imported when used
     from pipelines.material import load_choice
 
     return load_choice(call.upstream_dir("material"))
@@ -139,6 +144,7 @@ def _optimize(call: StageCall) -> dict:
     """The rest shape for the entry's task at the E the material stage took (its baseline
     solve reused); the target is the tetrahedralized baseline.  A shape for which no
     candidate E holds is not optimized: the stage fails with the rule's reason."""
+    # heavy (pipelines.optimize: the mesher or solver stack): imported when used
     from pipelines.optimize import optimize_file
 
     s = entry_settings(call.entry, call.settings)
@@ -146,8 +152,8 @@ def _optimize(call: StageCall) -> dict:
     if not choice.held:
         raise PhyscompError(f"material: {choice.reason}")
     summary = optimize_file(call.upstream_dir("tetrahedralize") / "mesh.vtu", call.outdir,
-                            material=choice.material, scene=s.scene, settings=s.optimize,
-                            solver=s.solver, material_choice=choice)
+                            material=choice, scene=s.scene, settings=s.optimize,
+                            solver=s.solver)
     iterations = summary.get("fp_iterations", 0) + summary.get("refine_iterations", 0)
     return {**summary, "cost": {"n_tets": summary["n_tets"], "iterations": iterations,
                                 "newton_iterations": summary.get("newton_iterations")}}
@@ -157,7 +163,9 @@ def _evaluate(call: StageCall) -> dict:
     """Baseline and (where optimize succeeded) ours at the E the material stage took (its
     baseline solve reused); writes the one-shape metrics.h5.  The rows carry the material's
     reason, the optimize stage's status, lever and change (ours) and the mesher."""
-    from pipelines.evaluate import OURS, add_stage_columns, evaluate_entry, failed_variant
+    # heavy (physcomp.metrics.evaluation: the mesher or solver stack): imported when used
+    from physcomp.metrics.evaluation import Conditions
+    from pipelines.evaluate import OURS, RowId, add_stage_columns, evaluate_entry, failed_variant
     from pipelines.tables import from_evaluations, write_metrics_h5
 
     entry, s = call.entry, entry_settings(call.entry, call.settings)
@@ -167,16 +175,17 @@ def _evaluate(call: StageCall) -> dict:
     optimized = call.upstream.get("optimize")
     rest = call.upstream_dir("optimize") / "rest.vtu" if optimized and optimized.ok else None
     shape = evaluate_entry(entry, call.upstream_dir("tetrahedralize") / "mesh.vtu",
-                           rest_path=rest, n_components=n_components, scene=s.scene,
-                           solver=s.solver, settings=s.evaluate, material=choice.material,
+                           Conditions(choice.material, s.scene, s.solver, s.evaluate),
+                           rest_path=rest, n_components=n_components,
                            baseline_solve=choice.baseline,
                            # no candidate E holds the shape: nothing to measure, rows say why
                            unmeasured=None if choice.held else f"material: {choice.reason}",
                            recorded_settings={"profile": s.profile,
                                               "size_m": entry_size(entry, s), "pipeline": s})
     if optimized is not None and not optimized.ok:
-        shape.variants.append(failed_variant(entry.id, entry.method, OURS, choice.material,
-                                             optimized.error, n_components=n_components))
+        shape.variants.append(failed_variant(RowId(entry.id, entry.method, OURS),
+                                             choice.material, optimized.error,
+                                             n_components=n_components))
     add_stage_columns([v.row for v in shape.variants], E_reason=choice.reason,
                   mesher=meshed.get("mesher_name"),
                   optimize=optimized.result if optimized is not None and optimized.ok else None)
@@ -191,6 +200,7 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
     """The entry's target picture is readable and usable (before any stage works on it)."""
     if entry.image is None:
         return
+    # heavy (physcomp.metrics: the mesher or solver stack): imported when used
     from physcomp.metrics import load_target_image
     from pipelines.checks import input_file
 
@@ -204,15 +214,15 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
         raise InputError(entry.image, f"target image: cannot read ({one_line(exc)})") from None
 
 
-STAGES: tuple[Stage, ...] = (
-    Stage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
+STAGES: tuple[PipelineStage, ...] = (
+    PipelineStage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
           entry_fields=("path", "up", "rotation", "size_m"),
           key_ignores=("tetrahedralize.num_threads", "tetrahedralize.time_limit_s")),
-    Stage("material", _material, sections=("solver", "scene", "material_rule"),
+    PipelineStage("material", _material, sections=("solver", "scene", "material_rule"),
           entry_fields=("material", "E_candidates", "scene"), needs=("tetrahedralize",)),
-    Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
+    PipelineStage("optimize", _optimize, sections=("solver", "optimize", "scene"),
           entry_fields=("task", "scene"), needs=("tetrahedralize", "material")),
-    Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
+    PipelineStage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
           entry_fields=("id", "method", "path", "image", "scene", "view"),
           needs=("tetrahedralize", "material"), uses=("optimize",), check=_check_evaluate),
 )

@@ -3,7 +3,7 @@
 Everything here is a function of a :class:`MetricsData` (the metrics rows as a DataFrame plus
 the per-shape arrays), which comes either from fresh evaluations (:func:`from_evaluations`)
 or from metrics.h5 files read back (:func:`read_metrics_h5`, merged over shards with
-:func:`merge`), so ``physcomp evaluate`` and ``physcomp report`` write identical outputs
+:func:`merge_metrics`), so ``physcomp evaluate`` and ``physcomp report`` write identical outputs
 through :func:`write_outputs`.  Every file is written to a temporary name beside its final
 one and moved into place with ``os.replace``.
 
@@ -27,12 +27,14 @@ and timing attributes differ between two identical runs.
 from __future__ import annotations
 
 import json
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from physcomp import __version__
 from physcomp.errors import ConfigError, InputError
 from physcomp.mesh.io import atomic_output, write_text
 
@@ -131,7 +133,7 @@ def from_evaluations(evaluations) -> MetricsData:
     return data
 
 
-def merge(parts: list[MetricsData]) -> MetricsData:
+def merge_metrics(parts: list[MetricsData]) -> MetricsData:
     """One MetricsData of several (shards); a shape id present twice is an error."""
     seen: set[str] = set()
     out = MetricsData(frame=metrics_frame([]))
@@ -169,9 +171,8 @@ def _attr_value(value):
 
 def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
     """Write ``data`` to an HDF5 file (layout in the module docstring)."""
+    # heavy (h5py): loaded when HDF5 is read or written
     import h5py
-
-    from physcomp import __version__
 
     with atomic_output(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
         f.attrs.update(format=H5_FORMAT, format_version=H5_VERSION, physcomp_version=__version__)
@@ -196,6 +197,7 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
 
 def read_metrics_h5(path: str | Path) -> MetricsData:
     """Read a metrics.h5 file back (images as float in [0, 1])."""
+    # heavy (h5py): loaded when HDF5 is read or written
     import h5py
 
     try:
@@ -230,7 +232,7 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> None:
     write_text(path, frame.to_csv(index=False, na_rep=""))
 
 
-def summarize(frame: pd.DataFrame) -> pd.DataFrame:
+def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
     """summary.csv: one row per (method, variant): counts, mean and std of each metric.
 
     Statistics over the ``ok`` rows; std is the population std (ddof = 0, so one shape
@@ -358,9 +360,11 @@ def plot_fracture_curves(curves: pd.DataFrame, path: str | Path,
     methods: the panels in order (default: those in ``curves``); a method without an ok
     shape gets an empty panel saying so.
     """
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     methods = methods or list(dict.fromkeys(curves["method"])) or ["(no ok shapes)"]
@@ -405,11 +409,11 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
     variants: variant -> (image (H, W, 3) or None, title suffix or, without an image, the
     error to show in its place).
     """
-    import textwrap
-
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     panels = [("target", target, "not available")] + [
@@ -444,7 +448,7 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
         write_metrics_h5(out / "metrics.h5", data)
         written["metrics.h5"] = out / "metrics.h5"
     _write_csv(out / "metrics.csv", data.frame)
-    summary = summarize(data.frame)
+    summary = summary_table(data.frame)
     _write_csv(out / "summary.csv", summary)
     write_text(out / "summary.md", summary_markdown(summary))
     write_text(out / "summary.tex", summary_latex(summary))

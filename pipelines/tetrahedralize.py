@@ -20,7 +20,7 @@ from physcomp.errors import ConfigError, InputError, MeshingError
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh.components import cell_components
 from physcomp.mesh.quality import min_dihedral_deg
-from physcomp.mesh.surface import count_components, up_rotation
+from physcomp.mesh.surface import SIZE_M, count_components, up_rotation
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
                                           tetrahedralize_surface)
@@ -36,7 +36,7 @@ def sidecar_path(out_vtu: str | Path) -> Path:
 
 
 def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *, up: str = "z",
-                        normalize: bool = True, size_m: float = 0.05,
+                        normalize: bool = True, size_m: float = SIZE_M,
                         keep_all_components: bool = False,
                         flatten_base: float | None = None) -> dict:
     """Tetrahedralize (or pass through) one mesh file, write OUT.vtu and its sidecar OUT.json.

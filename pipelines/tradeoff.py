@@ -57,7 +57,7 @@ from physcomp.settings import check_choice, merge, to_dict
 from pipelines.checks import input_file, writable_folder
 from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, load_settings, profile_names,
                               shape_settings)
-from pipelines.evaluate import BASELINE, OURS, evaluate_shape
+from pipelines.evaluate import BASELINE, OURS, ShapeInputs, evaluate_shape
 from pipelines.manifest import TASKS
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
@@ -107,7 +107,7 @@ class TradeoffSettings:
     """Seed of the surface sampling."""
     overrides: dict = field(default_factory=dict)
     """Settings applied to every grid point, the reference included, before its knob (nested
-    fields of pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
+    fields of physcomp.profiles.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
 
     def __post_init__(self):
         unknown = sorted(set(self.knobs) - set(KNOBS))
@@ -242,8 +242,8 @@ def _evaluate_point(mesh_id: str, tet_path: Path, workdir: Path, point: GridPoin
     t_opt = time.perf_counter() - t0
     baseline, ours = read_tetmesh(tet_path), read_tetmesh(outdir / "rest.vtu")
     t0 = time.perf_counter()
-    shape = evaluate_shape(mesh_id, "tradeoff", baseline, ours=ours, material=material,
-                           scene=s.scene, solver=s.solver, settings=s.evaluate)
+    shape = evaluate_shape(ShapeInputs(mesh_id, "tradeoff", baseline, ours=ours),
+                           Conditions(material, s.scene, s.solver, s.evaluate))
     t_eval = time.perf_counter() - t0
     row = {"optimize_s": t_opt, "evaluate_s": t_eval, "opt_rms_m": summary["final_rms_m"],
            "newton_iterations": summary["newton_iterations"]}
@@ -433,9 +433,11 @@ def plot_tradeoff(frame: pd.DataFrame, path: Path) -> None:
     the Pareto front, hollow ones off it.  Zero errors (the reference row) cannot be drawn
     on log axes and are left out.
     """
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 8))

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
-from pipelines.stages import Stage, StageCall
+from pipelines.stages import PipelineStage, StageCall
 
 ROWS_FILE = "rows.npy"
 
@@ -103,11 +103,11 @@ def evaluate(call: StageCall) -> dict:
 
 
 STAGES = (
-    Stage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
+    PipelineStage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
           key_ignores=("limits.threads",)),
-    Stage("optimize", optimize, sections=("offset",), entry_fields=("material",),
+    PipelineStage("optimize", optimize, sections=("offset",), entry_fields=("material",),
           needs=("tetrahedralize",)),
-    Stage("evaluate", evaluate, entry_fields=("id", "method", "material"),
+    PipelineStage("evaluate", evaluate, entry_fields=("id", "method", "material"),
           needs=("tetrahedralize",), uses=("optimize",)),
 )
 

@@ -4,6 +4,7 @@ included (an import inside a function hides a cycle from Python, not from the de
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,3 +94,36 @@ def test_the_graph_sees_function_level_imports():
 def test_no_import_cycle_in_physcomp_and_pipelines():
     cycle = find_cycle(import_graph())
     assert not cycle, " -> ".join(cycle)
+
+
+def _commented(lines: list[str], first: int) -> bool:
+    """Whether the import statement starting at line ``first`` (1-based) carries a comment, on
+    its line or above it (over the imports of its group and blank lines)."""
+    if "#" in lines[first - 1]:
+        return True
+    k = first - 1
+    while k >= 1:
+        text = lines[k - 1].strip()
+        if text.startswith("#"):
+            return True
+        continued = re.fullmatch(r"[\w\s,()]*[,)]", text)   # the names of a wrapped import
+        if text and not text.startswith(("import ", "from ")) and not continued:
+            return False
+        k -= 1
+    return False
+
+
+def test_function_level_imports_say_why():
+    """An import inside a function is there because the module is heavy or optional: a
+    comment says which (DESIGN.md)."""
+    silent = []
+    for path in [p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))]:
+        text = path.read_text()
+        lines = text.splitlines()
+        for fn in ast.walk(ast.parse(text)):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            silent += [f"{path.relative_to(ROOT)}:{n.lineno}" for n in ast.walk(fn)
+                       if isinstance(n, (ast.Import, ast.ImportFrom))
+                       and not _commented(lines, n.lineno)]
+    assert not silent, sorted(set(silent))

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from physcomp.errors import NotPositiveDefinite
+from physcomp.errors import InvalidValue, NotPositiveDefinite
 from physcomp.fem.assembly import FreeDofPattern
 from physcomp.fem.energy import newton_matrix
 from physcomp.fem.linsolve import SymmetricSolver
@@ -73,7 +73,7 @@ class StiffnessFactorization:
 
     def _factorize(self, problem, x, u, allow_projection) -> bool:
         if problem.pattern is not self.pattern:
-            raise ValueError("the problem is on another free-DOF pattern than this factorization")
+            raise InvalidValue("the problem is on another free-DOF pattern than this factorization")
         kind = self._known(problem, x)
         if kind == "exact":
             return True

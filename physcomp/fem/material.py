@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping
 
-from physcomp.errors import ConfigError
+from physcomp.errors import ConfigError, InvalidValue
 from physcomp.settings import config_dir, from_mapping, load_yaml, preset
 
 
@@ -24,11 +24,11 @@ class Material:
 
     def __post_init__(self):
         if not self.E > 0 or self.E != self.E or self.E == float("inf"):
-            raise ValueError(f"E must be a positive finite number [Pa], got {self.E}")
+            raise InvalidValue(f"E must be a positive finite number [Pa], got {self.E}")
         if not 0.0 <= self.nu < 0.5:
-            raise ValueError(f"nu must lie in [0, 0.5), got {self.nu}")
+            raise InvalidValue(f"nu must lie in [0, 0.5), got {self.nu}")
         if not self.rho > 0 or self.rho == float("inf"):
-            raise ValueError(f"rho must be a positive finite number [kg/m^3], got {self.rho}")
+            raise InvalidValue(f"rho must be a positive finite number [kg/m^3], got {self.rho}")
 
 
 def lame(material: Material) -> tuple[float, float]:

@@ -17,6 +17,7 @@ from functools import cached_property
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.fem.assembly import FreeDofPattern, lumped_masses
 from physcomp.fem.contact import GroundContact
 from physcomp.fem.elements import ElementRest, rest_data, rest_matrices
@@ -69,7 +70,7 @@ class StaticProblem:
         mesh vertices; Fp (Z, 3, 3) default identity); builds the free-DOF pattern."""
         fixed = np.array(fixed, dtype=bool)
         if fixed.shape != (mesh.n_vertices,):
-            raise ValueError(f"fixed mask must have shape ({mesh.n_vertices},)")
+            raise InvalidValue(f"fixed mask must have shape ({mesh.n_vertices},)")
         fixed.flags.writeable = False
         X = mesh.vertices if rest_vertices is None else rest_vertices
         return cls(mesh=mesh, material=material, fixed=fixed,
@@ -79,7 +80,7 @@ class StaticProblem:
 
     def __post_init__(self):
         if self.pattern.n_dofs != 3 * self.mesh.n_vertices:
-            raise ValueError("the free-DOF pattern belongs to another mesh")
+            raise InvalidValue("the free-DOF pattern belongs to another mesh")
         derived = {"element_masses": self.material.rho * self.rest.W,
                    "masses": lumped_masses(self.mesh.tets, self.rest.W, self.material.rho,
                                            self.mesh.n_vertices)}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physcomp.fem.contact import ground_contact
-from physcomp.errors import ConfigError
+from physcomp.errors import ConfigError, InvalidValue
 from physcomp.mesh.tetmesh import TetMesh
 
 GRAVITY = (0.0, 0.0, -9.8)
@@ -38,9 +38,10 @@ class Scene:
     fixed_vertices: tuple[int, ...] | None = None
     """0-based indices of the vertices to fix (replaces the fix_below rule); a manifest or
     ``--fixed`` gives them as a file, read by pipelines.scenes."""
-    contact: bool = False
-    """Penalty ground contact under the rest shape (physcomp.fem.contact); with fix_below null
-    and no fixed_vertices the shape rests on the ground instead of being attached to it."""
+    contact: bool = True
+    """Penalty ground contact under the rest shape (physcomp.fem.contact), as every profile of
+    ``physcomp run`` models it; with fix_below null and no fixed_vertices the shape rests on
+    the ground instead of being attached to it."""
     contact_tol: float = CONTACT_TOL
     """Vertices within this height of the lowest point touch the ground [m]: they stick to it
     under contact (the rest shape), and they span the support polygon of the standing loss
@@ -50,11 +51,11 @@ class Scene:
 
     def __post_init__(self):
         if len(self.gravity) != 3:
-            raise ValueError("gravity must have 3 components")
+            raise InvalidValue("gravity must have 3 components")
         if self.fix_below is not None and not self.fix_below >= 0:
-            raise ValueError(f"fix_below must be >= 0 [m], got {self.fix_below}")
+            raise InvalidValue(f"fix_below must be >= 0 [m], got {self.fix_below}")
         if self.fixed_vertices is not None and any(i < 0 for i in self.fixed_vertices):
-            raise ValueError("fixed_vertices must be 0-based vertex indices (>= 0)")
+            raise InvalidValue("fixed_vertices must be 0-based vertex indices (>= 0)")
 
 
 def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:

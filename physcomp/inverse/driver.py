@@ -40,12 +40,12 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import levers, paper
-from physcomp.inverse.outcome import Baseline, Outcome, verdict_of
+from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
 from physcomp.inverse.realize import Realized, Stage, realize
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings
-from physcomp.inverse.standing import (Candidate, StandContext, StandingChoice, Verdict,
+from physcomp.inverse.standing import (Candidate, StandContext, StandingChoice, StandingVerdicts,
                                        nearest_standing)
 from physcomp.inverse.summary import summarize
 from physcomp.mesh.tetmesh import TetMesh
@@ -119,7 +119,7 @@ def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
         return out
     safe = stage.settings.stand.safe_margin * stage.size
     rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731
-    if rank(verdict_of(stage, r.X, r.x)) > rank(base.verdict()):
+    if rank(rest_verdicts(stage, r.X, r.x)) > rank(base.verdicts()):
         return out
     kept = dataclasses.replace(base.realized(), fp=r.fp)      # what the Fp stage did, if it ran
     return Outcome(kept, "dropped", f"{out.reason}; that result is farther from the target "
@@ -153,7 +153,7 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
             attempts.append("time budget reached before the next candidate")
             break
         r = _realize_candidate(stage, base, cand, progress)
-        v = verdict_of(stage, r.X, r.x)
+        v = rest_verdicts(stage, r.X, r.x)
         if r.converged and v.stands(0.0):
             how = "stands as it is" if cand.deformation.lever == "none" else \
                 f"made to stand by the lever {cand.deformation.lever}"
@@ -170,7 +170,7 @@ def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
     """The candidates with the baseline's own static shape among them, where it stands with
     the safe margin within the allowed change, in order of change."""
     x = base.get().x
-    v = base.verdict()
+    v = base.verdicts()
     change = rms(x, ctx.S)
     if not (v.stands(ctx.safe) and change <= ctx.settings.max_change * ctx.size):
         return feasible
@@ -202,16 +202,16 @@ def _cannot_stand(stage: Stage, base: Baseline, search: StandingChoice, attempts
     where the matching result topples and the baseline stands."""
     why = search.reason or "; ".join(attempts)
     if stage.settings.task == "stand":
-        v = base.verdict()
+        v = base.verdicts()
         status = "thin" if v.stands(0.0) else "cannot_stand"
         return Outcome(base.realized(), status, _stand_line(v, why), None, search, attempts)
     m = match(stage, base, progress)
     if m.status != "converged":
         return Outcome(m.final, m.status, m.reason + "; " + why, None, search, attempts)
-    v = verdict_of(stage, m.final.X, m.final.x)
+    v = rest_verdicts(stage, m.final.X, m.final.x)
     if v.stands(0.0):
         return Outcome(m.final, "thin", _stand_line(v, why), None, search, attempts)
-    b = base.verdict()
+    b = base.verdicts()
     if b.stands(0.0):
         return Outcome(base.realized(), "dropped", f"the target cannot stand ({why}); the "
                        f"baseline stands (margin {b.margin:.3g} m) and is returned", None,
@@ -219,7 +219,7 @@ def _cannot_stand(stage: Stage, base: Baseline, search: StandingChoice, attempts
     return Outcome(m.final, "cannot_stand", _stand_line(v, why), None, search, attempts)
 
 
-def _stand_line(v: Verdict, why: str) -> str:
+def _stand_line(v: StandingVerdicts, why: str) -> str:
     state = ("stands below the safe margin" if v.stands(0.0) else "cannot stand")
     return (f"{state}: margin {v.margin:.3g} m, rigid-body test "
             f"{'stands' if v.dynamic else 'topples'}; {why}")

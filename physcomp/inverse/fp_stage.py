@@ -27,7 +27,7 @@ from physcomp.fem.static import StaticResult
 from physcomp.inverse import losses
 from physcomp.inverse import parameters as fp
 from physcomp.inverse.objective import FpEquilibria, FpObjective, FpState, fp_terms, margin
-from physcomp.inverse.optimizers import make_optimizer
+from physcomp.inverse.optimizers import Step, make_optimizer
 from physcomp.inverse.rest_shape import rest_from_fp, rms
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import signed_volumes
@@ -92,7 +92,7 @@ def fp_optimize(task: FpTask, initial: StaticResult | None = None,
     if not np.isfinite(J):
         raise NotConvergedError("the static equilibrium of the initial shape is not stable "
                                 "(its stiffness matrix is not positive definite)")
-    history = [_record(task, equilibria, 0, J, g, state, L, 0.0, t0)]
+    history = [_record(task, equilibria, 0, Step(state.p, J, g, 1), state, L, 0.0, t0)]
     if progress:
         progress(history[-1])
     stepper = _Stepper(task, objective, state.p)
@@ -107,7 +107,7 @@ def fp_optimize(task: FpTask, initial: StaticResult | None = None,
             break
         previous, state = state, equilibria.at(step.p)
         moved = float(np.sqrt(((state.result.x - previous.result.x) ** 2).sum(axis=1)).max())
-        history.append(_record(task, equilibria, it, step.J, step.g, state, L, moved, t0))
+        history.append(_record(task, equilibria, it, step, state, L, moved, t0))
         if progress:
             progress(history[-1])
         if moved <= s.move_tol:
@@ -156,15 +156,15 @@ def fp_rest(task: FpTask, state: FpState) -> FpRest:
     return FpRest(rest, valid)
 
 
-def _record(task: FpTask, equilibria: FpEquilibria, it: int, J: float, g: np.ndarray,
-            state: FpState, L, moved: float, t0: float) -> dict:
+def _record(task: FpTask, equilibria: FpEquilibria, it: int, step: Step, state: FpState, L,
+            moved: float, t0: float) -> dict:
     """One row of the Fp history: loss and terms, gradient norm, distance to the target,
     the largest vertex move of the step [m], solves and time so far."""
     x = state.result.x
     terms = fp_terms(state, task.target, task.stand, L, task.settings)
-    row = {"iteration": it, "loss": float(J),
+    row = {"iteration": it, "loss": float(step.J),
            "match": terms.get("match"), "stand": terms.get("stand"), "reg": terms.get("reg"),
-           "grad_norm": float(np.linalg.norm(g)),
+           "grad_norm": float(np.linalg.norm(step.g)),
            "rms_m": rms(x, task.target),
            "max_move_m": moved,
            "equilibrium_solves": equilibria.solves,

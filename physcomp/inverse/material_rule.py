@@ -17,9 +17,11 @@ returned, so that the stages after the rule need not solve it again.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
@@ -55,7 +57,7 @@ class MaterialRuleSettings:
 
     def __post_init__(self):
         if not 0 < self.max_sag < float("inf"):
-            raise ValueError(f"max_sag must be a positive number, got {self.max_sag}")
+            raise InvalidValue(f"max_sag must be a positive number, got {self.max_sag}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,8 +91,8 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
     candidate, at which the shape is no unstable equilibrium: :func:`unstable_target`); nu
     [-], rho [kg/m^3] as in :class:`~physcomp.fem.material.Material`."""
     if not len(candidates):
-        raise ValueError("material rule: no candidate E given")
-    size, max_sag = float(np.ptp(mesh.vertices, axis=0).max()), settings.max_sag
+        raise InvalidValue("material rule: no candidate E given")
+    size, max_sag = _size(mesh), settings.max_sag
     ordered = sorted(float(e) for e in candidates)
     rejected, sags, last = [], [], None
     for E in ordered:
@@ -119,6 +121,33 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
     return MaterialChoice(material, False, f"no candidate of {_list(candidates)} holds; the "
                           f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag,
                           tuple(sags))
+
+
+def material_choice(mesh: TetMesh, material: Material, candidates: Sequence[float], scene: Scene,
+                    solver: SolverSettings = SolverSettings(),
+                    settings: MaterialRuleSettings = MaterialRuleSettings()) -> MaterialChoice:
+    """The material stage's choice: the rule's among ``candidates`` [Pa] with ``material``'s
+    nu and rho (:func:`choose_material`), or, where ``candidates`` is empty, ``material``
+    itself with its baseline solve (held; the reason gives its RMS sag)."""
+    if len(candidates):
+        return choose_material(mesh, scene, tuple(candidates), material.nu, material.rho,
+                               solver, settings)
+    res = baseline_solve(mesh, material, scene, solver)
+    sag = rms_sag(res, mesh)
+    return MaterialChoice(material, True, _fixed_reason(material, sag, _size(mesh)), (), res,
+                          sag, ((material.E, sag),))
+
+
+def _size(mesh: TetMesh) -> float:
+    return float(np.ptp(mesh.vertices, axis=0).max())
+
+
+def _fixed_reason(material: Material, sag: float, size: float) -> str:
+    given = f"preset {material.name}" if material.name not in ("custom", "default") else \
+        "given by the manifest"
+    held = (f"RMS sag {sag:.3g} m ({100 * sag / size:.2g} % of the size)"
+            if np.isfinite(sag) else "the baseline solve did not converge")
+    return f"E {material.E:.3g} Pa fixed ({given}, no candidates): {held}"
 
 
 def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,

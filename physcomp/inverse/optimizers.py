@@ -81,10 +81,11 @@ def adam(evaluate: Evaluate, project: Project, p: np.ndarray, *, lr: float, beta
     return _first_order(evaluate, project, p, propose, max_halvings)
 
 
-def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, *, first_step: float,
-          memory: int, max_step: float, armijo: float, max_backtracks: int,
-          curvature_tol: float) -> Iterator[Step]:
-    """Projected L-BFGS with a backtracking line search.
+def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray,
+          settings: OptimizeSettings) -> Iterator[Step]:
+    """Projected L-BFGS with a backtracking line search (``settings``: its ``first_step``,
+    ``lbfgs_memory``, ``max_step``, ``lbfgs_armijo``, ``lbfgs_max_backtracks``,
+    ``lbfgs_curvature_tol``).
 
     The first direction is steepest descent scaled so that its largest entry is ``first_step``;
     later ones use the two-loop recursion with the usual s.y / y.y initial scaling, and no
@@ -93,6 +94,9 @@ def lbfgs(evaluate: Evaluate, project: Project, p: np.ndarray, *, first_step: fl
     as it is when a direction fails to descend; the generator ends when even a steepest-
     descent step finds no decrease.  A pair (s, y) is kept when s.y > curvature_tol |s| |y|.
     """
+    first_step, memory, max_step = settings.first_step, settings.lbfgs_memory, settings.max_step
+    armijo, max_backtracks = settings.lbfgs_armijo, settings.lbfgs_max_backtracks
+    curvature_tol = settings.lbfgs_curvature_tol
     J, g = evaluate(p)
     n = 1
     pairs: deque[tuple[np.ndarray, np.ndarray, float]] = deque(maxlen=memory)
@@ -150,6 +154,4 @@ def make_optimizer(settings: OptimizeSettings, evaluate: Evaluate, project: Proj
     if s.optimizer == "adam":
         return adam(evaluate, project, p, lr=s.adam_lr, beta1=s.adam_beta1, beta2=s.adam_beta2,
                     eps=s.adam_eps, max_halvings=s.failed_step_halvings)
-    return lbfgs(evaluate, project, p, first_step=s.first_step, memory=s.lbfgs_memory,
-                 max_step=s.max_step, armijo=s.lbfgs_armijo, max_backtracks=s.lbfgs_max_backtracks,
-                 curvature_tol=s.lbfgs_curvature_tol)
+    return lbfgs(evaluate, project, p, s)

@@ -9,7 +9,8 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
-from physcomp.inverse.standing import Candidate, StandingChoice, Verdict, verdict
+from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
+                                       standing_verdicts)
 from physcomp.metrics.standability import tet_masses
 
 
@@ -51,14 +52,14 @@ class Baseline:
         return Realized(x, self.stage.mesh.vertices, x, True, "baseline",
                         "the initial shape, unchanged", self.result)
 
-    def verdict(self) -> Verdict:
-        return verdict_of(self.stage, self.stage.mesh.vertices, self.get().x)
+    def verdicts(self) -> StandingVerdicts:
+        return rest_verdicts(self.stage, self.stage.mesh.vertices, self.get().x)
 
 
-def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
+def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdicts:
     """Both standing verdicts of the static shape x of the rest shape X (its masses)."""
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
-    return verdict(x, stage.mesh.tets, masses, stage.settings.stand, stage.scene.contact_tol,
-                   stage.scene.gravity)
+    return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
+                             stage.scene.contact_tol, stage.scene.gravity)
 
 

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from physcomp.inverse.outcome import Baseline, Outcome, verdict_of
+from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
 from physcomp.inverse.fp_stage import FpTask, fp_optimize, fp_rest
 from physcomp.inverse.losses import stand_target
 from physcomp.inverse.realize import Realized, Stage, realize, refine, verify_rest
@@ -48,7 +48,7 @@ def optimize(stage: Stage, base: Baseline, progress) -> Outcome:
     x, verify = verify_rest(stage, X, x)
     fp_result = Realized(T, X, x, rms(x, T) <= s.verify_rms_tol * stage.size, "fp", out.stop,
                          verify, [], out)
-    v = verdict_of(stage, X, x)
+    v = rest_verdicts(stage, X, x)
     refine = s.refine and (s.task == "match" or (s.task == "both" and v.stands(stand.safe_margin)))
     chosen, note = fp_result, "not refined"
     if refine:
@@ -81,7 +81,7 @@ def _refined(stage: Stage, fp_result: Realized, fp_verdict) -> tuple[Realized, s
     if rms(x, T) > rms(fp_result.x, T):
         dropped = f"refinement dropped: {ref.message}, and it did not get closer"
     elif stage.settings.task == "both" and fp_verdict.stands(0.0):
-        v = verdict_of(stage, ref.X, x)
+        v = rest_verdicts(stage, ref.X, x)
         if not v.stands(0.0):
             dropped = (f"refinement dropped: {ref.message}, but its static shape does not "
                        f"stand (margin {v.margin:.3g} m)")

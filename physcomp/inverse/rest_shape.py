@@ -191,13 +191,14 @@ def _confirm(solver: NewtonSolver, problem: StaticProblem, target: np.ndarray,
     return res
 
 
-def _closer(solver, problem, target, x, below, tol, cap, X_try, t):
-    """(the problem of X_try, its equilibrium solved from x + t (T - x) to ``tol`` in at most
-    ``cap`` Newton iterations) when that converges closer to the target T than ``below``
-    [m RMS]; else None.  The cap bounds the work of a step that jumps to another equilibrium
+def _closer(solver, problem, target, x, below, settings: OptimizeSettings, X_try, t):
+    """(the problem of X_try, its equilibrium solved from x + t (T - x) to
+    ``settings.refine_solve_tol`` in at most ``settings.trial_newton_cap`` Newton iterations)
+    when that converges closer to the target T than ``below`` [m RMS]; else None.  The cap bounds the work of a step that jumps to another equilibrium
     (scorpion at E 5e4: uncapped trials of 200 iterations each took 194 s of 208)."""
     trial = problem.with_rest_positions(X_try)
-    res = solver.solve(trial, x + t * (target - x), tol=tol, max_iter=cap)
+    res = solver.solve(trial, x + t * (target - x), tol=settings.refine_solve_tol,
+                       max_iter=settings.trial_newton_cap)
     return (trial, res) if res.converged and rms(res.x, target) < below else None
 
 
@@ -227,7 +228,7 @@ def refine_rest_positions(solver: NewtonSolver, problem: StaticProblem, target: 
         if err <= settings.refine_rms_tol:
             break
         dX = _rest_step(current, x, -(stiffness(current, x) @ current.gather(target - x)))
-        trial = partial(_closer, solver, problem, target, x, err, tol, settings.trial_newton_cap)
+        trial = partial(_closer, solver, problem, target, x, err, settings)
         step = _halved_step(X, dX, tets, v_start, settings, trial)
         if step is None:
             message = "no refinement step lowered the error"

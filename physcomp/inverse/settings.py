@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from physcomp.errors import InvalidValue
 from physcomp.metrics.rigid import RigidSettings
 from physcomp.settings import check_ranges
 
@@ -47,21 +48,22 @@ class StandSettings:
     lean_max_iter: int = 8
     """Lean: iterations (static solves) of the root finding on the acceleration."""
     rigid: RigidSettings = field(default_factory=RigidSettings)
-    """The rigid-body standing test of the candidates; keep it equal to evaluate.rigid, so
-    that the optimized shape is judged as the evaluate stage will judge it."""
+    """The rigid-body standing test of the candidates: the evaluation's (a run's settings with
+    another than evaluate.rigid are refused, physcomp.profiles.PipelineSettings), so that the
+    optimized shape is judged as the evaluation will judge it."""
 
     def __post_init__(self):
         if not (self.safe_margin >= 0 and self.max_change >= 0):
-            raise ValueError("stand: safe_margin and max_change must be >= 0")
+            raise InvalidValue("stand: safe_margin and max_change must be >= 0")
         known = {"feet", "squash", "lean", "feet+lean", "squash+lean"}
         unknown = set(self.levers) - known
         if unknown:
-            raise ValueError(f"stand: unknown lever(s) {', '.join(sorted(unknown))} "
+            raise InvalidValue(f"stand: unknown lever(s) {', '.join(sorted(unknown))} "
                              f"(known: {', '.join(sorted(known))})")
         if not all(h > 0 for h in self.heights):
-            raise ValueError("stand: heights must be > 0")
+            raise InvalidValue("stand: heights must be > 0")
         if not self.squash_gaps or not all(0 < g for g in self.squash_gaps):
-            raise ValueError("stand: squash_gaps must be > 0 (at least one)")
+            raise InvalidValue("stand: squash_gaps must be > 0 (at least one)")
 
 
 @dataclass(frozen=True)
@@ -78,8 +80,9 @@ class OptimizeSettings:
     the paper's Fp optimization with the standing penalty, then the refinement."""
     optimizer: Literal["lbfgs", "adam", "gd"] = "lbfgs"
     """Fp optimizer: L-BFGS (fewest equilibrium solves), Adam, or plain gradient steps (reference)."""
-    max_iter: int = 100
-    """Fp iteration budget (reference: 2000 for matching, 1000 for standing)."""
+    max_iter: int = 30
+    """Fp iteration budget (reference: 2000 for matching, 1000 for standing; L-BFGS needs
+    far fewer)."""
     max_seconds: float = 600.0
     """Wall-time budget of the whole stage for one shape [s]: the standing candidates and the
     Fp iterations stop when it is spent (optimize_status 'budget')."""

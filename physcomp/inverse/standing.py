@@ -34,7 +34,7 @@ from physcomp.metrics.standability import center_of_mass, standability, tet_mass
 
 
 @dataclass(frozen=True)
-class Verdict:
+class StandingVerdicts:
     """Both standing verdicts of one static shape."""
 
     margin: float
@@ -49,12 +49,14 @@ class Verdict:
         return self.margin >= safe and self.margin > 0 and self.dynamic
 
 
-def verdict(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, settings: StandSettings,
-            contact_tol: float, gravity=GRAVITY) -> Verdict:
+def standing_verdicts(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+                      settings: StandSettings, contact_tol: float,
+                      gravity=GRAVITY) -> StandingVerdicts:
     """Both verdicts of the static shape x (N, 3) [m] with element masses (Z,) [kg]."""
     margin = standability(x, tets, masses, contact_tol)["stand_margin_m"]
     dyn = dynamic_standability(x, tets, masses, settings.rigid, gravity)
-    return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
+    return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
+                            float(dyn["dynamic_tilt_deg"]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,11 +90,11 @@ class StandContext:
         return fixed_mask(self.mesh.with_vertices(shape), self.scene) | (
             z <= z.min() + self.scene.contact_tol)
 
-    def verdict(self, shape: np.ndarray) -> Verdict:
+    def verdicts(self, shape: np.ndarray) -> StandingVerdicts:
         """Both verdicts of ``shape`` (N, 3) as a static shape, masses of its own volumes."""
         masses = tet_masses(shape, self.mesh.tets, self.material.rho)
-        return verdict(shape, self.mesh.tets, masses, self.settings, self.scene.contact_tol,
-                       self.scene.gravity)
+        return standing_verdicts(shape, self.mesh.tets, masses, self.settings,
+                                 self.scene.contact_tol, self.scene.gravity)
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +102,7 @@ class Candidate:
     """A lever's deformation with its verdicts and its change from S."""
 
     deformation: levers.Deformation
-    verdict: Verdict | None
+    verdict: StandingVerdicts | None
     """None when the deformation failed."""
     change_rms_m: float
     change_max_m: float
@@ -133,7 +135,7 @@ def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
     """The verdicts of a deformation and its change from S."""
     dist = np.sqrt(((d.shape - ctx.S) ** 2).sum(axis=1))
     change = (rms(d.shape, ctx.S), float(dist.max()))
-    return Candidate(d, ctx.verdict(d.shape) if d.ok else None, *change)
+    return Candidate(d, ctx.verdicts(d.shape) if d.ok else None, *change)
 
 
 def nearest_standing(ctx: StandContext) -> StandingChoice:

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from physcomp.fem.static import StaticResult
-from physcomp.inverse.outcome import Outcome, verdict_of
+from physcomp.inverse.outcome import Outcome, rest_verdicts
 from physcomp.inverse.realize import Stage
 from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.tetmesh import signed_volumes
@@ -28,7 +28,7 @@ def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
 def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict:
     """The summary of one optimize stage (module docstring)."""
     r, T, mesh = out.final, stage.target, stage.mesh
-    v = verdict_of(stage, r.X, r.x)
+    v = rest_verdicts(stage, r.X, r.x)
     return {
         "optimize_status": out.status,
         "optimize_reason": out.reason,
@@ -94,7 +94,7 @@ def _newton_iterations(stage: Stage, baseline: StaticResult | None, r) -> int:
 def _baseline(stage: Stage, baseline: StaticResult | None) -> dict:
     if baseline is None:
         return {"baseline_margin_m": None, "baseline_standable_dynamic": None}
-    v = verdict_of(stage, stage.mesh.vertices, baseline.x)
+    v = rest_verdicts(stage, stage.mesh.vertices, baseline.x)
     return {"baseline_margin_m": v.margin, "baseline_standable_dynamic": v.dynamic}
 
 

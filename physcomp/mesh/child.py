@@ -131,6 +131,7 @@ def main(argv: list[str]) -> int:
     _die_with_parent()
     task, src, dst, payload = argv[0], argv[1], argv[2], json.loads(argv[3])
     _limit_memory(payload["memory_limit_gb"])
+    # heavy (physcomp.mesh.tasks: the mesher or solver stack): imported when used
     from physcomp.mesh.tasks import TASKS
 
     with np.load(src) as data:

@@ -54,6 +54,7 @@ class _Field:
     before the tubes, the carving and the clipping (:func:`_shaped`)."""
 
     def __init__(self, vertices, faces, offset):
+        # heavy (libigl): loaded when a mesh is repaired or measured
         import igl
 
         self.v, self.f, self.offset = vertices, faces, offset
@@ -62,6 +63,7 @@ class _Field:
 
     def __call__(self, points):
         """(s (P,), distance to the zero set's sources (P,), w (P,)) at points (P, 3)."""
+        # heavy (libigl): loaded when a mesh is repaired or measured
         import igl
 
         w = igl.fast_winding_number(self.v, self.f, points)
@@ -123,15 +125,15 @@ def _flags(values, diagonal, margin):
 
 
 def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: int = LEVELS,
-               band: float = BAND, margin: float = MARGIN, offset: float = 0.0,
+               offset: float = 0.0,
                tubes: tuple[np.ndarray, float] | None = None,
                carve: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The zero set of the clipped winding-number-signed distance of a triangle soup.
 
     vertices (N, 3), faces (M, 3); ``cell`` is the finest cell size (vertex units),
-    ``levels`` the octree depth below the coarsest cells (2**levels cells), ``band``
-    the clipping in cells and ``margin`` how close to 1/2 a corner's w must come for
-    its cell to be refined as a possible hole cap. The solid is grown by ``offset``
+    ``levels`` the octree depth below the coarsest cells (2**levels cells); the field is
+    clipped at :data:`BAND` cells, and a cell is refined as a possible hole cap where a
+    corner's w comes within :data:`MARGIN` of 1/2. The solid is grown by ``offset``
     cells: every part is then at least twice that thick and gaps narrower than that are
     closed, so the surface has no two sheets closer than about a cell, which remeshing
     could make cross. ``tubes`` (points (K, 3), radius)
@@ -140,7 +142,7 @@ def isosurface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, levels: 
     outward-oriented closed surface (V (N', 3), F (M', 3)).
     """
     cache = _grid(vertices, faces, cell, levels, offset)
-    return _extract(cache, levels, band, margin, tubes, carve)
+    return _extract(cache, levels, BAND, MARGIN, tubes, carve)
 
 
 def _grid(vertices, faces, cell, levels, offset, shift=GRID_SHIFT) -> "_Cache":
@@ -157,6 +159,7 @@ def _grid(vertices, faces, cell, levels, offset, shift=GRID_SHIFT) -> "_Cache":
 
 def _extract(cache: "_Cache", levels, band, margin, tubes, carve):
     """Marching cubes on the octree of :func:`isosurface` over ``cache``'s grid."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     cell, coarse = cache.cell, 2**levels
@@ -204,6 +207,7 @@ def _outward(vertices, faces):
 
 def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Exact distance (P,) from points (P, 3) to a triangle surface (AABB tree)."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     tree = igl.AABB()
@@ -217,6 +221,7 @@ def open_sided(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
     """Mask (P,): on at least one side of each point (on the surface), ``probe`` along its
     nearest face's normal, the surface's winding number is below 1/2: the point lies on
     the boundary of the surface's solid, not inside it (a part covered by another)."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     tree = igl.AABB()
@@ -239,6 +244,7 @@ def _carve_points(vertices, faces, v, f, samples, depth, wall, cell) -> np.ndarr
     cells of them that lie inside the first isosurface (v, f) at least ``CARVE_DEPTH``
     cells deep (``depth`` (P,), distances to it) and on the boundary of the input's solid:
     the rest of the closed slit up to its mouth, not the outer side of its walls."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     near = _with_neighbours(samples, wall, 2 * cell) & (depth > CARVE_DEPTH * cell) & ~wall
@@ -267,18 +273,23 @@ def solid_surface(vertices: np.ndarray, faces: np.ndarray, cell: float, *, tube:
     of :data:`GRID_SHIFTS` that gave a closed surface}).
     """
     faces = np.asarray(faces, dtype=np.int64)
+    options = {"tube": tube, "miss_tol": miss_tol, "offset": offset, "carve": carve,
+               "max_samples": max_samples}
     for shift in GRID_SHIFTS:
-        v, f, counts = _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset,
-                                         carve, max_samples)
+        v, f, counts = _solid_surface_on(vertices, faces, cell, shift, options)
         if is_closed_manifold(f):
             break
     return v, f, {**counts, "grid_shift": float(shift)}
 
 
-def _solid_surface_on(vertices, faces, cell, shift, tube, miss_tol, offset, carve, max_samples):
-    """:func:`solid_surface` on the grid offset ``shift``."""
+def _solid_surface_on(vertices, faces, cell, shift, options: dict):
+    """:func:`solid_surface` on the grid offset ``shift``; ``options``: its keyword arguments
+    (tube, miss_tol, offset, carve, max_samples)."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
+    tube, miss_tol, offset, carve, max_samples = (
+        options[k] for k in ("tube", "miss_tol", "offset", "carve", "max_samples"))
     cache = _grid(vertices, faces, cell, LEVELS, offset, shift)
     v, f = _extract(cache, LEVELS, BAND, MARGIN, None, None)
     area = float(face_areas(vertices, faces).sum())

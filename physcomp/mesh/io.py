@@ -126,6 +126,7 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     Scenes are flattened with their transforms; polygons are triangulated by the
     loader; nothing else is repaired (no faces are dropped).
     """
+    # heavy (trimesh): loaded when used
     import trimesh
 
     path = existing_file(path)
@@ -145,6 +146,7 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     """Write a triangle surface as .obj or .stl (by suffix)."""
+    # heavy (trimesh): loaded when used
     import trimesh
 
     path = Path(path)
@@ -218,6 +220,7 @@ def read_tetmesh(path: str | Path) -> TetMesh:
         raise InputError(path, "not a tet mesh format")
     if path.suffix.lower() == ".veg":
         return read_veg(path)[0]
+    # heavy (meshio): loaded when a tet-mesh file is read or written
     import meshio
 
     try:
@@ -244,6 +247,7 @@ def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None
     cell_data maps names to arrays (Z, ...) and point_data to arrays (N, ...);
     .veg and .mesh hold no data.
     """
+    # heavy (meshio): loaded when a tet-mesh file is read or written
     import meshio
 
     path = Path(path)

@@ -92,6 +92,7 @@ def distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.nda
     circumradius (about its centroid) can be nearest; the exact point-triangle
     distance is taken over those.
     """
+    # heavy (trimesh): loaded when used
     from trimesh.triangles import closest_point
 
     tri = vertices[faces]

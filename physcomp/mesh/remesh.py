@@ -72,6 +72,7 @@ class Reference:
     samples, the local tolerance per face and at each sample, the thickness per vertex."""
 
     def __init__(self, vertices, faces, *, max_error, thin_ratio, thin_floor, min_ratio):
+        # heavy (libigl): loaded when a mesh is repaired or measured
         import igl
 
         from physcomp.mesh.volume import face_clearance
@@ -113,6 +114,7 @@ class Check:
 
 def check(ref: Reference, sv: np.ndarray, sf: np.ndarray, thin_edge_ratio: float) -> Check:
     """Where a remeshed surface (sv, sf) fails (module docstring)."""
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     tree = igl.AABB()
@@ -160,6 +162,7 @@ def first_sizes(ref: Reference, sv: np.ndarray, sf: np.ndarray, options: dict
 def predicted_faces(ref: Reference, sizes: np.ndarray) -> float:
     """About how many triangles MMG makes for ``sizes`` (N,) at the reference vertices:
     each face's area over that of an equilateral triangle of its mean vertex size."""
+    # heavy (physcomp.mesh.surface: the mesher or solver stack): imported when used
     from physcomp.mesh.surface import face_areas
 
     h = sizes[ref.f].mean(axis=1)
@@ -181,6 +184,7 @@ def remesh_verified(vertices: np.ndarray, faces: np.ndarray, options: dict,
     Hausdorff distance to the input), remesh_attempts, remesh_failures (points still
     failing the check, 0 when it holds), remesh_crossing (faces crossing another).
     """
+    # heavy (physcomp.mesh.surface: the mesher or solver stack): imported when used
     from physcomp.mesh.surface import split_long_edges
     from physcomp.mesh.volume import remesh_surface
 

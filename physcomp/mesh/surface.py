@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
 from physcomp.settings import check_choice
 
@@ -70,6 +71,11 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
 
 
 #: Proper rotations (det +1) taking the named axis of a file to +z.
+SIZE_M = 0.05
+"""The normalized size: longest side of the bounding box [m] (SPEC section 2: 5 cm, the scale
+of the paper's printed objects and of the reference code's examples); the default of every
+function that normalizes and of the run's ``size_m``."""
+
 UP_ROTATIONS = {
     "z": np.eye(3),
     "-z": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
@@ -86,7 +92,7 @@ def up_rotation(up: str) -> np.ndarray:
     return UP_ROTATIONS[check_choice(up, UP_ROTATIONS, "up")]
 
 
-def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
+def normalize(vertices: np.ndarray, size_m: float) -> np.ndarray:
     """SPEC section 2: uniform scale to longest bbox side ``size_m`` [m], x/y centred, min z 0.
 
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
@@ -95,7 +101,7 @@ def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
-        raise ValueError("the shape has zero extent")
+        raise InvalidValue("the shape has zero extent")
     origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
     return (vertices - origin) * (size_m / extent)
 
@@ -110,7 +116,7 @@ def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
     """
     z0 = vertices[:, 2].min()
     if not 0 < depth < vertices[:, 2].max() - z0:
-        raise ValueError(f"base depth {depth} must be positive and below the shape height")
+        raise InvalidValue(f"base depth {depth} must be positive and below the shape height")
     out = vertices.copy()
     out[:, 2] = np.maximum(out[:, 2], z0 + depth) - depth
     return out

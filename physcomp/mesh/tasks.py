@@ -28,6 +28,7 @@ from physcomp.mesh.surface import is_closed_manifold
 def sampled_hausdorff(va, fa, vb, fb, n_samples: int = 50_000) -> float:
     """Symmetric Hausdorff distance between two surfaces from seeded area-uniform samples
     plus the vertices, with exact point-to-triangle distances (AABB trees)."""
+    # heavy (physcomp.mesh.implicit: the mesher or solver stack): imported when used
     from physcomp.mesh.implicit import surface_distances
     from physcomp.mesh.quality import sample_surface
 
@@ -46,6 +47,7 @@ def _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
     (``refill_hausd_ratio`` times the target) and last libigl's intersection-blocking
     quadric decimation to the face count of the first MMG result.
     """
+    # heavy (physcomp.mesh.remesh: the mesher or solver stack): imported when used
     from physcomp.mesh.remesh import remesh_verified
 
     counts = []
@@ -58,6 +60,7 @@ def _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
         return sv, sf, {"surface": name, **details}
 
     def qslim():
+        # heavy (libigl): loaded when a mesh is repaired or measured
         import igl
 
         target = min(len(faces), counts[0] if counts else len(faces) // 8)
@@ -92,6 +95,7 @@ def _fill(vertices, faces, options, ridge_angle_deg, isosurface=False):
     """Remesh a closed surface and fill it with gmsh: (V, T, details), trying the
     surfaces of :func:`_candidates` until one is made and accepted by gmsh (else a
     MeshingError listing every attempt's error)."""
+    # heavy (physcomp.mesh.volume: the mesher or solver stack): imported when used
     from physcomp.mesh.volume import tetrahedralize_closed
 
     errors = []
@@ -111,6 +115,7 @@ def grid_cell(vertices: np.ndarray, faces: np.ndarray, cell: float, max_cells: f
     """The isosurface cell size: ``cell``, enlarged so that about area / cell**2 (the
     number of finest cells near the surface, which sets the work) stays below
     ``max_cells``."""
+    # heavy (physcomp.mesh.surface: the mesher or solver stack): imported when used
     from physcomp.mesh.surface import face_areas
 
     return max(cell, float(np.sqrt(face_areas(vertices, faces).sum() / max_cells)))
@@ -120,6 +125,7 @@ def direct_surface(vertices: np.ndarray, faces: np.ndarray) -> tuple[tuple | Non
     """The input as a closed surface for the direct route: ((V, F, holes capped), None), or
     (None, why not): several pieces (their union is the isosurface's job), not a closed
     oriented 2-manifold after capping simple holes, or crossing itself."""
+    # heavy (physcomp.mesh.intersect: the mesher or solver stack): imported when used
     from physcomp.mesh.intersect import self_intersecting_faces
     from physcomp.mesh.surface import cap_holes
 
@@ -138,6 +144,7 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     """The deterministic mesher (module docstring); info: route, holes capped, why the
     direct route was left, isosurface cell, restored thin-part samples, surface faces,
     the remeshed surface's measured distance from the surface it remeshed, step times [s]."""
+    # heavy (physcomp.mesh.implicit: the mesher or solver stack): imported when used
     from physcomp.mesh.implicit import solid_surface
 
     v, f = arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64)
@@ -179,6 +186,7 @@ def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     ``max_faces``: an edge-manifold input with more faces is first decimated to that many
     (libigl's qslim), which bounds fTetWild's input simplification, the step that took
     minutes on the 69k-face bunny scan (docs/tetrahedralize.md)."""
+    # optional mesher (fTetWild), loaded when it runs
     import pytetwild
 
     options = dict(options)
@@ -186,6 +194,7 @@ def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     v, f = arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64)
     decimated = len(f) > max_faces and is_edge_manifold(f)
     if decimated:
+        # heavy (libigl): loaded when a mesh is repaired or measured
         import igl
 
         v, f = igl.qslim(v, f.astype(np.int32), max_faces, False)[:2]

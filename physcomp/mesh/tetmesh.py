@@ -11,6 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
 
 
@@ -87,11 +88,11 @@ class TetMesh:
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
         t = np.ascontiguousarray(self.tets, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3:
-            raise ValueError(f"vertices must have shape (N, 3), got {v.shape}")
+            raise InvalidValue(f"vertices must have shape (N, 3), got {v.shape}")
         if t.ndim != 2 or t.shape[1] != 4:
-            raise ValueError(f"tets must have shape (Z, 4), got {t.shape}")
+            raise InvalidValue(f"tets must have shape (Z, 4), got {t.shape}")
         if len(t) and (t.min() < 0 or t.max() >= len(v)):
-            raise ValueError("tet indices out of range")
+            raise InvalidValue("tet indices out of range")
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "tets", t)
 

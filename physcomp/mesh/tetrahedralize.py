@@ -27,9 +27,11 @@ import numpy as np
 
 from physcomp import settings as settings_mod
 from physcomp.mesh import surface
-from physcomp.errors import ConfigError, MeshingError
+from physcomp.errors import ConfigError, InvalidValue, MeshingError
 from physcomp.mesh.child import ChildResult, run_task
 from physcomp.mesh.tetmesh import TetMesh
+
+SIZE_M = surface.SIZE_M
 
 MESHERS = ("gmsh", "ftetwild")
 
@@ -154,30 +156,30 @@ class TetrahedralizeSettings:
         settings_mod.check_ranges(self, {"stop_energy": "positive", "num_opt_iter": "int >= 0",
                                          "num_threads": "int >= 0", "sheet_probe": "positive"})
         if self.mesher not in MESHERS:
-            raise ValueError(f"mesher must be one of {', '.join(MESHERS)}")
+            raise InvalidValue(f"mesher must be one of {', '.join(MESHERS)}")
         if not 0 < self.edge_length_fac <= 1 or not 0 < self.interior_edge_fac <= 1:
-            raise ValueError("edge_length_fac and interior_edge_fac must be in (0, 1]")
+            raise InvalidValue("edge_length_fac and interior_edge_fac must be in (0, 1]")
         if not 0 < self.epsilon < 1 or not 0 < self.min_edge_ratio <= 1:
-            raise ValueError("epsilon must be in (0, 1) and min_edge_ratio in (0, 1]")
+            raise InvalidValue("epsilon must be in (0, 1) and min_edge_ratio in (0, 1]")
         if self.size_grading <= 1 or self.grid_cells < 8 or self.max_grid_cells <= 0:
-            raise ValueError("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
+            raise InvalidValue("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
         if self.min_thickness < 0 or self.sheet_samples < 1 or self.time_limit_s <= 0:
-            raise ValueError("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
+            raise InvalidValue("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
         if self.memory_limit_gb < 0 or self.thin_miss_cells <= 0 or self.carve_cells <= 0:
-            raise ValueError("memory_limit_gb >= 0, thin_miss_cells > 0 and carve_cells > 0 needed")
+            raise InvalidValue("memory_limit_gb >= 0, thin_miss_cells > 0 and carve_cells > 0 needed")
         if self.max_error_ratio < 1 or self.remesh_attempts < 1:
-            raise ValueError("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
+            raise InvalidValue("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
         if self.split_edge_ratio <= 0 or self.split_max_faces < 1 or self.max_surface_faces < 1:
-            raise ValueError("split_edge_ratio > 0, split_max_faces >= 1 and "
+            raise InvalidValue("split_edge_ratio > 0, split_max_faces >= 1 and "
                              "max_surface_faces >= 1 needed")
         if not 0 < self.refine_min_ratio <= 1 or self.iso_refine_hausd_factor < 1:
-            raise ValueError("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
+            raise InvalidValue("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
         if self.thin_hausd_ratio < 0 or self.thin_edge_ratio < 0:
-            raise ValueError("thin_hausd_ratio and thin_edge_ratio must be >= 0")
+            raise InvalidValue("thin_hausd_ratio and thin_edge_ratio must be >= 0")
         if not 0 < self.boundary_budget < 1 or self.iso_retry_ridge_deg < 0:
-            raise ValueError("boundary_budget must be in (0, 1) and iso_retry_ridge_deg >= 0")
+            raise InvalidValue("boundary_budget must be in (0, 1) and iso_retry_ridge_deg >= 0")
         if not 0 < self.refill_hausd_ratio <= 1:
-            raise ValueError("refill_hausd_ratio must be in (0, 1]")
+            raise InvalidValue("refill_hausd_ratio must be in (0, 1]")
 
 
 PROFILES = ("fast", "paper", "fine")
@@ -278,7 +280,7 @@ def mesh_with_fallback(vertices: np.ndarray, faces: np.ndarray, settings: Tetrah
 
 
 def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings, *,
-                    up: str = "z", normalize: bool = True, size_m: float = 1.0,
+                    up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
                     keep_all_components: bool = False,
                     flatten_base: float | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """The surface the mesher gets: pieces kept and turned outward, z up, normalized, base
@@ -300,7 +302,7 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
         vertices = surface.flatten_base(vertices, flatten_base)
     length = float(np.ptp(vertices, axis=0).max())
     if not length > 0:
-        raise ValueError("the shape has zero extent")
+        raise InvalidValue("the shape has zero extent")
     thickness = settings.min_thickness * length
     sheet = inflated = np.zeros(len(faces), dtype=bool)
     if thickness > 0:
@@ -347,7 +349,7 @@ def largest_piece(mesh: TetMesh) -> tuple[np.ndarray, int, float]:
 
 def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            settings: TetrahedralizeSettings = TetrahedralizeSettings(), *,
-                           up: str = "z", normalize: bool = True, size_m: float = 1.0,
+                           up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
                            keep_all_components: bool = False,
                            flatten_base: float | None = None) -> tuple[TetMesh, dict]:
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
@@ -377,7 +379,7 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     return mesh, info
 
 
-def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, size_m: float = 1.0,
+def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
                     keep_all_components: bool = False) -> TetMesh:
     """A tet-mesh input passed through: largest piece (tets sharing a vertex, by volume)
     unless all are kept, z up, normalized. Vertex order is kept where nothing is dropped."""

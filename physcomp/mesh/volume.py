@@ -26,6 +26,7 @@ def face_clearance(vertices: np.ndarray, faces: np.ndarray, floor: float) -> np.
     start ``floor`` (vertex units) off the face, so that creases smaller than that (a
     marching-cubes staircase, a small fold) do not count.
     """
+    # heavy (libigl): loaded when a mesh is repaired or measured
     import igl
 
     t = vertices[faces]
@@ -55,6 +56,7 @@ def remesh_surface(vertices: np.ndarray, faces: np.ndarray, *, hmax: float, hmin
     ``sizes`` (N,) are target edge lengths at the input vertices (MMG's isotropic
     metric, clipped to [hmin, hmax] and combined with the curvature sizes).
     """
+    # heavy (MMG): loaded when a surface is remeshed
     import mmgpy
 
     mesh = mmgpy.MmgMeshS(np.ascontiguousarray(vertices, dtype=np.float64),
@@ -83,6 +85,7 @@ def tetrahedralize_closed(vertices: np.ndarray, faces: np.ndarray, *, size_max: 
     ``optimize_netgen``, Netgen's. MeshingError when the surface is not a valid
     boundary (gmsh's message: open, or self-intersecting).
     """
+    # heavy (gmsh): loaded when it meshes
     import gmsh
 
     gmsh.initialize(readConfigFiles=False)

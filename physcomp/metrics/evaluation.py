@@ -1,13 +1,14 @@
 """The evaluation of one rest shape: its static shape under the scene and the five metrics.
 
-A rest shape (a :class:`TetMesh`, stress-free) is solved to static equilibrium under gravity
-and the constraints its scene builds on it (:func:`scene_constraints`, which the optimizer's
-scene rule uses too, so that what is optimized is what is evaluated); the static shape is
-measured: von Mises stress statistics, standability (support polygon and the rigid-body
-test), the image loss against a :class:`Target` and the fracture-rate curve.  The target is
-made from arrays (:func:`make_target`): a picture (H, W, 3 or 4) or, without one, a render of
-the target geometry.  The number of connected components (metric 1) is a property of the raw
-output, counted where the output is read (physcomp.mesh.surface.count_components).
+:func:`evaluate_rest`: a rest shape (a :class:`TetMesh`, stress-free) is solved to static
+equilibrium under gravity and the constraints its scene builds on it
+(:func:`scene_constraints`, which the optimizer's scene rule uses too, so that what is
+optimized is what is evaluated); the static shape is measured: von Mises stress statistics,
+standability (support polygon and the rigid-body test), the image loss against a
+:class:`Target` and the fracture-rate curve.  The target is made from arrays
+(:func:`make_target`): a picture (H, W, 3 or 4) or, without one, a render of the target
+geometry.  The number of connected components (metric 1) is a property of the raw output,
+counted where the output is read (physcomp.mesh.surface.count_components).
 """
 
 from __future__ import annotations
@@ -102,9 +103,32 @@ def scene_constraints(rest: TetMesh, scene: Scene, material: Material,
     return build_constraints(rest, scene, material.E, where)
 
 
+@dataclass(frozen=True)
+class Conditions:
+    """What a rest shape is evaluated under (the parameter object of :func:`evaluate_rest`)."""
+
+    material: Material = Material()
+    """E [Pa], nu [-], rho [kg/m^3]."""
+    scene: Scene = Scene()
+    """Gravity and the constraints built on the rest shape (:func:`scene_constraints`)."""
+    solver: SolverSettings = SolverSettings()
+    """The Newton static solver."""
+    evaluate: EvaluateSettings = EvaluateSettings()
+    """How the metrics are computed (image size, tolerances, the rigid-body test)."""
+
+
+def ours_start(ours: TetMesh, baseline: TetMesh,
+               settings: EvaluateSettings = EvaluateSettings()) -> np.ndarray | None:
+    """Where the static solve of the optimized rest shape ``ours`` starts: at the target
+    geometry (``baseline``'s vertices (N, 3) [m], its intended equilibrium) when
+    ``settings.warm_start_ours`` and it has the baseline's tets, else None (its rest shape)."""
+    warm = settings.warm_start_ours and np.array_equal(ours.tets, baseline.tets)
+    return baseline.vertices if warm else None
+
+
 @dataclass(frozen=True, eq=False)
 class ShapeMetrics:
-    """The evaluation of one rest shape (:func:`evaluate`)."""
+    """The evaluation of one rest shape (:func:`evaluate_rest`)."""
 
     solve: StaticResult
     """The static solve: x (N, 3) [m], converged, iterations, residual."""
@@ -131,22 +155,20 @@ class ShapeMetrics:
         return not self.error
 
 
-def evaluate(rest: TetMesh, material: Material, scene: Scene, target: Target,
-             settings: EvaluateSettings = EvaluateSettings(),
-             solver: SolverSettings = SolverSettings(), *,
-             initial_guess: np.ndarray | None = None, solved: StaticResult | None = None,
-             where: str = "shape") -> ShapeMetrics:
+def evaluate_rest(rest: TetMesh, conditions: Conditions, target: Target, *,
+                  initial_guess: np.ndarray | None = None, solved: StaticResult | None = None,
+                  where: str = "shape") -> ShapeMetrics:
     """Simulate ``rest`` stress-free under gravity and compute its metrics.
 
     Parameters
     ----------
     rest : TetMesh
       The rest shape [m].
-    material, scene : Material, Scene
-      E [Pa], nu, rho [kg/m^3]; gravity and the constraints built on ``rest``
-      (:func:`scene_constraints`).
+    conditions : Conditions
+      Material, scene (gravity and the constraints built on ``rest``: :func:`scene_constraints`),
+      solver and metric settings.
     target : Target
-      From :func:`make_target` (images of settings.image_size).
+      From :func:`make_target` (images of conditions.evaluate.image_size).
     initial_guess : (N, 3) float [m], optional
       Start of the free vertices (default: the rest shape; fixed vertices stay at rest).
     solved : StaticResult, optional
@@ -161,11 +183,12 @@ def evaluate(rest: TetMesh, material: Material, scene: Scene, target: Target,
       With ``error`` set for a non-converged solve, a shape hanging through the ground or a
       non-finite metric; other errors propagate.
     """
+    material, scene, settings = conditions.material, conditions.scene, conditions.evaluate
     clock = _Laps()
     fixed, ground = scene_constraints(rest, scene, material, where)
     x0 = None if initial_guess is None else np.where(fixed[:, None], rest.vertices, initial_guess)
     result = solved if solved is not None else solve_static(
-        rest, material, fixed, solver, x0=x0, gravity=scene.gravity, ground=ground)
+        rest, material, fixed, conditions.solver, x0=x0, gravity=scene.gravity, ground=ground)
     clock.lap("solve")
     if not result.converged:
         return ShapeMetrics(result, f"static solve did not converge: {result.message}",
@@ -173,7 +196,7 @@ def evaluate(rest: TetMesh, material: Material, scene: Scene, target: Target,
     sinks = _sinks_through_ground(rest, result.x, fixed, material, settings)
     if sinks:
         return ShapeMetrics(result, sinks, timings=clock.timings)
-    values, extra, arrays = _metrics(rest, result.x, material, scene, settings, target, clock)
+    values, extra, arrays = _metrics(rest, result.x, conditions, target, clock)
     bad = [k for k, v in values.items() if not isinstance(v, str) and not np.isfinite(float(v))]
     if bad:
         return ShapeMetrics(result, f"non-finite metric(s) {', '.join(bad)} (degenerate "
@@ -208,11 +231,11 @@ def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, mater
             "attachment")
 
 
-def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
-             settings: EvaluateSettings,
-             target: Target, clock: _Laps) -> tuple[dict, dict, dict]:
+def _metrics(rest: TetMesh, x: np.ndarray, conditions: Conditions, target: Target,
+             clock: _Laps) -> tuple[dict, dict, dict]:
     """The metrics of the static shape x (N, 3) [m] of ``rest``: (metric values, further
     scalars, per-shape arrays), each step timed on ``clock``."""
+    material, scene, settings = conditions.material, conditions.scene, conditions.evaluate
     vm = von_mises(rest, x, material)
     stats = von_mises_stats(vm, rest.volumes())
     clock.lap("stress")

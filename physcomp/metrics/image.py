@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from physcomp.errors import InputError
+from physcomp.errors import InputError, InvalidValue
 
 
 def image_l1(a: np.ndarray, b: np.ndarray) -> float:
@@ -18,7 +18,7 @@ def image_l1(a: np.ndarray, b: np.ndarray) -> float:
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     if a.shape != b.shape:
-        raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
+        raise InvalidValue(f"image shapes differ: {a.shape} vs {b.shape}")
     return float(np.abs(a - b).mean())
 
 
@@ -46,7 +46,7 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     a = np.asarray(a, dtype=bool)
     b = np.asarray(b, dtype=bool)
     if a.shape != b.shape:
-        raise ValueError(f"mask shapes differ: {a.shape} vs {b.shape}")
+        raise InvalidValue(f"mask shapes differ: {a.shape} vs {b.shape}")
     union = int(np.count_nonzero(a | b))
     return float(np.count_nonzero(a & b)) / union if union else 1.0
 
@@ -59,6 +59,7 @@ def silhouette(mask: np.ndarray) -> np.ndarray:
 
 def read_picture(path: str | Path) -> np.ndarray:
     """A PNG/JPG as (H, W, 3) or, with transparency, (H, W, 4) float in [0, 1]."""
+    # heavy (Pillow): loaded when a picture is read or resized
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
@@ -95,6 +96,7 @@ def frame_picture(rgb: np.ndarray, mask: np.ndarray, size: int, margin: float):
 
 
 def _resized(array: np.ndarray, size: int, method: str) -> np.ndarray:
+    # heavy (Pillow): loaded when a picture is read or resized
     from PIL import Image
 
     img = Image.fromarray(np.round(array * 255).astype(np.uint8))

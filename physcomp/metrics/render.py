@@ -27,6 +27,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
+
 
 @dataclass(frozen=True)
 class CameraSettings:
@@ -95,7 +97,7 @@ _BATCH = 1 << 20
 def view_basis(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     """Rows: image right, image up and viewing direction (3, 3), unit vectors, of a view [deg]."""
     if not -90.0 < elevation_deg < 90.0:
-        raise ValueError(f"view elevation must lie strictly between -90 and 90 degrees, "
+        raise InvalidValue(f"view elevation must lie strictly between -90 and 90 degrees, "
                          f"got {elevation_deg}")
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     forward = -np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
@@ -117,7 +119,7 @@ def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings
     distance_m = None
     if distance is not None:
         if not distance >= 1.0:
-            raise ValueError(f"camera distance must be at least 1 longest side, got {distance}")
+            raise InvalidValue(f"camera distance must be at least 1 longest side, got {distance}")
         distance_m = float(distance * (hi - lo).max())
     camera = Camera(center=(0.0, 0.0), half_width=1.0, azimuth_deg=float(azimuth_deg),
                     elevation_deg=float(elevation_deg), distance_m=distance_m,
@@ -126,7 +128,7 @@ def frame_camera(vertices: np.ndarray, settings: CameraSettings = CameraSettings
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     half = 0.5 * float((hi - lo).max()) * (1.0 + settings.margin)
     if not half > 0:
-        raise ValueError("cannot frame a shape with no extent in the image plane")
+        raise InvalidValue("cannot frame a shape with no extent in the image plane")
     return replace(camera, center=(float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2)),
                    half_width=half, light=settings.light, ambient=settings.ambient,
                    diffuse=settings.diffuse)

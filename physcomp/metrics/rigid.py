@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from physcomp.errors import InvalidValue
 from physcomp.fem.scene import GRAVITY
 
 
@@ -58,11 +59,11 @@ class RigidSettings:
 
     def __post_init__(self):
         if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0):
-            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction >= 0")
+            raise InvalidValue("rigid: duration_s and time_step_s must be > 0, friction >= 0")
         if not self.contact_timeconst_s >= 2 * self.time_step_s:
-            raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
+            raise InvalidValue("rigid: contact_timeconst_s must be at least 2 time steps")
         if not 0.0 < self.contact_impedance < 1.0:
-            raise ValueError("rigid: contact_impedance must lie in (0, 1)")
+            raise InvalidValue("rigid: contact_impedance must lie in (0, 1)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,7 +99,7 @@ def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody
     try:
         hull = x[ConvexHull(x).vertices]
     except QhullError as exc:
-        raise ValueError(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
+        raise InvalidValue(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
     return RigidBody(mass=mass, com=com, inertia=inertia, hull=hull)
 
 
@@ -136,6 +137,7 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
     deg), ``dynamic_max_tilt_deg`` (largest tilt over the run, deg) and ``dynamic_slide_m`` (how
     far the centre of mass moved horizontally, m).
     """
+    # heavy (MuJoCo): loaded for the rigid-body test only
     import mujoco
 
     model = mujoco.MjModel.from_xml_string(_model_xml(body, settings, gravity))

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.metrics.fracture import fracture_thresholds
 from physcomp.metrics.render import CameraSettings
 from physcomp.metrics.rigid import RigidSettings
@@ -58,11 +59,11 @@ class EvaluateSettings:
 
     def __post_init__(self):
         if self.fracture_points < 2 or not self.fracture_max_kpa > self.fracture_min_kpa:
-            raise ValueError("fracture thresholds need >= 2 points and max > min")
+            raise InvalidValue("fracture thresholds need >= 2 points and max > min")
         if self.image_size < 8:
-            raise ValueError("image_size must be at least 8 pixels")
+            raise InvalidValue("image_size must be at least 8 pixels")
         if not self.ground_tol >= 0 or not self.stand_tol >= 0:
-            raise ValueError("ground_tol and stand_tol must be >= 0")
+            raise InvalidValue("ground_tol and stand_tol must be >= 0")
 
     def thresholds_kpa(self) -> np.ndarray:
         """The fracture threshold grid (fracture_points,) [kPa]."""

@@ -26,8 +26,8 @@ from typing import Mapping
 
 import numpy as np
 
-from physcomp.errors import ConfigError
-from physcomp.metrics.image import mask_iou, silhouette
+from physcomp.errors import ConfigError, InvalidValue
+from physcomp.metrics.image import frame_picture, mask_iou, silhouette
 from physcomp.metrics.render import CameraSettings, frame_camera, render_mask
 from physcomp.settings import config_dir, from_mapping, load_yaml, preset
 
@@ -46,10 +46,10 @@ class View:
 
     def __post_init__(self):
         if not -90.0 < self.elevation_deg < 90.0:
-            raise ValueError(f"elevation_deg must lie strictly between -90 and 90, "
+            raise InvalidValue(f"elevation_deg must lie strictly between -90 and 90, "
                              f"got {self.elevation_deg}")
         if self.distance is not None and not self.distance >= 1.0:
-            raise ValueError(f"distance must be at least 1 (longest sides), got {self.distance}")
+            raise InvalidValue(f"distance must be at least 1 (longest sides), got {self.distance}")
 
     def camera(self, vertices: np.ndarray, settings: CameraSettings = CameraSettings()):
         """The camera of this view framing ``vertices`` (N, 3) [m]."""
@@ -87,17 +87,15 @@ class ViewSearchSettings:
     def __post_init__(self):
         if not (self.azimuth_step_deg > 0 and self.min_step_deg > 0
                 and self.refine_step_deg >= self.min_step_deg):
-            raise ValueError("view search: steps must be > 0 and refine_step_deg >= min_step_deg")
+            raise InvalidValue("view search: steps must be > 0 and refine_step_deg >= min_step_deg")
         if min(self.grid_size, self.refine_size) < 8:
-            raise ValueError("view search: grid_size and refine_size must be at least 8 pixels")
+            raise InvalidValue("view search: grid_size and refine_size must be at least 8 pixels")
 
 
 class _Scorer:
     """IoU of the shape's silhouette in a view with the target's, at one image size."""
 
     def __init__(self, vertices, faces, target_mask, size, camera: CameraSettings):
-        from physcomp.metrics.image import frame_picture
-
         self.vertices, self.faces, self.size, self.camera = vertices, faces, size, camera
         mask = silhouette(target_mask)
         _, self.target = frame_picture(np.ones(mask.shape + (3,)), mask, size, camera.margin)

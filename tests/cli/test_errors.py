@@ -238,7 +238,7 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
     from pipelines.manifest import load_manifest
     from pipelines.optimize import optimize_file
     from pipelines.report import write_report
-    from pipelines.runner import run_manifest
+    from pipelines.runner import RunOptions, run_manifest
     from pipelines.simulate import simulate_file
     from pipelines.tetrahedralize import tetrahedralize_file
     from pipelines.tradeoff import run_tradeoff
@@ -260,7 +260,8 @@ def test_the_plain_functions_raise_the_typed_errors(files, no_cholmod):
         (ConfigError, "fix_below must be", lambda: run(d / "m.yaml", d / "r",
                                                        sets=["scene.fix_below=-1"])),
         (ConfigError, "--stages mesh", lambda: run_manifest(
-            load_manifest(d / "m.yaml"), d / "r", load_settings("fast"), selected=["mesh"])),
+            load_manifest(d / "m.yaml"), d / "r", load_settings("fast"),
+            RunOptions(selected=["mesh"]))),
         (InputError, "cannot create the folder", lambda: run_manifest(
             load_manifest(d / "m.yaml"), d / "afile" / "r", load_settings("fast"))),
         (InputError, "cannot read HDF5", lambda: report([d / "run"])),

@@ -213,12 +213,12 @@ def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
     """Method fp, task both: when the refined (exactly matching) static shape would not stand
     but the Fp stage's does, the Fp stage's rest shape is kept, and the summary says why."""
     from physcomp.inverse import paper
-    from physcomp.inverse.standing import Verdict
+    from physcomp.inverse.standing import StandingVerdicts
 
     mesh, fixed, material = soft_beam()
     target = mesh.vertices
     # Stand-in verdicts: the target itself "does not stand", any sagged shape does.
-    monkeypatch.setattr(paper, "verdict_of", lambda stage, X, x: Verdict(
+    monkeypatch.setattr(paper, "rest_verdicts", lambda stage, X, x: StandingVerdicts(
         -1.0 if np.abs(x - target).max() < 1e-6 else 1.0, True, 0.0))
     res = optimize_rest_shape(mesh, material, holding(fixed),
                               OptimizeSettings(task="both", method="fp", max_iter=2))
@@ -350,11 +350,11 @@ def test_optimize_status_budget_stalled_dropped(monkeypatch):
                             "no refinement step lowered the error")
 
     from physcomp.inverse import driver
-    from physcomp.inverse.standing import Verdict
+    from physcomp.inverse.standing import StandingVerdicts
 
     monkeypatch.setattr(realize, "refine_rest_positions", astray)
     monkeypatch.setattr(realize, "verify_rest", lambda stage, X, warm: (warm, None))
-    monkeypatch.setattr(driver, "verdict_of", lambda stage, X, x: Verdict(-1.0, False, 90.0))
+    monkeypatch.setattr(driver, "rest_verdicts", lambda stage, X, x: StandingVerdicts(-1.0, False, 90.0))
     res = optimize_rest_shape(mesh, material, scene, tight)
     assert res.summary["optimize_status"] == "dropped" and res.summary["method"] == "baseline"
     np.testing.assert_array_equal(res.X_rest, mesh.vertices)
@@ -411,7 +411,7 @@ def test_optimize_file_takes_the_material_rules_choice(tmp_path):
     scene = Scene(contact=True)
     choice = choose_material(mesh, scene)
     s = optimize_file(tmp_path / "box.vtu", tmp_path / "opt", scene=scene,
-                      settings=OptimizeSettings(task="both"), material_choice=choice)
+                      settings=OptimizeSettings(task="both"), material=choice)
     assert s["E"] == choice.material.E == 5e4 and s["E_held"] and "softest" in s["E_reason"]
     assert s["optimize_status"] == "converged" and s["lever"] == "none"
     assert "baseline" not in s["timings_s"]          # the rule's solve was reused

@@ -184,14 +184,14 @@ def test_the_baseline_is_kept_where_only_it_stands(monkeypatch):
     from physcomp.inverse import outcome
 
     mesh = leaning_column()
-    real = outcome.verdict
+    real = outcome.standing_verdicts
 
     def only_the_baseline(x, tets, masses, settings, tol, gravity):
         v = real(x, tets, masses, settings, tol, gravity)
         sagged = np.abs(x - mesh.vertices).max() > 1e-7
         return dataclasses.replace(v, margin=1.0 if sagged else -1.0, dynamic=sagged)
 
-    monkeypatch.setattr(outcome, "verdict", only_the_baseline)
+    monkeypatch.setattr(outcome, "standing_verdicts", only_the_baseline)
     settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0))
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
     assert res.summary["optimize_status"] == "dropped"
@@ -254,7 +254,7 @@ def soft_cantilever() -> TetMesh:
 def test_material_rule_takes_the_softest_candidate_that_holds():
     """A short block holds at 5e4: the softest candidate is taken, no other is tried."""
     mesh = box_mesh(2, 2, 2, size=(0.02, 0.02, 0.02))
-    choice = choose_material(mesh, Scene(), candidates=[5e5, 5e4])
+    choice = choose_material(mesh, Scene(contact=False), candidates=[5e5, 5e4])
     assert choice.held and choice.material.E == 5e4 and choice.rejected == ()
     assert choice.baseline.converged and choice.sag_rms_m < 0.15 * 0.02
     assert "softest of" in choice.reason
@@ -264,7 +264,8 @@ def test_material_rule_rejects_a_candidate_that_collapses():
     """A thin cantilever held at one end collapses at 1e4 (it sags far over 15 % of its
     length) and holds at 5e8: the rule takes 5e8 and says why 1e4 was rejected."""
     mesh = soft_cantilever()
-    scene = Scene(fix_below=None, fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))
+    scene = Scene(fix_below=None, contact=False,
+                  fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))
     choice = choose_material(mesh, scene, candidates=[1e4, 5e8])
     assert choice.held and choice.material.E == 5e8
     (E, why), = choice.rejected

@@ -85,12 +85,12 @@ def test_normalize_conventions_and_invariance():
     np.testing.assert_allclose(surface.normalize(7.0 * v - 3.0, 1.0), n, atol=1e-12)
     np.testing.assert_allclose(surface.normalize(v, 0.25), 0.25 * n, atol=1e-15)
     with pytest.raises(ValueError):
-        surface.normalize(np.ones((4, 3)))
+        surface.normalize(np.ones((4, 3)), 1.0)
 
 
 def test_flatten_base_clips_the_bottom():
     s = trimesh.creation.icosphere(3)
-    v = surface.normalize(np.asarray(s.vertices))
+    v = surface.normalize(np.asarray(s.vertices), 1.0)
     out = surface.flatten_base(v, 0.1)
     assert out[:, 2].min() == pytest.approx(0.0, abs=1e-15)
     assert out[:, 2].max() == pytest.approx(0.9)

@@ -61,7 +61,7 @@ def test_profiles_load_and_validate():
 @pytest.mark.parametrize("settings", [FAST, FTETWILD], ids=["gmsh", "ftetwild"])
 def test_open_sphere_is_capped(settings):
     v, f = sphere_with_hole()
-    mesh, info = tetrahedralize_surface(v, f, settings)
+    mesh, info = tetrahedralize_surface(v, f, settings, size_m=1.0)
     assert_normalized(mesh)
     assert info["name"] == settings.mesher and info["fallback_reason"] is None
     assert info["num_threads"] >= 1
@@ -76,10 +76,10 @@ def test_two_pieces_kept_or_largest(settings):
     b = trimesh.creation.icosphere(2, radius=0.3)
     v = np.concatenate([a.vertices, np.asarray(b.vertices) + [3.0, 0, 0]])
     f = np.concatenate([a.faces, np.asarray(b.faces) + len(a.vertices)])
-    both, _ = tetrahedralize_surface(v, f, settings, keep_all_components=True)
+    both, _ = tetrahedralize_surface(v, f, settings, keep_all_components=True, size_m=1.0)
     assert cell_components(both.tets, both.n_vertices)[0] == 2
     assert_normalized(both)
-    one, _ = tetrahedralize_surface(v, f, settings)
+    one, _ = tetrahedralize_surface(v, f, settings, size_m=1.0)
     assert cell_components(one.tets, one.n_vertices)[0] == 1
     assert one.volumes().sum() == pytest.approx(1.0, rel=1e-3)  # the cube, already 1 m
 
@@ -90,7 +90,7 @@ def test_zero_thickness_sheet_becomes_a_thin_solid():
     idx = np.arange(81).reshape(9, 9)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     f = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    mesh, info = tetrahedralize_surface(v, f, FAST)
+    mesh, info = tetrahedralize_surface(v, f, FAST, size_m=1.0)
     assert info["n_sheet_faces"] == len(f)
     assert_normalized(mesh)
     area = trimesh.Trimesh(v, f).area / np.ptp(v, axis=0).max() ** 2
@@ -99,7 +99,7 @@ def test_zero_thickness_sheet_becomes_a_thin_solid():
     v[:, 2] = 0.0  # flat and not thickened, fTetWild keeps nothing: an error, not a silent drop
     with pytest.raises(MeshingError, match="no tets"):
         tetrahedralize_surface(v, f, load_profile("fast", {"min_thickness": 0.0,
-                                                           "mesher": "ftetwild"}))
+                                                           "mesher": "ftetwild"}), size_m=1.0)
 
 
 def test_time_limit_fails_the_input_only():
@@ -113,7 +113,7 @@ def test_flatten_base_gives_a_flat_bottom():
     s = trimesh.creation.icosphere(3)
     paper = load_profile("paper")  # the fast profile may round the rim by 1 % of the size
     mesh, _ = tetrahedralize_surface(np.asarray(s.vertices), np.asarray(s.faces), paper,
-                                     flatten_base=0.15)
+                                     flatten_base=0.15, size_m=1.0)
     assert_normalized(mesh)
     # a unit sphere cut 0.15 above its bottom: a flat disc of radius sqrt(0.15 (1 - 0.15)); the
     # bottom vertices (within the envelope of z = 0) span it
@@ -228,7 +228,7 @@ def test_real_meshes_fast_profile(shared_data, tmp_path, name):
     if name == "octopus-low.mesh":  # passed through: same vertices (order kept) and tets
         src = mesh_io.read_tetmesh(shared_data / "meshes" / name)
         np.testing.assert_array_equal(out.tets, src.tets)
-        np.testing.assert_allclose(out.vertices, surface.normalize(src.vertices), atol=1e-12)
+        np.testing.assert_allclose(out.vertices, surface.normalize(src.vertices, 1.0), atol=1e-12)
 
 
 # -- the deterministic mesher: boundary distances on analytic shapes, determinism ----------------
@@ -261,12 +261,12 @@ ANALYTIC = {
 @pytest.mark.parametrize("name", list(ANALYTIC))
 def test_boundary_of_closed_analytic_shapes_within_one_percent(name):
     v, f = ANALYTIC[name]()
-    mesh, info = tetrahedralize_surface(v, f, FAST)
+    mesh, info = tetrahedralize_surface(v, f, FAST, size_m=1.0)
     assert info["name"] == "gmsh" and info["route"] == "direct"
     assert_normalized(mesh)
-    out_in, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    out_in, in_out = boundary_distances(mesh, surface.normalize(v, 1.0), f)
     assert max(out_in, in_out) < 0.01, (out_in, in_out)
-    volume = abs(float(trimesh.Trimesh(surface.normalize(v), f).volume))
+    volume = abs(float(trimesh.Trimesh(surface.normalize(v, 1.0), f).volume))
     # a rod 4 % of the diagonal wide keeps a polygonal cross-section within the Hausdorff bound
     assert mesh.volumes().sum() == pytest.approx(volume, rel=0.15 if name == "thin rod" else 0.03)
 
@@ -280,10 +280,10 @@ def test_open_and_self_overlapping_input_takes_the_isosurface_and_keeps_a_thin_r
     v = np.concatenate([bv, rv + [0.8, 0.0, 0.0]])  # from the box's face x = 0.5 to x = 1.1
     f = np.concatenate([bf, rf[keep] + len(bv)])
     settings = load_profile("fast", {"grid_cells": 256})  # the paper profile's grid
-    mesh, info = tetrahedralize_surface(v, f, settings, keep_all_components=True)
+    mesh, info = tetrahedralize_surface(v, f, settings, keep_all_components=True, size_m=1.0)
     assert info["route"] == "isosurface"
     assert_normalized(mesh)
-    _, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    _, in_out = boundary_distances(mesh, surface.normalize(v, 1.0), f)
     assert in_out < 0.01
     assert np.ptp(mesh.vertices[:, 0]) == pytest.approx(1.0, abs=1e-9)  # the rod sets the length
     assert cell_components(mesh.tets, mesh.n_vertices)[0] == 1
@@ -291,17 +291,17 @@ def test_open_and_self_overlapping_input_takes_the_isosurface_and_keeps_a_thin_r
 
 def test_open_sphere_one_sided_distance_and_capped_hole():
     v, f = sphere_with_hole()
-    mesh, info = tetrahedralize_surface(v, f, FAST)
+    mesh, info = tetrahedralize_surface(v, f, FAST, size_m=1.0)
     assert info["holes_capped"] == 1
-    out_in, in_out = boundary_distances(mesh, surface.normalize(v), f)
+    out_in, in_out = boundary_distances(mesh, surface.normalize(v, 1.0), f)
     assert in_out < 0.01
     assert out_in > 0.01  # the cap: far from any input face, allowed for open inputs
 
 
 def test_no_inverted_tets_and_gmsh_settings_change_the_mesh():
     v, f = ANALYTIC["sphere"]()
-    coarse, _ = tetrahedralize_surface(v, f, FAST)
-    fine, _ = tetrahedralize_surface(v, f, load_profile("paper"))
+    coarse, _ = tetrahedralize_surface(v, f, FAST, size_m=1.0)
+    fine, _ = tetrahedralize_surface(v, f, load_profile("paper"), size_m=1.0)
     for mesh in (coarse, fine):
         assert np.all(mesh.volumes() > 0)
     assert fine.n_tets > 2 * coarse.n_tets
@@ -315,7 +315,7 @@ keep = np.asarray(s.triangles_center)[:, 2] < 0.8
 v = np.concatenate([np.asarray(s.vertices), np.asarray(s.vertices) * 0.3 + [1.2, 0, 0]])
 f = np.concatenate([np.asarray(s.faces)[keep], np.asarray(s.faces) + len(s.vertices)])
 mesh, info = tetrahedralize_surface(v, f, load_profile("fast", {"num_threads": int(sys.argv[1])}),
-                                    keep_all_components=True)
+                                    keep_all_components=True, size_m=1.0)
 print(info["name"], info["route"], hashlib.sha256(mesh.vertices.tobytes() + mesh.tets.tobytes()).hexdigest())
 """
 

@@ -11,8 +11,20 @@ from physcomp.fem.material import Material
 from physcomp.metrics import EvaluateSettings
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
-from pipelines.evaluate import evaluate_shape
+from physcomp.metrics.evaluation import Conditions
+from pipelines.evaluate import ShapeInputs, evaluate_shape
 from pipelines.tables import METRIC_COLUMNS, from_evaluations, read_metrics_h5, write_outputs
+
+GLUED = Scene(contact=False)
+"""The scene these tests are written for: the attachment band alone, no ground contact."""
+
+
+def evaluate(shape_id, method, baseline, *, material=Material(), scene=GLUED,
+             solver=SolverSettings(), settings=EvaluateSettings(), **shape):
+    """pipelines.evaluate.evaluate_shape of one shape under these conditions."""
+    return evaluate_shape(ShapeInputs(shape_id, method, baseline, **shape),
+                          Conditions(material, scene, solver, settings))
+
 
 #: Small images keep these tests fast; the metric definitions do not depend on the size.
 SMALL = EvaluateSettings(image_size=96)
@@ -29,7 +41,7 @@ def column(width=0.2, height=1.0, n=6):
 
 def test_very_stiff_shape_matches_its_target_image():
     mesh = column()
-    shape = evaluate_shape("col", "M", mesh, ours=mesh, n_components=1,
+    shape = evaluate("col", "M", mesh, ours=mesh, n_components=1,
                            material=Material(E=1e12), settings=SMALL, solver=STIFF_SOLVER)
     for v in shape.variants:
         assert v.row["status"] == "ok", v.row["error"]
@@ -48,7 +60,7 @@ def test_small_strain_stresses_do_not_depend_on_E():
     bracket = TetMesh(mesh.vertices[used], tets.reshape(-1, 4))
     vm = {}
     for E in (1e9, 1e12):
-        shape = evaluate_shape("b", "M", bracket, material=Material(E=E), settings=SMALL,
+        shape = evaluate("b", "M", bracket, material=Material(E=E), settings=SMALL,
                                solver=STIFF_SOLVER)
         row = shape.variants[0]
         assert row.row["status"] == "ok", row.row["error"]
@@ -59,7 +71,7 @@ def test_small_strain_stresses_do_not_depend_on_E():
 
 
 def test_fracture_curve_of_a_simulated_shape():
-    shape = evaluate_shape("col", "M", column(), material=Material(E=1e6), settings=SMALL)
+    shape = evaluate("col", "M", column(), material=Material(E=1e6), settings=SMALL)
     arrays = shape.variants[0].arrays
     curve = arrays["fracture_rate"]
     assert np.all(arrays["von_mises_pa"] > 0)
@@ -74,7 +86,7 @@ def test_warm_started_ours_reaches_the_same_equilibrium():
     x = {}
     for warm in (False, True):
         settings = EvaluateSettings(image_size=32, warm_start_ours=warm)
-        shape = evaluate_shape("c", "M", base, ours=pre, material=Material(E=2e5), settings=settings)
+        shape = evaluate("c", "M", base, ours=pre, material=Material(E=2e5), settings=settings)
         ours = shape.variants[1]
         assert ours.row["status"] == "ok" and ours.extra["warm_started"] == warm
         x[warm] = ours.arrays["static_vertices"]
@@ -83,7 +95,7 @@ def test_warm_started_ours_reaches_the_same_equilibrium():
 
 
 def test_non_converged_solve_is_a_failed_row_with_the_message():
-    shape = evaluate_shape("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
+    shape = evaluate("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
                            solver=SolverSettings(max_iter=1))
     row = shape.variants[0].row
     assert row["status"] == "failed" and row["converged"] is False
@@ -92,21 +104,21 @@ def test_non_converged_solve_is_a_failed_row_with_the_message():
 
 
 def test_unconstrained_scene_fails_clearly():
-    shape = evaluate_shape("free", "M", column(), scene=Scene(fix_below=None), settings=SMALL)
+    shape = evaluate("free", "M", column(), scene=Scene(fix_below=None, contact=False), settings=SMALL)
     row = shape.variants[0].row
     assert row["status"] == "failed" and "no vertex is fixed" in row["error"]
 
 
 def test_rows_carry_both_standability_verdicts():
     """An upright column stands by both verdicts; a column leaning past its base by neither."""
-    upright = evaluate_shape("up", "M", column(0.01, 0.05), material=Material(E=1e9),
+    upright = evaluate("up", "M", column(0.01, 0.05), material=Material(E=1e9),
                              settings=SMALL).variants[0].row
     lean = column(0.01, 0.05)
     from physcomp.mesh.tetmesh import TetMesh
 
     x = lean.vertices.copy()
     x[:, 0] += 0.3 * x[:, 2]  # the centre of mass 7.5 mm past the 1 cm base's centre
-    leaning = evaluate_shape("lean", "M", TetMesh(x, lean.tets), material=Material(E=1e9),
+    leaning = evaluate("lean", "M", TetMesh(x, lean.tets), material=Material(E=1e9),
                              settings=SMALL).variants[0].row
     assert upright["status"] == leaning["status"] == "ok"
     assert upright["standable"] and upright["standable_dynamic"]
@@ -142,7 +154,7 @@ def test_a_picture_s_view_is_searched_and_used_for_both_variants(tmp_path):
     rgb, _ = render(block.vertices, block.boundary_faces(), truth.camera(block.vertices), 300)
     Image.fromarray(np.round(rgb * 255).astype(np.uint8)).save(tmp_path / "photo.png")
     stiff = dict(material=Material(E=1e10), settings=SMALL, solver=STIFF_SOLVER)
-    searched = evaluate_shape("b", "M", block, ours=block, image_path=tmp_path / "photo.png",
+    searched = evaluate("b", "M", block, ours=block, image_path=tmp_path / "photo.png",
                               **stiff)
     for v in searched.variants:
         row = v.row
@@ -151,48 +163,48 @@ def test_a_picture_s_view_is_searched_and_used_for_both_variants(tmp_path):
         assert abs(row["view_azimuth_deg"] - 130.0) <= 3.0
         assert abs(row["view_elevation_deg"] - 20.0) <= 3.0
         assert row["mask_iou"] > 0.95 and 0.0 <= row["image_l1"] < 0.05
-    given = evaluate_shape("b", "M", block, image_path=tmp_path / "photo.png",
+    given = evaluate("b", "M", block, image_path=tmp_path / "photo.png",
                            view=View(10.0, 5.0, None), **stiff).variants[0].row
     assert given["view_source"] == "manifest" and given["view_azimuth_deg"] == 10.0
     assert given["view_distance"] is None
     assert given["mask_iou"] < searched.variants[0].row["mask_iou"]
-    default = evaluate_shape("b", "M", block, **stiff).variants[0].row
+    default = evaluate("b", "M", block, **stiff).variants[0].row
     assert (default["view_source"], default["view_azimuth_deg"],
             default["view_elevation_deg"]) == ("default", 0.0, 0.0)
     assert default["mask_iou"] > 0.99  # against its own render
 
 
 def test_summary_reports_both_standable_percentages_and_their_agreement():
-    from pipelines.tables import metrics_frame, summarize, summary_markdown
+    from pipelines.tables import metrics_frame, summary_table, summary_markdown
 
     verdicts = [(True, True), (True, False), (False, False), (False, False)]
     rows = [{"shape_id": f"s{i}", "method": "M", "variant": "baseline", "status": "ok",
              "standable": a, "standable_dynamic": b, "mask_iou": 0.5 + 0.1 * i}
             for i, (a, b) in enumerate(verdicts)]
     rows.append({"shape_id": "x", "method": "M", "variant": "baseline", "status": "failed"})
-    summary = summarize(metrics_frame(rows)).iloc[0]
+    summary = summary_table(metrics_frame(rows)).iloc[0]
     assert summary["standable_pct"] == 50.0 and summary["standable_dynamic_pct"] == 25.0
     assert summary["stand_agreement_pct"] == 75.0
     assert summary["mask_iou_mean"] == pytest.approx(0.65)
-    md = summary_markdown(summarize(metrics_frame(rows)))
+    md = summary_markdown(summary_table(metrics_frame(rows)))
     assert "Standable (%) ↑ polygon / rigid" in md and "Agree (%)" in md
     assert "| 50.0 / 25.0 | 75.0 |" in md
 
 
 def test_summary_reports_the_shares_beyond_and_within_the_margin_tolerance():
-    from pipelines.tables import metrics_frame, summarize, summary_markdown
+    from pipelines.tables import metrics_frame, summary_table, summary_markdown
 
     verdicts = ["stands", "stands", "marginal", "topples"]
     rows = [{"shape_id": f"s{i}", "method": "M", "variant": "baseline", "status": "ok",
              "standable": v == "stands", "standable_dynamic": True, "stand_verdict": v}
             for i, v in enumerate(verdicts)]
-    summary = summarize(metrics_frame(rows))
+    summary = summary_table(metrics_frame(rows))
     assert summary.loc[0, "stands_pct"] == 50.0 and summary.loc[0, "marginal_pct"] == 25.0
     assert "| 50.0 / 25.0 |" in summary_markdown(summary)
 
 
 def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
-    from pipelines.tables import metrics_frame, summarize, summary_latex, summary_markdown
+    from pipelines.tables import metrics_frame, summary_table, summary_latex, summary_markdown
 
     taken = [("a", 5e4, "converged"), ("b", 5e5, "converged"), ("c", 5e4, "cannot_stand"),
              ("d", 5e4, None)]
@@ -203,7 +215,7 @@ def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
         rows.append({"shape_id": sid, "method": "M", "variant": "ours", "E": E,
                      "status": "ok" if status else "failed", "standable": True,
                      "standable_dynamic": True, "optimize_status": status})
-    summary = summarize(metrics_frame(rows))
+    summary = summary_table(metrics_frame(rows))
     base, ours = summary.to_dict("records")
     assert base["E_taken"] == ours["E_taken"] == "5e+04 (3), 5e+05 (1)"
     assert ours["optimize_status_counts"] == "converged (2), cannot_stand (1)"
@@ -217,10 +229,10 @@ def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
 @pytest.fixture(scope="module")
 def two_shapes():
     """An ok shape (baseline and ours) and a failed one."""
-    ok = evaluate_shape("col", "A", column(), ours=column(height=0.8), n_components=3,
+    ok = evaluate("col", "A", column(), ours=column(height=0.8), n_components=3,
                         material=Material(E=1e7), settings=SMALL,
                         recorded_settings={"size_m": 1.0})
-    bad = evaluate_shape("bad", "B", column(), scene=Scene(fix_below=None), n_components=1,
+    bad = evaluate("bad", "B", column(), scene=Scene(fix_below=None, contact=False), n_components=1,
                          settings=SMALL)
     return from_evaluations([ok, bad])
 
@@ -296,7 +308,7 @@ def test_e547_reference_images_rank_opt_above_static(shared_data):
 @pytest.mark.slow
 def test_e547_baseline_reproduces_the_reference_forward_solve(shared_data):
     base = _e547(shared_data, "reconstruct_res")
-    shape = evaluate_shape("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000))
+    shape = evaluate("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000))
     v = shape.variants[0]
     assert v.row["status"] == "ok", v.row["error"]
     reference = _e547(shared_data, "static_eq_debug").vertices
@@ -371,13 +383,13 @@ def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
     keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
     arm = TetMesh(mesh.vertices[used] * scale, tets.reshape(-1, 4))
-    scene = Scene(fix_below=5e-3 * scale)
-    soft = evaluate_shape("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
+    scene = Scene(fix_below=5e-3 * scale, contact=False)
+    soft = evaluate("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
                           scene=scene)
     row = soft.variants[0].row
     assert row["status"] == "failed" and row["converged"] is True
     assert "below the ground" in row["error"] and row["image_l1"] is None
-    stiff = evaluate_shape("arm", "M", arm, material=Material(E=1e8 * scale), settings=SMALL,
+    stiff = evaluate("arm", "M", arm, material=Material(E=1e8 * scale), settings=SMALL,
                            scene=scene)
     assert stiff.variants[0].row["status"] == "ok"
     # A static shape 0.5e-3 of the size below the ground passes, 2e-3 fails (ground_tol 1e-3).

@@ -17,7 +17,7 @@ from physcomp.mesh.tetmesh import box_mesh
 from physcomp_cli.app import app
 from pipelines.config import load_settings
 from pipelines.manifest import load_manifest
-from pipelines.runner import run_manifest
+from pipelines.runner import RunOptions, run_manifest
 from pipelines.store import Store
 from pipelines.tables import read_metrics_h5
 
@@ -95,9 +95,9 @@ def test_the_material_stage_is_recomputed_when_its_settings_change(tmp_path, key
     manifest = _manifest(tmp_path, "  - {id: block, method: M, path: block.vtu}\n")
     out = tmp_path / "out"
     stages = ["tetrahedralize", "material"]
-    run_manifest(load_manifest(manifest), out, load_settings("fast"), selected=stages)
+    run_manifest(load_manifest(manifest), out, load_settings("fast"), RunOptions(selected=stages))
     change = {"solver": {"tol": 1e-7}, "material_rule": {"max_sag": 0.1}}[key]
     again = run_manifest(load_manifest(manifest), out, load_settings("fast", {key: change}),
-                         selected=stages)
+                         RunOptions(selected=stages))
     assert again.outcomes[0].stages == {"tetrahedralize": "cached", "material": "ok",
                                         "optimize": "not run", "evaluate": "not run"}

@@ -9,7 +9,7 @@ from physcomp.errors import ConfigError, InputError
 from pipeline_standins import STAGES, StandinSettings, write_dataset
 from pipelines.manifest import load_manifest
 from pipelines.report import write_report
-from pipelines.runner import run_manifest
+from pipelines.runner import RunOptions, run_manifest
 from pipelines.sharding import Shard
 from pipelines.tables import read_metrics_h5
 
@@ -17,7 +17,8 @@ TABLES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "fracture_c
 
 
 def run(manifest, out, settings=StandinSettings(), **kwargs):
-    return run_manifest(load_manifest(manifest), out, settings, stages=STAGES, **kwargs)
+    return run_manifest(load_manifest(manifest), out, settings, RunOptions(**kwargs),
+                        stages=STAGES)
 
 
 @pytest.mark.parametrize("layout", ["separate", "shared"])

@@ -11,14 +11,16 @@ import pytest
 
 from pipeline_standins import STAGES, StandinSettings, standin_process, wait_for, write_dataset
 from pipelines.manifest import load_manifest
-from pipelines.runner import BLOCKED, CACHED, FAILED_NOW, NOT_SELECTED, RAN, run_manifest
+from pipelines.runner import (BLOCKED, CACHED, FAILED_NOW, NOT_SELECTED, RAN, RunOptions,
+                              run_manifest)
 from pipelines.store import Store
 
 NAMES = [s.name for s in STAGES]
 
 
 def run(manifest_path, out, settings=StandinSettings(), **kwargs):
-    return run_manifest(load_manifest(manifest_path), out, settings, stages=STAGES, **kwargs)
+    return run_manifest(load_manifest(manifest_path), out, settings, RunOptions(**kwargs),
+                        stages=STAGES)
 
 
 def statuses(summary):

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from pipeline_standins import STAGES, StandinSettings, write_dataset
 from pipelines.manifest import load_manifest
 from pipelines.report import write_report
-from pipelines.runner import CACHED, FAILED_NOW, RAN, run_manifest
+from pipelines.runner import CACHED, FAILED_NOW, RAN, RunOptions, run_manifest
 from pipelines.store import Store
 from pipelines.tables import METRIC_COLUMNS
 
@@ -24,7 +24,8 @@ TABLES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "fracture_c
 
 
 def run(manifest_path, out, settings=StandinSettings(), **kwargs):
-    return run_manifest(load_manifest(manifest_path), out, settings, stages=STAGES, **kwargs)
+    return run_manifest(load_manifest(manifest_path), out, settings, RunOptions(**kwargs),
+                        stages=STAGES)
 
 
 def statuses(summary):
