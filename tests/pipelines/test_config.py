@@ -150,8 +150,9 @@ def test_cli_and_run_build_the_same_scene_and_settings(tmp_path, monkeypatch, sc
     for result in (cli, run, sim):
         assert result.exit_code == 1 and "captured" in result.stderr, result.output
     from_cli, from_run, simulated = calls
-    choice = from_run.pop("material_choice")      # the material stage's, its baseline solved
-    assert choice.material == from_run["material"] and choice.baseline.converged
+    choice = from_run["material"]      # the material stage's choice, its baseline solved
+    assert choice.baseline.converged
+    from_run["material"] = choice.material
     assert from_cli == from_run | {"target_path": None, "progress": from_cli["progress"]}
     assert from_cli["scene"].contact == (not scene_flags)    # the profile's contact: true
     assert simulated["scene"] == from_cli["scene"] and simulated["solver"] == from_cli["solver"]
