@@ -20,10 +20,12 @@ GLUED = Scene(contact=False)
 
 
 def evaluate(shape_id, method, baseline, *, material=Material(), scene=GLUED,
-             solver=SolverSettings(), settings=EvaluateSettings(), **shape):
+             solver=SolverSettings(), settings=EvaluateSettings(), recorded_settings=None,
+             **shape):
     """pipelines.evaluate.evaluate_shape of one shape under these conditions."""
     return evaluate_shape(ShapeInputs(shape_id, method, baseline, **shape),
-                          Conditions(material, scene, solver, settings))
+                          Conditions(material, scene, solver, settings),
+                          recorded_settings=recorded_settings)
 
 
 #: Small images keep these tests fast; the metric definitions do not depend on the size.
@@ -230,10 +232,9 @@ def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
 def two_shapes():
     """An ok shape (baseline and ours) and a failed one."""
     ok = evaluate("col", "A", column(), ours=column(height=0.8), n_components=3,
-                        material=Material(E=1e7), settings=SMALL,
-                        recorded_settings={"size_m": 1.0})
-    bad = evaluate("bad", "B", column(), scene=Scene(fix_below=None, contact=False), n_components=1,
-                         settings=SMALL)
+                  material=Material(E=1e7), settings=SMALL, recorded_settings={"size_m": 1.0})
+    bad = evaluate("bad", "B", column(), scene=Scene(fix_below=None, contact=False),
+                   n_components=1, settings=SMALL)
     return from_evaluations([ok, bad])
 
 
