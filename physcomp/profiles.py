@@ -11,7 +11,6 @@ values, so a Python caller gets what ``physcomp run`` uses (tests/test_defaults.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 

@@ -53,6 +53,7 @@ from physcomp.fem.material import Material
 from physcomp.mesh.io import atomic_output, ensure_folder, mesh_kind, read_tetmesh, write_text
 from physcomp.mesh.quality import distances_to_surface, sample_surface
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
+from physcomp.metrics.evaluation import Conditions
 from physcomp.settings import check_choice, merge, to_dict
 from pipelines.checks import input_file, writable_folder
 from pipelines.config import (DEFAULT_PROFILE, PipelineSettings, load_settings, profile_names,
