@@ -29,13 +29,13 @@ from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.newton import solve_static
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
-from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
+from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_colours
 from physcomp.mesh.quality import cell_components
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
                               stand_verdict, standability, tet_masses, von_mises_stats)
-from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
+from physcomp.metrics.image import load_target_picture, mask_iou, silhouette, silhouette_l1
 from physcomp.metrics.render import Camera, render
 from physcomp.metrics.rigid import dynamic_standability
 from physcomp.metrics.view import View, search_view
@@ -45,6 +45,9 @@ from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
 
 BASELINE = "baseline"
 OURS = "ours"
+#: Target kinds (metrics.csv ``target_kind``): the manifest's picture, or a render of the
+#: target geometry.
+PHOTO, RENDER = "photo", "render"
 
 
 @dataclass(eq=False)
@@ -90,12 +93,22 @@ class Target:
     """Where the view came from: ``manifest``, ``search`` (of the picture) or ``default``."""
     search_iou: float | None = None
     """The view search's silhouette IoU (at its refinement size), when searched."""
+    kind: str = RENDER
+    """``photo`` (the manifest's picture) or ``render`` (of the target geometry)."""
+    floor: float = 0.0
+    """image_l1 of a render of the undeformed target geometry against the image: what a
+    shape that lands exactly on its target scores; 0 for a render target (it is that
+    render)."""
+    colours: np.ndarray | None = None
+    """Vertex colours (N, 3) in [0, 1] of the target mesh and the rest shapes of its
+    vertices, or None (grey)."""
 
     def columns(self) -> dict:
-        """The view columns of the shape's metrics rows."""
+        """The view and target columns of the shape's metrics rows."""
         return {"view_azimuth_deg": self.view.azimuth_deg,
                 "view_elevation_deg": self.view.elevation_deg,
-                "view_distance": self.view.distance, "view_source": self.source}
+                "view_distance": self.view.distance, "view_source": self.source,
+                "target_kind": self.kind, "image_l1_floor": self.floor}
 
 
 def recorded(material: Material, scene: Scene, solver: SolverSettings,
@@ -218,9 +231,12 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
     clock.lap("standability")
     dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
     clock.lap("dynamic")
-    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
+    colours = target.colours if target.colours is not None and \
+        len(target.colours) == rest.n_vertices else None
+    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size, colours)
     l1 = image_l1(rgb, target.image)
     iou = mask_iou(silhouette(mask), target.mask)
+    sil_l1 = silhouette_l1(silhouette(mask), target.mask)
     clock.lap("image")
     thresholds = settings.thresholds_kpa()
     curve = fracture_curve(vm, thresholds)
@@ -230,7 +246,8 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
                "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
                "image_l1": l1, "fracture_auc": auc,
                "standable_dynamic": dynamic["standable_dynamic"],
-               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
+               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou,
+               "silhouette_l1": sil_l1}
     extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
              "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
              "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
@@ -242,14 +259,16 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
-                view: View | None = None) -> Target:
+                view: View | None = None, colours: np.ndarray | None = None) -> Target:
     """The camera, target image and silhouette both variants are compared with.
 
     The view is ``view`` when given (source ``manifest``); else, with a picture at image_path,
     the best silhouette match with it (physcomp.metrics.view.search_view on the target mesh,
     source ``search``); else the default camera (``default``).  The image is the picture
-    (framed like the geometry, physcomp.metrics.image.load_target_picture) or a render of the
-    target mesh with the camera.
+    (framed like the geometry, physcomp.metrics.image.load_target_picture; kind ``photo``,
+    whose appearance floor is the loss of the target mesh's render) or a render of the target
+    mesh with the camera (kind ``render``, floor 0).  colours: the target mesh's vertex
+    colours (N, 3) in [0, 1] for every render, or None (grey).
     """
     faces = target_mesh.boundary_faces()
     size, search_iou = settings.image_size, None
@@ -262,9 +281,12 @@ def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Pa
                                        settings.view_search)
     view = view or View()
     camera = view.camera(target_mesh.vertices, settings.camera)
+    drawn, drawn_mask = render(target_mesh.vertices, faces, camera, size, colours)
     if image_path is None:
-        image, mask = render(target_mesh.vertices, faces, camera, size)
-    return Target(camera, image, silhouette(mask), view, source, search_iou)
+        return Target(camera, drawn, silhouette(drawn_mask), view, source, search_iou, RENDER,
+                      0.0, colours)
+    return Target(camera, image, silhouette(mask), view, source, search_iou, PHOTO,
+                  image_l1(drawn, image), colours)
 
 
 def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
@@ -274,7 +296,8 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                    settings: EvaluateSettings = EvaluateSettings(),
                    recorded_settings: dict | None = None,
                    inputs: dict | None = None, view: View | None = None,
-                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
+                   baseline_solve: StaticResult | None = None,
+                   colours: np.ndarray | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
     baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
@@ -283,14 +306,15 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
     the shape's provenance besides the settings given here; ``view``: the camera's view
     (default: searched for a picture, see :func:`target_view`); ``baseline_solve``: the
     baseline's static solve made already with this material, scene and solver (the material
-    stage's), reused.
+    stage's), reused; ``colours``: the baseline's vertex colours (N, 3) in [0, 1] (the tet
+    mesh's ``rgb``), drawn on every render of a mesh with its vertices, or None (grey).
     """
     made = recorded(material, scene, solver, settings, recorded_settings,
                     {**(inputs or {}), "image": image_path})
     variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
     try:
         t0 = time.perf_counter()
-        target = target_view(baseline, settings, image_path, view)
+        target = target_view(baseline, settings, image_path, view, colours)
         view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {one_line(exc)}"
@@ -370,6 +394,7 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
             n_components = raw_component_count(Path(entry.path))
         if error is None:
             baseline = read_tetmesh(tet_path)
+            colours = read_vertex_colours(tet_path)
             ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
@@ -381,4 +406,4 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
     return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
                           image_path=entry.image, material=material, scene=scene, solver=solver,
                           settings=settings, recorded_settings=more, inputs=inputs,
-                          view=entry.view, baseline_solve=baseline_solve)
+                          view=entry.view, baseline_solve=baseline_solve, colours=colours)

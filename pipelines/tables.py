@@ -42,9 +42,9 @@ from physcomp.mesh.io import atomic_output, write_text
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
                   "mean_von_mises_kpa", "standable", "stand_margin_m", "stand_verdict",
                   "standable_dynamic", "dynamic_tilt_deg",
-                  "image_l1",
-                  "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
-                  "view_source",
+                  "image_l1", "image_l1_floor", "target_kind",
+                  "mask_iou", "silhouette_l1", "view_azimuth_deg", "view_elevation_deg",
+                  "view_distance", "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
                   "optimize_status", "lever", "change_rms_m")
@@ -53,9 +53,14 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
 OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
-SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
-                   "mask_iou",
-                   "fracture_auc")
+SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "mask_iou",
+                   "silhouette_l1", "fracture_auc")
+
+#: Image metrics summarized per target kind (``<metric>_<kind>_mean/std`` and ``n_<kind>`` in
+#: summary.csv), never over both: against a photo the loss includes appearance, against a
+#: render of the target geometry (kind ``render``) only the change of shape.
+KIND_METRICS = ("image_l1", "image_l1_floor")
+TARGET_KINDS = ("photo", "render")
 
 #: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, the
 #: rows where the support-polygon and rigid-body verdicts agree, and the rows that stand
@@ -82,7 +87,10 @@ TABLE_COLUMNS = (
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
     ("Beyond tol. (%) stands / marginal", r"Beyond tol.\ (\%) stands / marginal",
      ("stands_pct", "marginal_pct"), "{:.1f}"),
-    ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
+    ("Img. loss ↓ photo / render", r"Img.\ loss $\downarrow$ photo / render",
+     ("image_l1_photo", "image_l1_render"), "{:.4f}"),
+    ("Photo floor", "Photo floor", ("image_l1_floor_photo",), "{:.4f}"),
+    ("Shapes photo / render", "Shapes photo / render", ("n_photo", "n_render"), "{}"),
     ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
     ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),
 )
@@ -251,14 +259,31 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 values = ok[metric].astype(float).to_numpy()
                 row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
                 row[f"{metric}_std"] = float(values.std()) if len(values) else None
+            row.update(_per_kind(ok))
             for name, counted in PERCENTAGES.items():
                 row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
             row.update(_taken(group, variant))
             out.append(row)
     columns = (["method", "variant", "n_ok", "n_failed"]
-               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")]
+               + [f"{m}_{k}_{s}" for m in KIND_METRICS for k in TARGET_KINDS
+                  for s in ("mean", "std")] + [f"n_{k}" for k in TARGET_KINDS] + list(PERCENTAGES)
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
+
+
+def _per_kind(ok: pd.DataFrame) -> dict:
+    """Mean and std of each of KIND_METRICS over the ok rows of each target kind, and the
+    count of those rows (``n_<kind>``)."""
+    row = {}
+    for kind in TARGET_KINDS:
+        rows = ok[ok["target_kind"] == kind]
+        row[f"n_{kind}"] = len(rows)
+        for metric in KIND_METRICS:
+            values = rows[metric].dropna().astype(float).to_numpy()
+            row[f"{metric}_{kind}_mean"] = float(values.mean()) if len(values) else None
+            row[f"{metric}_{kind}_std"] = float(values.std()) if len(values) else None
+    return row
 
 
 def _counts(values) -> str:

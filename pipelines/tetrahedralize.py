@@ -19,7 +19,8 @@ import numpy as np
 from physcomp.errors import ConfigError, InputError, MeshingError
 from physcomp.mesh import io as mesh_io
 from physcomp.mesh.quality import cell_components, min_dihedral_deg
-from physcomp.mesh.surface import count_components, up_rotation
+from physcomp.mesh.colour import SurfaceColour, transfer_colour
+from physcomp.mesh.surface import count_components, largest_component, normalization, up_rotation
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
                                           tetrahedralize_surface)
@@ -78,7 +79,10 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
         "provenance": provenance({"tetrahedralize": settings, "options": options},
                                  {"input": path}),
     }
-    mesh_io.write_vtu(out_vtu, mesh)
+    rgb = tet_colours(source, mesh, settings, options)
+    record["coloured"] = rgb is not None
+    mesh_io.write_vtu(out_vtu, mesh,
+                      point_data=None if rgb is None else {mesh_io.VERTEX_COLOURS: rgb})
     timings["total"] = time.perf_counter() - t0
     mesh_io.write_text(sidecar_path(out_vtu), to_json(record))
     return record
@@ -98,19 +102,46 @@ class InputMesh:
     """Connected components of the raw input (SPEC metric 1)."""
     counts: dict
     """input_vertices and input_faces or input_tets."""
+    colour: SurfaceColour | None = None
+    """The surface's colour in the file's frame (physcomp.mesh.io.read_coloured_surface)."""
 
 
 def read_input(path: Path) -> InputMesh:
     """Read a surface or tet-mesh file and count its pieces."""
     if mesh_io.mesh_kind(path) == "surface":
-        vertices, faces = mesh_io.read_surface(path)
+        vertices, faces, colour = mesh_io.read_coloured_surface(path)
         check_coordinates(path, vertices)
         return InputMesh("surface", (vertices, faces), None, int(count_components(vertices, faces)),
-                         {"input_vertices": len(vertices), "input_faces": len(faces)})
+                         {"input_vertices": len(vertices), "input_faces": len(faces)}, colour)
     mesh = mesh_io.read_tetmesh(path)
     check_tetmesh(path, mesh)
     return InputMesh("tets", None, mesh, int(cell_components(mesh.tets, mesh.n_vertices)[0]),
                      {"input_vertices": mesh.n_vertices, "input_tets": mesh.n_tets})
+
+
+def tet_colours(source: InputMesh, mesh: TetMesh, settings: TetrahedralizeSettings,
+                options: dict) -> np.ndarray | None:
+    """Vertex colours (N, 3) in [0, 1] of the tet mesh made from a coloured surface, or None.
+
+    The coloured surface is moved as the mesher's input was (its largest piece, unless all
+    are kept, turned z up and normalized: physcomp.mesh.tetrahedralize.prepare_surface), and
+    every tet vertex takes the colour of its nearest surface sample
+    (physcomp.mesh.colour.transfer_colour; interior vertices too, though never drawn).
+    """
+    if source.colour is None:
+        return None
+    vertices, faces = source.surface
+    if not options["keep_all_components"]:
+        vertices = largest_component(vertices, faces)[0]
+    rotation = up_rotation(options["up"])
+    origin, scale = np.zeros(3), 1.0
+    if options["normalize"]:
+        origin, scale = normalization(vertices @ rotation.T, options["size_m"])
+    edges = mesh.boundary_faces()
+    edges = mesh.vertices[edges] - mesh.vertices[np.roll(edges, 1, axis=1)]
+    spacing = settings.colour_spacing * float(np.linalg.norm(edges, axis=2).mean())
+    return transfer_colour(source.colour.transformed(rotation, origin, scale), mesh.vertices,
+                           spacing)
 
 
 def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,

@@ -20,11 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
+from physcomp.mesh.colour import SurfaceColour
 from physcomp.mesh.surface import weld
 from physcomp.mesh.tetmesh import TetMesh
 
 SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 TET_SUFFIXES = (".vtu", ".msh", ".mesh", ".veg")
+#: Point-data name of the vertex colours (N, 3) in [0, 1] stored with a tet mesh.
+VERTEX_COLOURS = "rgb"
 #: meshio format names of the tet formats it handles (read, write).
 _MESHIO_FORMATS = {".vtu": ("vtu", "vtu"), ".msh": ("gmsh", "gmsh22"), ".mesh": ("medit", "medit")}
 
@@ -120,12 +123,8 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (N, 3) float64 and triangles (M, 3) int64 of a surface file, welded.
-
-    Scenes are flattened with their transforms; polygons are triangulated by the
-    loader; nothing else is repaired (no faces are dropped).
-    """
+def _load_surface(path: str | Path):
+    """The trimesh mesh of a surface file (scenes flattened), with its arrays checked."""
     import trimesh
 
     path = existing_file(path)
@@ -140,7 +139,74 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if len(faces) == 0:
         raise InputError(path, "no triangles could be read (empty or not a mesh)")
     _check_finite(path, vertices)
-    return weld(vertices, faces)
+    return mesh, vertices, faces
+
+
+def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) float64 and triangles (M, 3) int64 of a surface file, welded.
+
+    Scenes are flattened with their transforms; polygons are triangulated by the
+    loader; nothing else is repaired (no faces are dropped).
+    """
+    return weld(*_load_surface(path)[1:])
+
+
+def read_coloured_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray, SurfaceColour | None]:
+    """:func:`read_surface`'s welded (V, F) and the file's colour (None where it has none).
+
+    Colour is per-vertex RGB (.obj ``v x y z r g b``, .ply), per-face RGB (spread to the
+    face's own corners), or a texture sampled at the texture coordinates: an .obj's ``map_Kd``
+    image (times nothing), a glTF/glb base-colour texture times its base-colour factor, or
+    that factor alone.  A material trimesh made up (an .obj with texture coordinates and no
+    material file gets a 2 x 2 grey placeholder) is no colour.
+    """
+    mesh, vertices, faces = _load_surface(path)
+    return (*weld(vertices, faces), _surface_colour(mesh, vertices, faces))
+
+
+def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceColour | None:
+    """The colour of a loaded trimesh mesh (see :func:`read_coloured_surface`)."""
+    visual = getattr(mesh, "visual", None)
+    kind = getattr(visual, "kind", None)
+    if kind == "vertex":
+        rgb = np.asarray(visual.vertex_colors, dtype=np.float64)[:, :3] / 255.0
+        return SurfaceColour(vertices, faces, rgb=rgb)
+    if kind == "face":
+        rgb = np.asarray(visual.face_colors, dtype=np.float64)[:, :3] / 255.0
+        corners = np.arange(3 * len(faces)).reshape(-1, 3)
+        return SurfaceColour(vertices[faces].reshape(-1, 3), corners, rgb=np.repeat(rgb, 3, axis=0))
+    if kind != "texture":
+        return None
+    material = visual.material
+    image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+    if image is not None and getattr(image, "format", None) is None:
+        image = None            # made in memory: trimesh's placeholder, not the file's
+    factor = getattr(material, "baseColorFactor", None)
+    factor = None if factor is None else np.asarray(factor, dtype=np.float64)[:3] / 255.0
+    if image is None or visual.uv is None or len(visual.uv) != len(vertices):
+        if factor is None:
+            return None
+        return SurfaceColour(vertices, faces, rgb=np.tile(factor, (len(vertices), 1)))
+    texture = np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
+    if factor is not None:
+        texture = texture * factor
+    return SurfaceColour(vertices, faces, uv=np.asarray(visual.uv, dtype=np.float64),
+                         texture=texture)
+
+
+def read_vertex_colours(path: str | Path) -> np.ndarray | None:
+    """The point data ``rgb`` (N, 3) in [0, 1] of a .vtu tet mesh (the tetrahedralize stage's
+    colours of a coloured input), or None where it has none."""
+    import meshio
+
+    path = existing_file(path)
+    if path.suffix.lower() != ".vtu":
+        return None
+    try:
+        data = meshio.vtu.read(str(path)).point_data
+    except Exception as exc:  # meshio raises ReadError, ValueError, ... on bad files
+        raise InputError(path, f"cannot read as a tet mesh ({type(exc).__name__}: {exc})") from None
+    return np.asarray(data[VERTEX_COLOURS], dtype=np.float64) if VERTEX_COLOURS in data else None
 
 
 def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:

@@ -92,12 +92,17 @@ def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
     min z are exact to rounding (about 1e-16 relative).
     """
+    origin, scale = normalization(vertices, size_m)
+    return (vertices - origin) * scale
+
+
+def normalization(vertices: np.ndarray, size_m: float = 1.0) -> tuple[np.ndarray, float]:
+    """The (origin (3,), scale [m per unit]) of :func:`normalize`: v -> (v - origin) * scale."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
         raise ValueError("the shape has zero extent")
-    origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    return (vertices - origin) * (size_m / extent)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), size_m / extent
 
 
 def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:

@@ -149,10 +149,15 @@ class TetrahedralizeSettings:
     """Wall-clock limit of one mesher run [s]; past it the run fails with MeshingError."""
     memory_limit_gb: float = 8.0
     """Address-space limit of the mesher process [GiB]; 0 = none."""
+    colour_spacing: float = 0.25
+    """A coloured input's colours go to each tet vertex from the nearest of samples of its
+    surface this far apart, relative to the tet mesh's mean boundary edge (-)
+    (physcomp.mesh.colour)."""
 
     def __post_init__(self):
         settings_mod.check_ranges(self, {"stop_energy": "positive", "num_opt_iter": "int >= 0",
-                                         "num_threads": "int >= 0", "sheet_probe": "positive"})
+                                         "num_threads": "int >= 0", "sheet_probe": "positive",
+                                         "colour_spacing": "positive"})
         if self.mesher not in MESHERS:
             raise ValueError(f"mesher must be one of {', '.join(MESHERS)}")
         if not 0 < self.edge_length_fac <= 1 or not 0 < self.interior_edge_fac <= 1:

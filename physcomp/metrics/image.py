@@ -51,6 +51,15 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.count_nonzero(a & b)) / union if union else 1.0
 
 
+def silhouette_l1(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean |a - b| of two silhouettes (H, W) bool: the fraction of pixels they disagree on."""
+    a = np.asarray(a, dtype=bool)
+    b = np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"mask shapes differ: {a.shape} vs {b.shape}")
+    return float(np.count_nonzero(a != b)) / a.size
+
+
 def silhouette(mask: np.ndarray) -> np.ndarray:
     """The mask (H, W) bool with its enclosed holes filled: what a picture's foreground can show
     (:func:`foreground_mask` keeps background seen through closed holes as foreground)."""

@@ -18,7 +18,9 @@ anti-aliasing.
 
 Shading is flat Lambert with one directional light, fixed to the camera, and an ambient term,
 two-sided (|n . l|) so that open surfaces with inconsistent normals still render; the background
-is white.  Images are float (H, W, 3) in [0, 1].
+is white.  A shape with vertex colours (a coloured input's, carried by the tet mesh) is drawn
+with the same shading factor times its colour, interpolated across each face; one without is
+grey (colour 1).  Images are float (H, W, 3) in [0, 1].
 """
 
 from __future__ import annotations
@@ -215,21 +217,50 @@ def render_mask(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: i
     return (_face_ids(vertices, faces, camera, size) >= 0).reshape(size, size)
 
 
-def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int):
+def render(vertices: np.ndarray, faces: np.ndarray, camera: Camera, size: int,
+           colours: np.ndarray | None = None):
     """Render triangles with the camera into a size x size image.
 
-    vertices: (N, 3) [m]; faces: (F, 3) int.  Returns ``(rgb, mask)``: rgb
-    (size, size, 3) float in [0, 1] on a white background, mask (size, size)
-    bool where a triangle covers the pixel centre.
+    vertices: (N, 3) [m]; faces: (F, 3) int; colours: (N, 3) vertex colours in [0, 1], or
+    None for grey.  Returns ``(rgb, mask)``: rgb (size, size, 3) float in [0, 1] on a white
+    background, mask (size, size) bool where a triangle covers the pixel centre.  A pixel's
+    value is the shading factor of its face (flat Lambert, module docstring) times its
+    colour: the vertex colours interpolated at the pixel centre (barycentric in the image
+    plane), or 1 without colours.
     """
     face_id = _face_ids(vertices, faces, camera, size)
     mask = face_id >= 0
-    p = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)[face_id[mask]]]
+    corners = np.asarray(faces, dtype=np.int64)[face_id[mask]]
+    p = np.asarray(vertices, dtype=np.float64)[corners]
     normals = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # of the visible face per pixel
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     light = np.asarray(camera.light, dtype=np.float64) @ camera.basis()[[0, 2, 1]]  # to world
     light /= np.linalg.norm(light)
     rgb = np.ones((size * size, 3))
     shade = np.clip(camera.ambient + camera.diffuse * np.abs(normals @ light), 0.0, 1.0)
-    rgb[mask] = shade[:, None]
+    if colours is None:
+        rgb[mask] = shade[:, None]
+    else:
+        bary = _pixel_barycentrics(camera.project(p)[..., :2], camera, size, np.nonzero(mask)[0])
+        colour = np.einsum("pc,pcd->pd", bary, np.asarray(colours, dtype=np.float64)[corners])
+        rgb[mask] = shade[:, None] * np.clip(colour, 0.0, 1.0)
     return rgb.reshape(size, size, 3), mask.reshape(size, size)
+
+
+def _pixel_barycentrics(corners: np.ndarray, camera: Camera, size: int,
+                        pixels: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (P, 3), clipped to the triangle, of the centres of the flat
+    pixel indices ``pixels`` (P,) in the image-plane triangles ``corners`` (P, 3, 2) [m]."""
+    pix = 2.0 * camera.half_width / size
+    row, col = np.divmod(pixels, size)
+    centre = np.column_stack([camera.center[0] - camera.half_width + (col + 0.5) * pix,
+                              camera.center[1] + camera.half_width - (row + 0.5) * pix])
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    d = centre - corners[:, 0]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 0, det, 1.0)
+    b1 = np.clip((d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det, 0.0, 1.0)
+    b2 = np.clip((e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det, 0.0, 1.0)
+    total = np.maximum(b1 + b2, 1.0)
+    b1, b2 = b1 / total, b2 / total
+    return np.column_stack([1.0 - b1 - b2, b1, b2])
