@@ -2,6 +2,7 @@
 
 OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
+                    (both with the input's vertex colours ``rgb``, point data, where it has them)
 OUTDIR/rest.stl     the rest shape's boundary surface
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
@@ -28,7 +29,8 @@ from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse.material_rule import MaterialChoice
-from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
+from physcomp.mesh.io import (VERTEX_COLOURS, read_tetmesh, read_vertex_colours, write_surface,
+                              write_text, write_vtu)
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
@@ -80,9 +82,11 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
                                  baseline=baseline, progress=progress)
     rest = mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
-    write_vtu(outdir / "rest.vtu", rest)
+    colours = read_vertex_colours(tet_path)     # a coloured input's, moving with the vertices
+    colour_data = {} if colours is None else {VERTEX_COLOURS: colours}
+    write_vtu(outdir / "rest.vtu", rest, point_data=colour_data or None)
     write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
-              point_data={"displacement": result.x_static - result.X_rest})
+              point_data={"displacement": result.x_static - result.X_rest, **colour_data})
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
     buf = io.StringIO()
     history_frame(result.history, result.refine_history).to_csv(buf, index=False)

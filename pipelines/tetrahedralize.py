@@ -1,11 +1,14 @@
 """The tetrahedralize stage over files: INPUT (surface or tet mesh) -> OUT.vtu + OUT.json.
 
-The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
+A coloured surface (vertex colours or a texture, physcomp.mesh.io.read_coloured_surface) gives
+OUT.vtu the point data ``rgb`` (N, 3) in [0, 1] (:func:`tet_colours`), which the later stages
+draw and carry.  The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
 done: the input, the raw component count ``n_components`` (SPEC 4.1), counts, min
 dihedral angle, volume, which mesher made the mesh (``mesher_name``: gmsh, ftetwild or
 passthrough; ``mesher`` holds the details, with ``fallback_reason`` when the default
-failed), timings and the ``provenance`` (:func:`pipelines.provenance.provenance`:
-settings and options, the input's sha256, versions, host).
+failed), timings, whether the mesh got colours (``coloured``) and the ``provenance``
+(:func:`pipelines.provenance.provenance`: settings and options, the input's sha256, versions,
+host).
 """
 
 from __future__ import annotations

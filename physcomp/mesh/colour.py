@@ -99,7 +99,7 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Bilinear samples (..., 3) of a texture (H, W, 3) at texture coordinates uv (..., 2),
     repeating outside [0, 1]."""
     h, w = texture.shape[:2]
-    uv = np.mod(uv, 1.0)
+    uv = np.where((uv >= 0.0) & (uv <= 1.0), uv, np.mod(uv, 1.0))
     x = uv[..., 0] * (w - 1)
     y = (1.0 - uv[..., 1]) * (h - 1)
     x0 = np.clip(np.floor(x).astype(np.int64), 0, w - 1)

@@ -179,8 +179,8 @@ def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceCol
         return None
     material = visual.material
     image = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
-    if image is not None and getattr(image, "format", None) is None:
-        image = None            # made in memory: trimesh's placeholder, not the file's
+    if image is not None and _is_placeholder(image):
+        image = None
     factor = getattr(material, "baseColorFactor", None)
     factor = None if factor is None else np.asarray(factor, dtype=np.float64)[:3] / 255.0
     if image is None or visual.uv is None or len(visual.uv) != len(vertices):
@@ -192,6 +192,14 @@ def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceCol
         texture = texture * factor
     return SurfaceColour(vertices, faces, uv=np.asarray(visual.uv, dtype=np.float64),
                          texture=texture)
+
+
+def _is_placeholder(image) -> bool:
+    """Whether a material's image is the one trimesh makes up for a mesh without material."""
+    from trimesh.visual.material import color_image
+
+    made_up = color_image()
+    return image.size == made_up.size and image.tobytes() == made_up.convert(image.mode).tobytes()
 
 
 def read_vertex_colours(path: str | Path) -> np.ndarray | None:
