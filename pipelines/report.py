@@ -8,8 +8,9 @@ stage failed, was blocked or never ran (the error names the stage that failed),
 orders the shapes by their manifest position, and writes the outputs of
 :func:`pipelines.tables.write_outputs`: ``metrics.h5``, ``metrics.csv``,
 ``summary.csv/.md/.tex``, ``fracture_curves.csv/.png`` and ``images/``, plus
-``timings.csv`` (:mod:`pipelines.timings`) and ``report.json`` (which folders and
-entries went in, which failed, which are incomplete).  Because the per-entry files
+``timings.csv`` (:mod:`pipelines.timings`), ``report.json`` (which folders and
+entries went in, which failed, which are incomplete) and ``report.html``, the page that shows
+it all (:mod:`pipelines.report_page`).  Because the per-entry files
 and the ordering do not depend on how the manifest was sharded, the report of the
 shards equals the report of the unsharded run.
 
@@ -34,6 +35,7 @@ from physcomp.fem.material import Material
 from physcomp.mesh.io import write_text
 from pipelines.checks import input_folder, writable_folder
 from pipelines.lock import RunLock
+from pipelines.report_page import write_report_page
 from pipelines.store import StageRecord, Store, to_json
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
 from pipelines.timings import stage_order, write_timings
@@ -201,11 +203,15 @@ def _write(folders, out: Path, manifest) -> Report:
     if data.frame.empty:
         raise InputError(folders[0], "no evaluated entry in the given folder(s)")
     written = write_outputs(out, data)
-    for stale in sorted((out / "images").glob("*.png")):
-        if f"images/{stale.name}" not in written:
+    for stale in sorted((out / "images").glob("*.png")) + sorted((out / "images").glob("*/*.png")):
+        if stale.relative_to(out).as_posix() not in written:
             stale.unlink()
+    for folder in sorted(p for p in (out / "images").glob("*") if p.is_dir()):
+        if not any(folder.iterdir()):
+            folder.rmdir()
     entries = list(dict.fromkeys(zip(data.frame["shape_id"], data.frame["method"])))
     written["timings.csv"] = write_timings(out / "timings.csv", folders, entries)
     write_text(out / "report.json", to_json(info))
     written["report.json"] = out / "report.json"
+    written["report.html"] = write_report_page(out, data, info)
     return Report(written, info)

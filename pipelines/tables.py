@@ -315,17 +315,26 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
     return "" if mean is None else f"{fmt.format(mean)}{pm}{fmt.format(std)}"
 
 
+#: Header of Table 1 in Markdown and HTML (:func:`table1`).
+TABLE1_HEADER = ("Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)")
+
+
+def table1(summary: pd.DataFrame) -> list[list[str]]:
+    """The cells of Table 1, one list per summary row in TABLE1_HEADER's order (mean ± std;
+    the method named on its first row only)."""
+    out, previous = [], None
+    for row in summary.to_dict("records"):
+        out.append([row["method"] if row["method"] != previous else "", row["variant"],
+                    *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
+                    f"{row['n_ok']}/{row['n_failed']}"])
+        previous = row["method"]
+    return out
+
+
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
-    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    previous = None
-    for row in summary.to_dict("records"):
-        cells = [row["method"] if row["method"] != previous else "", row["variant"],
-                 *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                 f"{row['n_ok']}/{row['n_failed']}"]
-        previous = row["method"]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines = ["| " + " | ".join(TABLE1_HEADER) + " |", "|" + "---|" * len(TABLE1_HEADER)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in table1(summary)]
     return "\n".join(lines) + "\n"
 
 
@@ -459,8 +468,9 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
 def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) -> dict:
     """Write every evaluate output into out_dir; returns {name: path} of what was written.
 
-    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png and
-    images/<shape_id>.png (target | baseline static | ours static).
+    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png,
+    images/<shape_id>.png (target | baseline static | ours static) and the same pictures one
+    by one (:func:`write_pictures`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -491,4 +501,30 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
                                f" (L1 {row['image_l1']:.4f}{iou})" if ok else row["error"])
         plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
         written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
+        written.update(write_pictures(out, sid, data))
+    return written
+
+
+def picture_name(shape_id: str, picture: str) -> str:
+    """The relative path of one picture of a shape (``target`` or a variant) in the outputs."""
+    return f"images/{shape_id}/{picture}.png"
+
+
+def write_pictures(out: Path, shape_id: str, data: MetricsData) -> dict:
+    """images/<shape_id>/target.png and <variant>.png (the ok variants' static images), each
+    the image the metrics were computed on (uint8 PNG); returns {name: path}."""
+    from PIL import Image
+
+    pictures = {"target": data.targets.get(shape_id)}
+    rows = data.frame[(data.frame["shape_id"] == shape_id) & (data.frame["status"] == "ok")]
+    for variant in rows["variant"]:
+        pictures[variant] = data.arrays.get((shape_id, variant), {}).get("image")
+    written = {}
+    for picture, image in pictures.items():
+        if image is None:
+            continue
+        name = picture_name(shape_id, picture)
+        with atomic_output(out / name) as tmp:
+            Image.fromarray(_to_uint8(image)).save(tmp, format="PNG")
+        written[name] = out / name
     return written

@@ -259,7 +259,7 @@ def test_csv_columns_and_no_nan(tmp_path, two_shapes):
     assert list(zip(summary["method"], summary["variant"])) == [("A", "baseline"), ("A", "ours"),
                                                                  ("B", "baseline")]
     assert summary.loc[0, "n_components_mean"] == "3.0" and summary.loc[0, "standable_pct"] == "100.0"
-    assert summary.loc[2, "n_failed"] == "1" and summary.loc[2, "image_l1_mean"] == ""
+    assert summary.loc[2, "n_failed"] == "1" and summary.loc[2, "image_l1_render_mean"] == ""
     assert "nan" not in (tmp_path / "summary.csv").read_text().lower()
     md = (tmp_path / "summary.md").read_text()
     assert "| A | baseline |" in md and "Standable (%)" in md
