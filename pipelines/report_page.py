@@ -58,16 +58,18 @@ h1{font-size:1.5em;margin:.2em 0}h2{font-size:1.25em;margin-top:1.6em;border-bot
 h3{font-size:1.05em;margin:.2em 0}
 .scroll{overflow-x:auto}table{border-collapse:collapse;font-size:.85em}
 th,td{border:1px solid #ddd;padding:3px 6px;text-align:left;white-space:nowrap}
-th{background:#f3f3f3}th.sort{cursor:pointer}th.sort:after{content:" \\2195";color:#999}
+th{background:#f3f3f3;white-space:normal;vertical-align:bottom}
+table.table1 td{white-space:normal;min-width:3em}th.sort{cursor:pointer}th.sort:after{content:" \\2195";color:#999}
 .note{color:#555;font-size:.9em}.files a{margin-right:.8em}
 .card{border:1px solid #ccc;border-radius:6px;padding:8px;margin:10px 0}
 .pics{display:flex;flex-wrap:wrap;gap:8px}
-figure{margin:0;flex:1 1 200px;max-width:320px}figure img{width:100%;height:auto;
+figure{margin:0;flex:1 1 180px;max-width:256px;min-width:0}figure img{width:100%;height:auto;
 border:1px solid #eee;image-rendering:pixelated}
 figcaption{font-size:.8em}.failed{color:#a00}.error{background:#fee;padding:6px;font-size:.8em;
 white-space:normal}
 img.plot{max-width:100%;height:auto}
-@media (max-width:600px){body{padding:6px}figure{flex-basis:100%;max-width:none}}
+@media (max-width:600px){body{padding:6px}.pics{gap:4px}figure{flex:1 1 30%;max-width:none}
+figcaption{font-size:.68em;word-break:break-word}}
 """
 
 _SORT_SCRIPT = """
@@ -118,9 +120,10 @@ def _td(text: str, key=None) -> str:
     return f"<td>{_e(text)}</td>" if key is None else f'<td data-v="{_e(key)}">{_e(text)}</td>'
 
 
-def _table(header, rows, sortable: bool = False, keys=None) -> str:
-    """An HTML table (escaped); ``keys``: per row the sort keys of its cells (or None)."""
-    cls = ' class="sortable"' if sortable else ""
+def _table(header, rows, cls: str = "", keys=None) -> str:
+    """An HTML table (escaped) of CSS class ``cls`` (``sortable``: by a click on a header);
+    ``keys``: per row the sort keys of its cells (or None)."""
+    cls = f' class="{cls}"' if cls else ""
     head = "".join(f"<th>{_e(h)}</th>" for h in header)
     body = ["<tr>" + "".join(_td(c, k) for c, k in zip(cells, keys[i] if keys else
                                                          [None] * len(cells))) + "</tr>"
@@ -196,7 +199,7 @@ def _rows_table(frame: pd.DataFrame) -> str:
         rows.append([_fmt(row.get(c), f) for c, _, f in ROW_COLUMNS])
         keys.append([None if _missing(row.get(c)) or f is None else row.get(c)
                      for c, _, f in ROW_COLUMNS])
-    return _table([h for _, h, _ in ROW_COLUMNS], rows, sortable=True, keys=keys)
+    return _table([h for _, h, _ in ROW_COLUMNS], rows, "sortable", keys)
 
 
 def _failures(frame: pd.DataFrame) -> str:
@@ -216,7 +219,7 @@ def page_html(out: Path, data: MetricsData, info: dict) -> str:
     parts = [f"<h1>physcomp run report</h1><p class='note'>{_e(out.name)}: "
              f"{frame['shape_id'].nunique()} shapes, {len(frame)} rows, {n_failed} failed. "
              f"Folders: {_e(', '.join(folders))}</p><p class='files'>{files}</p>",
-             "<h2>Table 1</h2>", _table(TABLE1_HEADER, table1(summarize(frame))),
+             "<h2>Table 1</h2>", _table(TABLE1_HEADER, table1(summarize(frame)), "table1"),
              "<p class='note'>Image loss per target kind, never averaged over both: against a "
              "<b>photo</b> (the manifest's picture) it includes appearance, and the photo floor "
              "is the loss of the undeformed target geometry's render, what a shape landing "
