@@ -102,3 +102,22 @@ def test_chromium_check_fails_on_a_missing_picture(page, chromium, tmp_path):
         (tmp_path / src).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / src).write_bytes((page.parent / src).read_bytes())
     assert check_page(broken, chromium)["broken"] == ["no_such_plot.png"]
+
+
+def test_run_and_report_write_the_page_with_links_to_each_entry(tmp_path):
+    """`physcomp run` (the run machinery, stand-in stages) writes OUT/report.html; `physcomp
+    report` into another folder writes one whose entry links lead back to the run folder."""
+    from pipeline_standins import STAGES, StandinSettings, write_dataset
+    from pipelines.manifest import load_manifest
+    from pipelines.report import write_report
+    from pipelines.run import run_manifest
+
+    manifest = write_dataset(tmp_path / "data", n=3, bad={2: "failrows"})
+    run_manifest(load_manifest(manifest), tmp_path / "out", StandinSettings(), stages=STAGES)
+    text = (tmp_path / "out" / "report.html").read_text()
+    assert text.count('class="card"') == 3 and "static solve did not converge" in text
+    assert 'href="entries/s1/"' in text
+    report = write_report([tmp_path / "out"], tmp_path / "merged")
+    assert report.written["report.html"] == tmp_path / "merged" / "report.html"
+    merged = report.written["report.html"].read_text()
+    assert 'href="../out/entries/s1/"' in merged
