@@ -103,6 +103,13 @@ class Target:
     """Vertex colours (N, 3) in [0, 1] of the target mesh and the rest shapes of its
     vertices, or None (grey)."""
 
+    def colours_of(self, mesh: TetMesh) -> np.ndarray | None:
+        """The colours to draw ``mesh`` in: the target's, where it has the target's vertices
+        (a rest shape of them), else None (grey)."""
+        if self.colours is None or len(self.colours) != mesh.n_vertices:
+            return None
+        return self.colours
+
     def columns(self) -> dict:
         """The view and target columns of the shape's metrics rows."""
         return {"view_azimuth_deg": self.view.azimuth_deg,
@@ -231,9 +238,8 @@ def _metrics(rest: TetMesh, x: np.ndarray, material: Material, scene: Scene,
     clock.lap("standability")
     dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
     clock.lap("dynamic")
-    colours = target.colours if target.colours is not None and \
-        len(target.colours) == rest.n_vertices else None
-    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size, colours)
+    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size,
+                       target.colours_of(rest))
     l1 = image_l1(rgb, target.image)
     iou = mask_iou(silhouette(mask), target.mask)
     sil_l1 = silhouette_l1(silhouette(mask), target.mask)
