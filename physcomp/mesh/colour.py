@@ -37,7 +37,7 @@ class SurfaceColour:
     uv: np.ndarray | None = None
     """(N, 2) texture coordinates of a textured surface."""
     texture: np.ndarray | None = None
-    """(H, W, 3) texture image in [0, 1] (row 0 at the top)."""
+    """(H, W, 3) texture image (row 0 at the top): uint8 (0-255), or float in [0, 1]."""
 
     def __post_init__(self):
         if (self.rgb is None) == (self.uv is None or self.texture is None):
@@ -96,8 +96,8 @@ def _lattice(k: int) -> np.ndarray:
 
 
 def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear samples (..., 3) of a texture (H, W, 3) at texture coordinates uv (..., 2),
-    repeating outside [0, 1]."""
+    """Bilinear samples (..., 3) in [0, 1] of a texture (H, W, 3) (uint8 0-255, or float in
+    [0, 1]) at texture coordinates uv (..., 2), repeating outside [0, 1]."""
     h, w = texture.shape[:2]
     uv = np.where((uv >= 0.0) & (uv <= 1.0), uv, np.mod(uv, 1.0))
     x = uv[..., 0] * (w - 1)
@@ -106,8 +106,13 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
     y0 = np.clip(np.floor(y).astype(np.int64), 0, h - 1)
     x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
     fx, fy = (x - x0)[..., None], (y - y0)[..., None]
-    top = texture[y0, x0] * (1 - fx) + texture[y0, x1] * fx
-    bottom = texture[y1, x0] * (1 - fx) + texture[y1, x1] * fx
+    scale = 1.0 / 255.0 if texture.dtype == np.uint8 else 1.0
+
+    def at(rows, cols):
+        return texture[rows, cols].astype(np.float64) * scale
+
+    top = at(y0, x0) * (1 - fx) + at(y0, x1) * fx
+    bottom = at(y1, x0) * (1 - fx) + at(y1, x1) * fx
     return top * (1 - fy) + bottom * fy
 
 

@@ -187,9 +187,9 @@ def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceCol
         if factor is None:
             return None
         return SurfaceColour(vertices, faces, rgb=np.tile(factor, (len(vertices), 1)))
-    texture = np.asarray(image.convert("RGB"), dtype=np.float64) / 255.0
-    if factor is not None:
-        texture = texture * factor
+    texture = np.asarray(image.convert("RGB"), dtype=np.uint8)  # uint8: textures can be large
+    if factor is not None and not np.all(factor == 1.0):
+        texture = np.round(texture * factor).astype(np.uint8)
     return SurfaceColour(vertices, faces, uv=np.asarray(visual.uv, dtype=np.float64),
                          texture=texture)
 
