@@ -13,7 +13,7 @@ from physcomp.mesh.io import read_coloured_surface, read_vertex_colours
 from physcomp.metrics import EvaluateSettings
 from physcomp.metrics.image import silhouette_l1
 from physcomp.metrics.render import frame_camera, render
-from pipelines.evaluate import evaluate_shape, target_view
+from pipelines.evaluate import evaluate_shape, target_view, view_columns
 
 SMALL = EvaluateSettings(image_size=96)
 STIFF = dict(material=Material(E=1e10), settings=SMALL, solver=SolverSettings(tol=1e-5))
@@ -158,7 +158,7 @@ def test_photo_target_has_its_appearance_floor(tmp_path):
                       colours=np.tile(RED, (mesh.n_vertices, 1)))
     assert grey.kind == red.kind == "photo"
     assert red.floor < 0.5 * grey.floor
-    assert grey.columns()["image_l1_floor"] == grey.floor > 0.05
+    assert view_columns(grey)["image_l1_floor"] == grey.floor > 0.05
 
 
 def test_silhouette_l1_counts_the_pixels_that_differ():

@@ -110,7 +110,7 @@ def test_run_and_report_write_the_page_with_links_to_each_entry(tmp_path):
     from pipeline_standins import STAGES, StandinSettings, write_dataset
     from pipelines.manifest import load_manifest
     from pipelines.report import write_report
-    from pipelines.run import run_manifest
+    from pipelines.runner import run_manifest
 
     manifest = write_dataset(tmp_path / "data", n=3, bad={2: "failrows"})
     run_manifest(load_manifest(manifest), tmp_path / "out", StandinSettings(), stages=STAGES)
