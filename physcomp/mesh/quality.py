@@ -10,7 +10,6 @@ surfaces.  Connectivity is :mod:`physcomp.mesh.components`.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from physcomp.mesh.tetmesh import _TET_FACES, signed_volumes
 
@@ -92,6 +91,8 @@ def distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.nda
     circumradius (about its centroid) can be nearest; the exact point-triangle
     distance is taken over those.
     """
+    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
+
     from trimesh.triangles import closest_point
 
     tri = vertices[faces]
