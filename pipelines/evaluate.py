@@ -30,7 +30,7 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.mesh.components import cell_components
-from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
+from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_colours
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import Target, evaluate, make_target
@@ -73,10 +73,11 @@ class ShapeEvaluation:
 
 
 def view_columns(target: Target) -> dict:
-    """The view columns of a shape's metrics rows."""
+    """The view and target columns of a shape's metrics rows."""
     return {"view_azimuth_deg": target.view.azimuth_deg,
             "view_elevation_deg": target.view.elevation_deg,
-            "view_distance": target.view.distance, "view_source": target.source}
+            "view_distance": target.view.distance, "view_source": target.source,
+            "target_kind": target.kind, "image_l1_floor": target.floor}
 
 
 def recorded(material: Material, scene: Scene, solver: SolverSettings,
@@ -139,11 +140,13 @@ def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
-                view: View | None = None) -> Target:
+                view: View | None = None, colours: np.ndarray | None = None) -> Target:
     """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
-    or without one (a render of the target mesh)."""
+    or without one (a render of the target mesh); ``colours``: the target mesh's vertex
+    colours (N, 3) in [0, 1], or None (grey)."""
     picture = read_picture(image_path) if image_path is not None else None
-    return make_target(target_mesh, settings, picture, view, where=image_path or "image")
+    return make_target(target_mesh, settings, picture, view, where=image_path or "image",
+                       colours=colours)
 
 
 def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
@@ -153,7 +156,8 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
                    settings: EvaluateSettings = EvaluateSettings(),
                    recorded_settings: dict | None = None,
                    inputs: dict | None = None, view: View | None = None,
-                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
+                   baseline_solve: StaticResult | None = None,
+                   colours: np.ndarray | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
     baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
@@ -162,14 +166,15 @@ def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMe
     the shape's provenance besides the settings given here; ``view``: the camera's view
     (default: searched for a picture, see :func:`target_view`); ``baseline_solve``: the
     baseline's static solve made already with this material, scene and solver (the material
-    stage's), reused.
+    stage's), reused; ``colours``: the baseline's vertex colours (N, 3) in [0, 1] (the tet
+    mesh's ``rgb``), drawn on every render of a mesh with its vertices, or None (grey).
     """
     made = recorded(material, scene, solver, settings, recorded_settings,
                     {**(inputs or {}), "image": image_path})
     variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
     try:
         t0 = time.perf_counter()
-        target = target_view(baseline, settings, image_path, view)
+        target = target_view(baseline, settings, image_path, view, colours)
         view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {one_line(exc)}"
@@ -249,6 +254,7 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
             n_components = raw_component_count(Path(entry.path))
         if error is None:
             baseline = read_tetmesh(tet_path)
+            colours = read_vertex_colours(tet_path)
             ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
@@ -260,4 +266,4 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
     return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
                           image_path=entry.image, material=material, scene=scene, solver=solver,
                           settings=settings, recorded_settings=more, inputs=inputs,
-                          view=entry.view, baseline_solve=baseline_solve)
+                          view=entry.view, baseline_solve=baseline_solve, colours=colours)

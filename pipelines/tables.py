@@ -42,9 +42,9 @@ from physcomp.mesh.io import atomic_output, write_text
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
                   "mean_von_mises_kpa", "standable", "stand_margin_m", "stand_verdict",
                   "standable_dynamic", "dynamic_tilt_deg",
-                  "image_l1",
-                  "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
-                  "view_source",
+                  "image_l1", "image_l1_floor", "target_kind",
+                  "mask_iou", "silhouette_l1", "view_azimuth_deg", "view_elevation_deg",
+                  "view_distance", "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
                   "optimize_status", "lever", "change_rms_m")
@@ -53,9 +53,14 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
 OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
-SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "image_l1",
-                   "mask_iou",
-                   "fracture_auc")
+SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "mask_iou",
+                   "silhouette_l1", "fracture_auc")
+
+#: Image metrics summarized per target kind (``<metric>_<kind>_mean/std`` and ``n_<kind>`` in
+#: summary.csv), never over both: against a photo the loss includes appearance, against a
+#: render of the target geometry (kind ``render``) only the change of shape.
+KIND_METRICS = ("image_l1", "image_l1_floor")
+TARGET_KINDS = ("photo", "render")
 
 #: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, the
 #: rows where the support-polygon and rigid-body verdicts agree, and the rows that stand
@@ -82,7 +87,10 @@ TABLE_COLUMNS = (
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
     ("Beyond tol. (%) stands / marginal", r"Beyond tol.\ (\%) stands / marginal",
      ("stands_pct", "marginal_pct"), "{:.1f}"),
-    ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
+    ("Img. loss ↓ photo / render", r"Img.\ loss $\downarrow$ photo / render",
+     ("image_l1_photo", "image_l1_render"), "{:.4f}"),
+    ("Photo floor", "Photo floor", ("image_l1_floor_photo",), "{:.4f}"),
+    ("Shapes photo / render", "Shapes photo / render", ("n_photo", "n_render"), "{}"),
     ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
     ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),
 )
@@ -251,14 +259,31 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 values = ok[metric].astype(float).to_numpy()
                 row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
                 row[f"{metric}_std"] = float(values.std()) if len(values) else None
+            row.update(_per_kind(ok))
             for name, counted in PERCENTAGES.items():
                 row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
             row.update(_taken(group, variant))
             out.append(row)
     columns = (["method", "variant", "n_ok", "n_failed"]
-               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")]
+               + [f"{m}_{k}_{s}" for m in KIND_METRICS for k in TARGET_KINDS
+                  for s in ("mean", "std")] + [f"n_{k}" for k in TARGET_KINDS] + list(PERCENTAGES)
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
+
+
+def _per_kind(ok: pd.DataFrame) -> dict:
+    """Mean and std of each of KIND_METRICS over the ok rows of each target kind, and the
+    count of those rows (``n_<kind>``)."""
+    row = {}
+    for kind in TARGET_KINDS:
+        rows = ok[ok["target_kind"] == kind]
+        row[f"n_{kind}"] = len(rows)
+        for metric in KIND_METRICS:
+            values = rows[metric].dropna().astype(float).to_numpy()
+            row[f"{metric}_{kind}_mean"] = float(values.mean()) if len(values) else None
+            row[f"{metric}_{kind}_std"] = float(values.std()) if len(values) else None
+    return row
 
 
 def _counts(values) -> str:
@@ -290,17 +315,26 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
     return "" if mean is None else f"{fmt.format(mean)}{pm}{fmt.format(std)}"
 
 
+#: Header of Table 1 in Markdown and HTML (:func:`table1`).
+TABLE1_HEADER = ("Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)")
+
+
+def table1(summary: pd.DataFrame) -> list[list[str]]:
+    """The cells of Table 1, one list per summary row in TABLE1_HEADER's order (mean ± std;
+    the method named on its first row only)."""
+    out, previous = [], None
+    for row in summary.to_dict("records"):
+        out.append([row["method"] if row["method"] != previous else "", row["variant"],
+                    *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
+                    f"{row['n_ok']}/{row['n_failed']}"])
+        previous = row["method"]
+    return out
+
+
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
-    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)"]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    previous = None
-    for row in summary.to_dict("records"):
-        cells = [row["method"] if row["method"] != previous else "", row["variant"],
-                 *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                 f"{row['n_ok']}/{row['n_failed']}"]
-        previous = row["method"]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines = ["| " + " | ".join(TABLE1_HEADER) + " |", "|" + "---|" * len(TABLE1_HEADER)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in table1(summary)]
     return "\n".join(lines) + "\n"
 
 
@@ -434,8 +468,9 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
 def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) -> dict:
     """Write every evaluate output into out_dir; returns {name: path} of what was written.
 
-    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png and
-    images/<shape_id>.png (target | baseline static | ours static).
+    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png,
+    images/<shape_id>.png (target | baseline static | ours static) and the same pictures one
+    by one (:func:`write_pictures`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -466,4 +501,30 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
                                f" (L1 {row['image_l1']:.4f}{iou})" if ok else row["error"])
         plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
         written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
+        written.update(write_pictures(out, sid, data))
+    return written
+
+
+def picture_name(shape_id: str, picture: str) -> str:
+    """The relative path of one picture of a shape (``target`` or a variant) in the outputs."""
+    return f"images/{shape_id}/{picture}.png"
+
+
+def write_pictures(out: Path, shape_id: str, data: MetricsData) -> dict:
+    """images/<shape_id>/target.png and <variant>.png (the ok variants' static images), each
+    the image the metrics were computed on (uint8 PNG); returns {name: path}."""
+    from PIL import Image
+
+    pictures = {"target": data.targets.get(shape_id)}
+    rows = data.frame[(data.frame["shape_id"] == shape_id) & (data.frame["status"] == "ok")]
+    for variant in rows["variant"]:
+        pictures[variant] = data.arrays.get((shape_id, variant), {}).get("image")
+    written = {}
+    for picture, image in pictures.items():
+        if image is None:
+            continue
+        name = picture_name(shape_id, picture)
+        with atomic_output(out / name) as tmp:
+            Image.fromarray(_to_uint8(image)).save(tmp, format="PNG")
+        written[name] = out / name
     return written
