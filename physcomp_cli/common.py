@@ -18,6 +18,7 @@ from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.settings import field_default, field_docs, format_value
 from pipelines.config import DEFAULT_PROFILE, profile_names
+from pipelines.lock import Terminated
 
 console = Console(stderr=False, highlight=False)
 err_console = Console(stderr=True, highlight=False)
@@ -44,6 +45,9 @@ def user_errors(func):
         except KeyboardInterrupt:
             err_console.print("interrupted", markup=False)
             raise typer.Exit(130) from None
+        except Terminated as exc:          # SIGTERM during a run: as Ctrl-C, its own code
+            err_console.print("interrupted by SIGTERM", markup=False)
+            raise typer.Exit(exc.code) from None
 
     return wrapper
 

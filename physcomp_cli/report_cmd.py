@@ -14,7 +14,8 @@ def describe_written(written: dict) -> str:
     """The files a report wrote, with the per-shape images counted rather than listed."""
     names = sorted(n for n in written if not n.startswith("images/"))
     images = len(written) - len(names)
-    return ", ".join(names + ([f"images/ ({images} pictures)"] if images else []))
+    plural = "picture" if images == 1 else "pictures"
+    return ", ".join(names + ([f"images/ ({images} {plural})"] if images else []))
 
 
 def report(

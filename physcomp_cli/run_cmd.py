@@ -99,7 +99,7 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
     exit code 1 when an entry failed.  Returns the :class:`pipelines.run.RunSummary`."""
     from pipelines.backends import check_backend
-    from pipelines.checks import input_file, writable_folder
+    from pipelines.checks import input_file, weight_warnings, writable_folder
     from pipelines.manifest import load_manifest
     from pipelines.run import STAGES as stages, run_manifest, run_settings   # (tests swap them)
     from pipelines.sharding import resolve_shard
@@ -110,8 +110,13 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     check_backend(options.get("backend", "loky"), options.get("jobs", 1),
                   options.get("scheduler"))
     writable_folder(out)
+    notes = weight_warnings(the_shard.select(loaded.entries), settings.size_m,
+                            settings.material_rule.max_sag)
+    for note in notes:
+        err_console.print(f"warning: {note}", markup=False, soft_wrap=True)
     with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries))) as bars:
-        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
+        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars,
+                               notes=notes, **options)
     print_outcome(summary, out, the_shard)
     return summary
 

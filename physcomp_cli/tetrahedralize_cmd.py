@@ -55,7 +55,9 @@ def tetrahedralize(
     with err_console.status(f"tetrahedralizing {input_path} ({resolution})"):
         rec = tetrahedralize_file(input_path, output, settings, up=up, normalize=normalize,
                                   size_m=size_m, keep_all_components=keep_all_components,
-                                  flatten_base=flatten_base)
+                                  flatten_base=flatten_base,
+                                  progress=lambda line: err_console.print(
+                                      line, markup=False, soft_wrap=True))
     how = "meshed" if rec["mesher"]["remeshed"] else "passed through"
     console.print(
         f"{output}: {rec['n_vertices']} vertices, {rec['n_tets']} tets ({how}), "

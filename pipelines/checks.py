@@ -10,7 +10,9 @@ optimizing, not a traceback or a lost result afterwards:
   and ACLs all show), and an output file name is not an existing folder;
 - :func:`check_coordinates` / :func:`check_tetmesh`: the mesh is not degenerate
   (coordinates absurdly large, all at one point or on one line; tets of zero volume),
-  limits in :class:`InputLimits`.
+  limits in :class:`InputLimits`;
+- :func:`weight_warnings`: entries so large for their stiffest E that they will collapse
+  under their own weight (a warning line before the work, not an error).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from physcomp.errors import InputError
+from physcomp.fem.scene import GRAVITY
 from physcomp.mesh.io import ensure_folder, existing_file
 from physcomp.mesh.tetmesh import TetMesh
 
@@ -41,6 +44,25 @@ class InputLimits:
     min_tet_volume_ratio: float = 1.0e-12
     """A tet whose volume is below this fraction of the mesh's mean tet volume is a
     zero-volume (degenerate) element: its deformation gradient cannot be inverted [-]."""
+
+
+def weight_warnings(entries: Sequence, size_m: float, max_sag: float) -> list[str]:
+    """One warning line per manifest entry whose estimated self-weight strain at its
+    stiffest E, ``rho |g| size / E`` [-], exceeds ``max_sag`` (the material rule's limit of
+    the RMS sag over the size): no candidate will hold it, which the run would find out
+    only after its solves.  ``size_m`` [m]: the run's size, for entries without their own."""
+    out = []
+    for entry in entries:
+        size = entry.size_m if entry.size_m is not None else size_m
+        stiffest = max(entry.E_candidates) if entry.E_candidates else entry.material.E
+        strain = entry.material.rho * float(np.linalg.norm(GRAVITY)) * size / stiffest
+        if strain > max_sag:
+            out.append(f"entry {entry.id}: size_m {size:g} m: its self-weight strain "
+                       f"rho*g*size/E is about {strain:.2g} even at its stiffest E {stiffest:.3g}"
+                       f" Pa (the material rule allows a sag of {100 * max_sag:g} % of the "
+                       "size), so it will collapse; give a smaller size_m (metres; default "
+                       "0.05) or a stiffer E")
+    return out
 
 
 #: ``path`` when it is an existing file, else an InputError saying what it is (the readers'
@@ -118,5 +140,6 @@ def check_tetmesh(path: str | Path, mesh: TetMesh, limits: InputLimits = InputLi
     bad = volumes <= limits.min_tet_volume_ratio * float(volumes.mean())
     if bad.any():
         raise InputError(path, f"{int(bad.sum())} of {mesh.n_tets} tets have zero volume "
-                         f"(degenerate elements, e.g. tet {int(np.argmax(bad))}); re-mesh it "
+                         f"(degenerate elements, e.g. tet {int(np.argmax(bad))}); a tet mesh with "
+                         "them is not accepted: mesh the shape's surface file (.obj .stl .ply) "
                          "with `physcomp tetrahedralize`")

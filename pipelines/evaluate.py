@@ -255,7 +255,8 @@ def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Pa
     size, search_iou = settings.image_size, None
     if image_path is not None:
         image, mask = load_target_picture(image_path, size, settings.camera.margin,
-                                          settings.background_tol)
+                                          settings.background_tol, settings.max_picture_pixels,
+                                          settings.picture_oversample)
     source = "manifest" if view is not None else "search" if image_path is not None else "default"
     if source == "search":
         view, search_iou = search_view(target_mesh.vertices, faces, mask, settings.camera,

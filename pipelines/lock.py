@@ -25,8 +25,9 @@ A lock is **stale** (its holder is gone without releasing it: SIGKILL, a node cr
 a stale lock is taken over with a warning.  ``--break-lock`` takes over any lock (for a
 holder known to be dead before the age rule says so).  The lock is released on every way
 out of the ``with`` block: normal end, an error, KeyboardInterrupt, and SIGTERM (what
-SLURM sends at a time limit or ``scancel``), which is turned into SystemExit(143) while
-the lock is held.  Only SIGKILL and a crash of the machine leave it behind.
+SLURM sends at a time limit or ``scancel``), which is turned into :class:`Terminated`
+(a SystemExit with code 143) while the lock is held.  Only SIGKILL and a crash of the
+machine leave it behind.
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ from physcomp.errors import PhyscompError
 
 #: The lock of a writer of the whole folder (a run of the whole manifest, a report).
 WHOLE = "run.lock"
+
+
+class Terminated(SystemExit):
+    """SIGTERM received while a lock is held (a scheduler's time limit or cancel): ends the
+    process like Ctrl-C does, through the ``with`` blocks; its code is 128 + 15."""
 
 
 @dataclass(frozen=True)
@@ -290,6 +296,6 @@ class RunLock:
             return
 
         def terminate(signum, frame):
-            raise SystemExit(128 + signum)
+            raise Terminated(128 + signum)
 
         self._sigterm = (signal.signal(signal.SIGTERM, terminate),)

@@ -34,7 +34,7 @@ from physcomp.fem.material import Material
 from physcomp.mesh.io import write_text
 from pipelines.checks import input_folder, writable_folder
 from pipelines.lock import RunLock
-from pipelines.store import StageRecord, Store, to_json
+from pipelines.store import StageRecord, Store, to_json, within
 from pipelines.tables import MetricsData, merge, metrics_frame, read_metrics_h5, write_outputs
 from pipelines.timings import stage_order, write_timings
 
@@ -200,6 +200,7 @@ def _write(folders, out: Path, manifest) -> Report:
     data, info = collect(folders, manifest)
     if data.frame.empty:
         raise InputError(folders[0], "no evaluated entry in the given folder(s)")
+    within(out, out / "images")
     written = write_outputs(out, data)
     for stale in sorted((out / "images").glob("*.png")):
         if f"images/{stale.name}" not in written:

@@ -47,11 +47,12 @@ from physcomp.mesh.io import write_text
 from physcomp.settings import merge, to_dict
 from pipelines.backends import Backend, available_cpus, check_backend, map_unordered
 from pipelines.checks import writable_folder
-from pipelines.lock import LockSettings, RunLock
+from pipelines.lock import LockSettings, RunLock, Terminated
 from pipelines.manifest import Entry, Manifest
 from pipelines.provenance import describe_file, provenance
 from pipelines.sharding import Shard
-from pipelines.store import FAILED, OK, StageRecord, Store, cache_key, one_line, to_json
+from pipelines.store import (FAILED, OK, StageRecord, Store, cache_key, one_line, to_json,
+                             within)
 
 log = logging.getLogger("physcomp.run")
 
@@ -95,6 +96,10 @@ class Stage:
     key_ignores: tuple[str, ...] = ()
     """``section.field`` settings left out of the key: they change how a result is computed
     (threads, time limits), not what it is."""
+    unkeyed: tuple[str, ...] = ()
+    """Output files that record how the result was made (times, host, provenance), not what
+    it is: checked for damage like the others, but left out of the digest the downstream
+    keys hold, so that a repaired, identical result keeps the stages after it."""
     check: Callable[[Entry, Any], None] | None = None
     """Cheap check of the stage's inputs (reads, no work), ``check(entry, settings)``, made
     before any stage of the entry runs; raises on a bad input."""
@@ -164,7 +169,9 @@ def stage_inputs(stage: Stage, entry: Entry, settings: Any,
         "stage": stage.name,
         "entry": {f: _describe(getattr(entry, f), f) for f in stage.entry_fields},
         "settings": sections,
-        "upstream": {name: (rec.digest if rec.ok else f"failed: {rec.error}")
+        # The upstream key too: its unkeyed files (the record's summary) follow from it.
+        "upstream": {name: ({"key": rec.key, "digest": rec.digest} if rec.ok
+                            else f"failed: {rec.error}")
                      for name, rec in sorted(upstream.items())},
     }
 
@@ -291,7 +298,7 @@ def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error
                 wall_s=time.perf_counter() - start, cpu_s=_cpu_seconds() - cpu))
         return store.commit(dataclasses.replace(
             base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start,
-            cpu_s=_cpu_seconds() - cpu), tmp)
+            cpu_s=_cpu_seconds() - cpu), tmp, unkeyed=stage.unkeyed)
 
 
 def _cpu_seconds() -> float:
@@ -330,7 +337,7 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
                  scheduler: str | None = None, force: bool = False,
                  progress: Callable[[EntryOutcome], None] | None = None,
                  report: bool = True, break_lock: bool = False,
-                 lock: LockSettings = LockSettings()) -> RunSummary:
+                 lock: LockSettings = LockSettings(), notes: Sequence[str] = ()) -> RunSummary:
     """Run the entries of ``shard`` of ``manifest`` into the run folder ``out``.
 
     ``progress`` is called with each entry's outcome as it finishes.  The report
@@ -339,7 +346,8 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
     covers the whole manifest and its last stage ran; a shard leaves it to ``physcomp
     report`` and writes only its ``timings-shard-I-of-N.csv``.  The run holds the folder's
     lock (:class:`pipelines.lock.RunLock`; ``break_lock`` takes over a live one) and
-    raises :class:`pipelines.lock.RunLocked` when another writer holds it.
+    raises :class:`pipelines.lock.RunLocked` when another writer holds it.  ``notes``: warning
+    lines found before the run (:func:`pipelines.checks.weight_warnings`), logged first.
     """
     stages = tuple(STAGES if stages is None else stages)
     names = [s.name for s in stages]
@@ -349,11 +357,16 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any, *,
     out = writable_folder(out)
     label = f"-{shard.label}" if shard.label else ""
     entries = shard.select(manifest.entries)
+    for path in (out / f"run{label}.log", out / "images"):   # refused before any work
+        within(out, path)
+    for entry in entries:
+        Store(out).entry_dir(entry.id)
     task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
                              selected=frozenset(selected) if selected else None, force=force)
     with RunLock(out, (shard.index, shard.count), break_lock=break_lock,
-                 settings=lock) as held, _logging_to(out / f"run{label}.log"):
-        for message in held.warnings:
+                 settings=lock) as held, _logging_to(out / f"run{label}.log"), \
+            _logged_stops():
+        for message in (*held.warnings, *notes):
             log.warning("%s", message)
         started = time.time()
         log.info("run %s: %d of %d entries (shard %d/%d), backend %s, jobs %d, %d cpus, "
@@ -421,6 +434,24 @@ def _logging_to(path: Path):
     finally:
         log.removeHandler(handler)
         handler.close()
+
+
+@contextlib.contextmanager
+def _logged_stops():
+    """Why a run stopped early, written to the run log: Ctrl-C (SIGINT), SIGTERM (a
+    scheduler's stop, handled alike), or an error that ends the run (a full disk)."""
+    resume = "finished stages are kept; rerun the same command to resume"
+    try:
+        yield
+    except KeyboardInterrupt:
+        log.error("interrupted (SIGINT, Ctrl-C); %s", resume)
+        raise
+    except Terminated:
+        log.error("stopped by SIGTERM (a scheduler's time limit or cancel); %s", resume)
+        raise
+    except (PhyscompError, OSError) as exc:
+        log.error("stopped: %s; %s", one_line(exc), resume)
+        raise
 
 
 def _log_outcome(outcome: EntryOutcome) -> None:
@@ -574,7 +605,7 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
     s = settings.evaluate
     try:
         load_target_image(input_file(entry.image), s.image_size, s.camera.margin,
-                          s.background_tol)
+                          s.background_tol, s.max_picture_pixels, s.picture_oversample)
     except PhyscompError as exc:
         raise InputError(entry.image, f"target image: {getattr(exc, 'problem', exc)}") from None
     except Exception as exc:  # noqa: BLE001 - whatever the image reader raises on a bad file
@@ -583,12 +614,13 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
 
 STAGES: tuple[Stage, ...] = (
     Stage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
-          entry_fields=("path", "up", "rotation", "size_m"),
+          entry_fields=("path", "up", "rotation", "size_m"), unkeyed=("mesh.json",),
           key_ignores=("tetrahedralize.num_threads", "tetrahedralize.time_limit_s")),
     Stage("material", _material, sections=("solver", "scene", "material_rule"),
           entry_fields=("material", "E_candidates", "scene"), needs=("tetrahedralize",)),
     Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
-          entry_fields=("task", "scene"), needs=("tetrahedralize", "material")),
+          entry_fields=("task", "scene"), needs=("tetrahedralize", "material"),
+          unkeyed=("summary.json", "history.csv")),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
           entry_fields=("id", "method", "path", "image", "scene", "view"),
           needs=("tetrahedralize", "material"), uses=("optimize",), check=_check_evaluate),

@@ -16,10 +16,15 @@ A record's ``key`` is the SHA-256 of everything that determines the result (the
 content of the input files and the settings that affect the stage, see
 :func:`cache_key`); a re-run skips a stage whose record is ``ok`` with the same
 key and whose files are intact.  ``files`` holds the SHA-256 of every file the
-stage wrote and ``digest`` hashes them all (:func:`folder_digest`): a downstream
-key changes whenever an upstream result is recomputed with different content, and
+stage wrote and ``digest`` hashes them but those of times and provenance (the stage's
+``unkeyed`` files): a downstream key changes whenever an upstream result is recomputed
+with different content, not when a repaired result is byte-identical, and
 :meth:`Store.damage` finds a cached file that was changed, truncated or removed
 since it was recorded, so that the stage is recomputed instead of trusted.
+
+Nothing is written through a symbolic link that leads outside the run folder
+(:func:`within`, checked where the paths of an entry, the run log and the pictures are
+made).
 
 Folders and files are created with the permissions the umask gives (no 0700/0600
 temporary folders and files), so a run folder on a group's shared file system is
@@ -42,7 +47,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from physcomp.errors import PhyscompError
+from physcomp.errors import InputError, PhyscompError
 from physcomp.mesh.io import ensure_folder, write_text
 
 OK = "ok"
@@ -79,6 +84,18 @@ def combined_digest(files: dict[str, str]) -> str:
 def folder_digest(folder: str | Path) -> str:
     """SHA-256 over the relative names and contents of every file under ``folder``."""
     return combined_digest(file_digests(folder))
+
+
+def within(root: str | Path, path: str | Path) -> Path:
+    """``path``, a path under the run folder ``root``, when it stays inside ``root``; an
+    InputError when it is, or passes through, a symbolic link leading outside it (in a
+    group-writable run folder such a link would send a run's writes elsewhere).  Links that
+    stay inside the folder, and ``root`` itself being a link, are fine."""
+    real_root, real = os.path.realpath(root), os.path.realpath(path)
+    if real != real_root and not real.startswith(real_root.rstrip(os.sep) + os.sep):
+        raise InputError(path, f"is a symbolic link (or inside one) leading outside the run "
+                         f"folder {root} (to {real}); refusing to write there: remove the link")
+    return Path(path)
 
 
 def _json_default(obj: Any) -> Any:
@@ -118,7 +135,7 @@ class StageRecord:
     stage: str
     status: str                      # OK or FAILED
     key: str                         # cache key of the inputs and settings
-    digest: str = ""                 # hash of the stage's output files ("" when failed)
+    digest: str = ""                 # hash of its keyed output files ("" when failed)
     result: dict = field(default_factory=dict)   # the stage function's JSON-safe summary
     error: str = ""                  # one-line error ("" when ok)
     traceback: str = ""              # traceback of an unexpected error (not a PhyscompError)
@@ -140,7 +157,9 @@ class Store:
         self.root = Path(root)
 
     def entry_dir(self, entry_id: str) -> Path:
-        return self.root / "entries" / entry_id
+        """``root/entries/<entry_id>``; an InputError when it leads outside the root
+        through a symbolic link (:func:`within`): every path of an entry is made here."""
+        return within(self.root, self.root / "entries" / entry_id)
 
     def stage_dir(self, entry_id: str, stage: str) -> Path:
         return self.entry_dir(entry_id) / stage
@@ -176,11 +195,13 @@ class Store:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
-    def commit(self, record: StageRecord, workdir: Path) -> StageRecord:
+    def commit(self, record: StageRecord, workdir: Path,
+               unkeyed: tuple[str, ...] = ()) -> StageRecord:
         """Move ``workdir`` into the stage folder and write its record (both atomic).
 
-        The old record is removed first, so that at no moment a record points at
-        files it did not describe.
+        ``files`` holds every file; ``digest`` all but those named in ``unkeyed`` (files of
+        times and provenance, which differ on every run).  The old record is removed first,
+        so that at no moment a record points at files it did not describe.
         """
         final = self.stage_dir(record.entry_id, record.stage)
         self._drop_record(record)
@@ -192,7 +213,8 @@ class Store:
         else:
             os.replace(workdir, final)
         files = file_digests(final)
-        record = dataclasses.replace(record, digest=combined_digest(files), files=files)
+        keyed = {name: sha for name, sha in files.items() if name not in unkeyed}
+        record = dataclasses.replace(record, digest=combined_digest(keyed), files=files)
         return self._write(record)
 
     def damage(self, record: StageRecord) -> str:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -37,7 +38,8 @@ def sidecar_path(out_vtu: str | Path) -> Path:
 def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *, up: str = "z",
                         normalize: bool = True, size_m: float = 0.05,
                         keep_all_components: bool = False,
-                        flatten_base: float | None = None) -> dict:
+                        flatten_base: float | None = None,
+                        progress: Callable[[str], None] | None = None) -> dict:
     """Tetrahedralize (or pass through) one mesh file, write OUT.vtu and its sidecar OUT.json.
 
     A surface is welded, its components counted, the largest kept (unless
@@ -48,7 +50,8 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     its fallback). A tet mesh is passed through (largest piece, z-up, normalized);
     with ``flatten_base`` its boundary is re-meshed instead. Raises InputError
     (bad file, degenerate geometry, unwritable output) or MeshingError (mesher
-    failure), each naming the file, before any meshing where it can.
+    failure), each naming the file, before any meshing where it can.  ``progress`` gets
+    the mesher's progress lines and the warning when it falls back to fTetWild.
     """
     t0 = time.perf_counter()
     path = input_file(input_path)
@@ -62,7 +65,7 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     t_read = time.perf_counter() - t0
     options = dict(up=up, normalize=normalize, size_m=size_m,
                    keep_all_components=keep_all_components, flatten_base=flatten_base)
-    mesh, info = _mesh_input(path, source, settings, options)
+    mesh, info = _mesh_input(path, source, settings, options, progress)
     timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
                                                                  "mesher_cpu_s") if k in info}}
     record = {
@@ -114,7 +117,8 @@ def read_input(path: Path) -> InputMesh:
 
 
 def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
-                options: dict) -> tuple[TetMesh, dict]:
+                options: dict, progress: Callable[[str], None] | None = None
+                ) -> tuple[TetMesh, dict]:
     """The stage's tet mesh of ``source`` and what the mesher did: a tet mesh is passed
     through unless its base is flattened, anything else is meshed (gmsh, or its fTetWild
     fallback)."""
@@ -124,7 +128,8 @@ def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
                 "up", "normalize", "size_m", "keep_all_components")})
             return mesh, {"name": "passthrough", "remeshed": False}
         vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
-        mesh, info = tetrahedralize_surface(vertices, faces, settings, **options)
+        mesh, info = tetrahedralize_surface(vertices, faces, settings, **options,
+                                            progress=progress)
         return mesh, {**info, "remeshed": True}
     except ValueError as exc:  # geometric impossibilities of the input (zero extent, ...)
         raise InputError(path, str(exc)) from None

@@ -74,10 +74,16 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
-    """Refuse a scene with no fixed vertex and no contact: a free body has no equilibrium."""
+    """Refuse a scene with no fixed vertex and no contact (a free body has no equilibrium)
+    and one that fixes every vertex (nothing is free to move: a shape lying wholly within
+    the ``fix_below`` band)."""
     if not np.any(mask) and not contact:
         raise ConfigError(f"{where}: no vertex is fixed and the scene has no ground contact; "
                           "a free-floating body has no static equilibrium")
+    if mask.size and np.all(mask):
+        raise ConfigError(f"{where}: every vertex is fixed (the shape lies wholly within the "
+                          "fixed band or list), nothing is free to move; lower fix_below "
+                          "(--fix-below) or make the shape taller (size_m)")
 
 
 def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene"):

@@ -107,7 +107,7 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
                    f"({100 * sag / size:.2g} % of the size)"
                    + "".join(f"; {e:.0e} rejected: {r}" for e, r in rejected))
             return MaterialChoice(material, True, why, tuple(rejected), res, sag, tuple(sags))
-        why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
+        why = (f"does not converge under its weight ({res.message})" if not res.converged else
                f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "
                f"(limit {100 * max_sag:g} %)" if not held else
                f"holds (RMS sag {100 * sag / size:.2g} % of the size) but cannot hold its "
@@ -115,9 +115,11 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
         rejected.append((E, why))
         last = (material, res, sag)
     material, res, sag = last
+    # The stiffest is rejected only for not converging or collapsing under its weight.
+    advice = f"; a stiffer E or a smaller size_m (its longest side is {size:.3g} m) would hold it"
     return MaterialChoice(material, False, f"no candidate of {_list(candidates)} holds; the "
-                          f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag,
-                          tuple(sags))
+                          f"stiffest {rejected[-1][1]}{advice}", tuple(rejected[:-1]), res,
+                          sag, tuple(sags))
 
 
 def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,

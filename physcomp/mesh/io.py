@@ -25,6 +25,10 @@ from physcomp.mesh.tetmesh import TetMesh
 
 SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 TET_SUFFIXES = (".vtu", ".msh", ".mesh", ".veg")
+#: Surface formats that are text only (a binary file under such a name is refused).
+TEXT_SURFACES = (".obj", ".off")
+#: Bytes read from the start of a text-format file to tell text from binary data.
+_TEXT_PROBE = 1 << 16
 #: meshio format names of the tet formats it handles (read, write).
 _MESHIO_FORMATS = {".vtu": ("vtu", "vtu"), ".msh": ("gmsh", "gmsh22"), ".mesh": ("medit", "medit")}
 
@@ -131,6 +135,7 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     path = existing_file(path)
     if mesh_kind(path) != "surface":
         raise InputError(path, "not a surface mesh format")
+    _check_text(path)
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types on corrupt files
@@ -141,6 +146,24 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(path, "no triangles could be read (empty or not a mesh)")
     _check_finite(path, vertices)
     return weld(vertices, faces)
+
+
+def _check_text(path: Path) -> None:
+    """InputError when a file of a text-only format (:data:`TEXT_SURFACES`) holds binary data
+    (NUL bytes or bytes that are not UTF-8 in its first :data:`_TEXT_PROBE` bytes)."""
+    if path.suffix.lower() not in TEXT_SURFACES:
+        return
+    with open(path, "rb") as f:
+        head = f.read(_TEXT_PROBE)
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:     # a multi-byte character cut at the probe's end is text
+        binary = exc.start < len(head) - 3
+    else:
+        binary = False
+    if binary or b"\0" in head:
+        raise InputError(path, f"not a text mesh file ({path.suffix.lower()} is a text format; "
+                         "this file holds binary data)")
 
 
 def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:

@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from physcomp.errors import MeshingError
+from physcomp.mesh.child import report_progress
 from physcomp.mesh.quality import cell_components
 from physcomp.mesh.surface import is_closed_manifold
 
@@ -95,13 +96,16 @@ def _fill(vertices, faces, options, ridge_angle_deg, isosurface=False):
     from physcomp.mesh.volume import tetrahedralize_closed
 
     errors = []
+    route = "isosurface" if isosurface else "direct"
     for build in _candidates(vertices, faces, options, ridge_angle_deg, isosurface):
+        report_progress(f"gmsh, {route} route: surface attempt {len(errors) + 1}")
         try:
             sv, sf, details = build()
             tv, tt = tetrahedralize_closed(sv, sf, size_max=options["size_max"],
                                            optimize_netgen=options["optimize_netgen"])
         except MeshingError as exc:
             errors.append(str(exc))
+            report_progress(f"gmsh, {route} route: attempt {len(errors)} failed: {exc}")
             continue
         return tv, tt, {**details, "surface_faces": int(len(sf))}
     raise MeshingError("; ".join(errors))
@@ -154,6 +158,8 @@ def gmsh_task(arrays: dict, options: dict) -> tuple[dict, dict]:
         except MeshingError as exc:
             info["direct_failed"] = str(exc)
     cell = grid_cell(v, f, options["cell"], options["max_cells"])
+    report_progress(f"gmsh: isosurface route (direct route: {info['direct_failed']}), "
+                    f"cell {cell:.3g} of the size")
     sv, sf, restored = solid_surface(v, f, cell, tube=options["tube"],
                                      miss_tol=options["miss_tol_cells"] * cell,
                                      offset=options["offset_cells"], carve=options["carve_cells"])

@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -235,13 +236,14 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
 
 
 def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
-               settings: TetrahedralizeSettings, num_threads: int) -> ChildResult:
+               settings: TetrahedralizeSettings, num_threads: int,
+               progress: Callable[[str], None] | None = None) -> ChildResult:
     """One mesher on a surface (V (N, 3), F (M, 3)) in its child process.
 
     The surface is moved to the unit frame and the result back. Returns the child's
     result with arrays vertices (N', 3) and tets (Z, 4) as the mesher orients them.
     MeshingError when it fails, crashes, passes the time or memory limit, or makes no tet
-    (so that the fallback gets its turn).
+    (so that the fallback gets its turn).  ``progress`` gets the mesher's progress lines.
     """
     lo = vertices.min(axis=0)
     length = float(np.ptp(vertices, axis=0).max())
@@ -249,7 +251,7 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
     result = run_task(mesher, {"vertices": unit, "faces": np.asarray(faces, dtype=np.int64)},
                       mesher_options(mesher, settings, unit, num_threads),
                       time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb,
-                      threads=num_threads)
+                      threads=num_threads, progress=progress)
     if len(result.arrays["tets"]) == 0:
         raise MeshingError(f"{mesher} produced no tets (the surface encloses no volume)")
     result.arrays["vertices"] = result.arrays["vertices"] * length + lo
@@ -257,21 +259,27 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
 
 
 def mesh_with_fallback(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings,
-                       num_threads: int) -> tuple[ChildResult, dict]:
+                       num_threads: int, progress: Callable[[str], None] | None = None
+                       ) -> tuple[ChildResult, dict]:
     """The configured mesher, then fTetWild if it fails and ``fallback`` is on.
 
     Returns (result, record) with record: name (the mesher that made the mesh),
-    fallback_reason (the default's error, or None) and the task's details.
+    fallback_reason (the default's error, or None) and the task's details.  ``progress``
+    gets one line per mesher and attempt, and a ``warning:`` line when the fallback runs.
     """
+    say = progress or (lambda line: None)
+    say(f"meshing with {settings.mesher} ({len(faces)} faces)")
     try:
-        result = run_mesher(settings.mesher, vertices, faces, settings, num_threads)
+        result = run_mesher(settings.mesher, vertices, faces, settings, num_threads, progress)
         return result, {"name": settings.mesher, "fallback_reason": None, **result.info}
     except MeshingError as exc:
         if not settings.fallback or settings.mesher == "ftetwild":
             raise
         reason = str(exc)
+    say(f"warning: {settings.mesher} failed ({reason}); falling back to fTetWild, which is "
+        "not deterministic (another run may give another mesh)")
     try:
-        result = run_mesher("ftetwild", vertices, faces, settings, num_threads)
+        result = run_mesher("ftetwild", vertices, faces, settings, num_threads, progress)
     except MeshingError as exc:
         raise MeshingError(f"{reason}; fallback ftetwild: {exc}") from None
     return result, {"name": "ftetwild", "fallback_reason": reason, **result.info}
@@ -349,8 +357,11 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            settings: TetrahedralizeSettings = TetrahedralizeSettings(), *,
                            up: str = "z", normalize: bool = True, size_m: float = 1.0,
                            keep_all_components: bool = False,
-                           flatten_base: float | None = None) -> tuple[TetMesh, dict]:
+                           flatten_base: float | None = None,
+                           progress: Callable[[str], None] | None = None
+                           ) -> tuple[TetMesh, dict]:
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
+    ``progress`` gets the mesher's progress lines (:func:`mesh_with_fallback`).
 
     Returns (mesh, info): info holds what :func:`prepare_surface` did, which mesher made
     the mesh (``name``; ``fallback_reason`` when the default failed) and its details, the
@@ -362,7 +373,7 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                                  flatten_base=flatten_base)
     t1 = time.perf_counter()
     threads = settings.num_threads or allocated_threads()
-    result, record = mesh_with_fallback(v, f, settings, threads)
+    result, record = mesh_with_fallback(v, f, settings, threads, progress)
     mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], normalize=normalize,
                           size_m=size_m)
     pieces, share = 0, 0.0

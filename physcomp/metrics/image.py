@@ -57,15 +57,38 @@ def silhouette(mask: np.ndarray) -> np.ndarray:
     return ndimage.binary_fill_holes(np.asarray(mask, dtype=bool))
 
 
-def read_picture(path: str | Path) -> np.ndarray:
-    """A PNG/JPG as (H, W, 3) or, with transparency, (H, W, 4) float in [0, 1]."""
+def read_picture(path: str | Path, max_pixels: float = float("inf"),
+                 min_side: int = 0) -> np.ndarray:
+    """A PNG/JPG as (H, W, 3) or, with transparency, (H, W, 4) float in [0, 1].
+
+    A picture of more than ``max_pixels`` pixels (width x height, from its header) is an
+    InputError before its pixels are decoded, as is one PIL itself takes for a
+    decompression bomb; a large one is reduced by the largest whole factor that keeps its
+    longer side at least ``min_side`` pixels.
+    """
+    import warnings
+
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
     try:
-        with Image.open(path) as img:
+        with warnings.catch_warnings():         # the limit below refuses such pictures
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(path)
+        with img:
+            width, height = img.size
+            if width * height > max_pixels:
+                raise InputError(path, f"picture of {width} x {height} pixels is beyond the "
+                                 f"limit of {max_pixels:.3g} pixels "
+                                 "(evaluate.max_picture_pixels); give a smaller picture")
             mode = "RGBA" if ("A" in img.getbands() or "transparency" in img.info) else "RGB"
-            return np.asarray(img.convert(mode), dtype=np.float64) / 255.0
+            factor = max(1, max(width, height) // max(min_side, 1)) if min_side else 1
+            picture = img.convert(mode)
+            if factor > 1:
+                picture = picture.reduce(factor)
+            return np.asarray(picture, dtype=np.float64) / 255.0
+    except Image.DecompressionBombError as exc:
+        raise InputError(path, f"picture refused as a decompression bomb ({exc})") from None
     except (OSError, UnidentifiedImageError) as exc:
         raise InputError(path, f"cannot read image ({exc})") from None
 
@@ -102,20 +125,24 @@ def _resized(array: np.ndarray, size: int, method: str) -> np.ndarray:
                       dtype=np.float64) / 255.0
 
 
-def load_target_picture(path: str | Path, size: int, margin: float, background_tol: float):
+def load_target_picture(path: str | Path, size: int, margin: float, background_tol: float,
+                        max_pixels: float = float("inf"), oversample: int = 0):
     """A target picture framed like the renders: ``(image (size, size, 3), mask (size, size))``.
 
     The picture's foreground is :func:`foreground_mask`; its background becomes white, and it
     is framed by :func:`frame_picture`.  So the object fills the frame the same way as in the
-    renders of the target geometry, wherever it sits in the picture.
+    renders of the target geometry, wherever it sits in the picture.  ``max_pixels`` and
+    ``oversample`` (times ``size``: the side it is reduced to at least; 0: not reduced) as in
+    :func:`read_picture`.
     """
-    pixels = read_picture(path)
+    pixels = read_picture(path, max_pixels, oversample * size)
     mask = foreground_mask(pixels, background_tol)
     if not mask.any():
         raise InputError(path, "image has no foreground (it is all background colour)")
     return frame_picture(pixels[..., :3], mask, size, margin)
 
 
-def load_target_image(path: str | Path, size: int, margin: float, background_tol: float) -> np.ndarray:
+def load_target_image(path: str | Path, size: int, margin: float, background_tol: float,
+                      max_pixels: float = float("inf"), oversample: int = 0) -> np.ndarray:
     """The image (size, size, 3) in [0, 1] of :func:`load_target_picture`."""
-    return load_target_picture(path, size, margin, background_tol)[0]
+    return load_target_picture(path, size, margin, background_tol, max_pixels, oversample)[0]

@@ -25,6 +25,14 @@ class EvaluateSettings:
     """Number of evenly spaced fracture thresholds."""
     image_size: int = 512
     """Side of the square rendered and target images [pixels]."""
+    max_picture_pixels: float = 8.0e7
+    """Largest target picture accepted, width times height [pixels]: a larger one (a
+    decompression bomb, or far more than the camera needs) is refused before its pixels
+    are decoded (8e7: about 8900 x 8900, below PIL's own bomb warning at 8.9e7)."""
+    picture_oversample: int = 4
+    """A target picture is read reduced by the largest whole factor that keeps its longer
+    side at least this many times ``image_size`` (PIL's box reduction): the camera frame
+    is ``image_size`` pixels across, a crop of the picture [-]."""
     background_tol: float = 0.04
     """Target pictures without alpha: background = pixels connected to the border whose channels
     all lie within this of the border's median colour (values in [0, 1])."""
@@ -61,6 +69,9 @@ class EvaluateSettings:
             raise ValueError("fracture thresholds need >= 2 points and max > min")
         if self.image_size < 8:
             raise ValueError("image_size must be at least 8 pixels")
+        if not self.max_picture_pixels >= self.image_size ** 2 or self.picture_oversample < 1:
+            raise ValueError("max_picture_pixels must be >= image_size^2 and "
+                             "picture_oversample >= 1")
         if not self.ground_tol >= 0 or not self.stand_tol >= 0:
             raise ValueError("ground_tol and stand_tol must be >= 0")
 
