@@ -8,12 +8,12 @@ metrics.csv, summary.csv/.md/.tex, fracture_curves.csv and .png; and every datas
 metrics.h5 with the variant attributes that are not timings (``*_s``) or provenance
 (which records the host and the time on purpose).  Wall times live in timings.csv.
 
-Until the tetrahedralize stage has a deterministic default (fTetWild, pytetwild 0.2.3,
-meshes the same input differently in every fresh process: wildmeshing/fTetWild#72), the
-runs' tet meshes differ, and so does everything computed on them.  The test then xfails
-saying so, but only after checking that the columns that do not depend on the mesh agree;
-with identical meshes any difference is a failure, and the third run (the same meshes) must
-match the first exactly today.
+The default mesher (gmsh, physcomp.mesh.tasks) is deterministic, so both runs must give
+the same tet meshes and the same tables byte for byte.  An entry that fell back to fTetWild
+(pytetwild 0.2.3 meshes the same input differently in every fresh process:
+wildmeshing/fTetWild#72) is a regression of the default mesher on the embedded data and
+fails the test, naming the entry and the reason the default failed; no case is expected to
+fail.  The third run (the same meshes) checks the stages after the mesher on their own.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 import yaml
 
@@ -36,9 +35,6 @@ TABLES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "fracture_c
           "fracture_curves.png")
 #: Entries of data_manifest.yaml run by the test (two methods, one shape that topples).
 ENTRIES = ("mushroom_wonder3d", "leaning_figure_triposr")
-#: metrics.csv columns that do not depend on the tet mesh (E does: the material rule takes it
-#: from the baseline solve on the mesh).
-MESH_FREE = ["shape_id", "method", "variant", "nu", "rho", "n_components"]
 
 
 def _reduced_manifest(folder: Path) -> Path:
@@ -131,18 +127,12 @@ def test_the_same_meshes_give_identical_tables_in_a_fresh_process(two_runs):
 
 def test_two_independent_runs_give_identical_metric_tables(two_runs):
     _, (first, second) = two_runs
-    differing = differences(first, second)
-    if not differing:
-        return
-    tables = [pd.read_csv(out / "metrics.csv", keep_default_na=False) for out in (first, second)]
-    pd.testing.assert_frame_equal(tables[0][MESH_FREE], tables[1][MESH_FREE])
+    fallbacks = {f"{out.name}/{e}": rec.result.get("mesher", {}).get("fallback_reason")
+                 for out in (first, second) for e in ENTRIES
+                 if (rec := Store(out).load(e, "tetrahedralize")).result.get("mesher_name")
+                 != "gmsh"}
+    assert not fallbacks, f"the default mesher (gmsh) failed, fTetWild made: {fallbacks}"
     meshes = {out: {e: file_digest(out / "entries" / e / "tetrahedralize" / "mesh.vtu")
                     for e in ENTRIES} for out in (first, second)}
-    remeshed = [e for e in ENTRIES if meshes[first][e] != meshes[second][e]]
-    assert remeshed, f"same tet meshes, different tables: {differing}"
-    columns = [c for c in tables[0].columns
-               if not tables[0][c].astype(str).equals(tables[1][c].astype(str))]
-    pytest.xfail(f"the mesher (fTetWild, not deterministic across processes: "
-                 f"wildmeshing/fTetWild#72) gave different tet meshes for {', '.join(remeshed)}; "
-                 f"mesh-dependent metrics.csv columns differ: {', '.join(columns) or 'none'}; "
-                 f"{len(differing)} compared items differ")
+    assert meshes[first] == meshes[second], "the default mesher gave different tet meshes"
+    assert differences(first, second) == []

@@ -26,18 +26,28 @@ class GroundContact:
     anchor_xy: np.ndarray
     """Their ground positions (K, 2) [m]."""
 
-    def energy(self, x: np.ndarray) -> float:
-        """Penalty energy [J] of positions x (N, 3)."""
-        pen = np.minimum(x[:, 2] - self.z0, 0.0)
-        d = x[self.stick, :2] - self.anchor_xy
+    def energy(self, x: np.ndarray, u: np.ndarray | None = None) -> float:
+        """Penalty energy [J] of positions x (N, 3), or of x + u (see :meth:`gaps`)."""
+        pen, d = self.gaps(x, u)
         return 0.5 * self.k_normal * float(pen @ pen) + 0.5 * self.k_stick * float(np.sum(d * d))
 
-    def gradient(self, x: np.ndarray) -> np.ndarray:
-        """dE/dx (N, 3) [N]."""
+    def gradient(self, x: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+        """dE/dx (N, 3) [N] at positions x (N, 3), or at x + u (see :meth:`gaps`)."""
+        pen, d = self.gaps(x, u)
         g = np.zeros_like(x)
-        g[:, 2] = self.k_normal * np.minimum(x[:, 2] - self.z0, 0.0)
-        g[self.stick, :2] += self.k_stick * (x[self.stick, :2] - self.anchor_xy)
+        g[:, 2] = self.k_normal * pen
+        g[self.stick, :2] += self.k_stick * d
         return g
+
+    def gaps(self, x: np.ndarray, u: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(penetration min(z - z0, 0) (N,), slip xy - anchor (K, 2)) [m] at positions x
+        (N, 3); with u (N, 3), at x + u formed as (x - ground) + u, which keeps the digits of
+        a displacement many orders below the coordinates (a stiff millimetre shape's 1e-12 m,
+        whose stick forces would otherwise be rounding noise larger than its weight)."""
+        z, xy = x[:, 2] - self.z0, x[self.stick, :2] - self.anchor_xy
+        if u is not None:
+            z, xy = z + u[:, 2], xy + u[self.stick, :2]
+        return np.minimum(z, 0.0), xy
 
     def hessian_diagonal(self, x: np.ndarray) -> np.ndarray:
         """The (diagonal) Hessian (N, 3) [N/m]."""

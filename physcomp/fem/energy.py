@@ -38,7 +38,7 @@ def displacement_potential(problem: StaticProblem, u: np.ndarray, with_gravity: 
     e = kernels.elastic_energy(u, problem.mesh.tets, rest.G, rest.W, problem.strain_offset,
                                problem.mu, problem.lam_s)
     if problem.ground is not None:
-        e += problem.ground.energy(problem.reference + u)
+        e += problem.ground.energy(problem.reference, u)   # keeps a tiny u's digits
     return e - float(np.sum(problem.f_ext * u)) if with_gravity else e
 
 
@@ -49,7 +49,7 @@ def displacement_residual(problem: StaticProblem, u: np.ndarray, with_gravity: b
                                 problem.mu, problem.lam_s, np.empty((problem.mesh.n_tets, 4, 3)))
     r = problem.pattern.vector(fe)
     if problem.ground is not None:
-        r += problem.gather(problem.ground.gradient(problem.reference + u))
+        r += problem.gather(problem.ground.gradient(problem.reference, u))
     return r - problem.f_ext_free if with_gravity else r
 
 
