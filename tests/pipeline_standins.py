@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
+from physcomp.inverse.material_rule import MaterialRuleSettings
 from pipelines.run import Stage, StageCall
 
 ROWS_FILE = "rows.npy"
@@ -36,6 +37,10 @@ class StandinSettings:
     """Sleep per stage [s]."""
     limits: dict = field(default_factory=lambda: {"threads": 1})
     """How, not what, tetrahedralize computes (left out of its cache key)."""
+    size_m: float = 0.05
+    """The run's size [m], read by the CLI's check of sizes before the work."""
+    material_rule: MaterialRuleSettings = field(default_factory=MaterialRuleSettings)
+    """Read by the same check (its max_sag)."""
 
 
 def _read(path: Path) -> np.ndarray:

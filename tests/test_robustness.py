@@ -124,22 +124,13 @@ def test_the_cli_refuses_a_linked_log_with_one_line(tmp_path, monkeypatch):
 
     monkeypatch.setattr(pipelines.run, "STAGES", STANDINS)
     monkeypatch.setattr(pipelines.config, "load_settings",
-                        lambda profile=None, overrides=None: _StandinRunSettings())
+                        lambda profile=None, overrides=None: StandinSettings())
     manifest = write_dataset(tmp_path / "data", n=1)
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "run.log").symlink_to(tmp_path / "victim.log")
     result = _cli("run", manifest, "-o", tmp_path / "out")
     _one_line_error(result, "run.log", "leading outside the run folder")
     assert not (tmp_path / "victim.log").exists()
-
-
-class _StandinRunSettings(StandinSettings):
-    """Stand-in settings with the fields the CLI's size warning reads."""
-
-    size_m = 0.05
-
-    class material_rule:          # noqa: N801 - stands in for MaterialRuleSettings
-        max_sag = 0.15
 
 
 # --- 3. an inherited address-space limit -------------------------------------------------------
