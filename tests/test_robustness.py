@@ -423,10 +423,12 @@ def test_the_issue_case_converges(e547_unit):
 
 def test_self_weight_displacement_grows_as_the_size_squared(e547_unit):
     """Small strain: the same shape and scene scaled by L (fixed band and contact tolerance
-    too) sags by rho g L^2 / E times a constant, from 1 mm to 1 m."""
+    too) sags by rho g L^2 / E times a constant, from 1 mm to 1 m.  The free vertices between
+    0.2 L and 0.3 L stick to the ground: their stick forces must keep the displacement's
+    digits at every size."""
     ratios = []
     for size in (1e-3, 1e-2, 1e-1, 1.0):
-        scene = Scene(fix_below=0.2 * size, contact=True, contact_tol=0.02 * size)
+        scene = Scene(fix_below=0.2 * size, contact=True, contact_tol=0.3 * size)
         res, scaled = _self_weight(e547_unit, size, scene)
         assert res.converged, (size, res.message)
         ratios.append(float(np.abs(res.x - scaled.vertices).max()) / size ** 2)
