@@ -35,14 +35,13 @@ from typing import Callable
 import numpy as np
 
 from physcomp.errors import MeshingError
+from physcomp.mesh.progress import PROGRESS
 
 PARENT_ENV = "PHYSCOMP_MESHER_PARENT"
 """Environment variable holding the parent's pid, checked by the child after PR_SET_PDEATHSIG."""
 _PR_SET_PDEATHSIG = 1
 #: Exit code of a child whose task failed with a message (stderr's last line).
 TASK_FAILED = 3
-#: Prefix of the child's progress lines on its stderr (:func:`report_progress`).
-PROGRESS = "progress: "
 #: How often the parent looks for the child's progress lines [s].
 _POLL_S = 0.5
 
@@ -61,18 +60,13 @@ class ChildResult:
     """User + system CPU time of the child process [s]."""
 
 
-def report_progress(message: str) -> None:
-    """In the child: one progress line for the parent (:func:`run_task`'s ``progress``)."""
-    print(PROGRESS + message, file=sys.stderr, flush=True)
-
-
 def run_task(task: str, arrays: dict, options: dict, *, time_limit_s: float,
              memory_limit_gb: float, threads: int = 0,
              progress: Callable[[str], None] | None = None) -> ChildResult:
     """Run ``task`` on ``arrays`` (name -> ndarray) with ``options`` (JSON) in a child process.
 
     ``threads`` > 0 caps libigl's worker threads in the child (IGL_NUM_THREADS).
-    ``progress`` gets the child's progress lines (:func:`report_progress`) as they come.
+    ``progress`` gets the child's progress lines (physcomp.mesh.progress) as they come.
     MeshingError when the child fails (its last stderr line), crashes (signal), runs out
     of memory (``memory_limit_gb`` GiB of address space, 0 = unlimited) or passes
     ``time_limit_s`` wall seconds (then its whole process group is killed).

@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 from physcomp.errors import MeshingError
-from physcomp.mesh.child import report_progress
-from physcomp.mesh.quality import cell_components
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.progress import report_progress
 from physcomp.mesh.surface import is_closed_manifold
 
 

@@ -14,10 +14,10 @@ from pathlib import Path
 import yaml
 
 from pipelines.manifest import load_manifest
-from pipelines.run import CACHED, RAN, run_manifest, run_settings
+from pipelines.runner import CACHED, RAN, run_manifest, run_settings
 from pipelines.store import Store
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ENTRY = "mushroom_wonder3d"
 
 

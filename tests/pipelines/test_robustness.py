@@ -15,8 +15,8 @@ behaviour, never a traceback.
 10. a stiff 1 mm shape on the ground converges, and the self-weight displacement grows as
     the size squared from 1 mm to 1 m.
 
-(5, the cache of a repaired stage, is tests/test_robust_cache.py; 9 is
-tests/test_determinism.py.)
+(5, the cache of a repaired stage, is tests/pipelines/test_robust_cache.py; 9 is
+tests/pipelines/test_determinism.py.)
 """
 
 from __future__ import annotations
@@ -41,9 +41,10 @@ from physcomp_cli.app import app
 from pipeline_standins import STAGES as STANDINS, StandinSettings, standin_process, wait_for, \
     write_dataset
 from pipelines.manifest import load_manifest
-from pipelines.run import CACHED, STAGES, run_manifest, run_settings
+from pipelines.runner import CACHED, run_manifest, run_settings
+from pipelines.stages import STAGES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _one_line_error(result, *needles):
@@ -120,9 +121,9 @@ def test_links_that_stay_inside_the_run_folder_are_fine(tmp_path):
 
 def test_the_cli_refuses_a_linked_log_with_one_line(tmp_path, monkeypatch):
     import pipelines.config
-    import pipelines.run
+    import pipelines.stages
 
-    monkeypatch.setattr(pipelines.run, "STAGES", STANDINS)
+    monkeypatch.setattr(pipelines.stages, "STAGES", STANDINS)
     monkeypatch.setattr(pipelines.config, "load_settings",
                         lambda profile=None, overrides=None: StandinSettings())
     manifest = write_dataset(tmp_path / "data", n=1)
@@ -197,7 +198,7 @@ def test_a_decompression_bomb_is_one_line_before_decoding(tmp_path):
 
 def test_a_run_refuses_a_bomb_picture_with_one_line_before_any_stage(tmp_path):
     from pipelines.config import load_settings
-    from pipelines.run import _check_evaluate
+    from pipelines.stages import _check_evaluate
 
     bomb = _png(tmp_path / "bomb.png", 20000, 20000)
     (tmp_path / "m.yaml").write_text("entries:\n  - {id: a, method: A, path: a.obj, "
