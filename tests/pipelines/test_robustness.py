@@ -312,12 +312,12 @@ def test_ctrl_c_and_a_full_disk_are_logged(tmp_path, monkeypatch):
         run_manifest(manifest, tmp_path / "out", StandinSettings(), stages=stages)
     assert "interrupted (SIGINT, Ctrl-C)" in (tmp_path / "out" / "run.log").read_text()
 
-    import pipelines.report
+    import pipelines.runner
 
     def full(folders, out, manifest, take_lock):
         raise InputError(Path(out) / "metrics.csv", "cannot write (No space left on device)")
 
-    monkeypatch.setattr(pipelines.report, "write_report", full)
+    monkeypatch.setattr(pipelines.runner, "write_report", full)
     with pytest.raises(InputError):
         run_manifest(manifest, tmp_path / "out", StandinSettings(), stages=STANDINS)
     log = (tmp_path / "out" / "run.log").read_text()
