@@ -4,8 +4,6 @@ belong to one connected component (SPEC section 4, metric 1)."""
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 
 def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
@@ -15,6 +13,9 @@ def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray
     component. Merge duplicate vertex positions first where that is meant
     (:func:`physcomp.mesh.surface.weld`).
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     cells = np.asarray(cells, dtype=np.int64)
     if len(cells) == 0:
         return 0, np.zeros(0, dtype=np.int64)
