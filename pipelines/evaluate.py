@@ -144,7 +144,9 @@ def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Pa
     """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
     or without one (a render of the target mesh); ``colours``: the target mesh's vertex
     colours (N, 3) in [0, 1], or None (grey)."""
-    picture = read_picture(image_path) if image_path is not None else None
+    picture = (read_picture(image_path, settings.max_picture_pixels,
+                            settings.picture_oversample * settings.image_size)
+               if image_path is not None else None)
     return make_target(target_mesh, settings, picture, view, where=image_path or "image",
                        colours=colours)
 

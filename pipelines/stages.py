@@ -57,6 +57,10 @@ class Stage:
     key_ignores: tuple[str, ...] = ()
     """``section.field`` settings left out of the key: they change how a result is computed
     (threads, time limits), not what it is."""
+    unkeyed: tuple[str, ...] = ()
+    """Output files that record how the result was made (times, host, provenance), not what
+    it is: checked for damage like the others, but left out of the digest the downstream
+    keys hold, so that a repaired, identical result keeps the stages after it."""
     check: Callable[[Entry, Any], None] | None = None
     """Cheap check of the stage's inputs (reads, no work), ``check(entry, settings)``, made
     before any stage of the entry runs; raises on a bad input."""
@@ -197,7 +201,7 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
     s = settings.evaluate
     try:
         load_target_image(input_file(entry.image), s.image_size, s.camera.margin,
-                          s.background_tol)
+                          s.background_tol, s.max_picture_pixels, s.picture_oversample)
     except PhyscompError as exc:
         raise InputError(entry.image, f"target image: {getattr(exc, 'problem', exc)}") from None
     except Exception as exc:  # noqa: BLE001 - whatever the image reader raises on a bad file
@@ -206,12 +210,13 @@ def _check_evaluate(entry: Entry, settings: Any) -> None:
 
 STAGES: tuple[Stage, ...] = (
     Stage("tetrahedralize", _tetrahedralize, sections=("tetrahedralize", "size_m"),
-          entry_fields=("path", "up", "rotation", "size_m"),
+          entry_fields=("path", "up", "rotation", "size_m"), unkeyed=("mesh.json",),
           key_ignores=("tetrahedralize.num_threads", "tetrahedralize.time_limit_s")),
     Stage("material", _material, sections=("solver", "scene", "material_rule"),
           entry_fields=("material", "E_candidates", "scene"), needs=("tetrahedralize",)),
     Stage("optimize", _optimize, sections=("solver", "optimize", "scene"),
-          entry_fields=("task", "scene"), needs=("tetrahedralize", "material")),
+          entry_fields=("task", "scene"), needs=("tetrahedralize", "material"),
+          unkeyed=("summary.json", "history.csv")),
     Stage("evaluate", _evaluate, sections=("solver", "evaluate", "scene"),
           entry_fields=("id", "method", "path", "image", "scene", "view"),
           needs=("tetrahedralize", "material"), uses=("optimize",), check=_check_evaluate),

@@ -28,6 +28,10 @@ SURFACE_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 TET_SUFFIXES = (".vtu", ".msh", ".mesh", ".veg")
 #: Point-data name of the vertex colours (N, 3) in [0, 1] stored with a tet mesh.
 VERTEX_COLOURS = "rgb"
+#: Surface formats that are text only (a binary file under such a name is refused).
+TEXT_SURFACES = (".obj", ".off")
+#: Bytes read from the start of a text-format file to tell text from binary data.
+_TEXT_PROBE = 1 << 16
 #: meshio format names of the tet formats it handles (read, write).
 _MESHIO_FORMATS = {".vtu": ("vtu", "vtu"), ".msh": ("gmsh", "gmsh22"), ".mesh": ("medit", "medit")}
 
@@ -130,6 +134,7 @@ def _load_surface(path: str | Path):
     path = existing_file(path)
     if mesh_kind(path) != "surface":
         raise InputError(path, "not a surface mesh format")
+    _check_text(path)
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types on corrupt files
@@ -215,6 +220,24 @@ def read_vertex_colours(path: str | Path) -> np.ndarray | None:
     except Exception as exc:  # meshio raises ReadError, ValueError, ... on bad files
         raise InputError(path, f"cannot read as a tet mesh ({type(exc).__name__}: {exc})") from None
     return np.asarray(data[VERTEX_COLOURS], dtype=np.float64) if VERTEX_COLOURS in data else None
+
+
+def _check_text(path: Path) -> None:
+    """InputError when a file of a text-only format (:data:`TEXT_SURFACES`) holds binary data
+    (NUL bytes or bytes that are not UTF-8 in its first :data:`_TEXT_PROBE` bytes)."""
+    if path.suffix.lower() not in TEXT_SURFACES:
+        return
+    with open(path, "rb") as f:
+        head = f.read(_TEXT_PROBE)
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:     # a multi-byte character cut at the probe's end is text
+        binary = exc.start < len(head) - 3
+    else:
+        binary = False
+    if binary or b"\0" in head:
+        raise InputError(path, f"not a text mesh file ({path.suffix.lower()} is a text format; "
+                         "this file holds binary data)")
 
 
 def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
