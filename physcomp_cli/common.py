@@ -7,6 +7,7 @@ default profile, so no default is typed twice.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.settings import field_default, field_docs, format_value
 from pipelines.config import DEFAULT_PROFILE, profile_names
+from pipelines.lock import Terminated
 
 console = Console(stderr=False, highlight=False)
 err_console = Console(stderr=True, highlight=False)
@@ -46,6 +48,9 @@ def user_errors(func):
         except KeyboardInterrupt:
             err_console.print("interrupted", markup=False)
             raise typer.Exit(130) from None
+        except Terminated as exc:          # SIGTERM during a run: as Ctrl-C, its own code
+            err_console.print("interrupted by SIGTERM", markup=False)
+            raise typer.Exit(exc.code) from None
 
     return wrapper
 
@@ -54,6 +59,25 @@ def add_command(app: typer.Typer, name: str, command) -> None:
     """Add the plain function ``command`` to ``app`` as ``physcomp NAME``, behind
     :func:`user_errors`."""
     app.command(name)(user_errors(command))
+
+
+def compile_note() -> str:
+    """"compiling kernels (first run only)" when numba's compiled loops are not cached yet (the
+    work that follows compiles them first: once per install or source change, numba's cache
+    keeps them for every later run), else ""."""
+    from physcomp.fem.kernels import kernels_cached   # heavy: numba (the work needs it anyway)
+
+    return "" if kernels_cached() else "compiling kernels (first run only)"
+
+
+@contextlib.contextmanager
+def working(text: str):
+    """A spinner on stderr saying ``text`` while the work runs, and first, where it applies,
+    that the kernels are being compiled (:func:`compile_note`).  Shown on a terminal only,
+    like every progress display, so that a log keeps its one line per error."""
+    note = compile_note()
+    with err_console.status(f"{note}, then {text}" if note else text):
+        yield
 
 
 def material_from_options(name, E, nu, rho) -> Material:

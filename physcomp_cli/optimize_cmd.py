@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 import typer
 
 from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
-                                 parse_sets, physical_options, profile_help, setting_help)
+                                 parse_sets, physical_options, profile_help, setting_help,
+                                 working)
 
 
 def _help(name: str) -> str:
@@ -49,9 +50,10 @@ def optimize(
     s = shape_settings(load_settings(profile, parse_sets(sets)),
                        scene=physical.scene(), optimize=chosen,
                        where="command line")
-    summary = optimize_file(tet, outdir, material=physical.the_material(),
-                            scene=s.scene, settings=s.optimize, solver=s.solver,
-                            target_path=target, progress=_show_iteration)
+    with working(f"optimizing the rest shape of {tet}"):
+        summary = optimize_file(tet, outdir, material=physical.the_material(),
+                                scene=s.scene, settings=s.optimize, solver=s.solver,
+                                target_path=target, progress=_show_iteration)
     console.print(_outcome(outdir, summary), markup=False, soft_wrap=True)
     return summary
 

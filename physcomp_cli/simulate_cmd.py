@@ -9,7 +9,8 @@ import typer
 
 from physcomp.mesh.io import TET_SUFFIXES
 from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
-                                 parse_sets, physical_options, profile_help, setting_help)
+                                 parse_sets, physical_options, profile_help, setting_help,
+                                 working)
 
 
 @physical_options()
@@ -42,7 +43,7 @@ def simulate(
                        scene=physical.scene(), solver=solver,
                        where="command line")
     mat = physical.the_material()
-    with err_console.status(f"solving the static equilibrium of {tet}"):
+    with working(f"solving the static equilibrium of {tet}"):
         summary = simulate_file(tet, output, material=mat, scene=s.scene, solver=s.solver)
     console.print(
         f"{output}: converged in {summary['iterations']} Newton iterations, relative residual "

@@ -9,9 +9,9 @@ import typer
 
 from physcomp.settings import field_default, field_docs, format_value
 from physcomp_cli.common import (PhysicalOptions, add_command, console, err_console, parse_sets,
-                                 physical_options)
+                                 physical_options, working)
 from pipelines.manifest import TASKS
-from pipelines.tradeoff import KNOBS, TradeoffSettings
+from pipelines.tradeoff_settings import KNOBS, TradeoffSettings
 
 #: Columns of the printed table: (tradeoff.csv column, header, number format).
 SHOWN = (("n_tets", "tets", "d"), ("total_s", "time s", ".3g"), ("speedup", "speedup", ".3g"),
@@ -98,9 +98,10 @@ def tradeoff(
         resolutions=_items(resolutions, str, "--resolutions"),
         tols=_items(tols, float, "--tols"), iterations=_items(iterations, int, "--iterations"),
         task=task, overrides=parse_sets(sets))
-    frame = run_tradeoff(meshes, output, material=physical.the_material(),
-                         scene=physical.scene(), settings=settings,
-                         progress=lambda msg: err_console.print(f"running {msg}", markup=False))
+    with working("running the grid"):
+        frame = run_tradeoff(meshes, output, material=physical.the_material(),
+                             scene=physical.scene(), settings=settings,
+                             progress=lambda msg: err_console.print(f"running {msg}", markup=False))
     console.print(format_table(frame), markup=False, soft_wrap=True)
     for line in profile_placement(frame):
         console.print(line, markup=False, soft_wrap=True)

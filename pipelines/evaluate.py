@@ -28,7 +28,7 @@ import numpy as np
 
 from physcomp.fem.material import Material
 from physcomp.fem.static import StaticResult
-from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
+from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_colours
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import (Conditions, Target, evaluate_rest, make_target,
@@ -72,10 +72,11 @@ class ShapeEvaluation:
 
 
 def view_columns(target: Target) -> dict:
-    """The view columns of a shape's metrics rows."""
+    """The view and target columns of a shape's metrics rows."""
     return {"view_azimuth_deg": target.view.azimuth_deg,
             "view_elevation_deg": target.view.elevation_deg,
-            "view_distance": target.view.distance, "view_source": target.source}
+            "view_distance": target.view.distance, "view_source": target.source,
+            "target_kind": target.kind, "image_l1_floor": target.floor}
 
 
 def recorded(conditions: Conditions, more: dict | None = None,
@@ -144,11 +145,15 @@ def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, targe
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
-                view: View | None = None) -> Target:
+                view: View | None = None, colours: np.ndarray | None = None) -> Target:
     """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
-    or without one (a render of the target mesh)."""
-    picture = read_picture(image_path) if image_path is not None else None
-    return make_target(target_mesh, settings, picture, view, where=image_path or "image")
+    or without one (a render of the target mesh); ``colours``: the target mesh's vertex
+    colours (N, 3) in [0, 1], or None (grey)."""
+    picture = (read_picture(image_path, settings.max_picture_pixels,
+                            settings.picture_oversample * settings.image_size)
+               if image_path is not None else None)
+    return make_target(target_mesh, settings, picture, view, where=image_path or "image",
+                       colours=colours)
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,6 +176,9 @@ class ShapeInputs:
     baseline_solve: StaticResult | None = None
     """The baseline's static solve made already under the same conditions (the material
     stage's), reused."""
+    colours: np.ndarray | None = None
+    """The baseline's vertex colours (N, 3) in [0, 1] (the tet mesh's ``rgb``), drawn on every
+    render of a mesh with its vertices, or None (grey)."""
 
 
 def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
@@ -189,7 +197,8 @@ def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
     ids = {v: RowId(shape.shape_id, shape.method, v) for v, _ in variants}
     try:
         t0 = time.perf_counter()
-        target = target_view(shape.baseline, conditions.evaluate, shape.image_path, shape.view)
+        target = target_view(shape.baseline, conditions.evaluate, shape.image_path, shape.view,
+                             shape.colours)
         view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {one_line(exc)}"
@@ -261,6 +270,7 @@ def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
             n_components = raw_component_count(Path(entry.path))
         if error is None:
             baseline = read_tetmesh(tet_path)
+            colours = read_vertex_colours(tet_path)
             ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
@@ -270,5 +280,5 @@ def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
                            n_components=n_components) for v in variants], None,
             recorded(conditions, more, {**inputs, "image": entry.image}))
     return evaluate_shape(ShapeInputs(entry.id, entry.method, baseline, ours, n_components,
-                                      entry.image, entry.view, baseline_solve),
+                                      entry.image, entry.view, baseline_solve, colours),
                           conditions, recorded_settings=more, inputs=inputs)

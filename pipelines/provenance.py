@@ -20,7 +20,6 @@ from __future__ import annotations
 import datetime
 import functools
 import platform
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -37,7 +36,9 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
-    # heavy (physcomp.fem.linsolve: the mesher or solver stack): imported when used
+    # heavy (importlib.metadata ~0.1 s: the email package; physcomp.fem.linsolve: the solver
+    # stack): imported when used
+    from importlib.metadata import PackageNotFoundError, version
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}

@@ -49,13 +49,14 @@ from physcomp.settings import merge, to_dict
 from pipelines import config, stages as pipeline_stages
 from pipelines.backends import Backend, available_cpus, check_backend, map_unordered
 from pipelines.checks import writable_folder
-from pipelines.lock import LockSettings, RunLock
+from pipelines.lock import LockSettings, RunLock, Terminated
 from pipelines.manifest import Entry, Manifest
 from pipelines.provenance import describe_file, provenance
 from pipelines.report import write_report
 from pipelines.sharding import Shard
 from pipelines.stages import PipelineStage, StageCall
-from pipelines.store import FAILED, OK, StageRecord, Store, cache_key, one_line, to_json
+from pipelines.store import (FAILED, OK, StageRecord, Store, cache_key, one_line, to_json,
+                             within)
 from pipelines.timings import write_timings
 
 log = logging.getLogger("physcomp.run")
@@ -128,7 +129,9 @@ def stage_inputs(stage: PipelineStage, entry: Entry, settings: Any,
         "stage": stage.name,
         "entry": {f: _describe(getattr(entry, f), f) for f in stage.entry_fields},
         "settings": sections,
-        "upstream": {name: (rec.digest if rec.ok else f"failed: {rec.error}")
+        # The upstream key too: its unkeyed files (the record's summary) follow from it.
+        "upstream": {name: ({"key": rec.key, "digest": rec.digest} if rec.ok
+                            else f"failed: {rec.error}")
                      for name, rec in sorted(upstream.items())},
     }
 
@@ -267,7 +270,7 @@ def _run_stage(stage, entry, settings, store, upstream, key, inputs, input_error
                 wall_s=time.perf_counter() - start, cpu_s=_cpu_seconds() - cpu))
         return store.commit(dataclasses.replace(
             base, status=OK, result=dict(result or {}), wall_s=time.perf_counter() - start,
-            cpu_s=_cpu_seconds() - cpu), tmp)
+            cpu_s=_cpu_seconds() - cpu), tmp, unkeyed=stage.unkeyed)
 
 
 def _cpu_seconds() -> float:
@@ -321,6 +324,9 @@ class RunOptions:
     """Take over the run folder's lock even from a live writer."""
     lock: LockSettings = LockSettings()
     """The lock's timings (pipelines.lock)."""
+    notes: Sequence[str] = ()
+    """Warning lines found before the run (:func:`pipelines.checks.weight_warnings`), logged
+    first."""
 
 
 def run_manifest(manifest: Manifest, out: str | Path, settings: Any,
@@ -346,11 +352,16 @@ def run_manifest(manifest: Manifest, out: str | Path, settings: Any,
     out = writable_folder(out)
     label = f"-{shard.label}" if shard.label else ""
     entries = shard.select(manifest.entries)
+    for path in (out / f"run{label}.log", out / "images"):   # refused before any work
+        within(out, path)
+    for entry in entries:
+        Store(out).entry_dir(entry.id)
     task = functools.partial(run_entry, settings=settings, stages=stages, root=out,
                              selected=frozenset(selected) if selected else None, force=force)
     with RunLock(out, (shard.index, shard.count), break_lock=options.break_lock,
-                 settings=options.lock) as held, _logging_to(out / f"run{label}.log"):
-        for message in held.warnings:
+                 settings=options.lock) as held, _logging_to(out / f"run{label}.log"), \
+            _logged_stops():
+        for message in (*held.warnings, *options.notes):
             log.warning("%s", message)
         started = time.time()
         log.info("run %s: %d of %d entries (shard %d/%d), backend %s, jobs %d, %d cpus, "
@@ -414,6 +425,24 @@ def _logging_to(path: Path):
     finally:
         log.removeHandler(handler)
         handler.close()
+
+
+@contextlib.contextmanager
+def _logged_stops():
+    """Why a run stopped early, written to the run log: Ctrl-C (SIGINT), SIGTERM (a
+    scheduler's stop, handled alike), or an error that ends the run (a full disk)."""
+    resume = "finished stages are kept; rerun the same command to resume"
+    try:
+        yield
+    except KeyboardInterrupt:
+        log.error("interrupted (SIGINT, Ctrl-C); %s", resume)
+        raise
+    except Terminated:
+        log.error("stopped by SIGTERM (a scheduler's time limit or cancel); %s", resume)
+        raise
+    except (PhyscompError, OSError) as exc:
+        log.error("stopped: %s; %s", one_line(exc), resume)
+        raise
 
 
 def _log_outcome(outcome: EntryOutcome) -> None:

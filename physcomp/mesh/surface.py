@@ -19,9 +19,6 @@ these functions make them ready for the mesher and the SPEC section 2 convention
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
@@ -98,12 +95,17 @@ def normalize(vertices: np.ndarray, size_m: float) -> np.ndarray:
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
     min z are exact to rounding (about 1e-16 relative).
     """
+    origin, scale = normalization(vertices, size_m)
+    return (vertices - origin) * scale
+
+
+def normalization(vertices: np.ndarray, size_m: float = SIZE_M) -> tuple[np.ndarray, float]:
+    """The (origin (3,), scale [m per unit]) of :func:`normalize`: v -> (v - origin) * scale."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
         raise InvalidValue("the shape has zero extent")
-    origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    return (vertices - origin) * (size_m / extent)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), size_m / extent
 
 
 def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
@@ -167,6 +169,8 @@ def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
     verdict of the nearest sampled face centroid. Thin but closed parts are solids
     here: their thickness is left to the mesher's envelope.
     """
+    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
+
     area = face_areas(vertices, faces)
     good = np.flatnonzero(area > 0)
     if len(good) == 0:
@@ -243,6 +247,9 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     choices agree) every orientable patch splits into two components, one per
     global orientation; each face keeps the choice of the lower-labelled one.
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     m = len(faces)
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     owner = np.repeat(np.arange(m), 3)
@@ -311,6 +318,9 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     not made of such loops are returned unchanged. The caps may cut the surface where a
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = np.sort(directed, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)

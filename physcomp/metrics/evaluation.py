@@ -26,7 +26,8 @@ from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.stress import von_mises
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.fracture import fracture_auc, fracture_curve
-from physcomp.metrics.image import foreground_picture, image_l1, mask_iou, silhouette
+from physcomp.metrics.image import (foreground_picture, image_l1, mask_iou, silhouette,
+                                    silhouette_l1)
 from physcomp.metrics.render import Camera, render
 from physcomp.metrics.rigid import dynamic_standability
 from physcomp.metrics.settings import EvaluateSettings
@@ -52,11 +53,33 @@ class Target:
     ``default``."""
     search_iou: float | None = None
     """The view search's silhouette IoU (at its refinement size), when searched."""
+    kind: str = "render"
+    """``photo`` (a given picture) or ``render`` (of the target geometry): TARGET_KINDS."""
+    floor: float = 0.0
+    """image_l1 of a render of the undeformed target geometry against the image: what a
+    shape that lands exactly on its target scores; 0 for a render target (it is that
+    render)."""
+    colours: np.ndarray | None = None
+    """Vertex colours (N, 3) in [0, 1] of the target mesh and the rest shapes of its
+    vertices, or None (grey)."""
+
+    def colours_of(self, mesh: TetMesh) -> np.ndarray | None:
+        """The colours to draw ``mesh`` in: the target's, where it has the target's vertices
+        (a rest shape of them), else None (grey)."""
+        if self.colours is None or len(self.colours) != mesh.n_vertices:
+            return None
+        return self.colours
+
+
+#: Target kinds (metrics.csv ``target_kind``): a given picture, or a render of the target
+#: geometry.
+PHOTO, RENDER = "photo", "render"
+TARGET_KINDS = (PHOTO, RENDER)
 
 
 def make_target(target_mesh: TetMesh, settings: EvaluateSettings = EvaluateSettings(),
                 picture: np.ndarray | None = None, view: View | None = None,
-                where: str = "image") -> Target:
+                where: str = "image", colours: np.ndarray | None = None) -> Target:
     """The camera, target image and silhouette the rest shapes of a shape are compared with.
 
     Parameters
@@ -73,10 +96,14 @@ def make_target(target_mesh: TetMesh, settings: EvaluateSettings = EvaluateSetti
       (``search``), or the default view (``default``).
     where : str
       Names the picture in an error (its file).
+    colours : (N, 3) float in [0, 1], optional
+      The target mesh's vertex colours, drawn on every render (None: grey).
 
     Returns
     -------
     Target
+      Kind ``photo`` with a picture, whose appearance floor is the loss of the target mesh's
+      render against it; else kind ``render``, floor 0.
     """
     faces = target_mesh.boundary_faces()
     size, search_iou = settings.image_size, None
@@ -89,9 +116,12 @@ def make_target(target_mesh: TetMesh, settings: EvaluateSettings = EvaluateSetti
                                        settings.view_search)
     view = view or View()
     camera = view.camera(target_mesh.vertices, settings.camera)
+    drawn, drawn_mask = render(target_mesh.vertices, faces, camera, size, colours)
     if picture is None:
-        image, mask = render(target_mesh.vertices, faces, camera, size)
-    return Target(camera, image, silhouette(mask), view, source, search_iou)
+        return Target(camera, drawn, silhouette(drawn_mask), view, source, search_iou, RENDER,
+                      0.0, colours)
+    return Target(camera, image, silhouette(mask), view, source, search_iou, PHOTO,
+                  image_l1(drawn, image), colours)
 
 
 def scene_constraints(rest: TetMesh, scene: Scene, material: Material,
@@ -138,7 +168,7 @@ class ShapeMetrics:
     values: dict = field(default_factory=dict)
     """The metrics: mean_von_mises_kpa [kPa], standable, stand_margin_m [m], stand_verdict
     (stands|marginal|topples), image_l1 [-], fracture_auc [kPa], standable_dynamic,
-    dynamic_tilt_deg [deg], mask_iou [-]."""
+    dynamic_tilt_deg [deg], mask_iou [-], silhouette_l1 [-]."""
     extra: dict = field(default_factory=dict)
     """Further scalars: vw_mean_von_mises_kpa, max_von_mises_kpa [kPa], com_m (3,) [m],
     dynamic_max_tilt_deg [deg], dynamic_slide_m [m]."""
@@ -246,9 +276,11 @@ def _metrics(rest: TetMesh, x: np.ndarray, conditions: Conditions, target: Targe
     clock.lap("standability")
     dynamic = dynamic_standability(x, rest.tets, masses, settings.rigid, scene.gravity)
     clock.lap("dynamic")
-    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
+    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size,
+                       target.colours_of(rest))
     l1 = image_l1(rgb, target.image)
     iou = mask_iou(silhouette(mask), target.mask)
+    sil_l1 = silhouette_l1(silhouette(mask), target.mask)
     clock.lap("image")
     thresholds = settings.thresholds_kpa()
     curve = fracture_curve(vm, thresholds)
@@ -258,7 +290,8 @@ def _metrics(rest: TetMesh, x: np.ndarray, conditions: Conditions, target: Targe
               "stand_margin_m": stand["stand_margin_m"], "stand_verdict": verdict,
               "image_l1": l1, "fracture_auc": auc,
               "standable_dynamic": dynamic["standable_dynamic"],
-              "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou}
+              "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"], "mask_iou": iou,
+              "silhouette_l1": sil_l1}
     extra = {"vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
              "max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
              "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"],
