@@ -61,7 +61,7 @@ def tetrahedralize(
     with err_console.status(f"tetrahedralizing {input_path} "
                             f"({resolution or 'profile ' + s.profile})"):
         rec = tetrahedralize_file(input_path, output, s.tetrahedralize, up=up,
-                                  normalize=normalize, size_m=s.size_m,
+                                  size_m=s.size_m if normalize else None,
                                   keep_all_components=keep_all_components,
                                   flatten_base=flatten_base,
                                   progress=lambda line: err_console.print(

@@ -11,6 +11,7 @@ and without Chromium (:func:`find_chromium` None) callers skip.
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import shutil
@@ -74,8 +75,6 @@ def check_page(page: str | Path, chromium: str, width: int = 1280) -> dict:
     if found is None:
         raise RuntimeError(f"{page}: the page did not render in {chromium} "
                            f"(exit {done.returncode}): {done.stderr.strip()[-300:]}")
-    import html
-
     return json.loads(html.unescape(found.group(1)))
 
 

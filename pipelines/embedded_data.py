@@ -161,7 +161,7 @@ def merge_primitives(parts: list):
     settings = load_profile(MERGE_RESOLUTION, {"mesher": "gmsh", "fallback": False,
                                                "num_threads": 1})
     mesh, _ = tetrahedralize_surface(np.asarray(soup.vertices), np.asarray(soup.faces),
-                                     settings, normalize=False, keep_all_components=True)
+                                     settings, size_m=None, keep_all_components=True)
     used, faces = np.unique(mesh.boundary_faces(), return_inverse=True)
     vertices = flatten_base(mesh.vertices[used], FLAT_BASE)
     return trimesh.Trimesh(vertices, faces.reshape(-1, 3), process=True)

@@ -517,6 +517,7 @@ def picture_name(shape_id: str, picture: str) -> str:
 def write_pictures(out: Path, shape_id: str, data: MetricsData) -> dict:
     """images/<shape_id>/target.png and <variant>.png (the ok variants' static images), each
     the image the metrics were computed on (uint8 PNG); returns {name: path}."""
+    # heavy (Pillow): imported where a picture is written
     from PIL import Image
 
     pictures = {"target": data.targets.get(shape_id)}

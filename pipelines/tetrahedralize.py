@@ -42,7 +42,7 @@ def sidecar_path(out_vtu: str | Path) -> Path:
 
 
 def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *, up: str = "z",
-                        normalize: bool = True, size_m: float = SIZE_M,
+                        size_m: float | None = SIZE_M,
                         keep_all_components: bool = False,
                         flatten_base: float | None = None,
                         progress: Callable[[str], None] | None = None) -> dict:
@@ -50,7 +50,7 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
 
     A surface is welded, its components counted, the largest kept (unless
     ``keep_all_components``), turned z-up (``up`` names the file's up axis),
-    normalized to a longest side of ``size_m`` [m] (unless ``normalize`` is False),
+    normalized to a longest side of ``size_m`` [m] (None: not normalized),
     its bottom ``flatten_base`` metres clipped flat, thin parts thickened, and meshed
     with the configured mesher (the deterministic ``gmsh`` one by default, fTetWild as
     its fallback). A tet mesh is passed through (largest piece, z-up, normalized);
@@ -62,7 +62,11 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     t0 = time.perf_counter()
     path = input_file(input_path)
     up_rotation(up)            # an unknown axis is a ConfigError before any work
-    check_size(size_m)
+    normalize = size_m is not None
+    if normalize:
+        check_size(size_m)
+    else:
+        size_m = SIZE_M
     if flatten_base is not None and not 0 <= flatten_base < float("inf"):
         raise ConfigError(f"flatten_base: expected a depth >= 0 [m], got {flatten_base!r}")
     output_file(out_vtu, (".vtu",))
@@ -164,8 +168,11 @@ def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
                 "up", "normalize", "size_m", "keep_all_components")})
             return mesh, {"name": "passthrough", "remeshed": False}
         vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
-        mesh, info = tetrahedralize_surface(vertices, faces, settings, **options,
-                                            progress=progress)
+        mesh, info = tetrahedralize_surface(
+            vertices, faces, settings, up=options["up"],
+            size_m=options["size_m"] if options["normalize"] else None,
+            keep_all_components=options["keep_all_components"],
+            flatten_base=options["flatten_base"], progress=progress)
         return mesh, {**info, "remeshed": True}
     except ValueError as exc:  # geometric impossibilities of the input (zero extent, ...)
         raise InputError(path, str(exc)) from None

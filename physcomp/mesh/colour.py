@@ -121,6 +121,7 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
 def transfer_colour(colour: SurfaceColour, points: np.ndarray, spacing: float) -> np.ndarray:
     """The colour (P, 3) in [0, 1] of the nearest sample of ``colour`` (samples ``spacing``
     apart, same units as the points) to each point (P, 3)."""
+    # heavy (scipy.spatial): imported where needed
     from scipy.spatial import cKDTree
 
     where, rgb = colour.samples(spacing)

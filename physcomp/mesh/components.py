@@ -14,6 +14,7 @@ def cell_components(cells: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray
     (:func:`physcomp.mesh.surface.weld`).
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     cells = np.asarray(cells, dtype=np.int64)

@@ -202,6 +202,7 @@ def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceCol
 
 def _is_placeholder(image) -> bool:
     """Whether a material's image is the one trimesh makes up for a mesh without material."""
+    # heavy (trimesh): imported where a texture is read
     from trimesh.visual.material import color_image
 
     made_up = color_image()
@@ -211,6 +212,7 @@ def _is_placeholder(image) -> bool:
 def read_vertex_colours(path: str | Path) -> np.ndarray | None:
     """The point data ``rgb`` (N, 3) in [0, 1] of a .vtu tet mesh (the tetrahedralize stage's
     colours of a coloured input), or None where it has none."""
+    # heavy (meshio): imported when a tet file is read or written
     import meshio
 
     path = existing_file(path)

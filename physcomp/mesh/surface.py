@@ -248,6 +248,7 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     global orientation; each face keeps the choice of the lower-labelled one.
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     m = len(faces)
@@ -319,6 +320,7 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)

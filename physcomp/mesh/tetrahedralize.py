@@ -362,19 +362,22 @@ def largest_piece(mesh: TetMesh) -> tuple[np.ndarray, int, float]:
 
 def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            settings: TetrahedralizeSettings = TetrahedralizeSettings(), *,
-                           up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
+                           up: str = "z", size_m: float | None = SIZE_M,
                            keep_all_components: bool = False,
                            flatten_base: float | None = None,
                            progress: Callable[[str], None] | None = None
                            ) -> tuple[TetMesh, dict]:
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
-    ``progress`` gets the mesher's progress lines (:func:`mesh_with_fallback`).
+    ``size_m``: the longest side after normalization [m], or None to keep the input's units
+    (no normalization).  ``progress`` gets the mesher's progress lines
+    (:func:`mesh_with_fallback`).
 
     Returns (mesh, info): info holds what :func:`prepare_surface` did, which mesher made
     the mesh (``name``; ``fallback_reason`` when the default failed) and its details, the
     thread count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
     """
     t0 = time.perf_counter()
+    normalize, size_m = size_m is not None, SIZE_M if size_m is None else size_m
     v, f, info = prepare_surface(vertices, faces, settings, up=up, normalize=normalize,
                                  size_m=size_m, keep_all_components=keep_all_components,
                                  flatten_base=flatten_base)

@@ -5,6 +5,7 @@ Images are float arrays (H, W, 3) with values in [0, 1] on a white background.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -78,8 +79,6 @@ def read_picture(path: str | Path, max_pixels: float = float("inf"),
     decompression bomb; a large one is reduced by the largest whole factor that keeps its
     longer side at least ``min_side`` pixels.
     """
-    import warnings
-
     # heavy (Pillow): loaded when a picture is read or resized
     from PIL import Image, UnidentifiedImageError
 

@@ -41,7 +41,7 @@ from physcomp_cli.app import app
 from pipeline_standins import STAGES as STANDINS, StandinSettings, standin_process, wait_for, \
     write_dataset
 from pipelines.manifest import load_manifest
-from pipelines.runner import CACHED, run_manifest, run_settings
+from pipelines.runner import CACHED, RunOptions, run_manifest, run_settings
 from pipelines.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,7 +82,7 @@ def test_in_a_run_such_a_shape_fails_its_entry_with_that_line(tmp_path):
         "entries:\n  - {id: s4, method: A, path: s4.vtu}\n")
     manifest = load_manifest(tmp_path / "m.yaml")
     summary = run_manifest(manifest, tmp_path / "out", run_settings(manifest),
-                           stages=STAGES[:2], report=False)
+                           RunOptions(report=False), stages=STAGES[:2])
     outcome = summary.outcomes[0]
     assert outcome.stages["material"] == "failed"
     assert "every vertex is fixed" in outcome.errors["material"]
