@@ -103,7 +103,7 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     from pipelines.backends import check_backend
     from pipelines.checks import input_file, weight_warnings, writable_folder
     from pipelines.manifest import load_manifest
-    from pipelines.runner import run_manifest, run_settings
+    from pipelines.runner import RunOptions, run_manifest, run_settings
     from pipelines.stages import STAGES as stages   # read when called: the tests swap them
     from pipelines.sharding import resolve_shard
 
@@ -119,8 +119,9 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
         err_console.print(f"warning: {note}", markup=False, soft_wrap=True)
     with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries)),
                        compile_note()) as bars:
-        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars,
-                               notes=notes, **options)
+        summary = run_manifest(loaded, out, settings,
+                               RunOptions(shard=the_shard, notes=tuple(notes), **options),
+                               progress=bars)
     print_outcome(summary, out, the_shard)
     return summary
 

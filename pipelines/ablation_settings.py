@@ -40,7 +40,7 @@ class AblationSettings:
     -y, -z)."""
     overrides: dict = field(default_factory=dict)
     """Settings applied on top of the profile (nested fields of
-    pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
+    physcomp.profiles.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
     panel_px: int = 320
     """Side of each rendered panel of ablation.png [pixels]."""
     panel_inches: float = 2.6

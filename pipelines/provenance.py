@@ -36,8 +36,9 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
-    from importlib.metadata import PackageNotFoundError, version  # ~0.1 s: the email package
-
+    # heavy (importlib.metadata ~0.1 s: the email package; physcomp.fem.linsolve: the solver
+    # stack): imported when used
+    from importlib.metadata import PackageNotFoundError, version
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
@@ -52,6 +53,7 @@ def software_versions() -> dict:
 
 def host() -> dict:
     """The machine: its name, platform and the CPUs this process may use."""
+    # heavy (pipelines.backends: the mesher or solver stack): imported when used
     from pipelines.backends import available_cpus
 
     return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}

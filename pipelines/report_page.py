@@ -30,7 +30,7 @@ from pathlib import Path
 import pandas as pd
 
 from physcomp.mesh.io import write_text
-from pipelines.tables import TABLE1_HEADER, MetricsData, picture_name, summarize, table1
+from pipelines.tables import TABLE1_HEADER, MetricsData, picture_name, summary_table, table1
 
 #: Files of the report folder linked at the top of the page, where written.
 RUN_FILES = ("metrics.csv", "summary.csv", "summary.md", "summary.tex", "metrics.h5",
@@ -219,7 +219,7 @@ def page_html(out: Path, data: MetricsData, info: dict) -> str:
     parts = [f"<h1>physcomp run report</h1><p class='note'>{_e(out.name)}: "
              f"{frame['shape_id'].nunique()} shapes, {len(frame)} rows, {n_failed} failed. "
              f"Folders: {_e(', '.join(folders))}</p><p class='files'>{files}</p>",
-             "<h2>Table 1</h2>", _table(TABLE1_HEADER, table1(summarize(frame)), "table1"),
+             "<h2>Table 1</h2>", _table(TABLE1_HEADER, table1(summary_table(frame)), "table1"),
              "<p class='note'>Image loss per target kind, never averaged over both: against a "
              "<b>photo</b> (the manifest's picture) it includes appearance, and the photo floor "
              "is the loss of the undeformed target geometry's render, what a shape landing "

@@ -40,7 +40,7 @@ class TradeoffSettings:
     """Seed of the surface sampling."""
     overrides: dict = field(default_factory=dict)
     """Settings applied to every grid point, the reference included, before its knob (nested
-    fields of pipelines.config.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
+    fields of physcomp.profiles.PipelineSettings, e.g. {"optimize": {"max_seconds": 60}})."""
 
     def __post_init__(self):
         unknown = sorted(set(self.knobs) - set(KNOBS))

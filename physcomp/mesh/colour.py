@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
+
 #: Bound on the number of surface samples: beyond it the spacing is widened to fit (memory).
 MAX_SAMPLES = 2_000_000
 #: Bound on the subdivision of one triangle along an edge (a huge triangle of a textured box).
@@ -41,7 +43,7 @@ class SurfaceColour:
 
     def __post_init__(self):
         if (self.rgb is None) == (self.uv is None or self.texture is None):
-            raise ValueError("a SurfaceColour has either vertex colours or a uv texture")
+            raise InvalidValue("a SurfaceColour has either vertex colours or a uv texture")
 
     def transformed(self, rotation: np.ndarray, origin: np.ndarray, scale: float) -> SurfaceColour:
         """The same colours on the surface moved like the tetrahedralize stage moves its
@@ -76,7 +78,7 @@ def _levels(longest: np.ndarray, spacing: float) -> np.ndarray:
     """Subdivisions per triangle (M,) int: its longest edge over the spacing, rounded up, widened
     so that the total stays within MAX_SAMPLES."""
     if not spacing > 0:
-        raise ValueError(f"colour sample spacing must be positive, got {spacing}")
+        raise InvalidValue(f"colour sample spacing must be positive, got {spacing}")
     levels = np.ones(len(longest), dtype=np.int64)
     for _ in range(8):
         levels = np.clip(np.ceil(longest / spacing), 1, MAX_SUBDIVISION).astype(np.int64)
@@ -119,6 +121,7 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
 def transfer_colour(colour: SurfaceColour, points: np.ndarray, spacing: float) -> np.ndarray:
     """The colour (P, 3) in [0, 1] of the nearest sample of ``colour`` (samples ``spacing``
     apart, same units as the points) to each point (P, 3)."""
+    # heavy (scipy.spatial): imported where needed
     from scipy.spatial import cKDTree
 
     where, rgb = colour.samples(spacing)

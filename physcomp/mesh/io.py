@@ -129,6 +129,7 @@ def write_text(path: str | Path, text: str) -> None:
 
 def _load_surface(path: str | Path):
     """The trimesh mesh of a surface file (scenes flattened), with its arrays checked."""
+    # heavy (trimesh): loaded when used
     import trimesh
 
     path = existing_file(path)
@@ -201,6 +202,7 @@ def _surface_colour(mesh, vertices: np.ndarray, faces: np.ndarray) -> SurfaceCol
 
 def _is_placeholder(image) -> bool:
     """Whether a material's image is the one trimesh makes up for a mesh without material."""
+    # heavy (trimesh): imported where a texture is read
     from trimesh.visual.material import color_image
 
     made_up = color_image()
@@ -210,6 +212,7 @@ def _is_placeholder(image) -> bool:
 def read_vertex_colours(path: str | Path) -> np.ndarray | None:
     """The point data ``rgb`` (N, 3) in [0, 1] of a .vtu tet mesh (the tetrahedralize stage's
     colours of a coloured input), or None where it has none."""
+    # heavy (meshio): imported when a tet file is read or written
     import meshio
 
     path = existing_file(path)
@@ -242,6 +245,7 @@ def _check_text(path: Path) -> None:
 
 def write_surface(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     """Write a triangle surface as .obj or .stl (by suffix)."""
+    # heavy (trimesh): loaded when used
     import trimesh
 
     path = Path(path)
@@ -315,6 +319,7 @@ def read_tetmesh(path: str | Path) -> TetMesh:
         raise InputError(path, "not a tet mesh format")
     if path.suffix.lower() == ".veg":
         return read_veg(path)[0]
+    # heavy (meshio): loaded when a tet-mesh file is read or written
     import meshio
 
     try:
@@ -341,6 +346,7 @@ def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None
     cell_data maps names to arrays (Z, ...) and point_data to arrays (N, ...);
     .veg and .mesh hold no data.
     """
+    # heavy (meshio): loaded when a tet-mesh file is read or written
     import meshio
 
     path = Path(path)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
 from physcomp.settings import check_choice
 
@@ -67,6 +68,11 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
 
 
 #: Proper rotations (det +1) taking the named axis of a file to +z.
+SIZE_M = 0.05
+"""The normalized size: longest side of the bounding box [m] (SPEC section 2: 5 cm, the scale
+of the paper's printed objects and of the reference code's examples); the default of every
+function that normalizes and of the run's ``size_m``."""
+
 UP_ROTATIONS = {
     "z": np.eye(3),
     "-z": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
@@ -83,7 +89,7 @@ def up_rotation(up: str) -> np.ndarray:
     return UP_ROTATIONS[check_choice(up, UP_ROTATIONS, "up")]
 
 
-def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
+def normalize(vertices: np.ndarray, size_m: float) -> np.ndarray:
     """SPEC section 2: uniform scale to longest bbox side ``size_m`` [m], x/y centred, min z 0.
 
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
@@ -93,12 +99,12 @@ def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
     return (vertices - origin) * scale
 
 
-def normalization(vertices: np.ndarray, size_m: float = 1.0) -> tuple[np.ndarray, float]:
+def normalization(vertices: np.ndarray, size_m: float = SIZE_M) -> tuple[np.ndarray, float]:
     """The (origin (3,), scale [m per unit]) of :func:`normalize`: v -> (v - origin) * scale."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
-        raise ValueError("the shape has zero extent")
+        raise InvalidValue("the shape has zero extent")
     return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), size_m / extent
 
 
@@ -112,7 +118,7 @@ def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
     """
     z0 = vertices[:, 2].min()
     if not 0 < depth < vertices[:, 2].max() - z0:
-        raise ValueError(f"base depth {depth} must be positive and below the shape height")
+        raise InvalidValue(f"base depth {depth} must be positive and below the shape height")
     out = vertices.copy()
     out[:, 2] = np.maximum(out[:, 2], z0 + depth) - depth
     return out
@@ -242,6 +248,7 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     global orientation; each face keeps the choice of the lower-labelled one.
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     m = len(faces)
@@ -313,6 +320,7 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)

@@ -5,11 +5,12 @@ Images are float arrays (H, W, 3) with values in [0, 1] on a white background.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from physcomp.errors import InputError
+from physcomp.errors import InputError, InvalidValue
 
 
 def image_l1(a: np.ndarray, b: np.ndarray) -> float:
@@ -17,7 +18,7 @@ def image_l1(a: np.ndarray, b: np.ndarray) -> float:
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     if a.shape != b.shape:
-        raise ValueError(f"image shapes differ: {a.shape} vs {b.shape}")
+        raise InvalidValue(f"image shapes differ: {a.shape} vs {b.shape}")
     return float(np.abs(a - b).mean())
 
 
@@ -47,7 +48,7 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     a = np.asarray(a, dtype=bool)
     b = np.asarray(b, dtype=bool)
     if a.shape != b.shape:
-        raise ValueError(f"mask shapes differ: {a.shape} vs {b.shape}")
+        raise InvalidValue(f"mask shapes differ: {a.shape} vs {b.shape}")
     union = int(np.count_nonzero(a | b))
     return float(np.count_nonzero(a & b)) / union if union else 1.0
 
@@ -57,7 +58,7 @@ def silhouette_l1(a: np.ndarray, b: np.ndarray) -> float:
     a = np.asarray(a, dtype=bool)
     b = np.asarray(b, dtype=bool)
     if a.shape != b.shape:
-        raise ValueError(f"mask shapes differ: {a.shape} vs {b.shape}")
+        raise InvalidValue(f"mask shapes differ: {a.shape} vs {b.shape}")
     return float(np.count_nonzero(a != b)) / a.size
 
 
@@ -78,8 +79,7 @@ def read_picture(path: str | Path, max_pixels: float = float("inf"),
     decompression bomb; a large one is reduced by the largest whole factor that keeps its
     longer side at least ``min_side`` pixels.
     """
-    import warnings
-
+    # heavy (Pillow): loaded when a picture is read or resized
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
@@ -130,6 +130,7 @@ def frame_picture(rgb: np.ndarray, mask: np.ndarray, size: int, margin: float):
 
 
 def _resized(array: np.ndarray, size: int, method: str) -> np.ndarray:
+    # heavy (Pillow): loaded when a picture is read or resized
     from PIL import Image
 
     img = Image.fromarray(np.round(array * 255).astype(np.uint8))

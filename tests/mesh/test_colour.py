@@ -13,10 +13,13 @@ from physcomp.mesh.io import read_coloured_surface, read_vertex_colours
 from physcomp.metrics import EvaluateSettings
 from physcomp.metrics.image import silhouette_l1
 from physcomp.metrics.render import frame_camera, render
-from pipelines.evaluate import evaluate_shape, target_view, view_columns
+from physcomp.fem.scene import Scene
+from physcomp.metrics.evaluation import Conditions
+from pipelines.evaluate import ShapeInputs, evaluate_shape, target_view, view_columns
 
 SMALL = EvaluateSettings(image_size=96)
-STIFF = dict(material=Material(E=1e10), settings=SMALL, solver=SolverSettings(tol=1e-5))
+STIFF = Conditions(material=Material(E=1e10), scene=Scene(contact=False), solver=SolverSettings(tol=1e-5),
+                   evaluate=SMALL)
 RED, BLUE = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 
 
@@ -130,8 +133,8 @@ def test_colour_changes_only_the_image_columns():
     render, floor 0), so a shape that does not move scores ~0 either way."""
     mesh = box_mesh(2, 2, 3, size=(0.02, 0.02, 0.03))
     colours = np.where(mesh.vertices[:, :1] < 0.01, RED, BLUE)
-    grey = evaluate_shape("b", "M", mesh, ours=mesh, **STIFF)
-    coloured = evaluate_shape("b", "M", mesh, ours=mesh, colours=colours, **STIFF)
+    grey = evaluate_shape(ShapeInputs("b", "M", mesh, ours=mesh), STIFF)
+    coloured = evaluate_shape(ShapeInputs("b", "M", mesh, ours=mesh, colours=colours), STIFF)
     image_columns = {"image_l1", "image_l1_floor"}
     for g, c in zip(grey.variants, coloured.variants):
         assert g.row["status"] == c.row["status"] == "ok"

@@ -13,7 +13,8 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.metrics import EvaluateSettings
 from pipelines.browser import check_page, find_chromium, screenshot
-from pipelines.evaluate import evaluate_shape
+from physcomp.metrics.evaluation import Conditions
+from pipelines.evaluate import ShapeInputs, evaluate_shape
 from pipelines.report_page import write_report_page
 from pipelines.tables import from_evaluations, write_outputs
 
@@ -28,10 +29,12 @@ def page(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
     colours = np.where(mesh.vertices[:, :1] < 0.01, (0.8, 0.2, 0.1), (0.1, 0.3, 0.8))
-    ok = evaluate_shape("col", METHOD, mesh, ours=mesh, n_components=1,
-                        material=Material(E=1e7), settings=SMALL, colours=colours)
-    bad = evaluate_shape("bad", "B", mesh, scene=Scene(fix_below=None), n_components=1,
-                         settings=SMALL)
+    ok = evaluate_shape(ShapeInputs("col", METHOD, mesh, ours=mesh, n_components=1,
+                                    colours=colours),
+                        Conditions(material=Material(E=1e7), scene=Scene(contact=False),
+                                   evaluate=SMALL))
+    bad = evaluate_shape(ShapeInputs("bad", "B", mesh, n_components=1),
+                         Conditions(scene=Scene(fix_below=None, contact=False), evaluate=SMALL))
     data = from_evaluations([ok, bad])
     write_outputs(out, data)
     (out / "entries" / "col" / "optimize").mkdir(parents=True)
