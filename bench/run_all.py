@@ -2,6 +2,11 @@
 
     python bench/run_all.py [--quick] [--only tetrahedralize,simulate,optimize,evaluate,scaling]
                             [--meshes spot.obj,bob_tri.obj] [--profile paper] [--opt-iter N]
+    python bench/run_all.py --check [--figures ID,...]
+
+``--check`` reruns the README's timed figures (bench/expected_times.yaml) and prints each
+measured time beside the README's, scaled by this machine's factor (bench/calibrate.py), and
+their ratio (bench/check.py).
 
 Each measurement runs in a fresh child process (bench/measure.py): ``wall s`` is the whole call,
 ``peak MB`` the child's peak resident memory (ru_maxrss, interpreter included).  Stages:
@@ -110,12 +115,14 @@ def job_optimize_e547(profile: str, max_iter: int | None) -> dict:
 def job_evaluate_e547() -> dict:
     warm_up()
     from physcomp.mesh.io import read_tetmesh
-    from pipelines.evaluate import evaluate_shape
+    from physcomp.fem.scene import Scene
+    from physcomp.metrics.evaluation import Conditions
+    from pipelines.evaluate import ShapeInputs, evaluate_shape
 
     base = read_tetmesh(E547 / "reconstruct_res.veg")
     ours = read_tetmesh(E547 / "opt_rest.veg")
-    shape = evaluate_shape("e547", "reference", base, ours=ours, n_components=1,
-                           material=E547_MATERIAL)
+    shape = evaluate_shape(ShapeInputs("e547", "reference", base, ours=ours, n_components=1),
+                           Conditions(E547_MATERIAL, Scene(contact=False)))
     parts = []
     for v in shape.variants:
         r = v.row
@@ -133,7 +140,15 @@ def main():
     parser.add_argument("--meshes", default="spot.obj", help="meshes of ../shared/data/meshes")
     parser.add_argument("--profile", default="paper", help="profile of optimize (fast with --quick)")
     parser.add_argument("--opt-iter", type=int, default=None, help="Fp iteration budget override")
+    parser.add_argument("--check", action="store_true",
+                        help="rerun the README's timed figures against bench/expected_times.yaml")
+    parser.add_argument("--figures", default="", help="with --check: the figure ids to rerun")
     args = parser.parse_args()
+    if args.check:
+        import check
+
+        check.check([f.strip() for f in args.figures.split(",") if f.strip()] or None)
+        return
     stages = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = sorted(set(stages) - set(STAGES))
     if unknown:

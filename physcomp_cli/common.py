@@ -7,7 +7,10 @@ default profile, so no default is typed twice.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import inspect
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, List, Optional
 
@@ -18,6 +21,7 @@ from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.settings import field_default, field_docs, format_value
 from pipelines.config import DEFAULT_PROFILE, profile_names
+from pipelines.lock import Terminated
 
 console = Console(stderr=False, highlight=False)
 err_console = Console(stderr=True, highlight=False)
@@ -44,6 +48,9 @@ def user_errors(func):
         except KeyboardInterrupt:
             err_console.print("interrupted", markup=False)
             raise typer.Exit(130) from None
+        except Terminated as exc:          # SIGTERM during a run: as Ctrl-C, its own code
+            err_console.print("interrupted by SIGTERM", markup=False)
+            raise typer.Exit(exc.code) from None
 
     return wrapper
 
@@ -52,6 +59,25 @@ def add_command(app: typer.Typer, name: str, command) -> None:
     """Add the plain function ``command`` to ``app`` as ``physcomp NAME``, behind
     :func:`user_errors`."""
     app.command(name)(user_errors(command))
+
+
+def compile_note() -> str:
+    """"compiling kernels (first run only)" when numba's compiled loops are not cached yet (the
+    work that follows compiles them first: once per install or source change, numba's cache
+    keeps them for every later run), else ""."""
+    from physcomp.fem.kernels import kernels_cached   # heavy: numba (the work needs it anyway)
+
+    return "" if kernels_cached() else "compiling kernels (first run only)"
+
+
+@contextlib.contextmanager
+def working(text: str):
+    """A spinner on stderr saying ``text`` while the work runs, and first, where it applies,
+    that the kernels are being compiled (:func:`compile_note`).  Shown on a terminal only,
+    like every progress display, so that a log keeps its one line per error."""
+    note = compile_note()
+    with err_console.status(f"{note}, then {text}" if note else text):
+        yield
 
 
 def material_from_options(name, E, nu, rho) -> Material:
@@ -174,6 +200,56 @@ FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(
     "--contact/--no-contact", help=setting_help("scene", "contact"))]
+
+
+@dataclass(frozen=True)
+class PhysicalOptions:
+    """The material and scene options of a command that simulates (:func:`physical_options`)."""
+
+    material: str | None = None
+    E: float | None = None
+    nu: float | None = None
+    rho: float | None = None
+    fixed: Path | None = None
+    fix_below: float | None = None
+    contact: bool | None = None
+
+    def the_material(self) -> Material:
+        """The Material of ``--material`` and ``--E/--nu/--rho``."""
+        return material_from_options(self.material, self.E, self.nu, self.rho)
+
+    def scene(self) -> dict:
+        """The Scene overrides of ``--fixed``, ``--fix-below`` and ``--contact``."""
+        return scene_options(self.fixed, self.fix_below, self.contact)
+
+
+#: The options of :class:`PhysicalOptions`, declared once for every command that takes them.
+_PHYSICAL = {"material": MaterialOption, "E": EOption, "nu": NuOption, "rho": RhoOption,
+             "fixed": FixedOption, "fix_below": FixBelowOption, "contact": ContactOption}
+
+
+def physical_options(*, without: tuple[str, ...] = ()):
+    """Decorator of a command: adds the material and scene options (those not ``without``)
+    after the command's own and hands them to it as its ``physical`` parameter, a
+    :class:`PhysicalOptions`."""
+    def decorate(func):
+        names = [n for n in _PHYSICAL if n not in without]
+        own = [p for p in inspect.signature(func, eval_str=True).parameters.values()
+               if p.name != "physical"]
+        extra = [inspect.Parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None,
+                                   annotation=_PHYSICAL[n]) for n in names]
+
+        @functools.wraps(func)
+        def command(*args, **kwargs):
+            physical = PhysicalOptions(**{n: kwargs.pop(n, None) for n in names})
+            return func(*args, physical=physical, **kwargs)
+
+        command.__signature__ = inspect.Signature(own + extra)
+        command.__annotations__ = {p.name: p.annotation for p in own + extra}
+        return command
+    return decorate
+
+
 BreakLockOption = Annotated[bool, typer.Option(
     "--break-lock", help="Take over the run folder's lock even from a writer that seems alive "
     "(one on another host, killed less than lock.stale_after_s ago; docs/pipeline.md).")]
@@ -182,4 +258,4 @@ JobsOption = Annotated[int, typer.Option(
     "among them).")]
 SetsOption = Annotated[Optional[List[str]], typer.Option(
     "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
-    "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]
+    "solver.tol=1e-8 (sections: the fields of physcomp.profiles.PipelineSettings).")]

@@ -1,19 +1,22 @@
-"""The evaluate stage: simulate each shape's variants under gravity and compute the five metrics.
+"""The evaluate stage: the metrics.csv rows of each shape's variants, from files.
 
 Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the rest shape;
-``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Both
-are solved to static equilibrium with the scene's attachment (default: the ground rule), and
-measured against the same target: the manifest's picture when given, else a render of the
-baseline rest geometry ("the baseline output as depicted"), with one camera framing the
-target geometry (physcomp.metrics.render) from the entry's view, the view found by matching
-the picture's silhouette (physcomp.metrics.view), or the default view (:func:`target_view`).
+``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Each
+is simulated on its own from its rest shape and measured by the library
+(:func:`physcomp.metrics.evaluation.evaluate_rest`: the static shape in the scene and the five
+metrics) against the same target
+(:func:`physcomp.metrics.evaluation.make_target`): the manifest's picture when given, else a
+render of the baseline rest geometry ("the baseline output as depicted"), from the entry's
+view, the view found by matching the picture's silhouette, or the default view.
 
-:func:`evaluate_shape` works on meshes in memory, :func:`evaluate_entry` on a manifest entry's
-files; both return a :class:`ShapeEvaluation` (the metrics.csv rows plus the arrays and
-attributes of metrics.h5, see pipelines.tables).  A variant that fails (unreadable file,
-non-converged solve, ...) becomes a ``failed`` row with a one-line error; it never stops the
-batch.  A whole manifest runs through pipelines.run (``physcomp evaluate``, ``physcomp run``),
-whose evaluate stage calls :func:`evaluate_entry`; pipelines.tables writes the files.
+This module adds what belongs to files: reading the stage outputs and the picture, the rows
+and their provenance, and failed rows.  :func:`evaluate_shape` works on meshes in memory,
+:func:`evaluate_entry` on a manifest entry's files; both return a :class:`ShapeEvaluation`
+(the metrics.csv rows plus the arrays and attributes of metrics.h5, see pipelines.tables).
+A variant that fails (unreadable file, non-converged solve, ...) becomes a ``failed`` row
+with a one-line error; it never stops the batch.  A whole manifest runs through
+pipelines.runner (``physcomp evaluate``, ``physcomp run``), whose evaluate stage
+(pipelines.stages) calls :func:`evaluate_entry`; pipelines.tables writes the files.
 """
 
 from __future__ import annotations
@@ -25,21 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, fixed_mask
-from physcomp.fem.simulation import Simulated, simulate
-from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.fem.stress import von_mises
-from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh
-from physcomp.mesh.quality import cell_components
+from physcomp.fem.static import StaticResult
+from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_colours
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
-from physcomp.metrics import (EvaluateSettings, fracture_auc, fracture_curve, image_l1,
-                              stand_verdict, standability, tet_masses, von_mises_stats)
-from physcomp.metrics.change import hausdorff, removed_volume_fraction
-from physcomp.metrics.image import load_target_picture, mask_iou, silhouette
-from physcomp.metrics.render import Camera, render
-from physcomp.metrics.rigid import dynamic_standability
-from physcomp.metrics.view import View, search_view
+from physcomp.metrics.evaluation import (Conditions, Target, evaluate_rest, make_target,
+                                         scene_name)
+from physcomp.metrics.image import read_picture
+from physcomp.metrics.settings import EvaluateSettings
+from physcomp.metrics.view import View
 from pipelines.provenance import provenance
 from pipelines.store import one_line
 from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
@@ -80,209 +77,83 @@ class ShapeEvaluation:
     """Everything that determined the numbers (:func:`recorded`)."""
 
 
-@dataclass(eq=False)
-class Target:
-    """What both variants of a shape are compared with, and from where."""
-
-    camera: Camera
-    """The camera of every image of the shape."""
-    image: np.ndarray
-    """Target image (H, W, 3) in [0, 1]."""
-    mask: np.ndarray
-    """Target silhouette (H, W) bool (enclosed holes filled, physcomp.metrics.image.silhouette)."""
-    view: View
-    """The view of the camera."""
-    source: str
-    """Where the view came from: ``manifest``, ``search`` (of the picture) or ``default``."""
-    search_iou: float | None = None
-    """The view search's silhouette IoU (at its refinement size), when searched."""
-
-    def columns(self) -> dict:
-        """The view columns of the shape's metrics rows."""
-        return {"view_azimuth_deg": self.view.azimuth_deg,
-                "view_elevation_deg": self.view.elevation_deg,
-                "view_distance": self.view.distance, "view_source": self.source}
+def view_columns(target: Target) -> dict:
+    """The view and target columns of a shape's metrics rows."""
+    return {"view_azimuth_deg": target.view.azimuth_deg,
+            "view_elevation_deg": target.view.elevation_deg,
+            "view_distance": target.view.distance, "view_source": target.source,
+            "target_kind": target.kind, "image_l1_floor": target.floor}
 
 
-def recorded(material: Material, scene: Scene, solver: SolverSettings,
-             settings: EvaluateSettings, more: dict | None = None,
+def recorded(conditions: Conditions, more: dict | None = None,
              inputs: dict | None = None) -> dict:
     """The provenance stored with every shape's results (pipelines.provenance): the
     material, scene, solver and evaluate settings plus ``more`` (e.g. size_m, profile), and
     the ``inputs`` {name: path}."""
-    return provenance({"material": material, "scene": scene, "solver": solver,
-                       "evaluate": settings, **(more or {})}, inputs)
+    return provenance({"material": conditions.material, "scene": conditions.scene,
+                       "solver": conditions.solver, "evaluate": conditions.evaluate,
+                       **(more or {})}, inputs)
 
 
-def _base_row(shape_id: str, method: str, variant: str, material: Material,
-              n_components: int | None, mesh: TetMesh | None) -> dict:
+@dataclass(frozen=True)
+class RowId:
+    """Which row: the shape, its reconstruction method and the variant (baseline, ours)."""
+
+    shape_id: str
+    method: str
+    variant: str
+
+
+def _base_row(row_id: RowId, material: Material, n_components: int | None,
+              mesh: TetMesh | None) -> dict:
     row = dict.fromkeys(METRIC_COLUMNS)
-    row.update(shape_id=shape_id, method=method, variant=variant, status="failed", error="",
-               n_components=n_components, E=material.E, nu=material.nu, rho=material.rho)
+    row.update(shape_id=row_id.shape_id, method=row_id.method, variant=row_id.variant,
+               status="failed", error="", n_components=n_components, E=material.E,
+               nu=material.nu, rho=material.rho)
     if mesh is not None:
         row.update(n_vertices=mesh.n_vertices, n_tets=mesh.n_tets)
     return row
 
 
-def failed_variant(shape_id: str, method: str, variant: str, material: Material, error: str, *,
+def failed_variant(row_id: RowId, material: Material, error: str, *,
                    n_components: int | None = None, mesh: TetMesh | None = None,
                    wall_s: float = 0.0, converged: bool | None = None) -> VariantEvaluation:
     """A ``failed`` row with a one-line error; metric columns stay empty."""
-    row = _base_row(shape_id, method, variant, material, n_components, mesh)
+    row = _base_row(row_id, material, n_components, mesh)
     row.update(error=error, converged=converged)
     return VariantEvaluation(row=row, extra={"wall_s": wall_s})
 
 
-def evaluate_variant(shape_id: str, method: str, variant: str, rest: TetMesh, *,
-                     target: Target, material: Material, scene: Scene,
-                     solver: SolverSettings, settings: EvaluateSettings,
+def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, target: Target, *,
                      n_components: int | None, target_shape: np.ndarray | None = None,
                      solved: StaticResult | None = None) -> VariantEvaluation:
-    """Simulate ``rest`` stress-free under gravity, on its own from itself
-    (physcomp.fem.simulation.simulate), and compute every metric of one variant.
-
-    target: from :func:`target_view` (images of settings.image_size); target_shape: the
-    target geometry (N, 3) [m] where it shares ``rest``'s vertices (``target_gap_*``
-    columns); solved: this very solve made already in a glued scene (from the rest shape,
-    with the same material, scene and solver: the material stage's baseline solve), used
-    instead of solving again.  A shape with no stable equilibrium under its weight is a
-    ``collapsed`` row (:data:`COLLAPSED`); a solver failure, a shape hanging through the
-    ground and a non-finite metric give a failed row saying so; a shape that topples is an
-    ok row that says so.  Other errors propagate.
-    """
-    clock = _Laps()
-    where = f"{shape_id}/{variant}"
-    sim = (_reused(rest, scene, material, solved, where) if solved is not None and scene.glued
-           else simulate(rest, material, scene, solver, where))
-    clock.lap("solve")
-
-    def failed(error: str, converged: bool) -> VariantEvaluation:
-        return failed_variant(shape_id, method, variant, material, error,
-                              n_components=n_components, mesh=rest, wall_s=clock.total(),
-                              converged=converged)
-
-    if not sim.converged:
-        what = "no stable equilibrium" if sim.unstable else "static solve did not converge"
-        out = failed(f"{what}: {sim.message}", False)
-        if _collapses(sim, solver):     # what gravity does to it: in the table, not failed
+    """The row of one variant: ``rest`` evaluated on its own from itself by
+    physcomp.metrics.evaluation.evaluate_rest (``target_shape``, ``solved``: see there).  A
+    shape with no stable equilibrium under its weight is a :data:`COLLAPSED` row; one the
+    library cannot measure (a solver failure, a shape hanging through the ground, a
+    non-finite metric) gives a failed row saying so; other errors propagate."""
+    start = time.perf_counter()
+    measured = evaluate_rest(rest, conditions, target, target_shape=target_shape,
+                             solved=solved, where=f"{row_id.shape_id}/{row_id.variant}")
+    sim, material = measured.sim, conditions.material
+    if not measured.ok:
+        out = failed_variant(row_id, material, measured.error, n_components=n_components,
+                             mesh=rest, wall_s=time.perf_counter() - start,
+                             converged=sim.converged)
+        if measured.collapsed:     # what gravity does to it: in the table, not failed
             out.row.update(status=COLLAPSED, standable=False, stand_verdict="topples",
-                           scene="glued" if scene.glued else "resting")
+                           scene=scene_name(conditions.scene))
         return out
-    problem = _sinks_through_ground(rest, sim.x, sim.held, material, settings) if scene.glued else ""
-    if problem:
-        return failed(problem, True)
-    metrics, extra, arrays = _metrics(rest, sim, material, scene, settings, target, clock)
-    bad = [k for k, v in metrics.items()
-           if isinstance(v, float) and not np.isfinite(v)]
-    if bad:
-        return failed(f"non-finite metric(s) {', '.join(bad)} (degenerate static shape)", True)
-    row = _base_row(shape_id, method, variant, material, n_components, rest)
-    row.update(metrics, status="ok", converged=True, scene="glued" if scene.glued else "resting",
-               **_gaps(sim.x, target_shape, rest))
-    extra.update(wall_s=clock.total(), iterations=sim.iterations,
-                 rel_residual=sim.rel_residual, solve_message=sim.message,
-                 solve_reused=solved is not None and scene.glued,
-                 max_displacement_m=float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
-                 **clock.timings)
-    return VariantEvaluation(row=row, extra=extra, arrays=arrays)
-
-
-def _collapses(sim: Simulated, solver: SolverSettings) -> bool:
-    """Whether a solve that found no stable equilibrium failed for a physical reason: a
-    saddle, or a last iterate strained past ``solver.soft_strain`` (the shape gives way
-    under its weight), rather than a budget or a solver failure."""
-    strain = sim.newton.max_strain if sim.newton is not None else None
-    return sim.unstable or (strain is not None and strain > solver.soft_strain)
-
-
-def _reused(rest: TetMesh, scene: Scene, material: Material, res: StaticResult,
-            where: str) -> Simulated:
-    """The glued solve the material stage made, as a :class:`Simulated`."""
-    fixed = fixed_mask(rest, scene, where)
-    return Simulated(res.x, rest.vertices, res.converged, res.message, fixed, res.iterations,
-                     res.rel_residual, None, res)
-
-
-def _gaps(x: np.ndarray, target_shape: np.ndarray | None, rest: TetMesh) -> dict:
-    """How far the static shape x (N, 3) lands from the target (N, 3) [m] (nothing without
-    a target sharing the vertices): ``target_gap_rms_m``, ``target_gap_max_m`` (vertex by
-    vertex), ``change_max_m`` (symmetric Hausdorff distance of the boundaries) and
-    ``removed_volume_fraction`` (physcomp.metrics.change)."""
-    if target_shape is None or target_shape.shape != x.shape:
-        return {}
-    d = np.linalg.norm(x - target_shape, axis=1)
-    return {"target_gap_rms_m": float(np.sqrt(np.mean(d ** 2))),
-            "target_gap_max_m": float(d.max()),
-            "change_max_m": hausdorff(target_shape, x, rest.boundary_faces()),
-            "removed_volume_fraction": removed_volume_fraction(target_shape, x, rest.tets)}
-
-
-class _Laps:
-    """Wall times of the steps of one evaluation: ``timings`` {step_s: seconds}."""
-
-    def __init__(self):
-        self.start = self.last = time.perf_counter()
-        self.timings: dict[str, float] = {}
-
-    def lap(self, name: str) -> None:
-        now = time.perf_counter()
-        self.timings[f"{name}_s"] = now - self.last
-        self.last = now
-
-    def total(self) -> float:
-        return time.perf_counter() - self.start
-
-
-def _sinks_through_ground(rest: TetMesh, x: np.ndarray, fixed: np.ndarray, material: Material,
-                          settings: EvaluateSettings) -> str:
-    """Why a static shape x (N, 3) [m] is impossible (it hangs more than
-    ``settings.ground_tol`` times the rest shape's size below the ground from its
-    attachment), or ""."""
-    sink = float(rest.vertices[:, 2].min() - x[:, 2].min())
-    if sink <= settings.ground_tol * float(np.ptp(rest.vertices, axis=0).max()):
-        return ""
-    return (f"the static shape sinks {sink:.3g} m below the ground, hanging from its "
-            f"{int(fixed.sum())} fixed vertices (the scene models no ground contact: set "
-            f"scene.contact): too soft at E = {material.E:g} Pa for its size, or too small an "
-            "attachment")
-
-
-def _metrics(rest: TetMesh, sim: Simulated, material: Material, scene: Scene,
-             settings: EvaluateSettings,
-             target: Target, clock: _Laps) -> tuple[dict, dict, dict]:
-    """The metrics of the static shape sim.x (N, 3) [m] of ``rest``: (metrics.csv values,
-    further scalars, per-shape arrays), each step timed on ``clock``."""
-    x = sim.x
-    vm = von_mises(rest, x, material)
-    stats = von_mises_stats(vm, rest.volumes())
-    clock.lap("stress")
-    masses = tet_masses(rest.vertices, rest.tets, material.rho)
-    stand = _standing(sim, rest, masses, scene, settings)
-    clock.lap("standability")
-    dynamic = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid,
-                                   scene.gravity)
-    clock.lap("dynamic")
-    rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size)
-    l1 = image_l1(rgb, target.image)
-    iou = mask_iou(silhouette(mask), target.mask)
-    clock.lap("image")
-    thresholds = settings.thresholds_kpa()
-    curve = fracture_curve(vm, thresholds)
-    auc = fracture_auc(curve, thresholds)
-    clock.lap("fracture")
-    metrics = {"mean_von_mises_kpa": stats["mean_von_mises_kpa"],
-               "vw_mean_von_mises_kpa": stats["vw_mean_von_mises_kpa"],
-               **{k: v for k, v in stand.items() if k not in ("com", "support_polygon")},
-               "image_l1": l1, "fracture_auc": auc,
-               "standable_dynamic": dynamic["standable_dynamic"],
-               "dynamic_tilt_deg": dynamic["dynamic_tilt_deg"],
-               "dynamic_max_tilt_deg": dynamic["dynamic_max_tilt_deg"], "mask_iou": iou}
-    extra = {"max_von_mises_kpa": stats["max_von_mises_kpa"], "com_m": stand["com"],
-             "dynamic_slide_m": dynamic["dynamic_slide_m"]}
-    arrays = {"von_mises_pa": vm, "fracture_rate": curve, "fracture_thresholds_kpa": thresholds,
-              "image": rgb, "mask": mask, "static_vertices": x,
-              "support_polygon": stand["support_polygon"]}
-    return metrics, extra, arrays
+    row = _base_row(row_id, material, n_components, rest)
+    row.update(measured.values, status="ok", converged=True)
+    newton = sim.newton
+    extra = {**measured.extra, "wall_s": time.perf_counter() - start,
+             "iterations": sim.iterations, "rel_residual": sim.rel_residual,
+             "linear_solver": newton.linear_solver if newton is not None else None,
+             "solve_message": sim.message, "solve_reused": solved is not None,
+             "max_displacement_m": float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
+             **measured.timings}
+    return VariantEvaluation(row=row, extra=dict(extra), arrays=dict(measured.arrays))
 
 
 def _standing(sim: Simulated, rest: TetMesh, masses: np.ndarray, scene: Scene,
@@ -302,84 +173,85 @@ def _standing(sim: Simulated, rest: TetMesh, masses: np.ndarray, scene: Scene,
 
 
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
-                view: View | None = None) -> Target:
-    """The camera, target image and silhouette both variants are compared with.
-
-    The view is ``view`` when given (source ``manifest``); else, with a picture at image_path,
-    the best silhouette match with it (physcomp.metrics.view.search_view on the target mesh,
-    source ``search``); else the default camera (``default``).  The image is the picture
-    (framed like the geometry, physcomp.metrics.image.load_target_picture) or a render of the
-    target mesh with the camera.
-    """
-    faces = target_mesh.boundary_faces()
-    size, search_iou = settings.image_size, None
-    if image_path is not None:
-        image, mask = load_target_picture(image_path, size, settings.camera.margin,
-                                          settings.background_tol)
-    source = "manifest" if view is not None else "search" if image_path is not None else "default"
-    if source == "search":
-        view, search_iou = search_view(target_mesh.vertices, faces, mask, settings.camera,
-                                       settings.view_search)
-    view = view or View()
-    camera = view.camera(target_mesh.vertices, settings.camera)
-    if image_path is None:
-        image, mask = render(target_mesh.vertices, faces, camera, size)
-    return Target(camera, image, silhouette(mask), view, source, search_iou)
+                view: View | None = None, colours: np.ndarray | None = None) -> Target:
+    """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
+    or without one (a render of the target mesh); ``colours``: the target mesh's vertex
+    colours (N, 3) in [0, 1], or None (grey)."""
+    picture = (read_picture(image_path, settings.max_picture_pixels,
+                            settings.picture_oversample * settings.image_size)
+               if image_path is not None else None)
+    return make_target(target_mesh, settings, picture, view, where=image_path or "image",
+                       colours=colours)
 
 
-def evaluate_shape(shape_id: str, method: str, baseline: TetMesh, *, ours: TetMesh | None = None,
-                   n_components: int | None = None, image_path: Path | None = None,
-                   material: Material = Material(), scene: Scene = Scene(),
-                   solver: SolverSettings = SolverSettings(),
-                   settings: EvaluateSettings = EvaluateSettings(),
+@dataclass(frozen=True, eq=False)
+class ShapeInputs:
+    """One shape to evaluate (``shape_id``, its reconstruction ``method``: labels of its
+    rows): its rest shapes and what they are compared with."""
+
+    shape_id: str
+    method: str
+    baseline: TetMesh
+    """The baseline rest shape [m]; also the target geometry."""
+    ours: TetMesh | None = None
+    """The optimized rest shape [m], or None (no ``ours`` row)."""
+    n_components: int | None = None
+    """Connected components of the raw output (SPEC metric 1) of the baseline row."""
+    image_path: Path | None = None
+    """The target picture, or None (a render of the baseline)."""
+    view: View | None = None
+    """The camera's view (default: searched for a picture, see :func:`target_view`)."""
+    baseline_solve: StaticResult | None = None
+    """The baseline's static solve made already under the same conditions (the material
+    stage's), reused."""
+    colours: np.ndarray | None = None
+    """The baseline's vertex colours (N, 3) in [0, 1] (the tet mesh's ``rgb``), drawn on every
+    render of a mesh with its vertices, or None (grey)."""
+
+
+def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
                    recorded_settings: dict | None = None,
-                   inputs: dict | None = None, view: View | None = None,
-                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
+                   inputs: dict | None = None) -> ShapeEvaluation:
     """Evaluate the baseline (and, when given, the ours) rest shape of one shape.
 
-    baseline, ours: TetMesh rest shapes [m] (the target geometry is ``baseline``);
-    n_components: connected components of the raw output (SPEC metric 1), shared by both
-    rows.  ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into
-    the shape's provenance besides the settings given here; ``view``: the camera's view
-    (default: searched for a picture, see :func:`target_view`); ``baseline_solve``: the
-    baseline's static solve made already with this material, scene and solver (the material
-    stage's), reused.
+    ``recorded_settings`` (size_m, profile, ...) and ``inputs`` ({name: path}) go into the
+    shape's provenance besides the conditions.  The ours row's #CC is the pieces of the
+    optimized rest shape itself (the tetrahedralize stage kept the largest component).
     """
-    made = recorded(material, scene, solver, settings, recorded_settings,
-                    {**(inputs or {}), "image": image_path})
-    variants = [(BASELINE, baseline)] + ([(OURS, ours)] if ours is not None else [])
+    made = recorded(conditions, recorded_settings, {**(inputs or {}), "image": shape.image_path})
+    variants = [(BASELINE, shape.baseline)]
+    if shape.ours is not None:
+        variants.append((OURS, shape.ours))
+    ids = {v: RowId(shape.shape_id, shape.method, v) for v, _ in variants}
     try:
         t0 = time.perf_counter()
-        target = target_view(baseline, settings, image_path, view)
+        target = target_view(shape.baseline, conditions.evaluate, shape.image_path, shape.view,
+                             shape.colours)
         view_s = time.perf_counter() - t0
     except Exception as exc:  # a bad target fails the shape's rows, not the batch
         error = f"target image: {one_line(exc)}"
-        return ShapeEvaluation(shape_id, method, [
-            failed_variant(shape_id, method, v, material, error, n_components=n_components, mesh=m)
-            for v, m in variants], None, made)
+        return ShapeEvaluation(shape.shape_id, shape.method, [
+            failed_variant(ids[v], conditions.material, error, n_components=shape.n_components,
+                           mesh=m) for v, m in variants], None, made)
     out = []
     for variant, mesh in variants:
         start = time.perf_counter()
-        same = variant == OURS and np.array_equal(mesh.tets, baseline.tets)
-        # #CC: the raw output's count for the baseline; for ours, the pieces of the optimized
-        # rest shape itself (the tetrahedralize stage kept the largest component).
-        count = cell_components(mesh.tets, mesh.n_vertices)[0] if variant == OURS else n_components
+        count = mesh.pieces[0] if variant == OURS else shape.n_components
         try:
-            out.append(evaluate_variant(shape_id, method, variant, mesh, target=target,
-                                        material=material, scene=scene,
-                                        solver=solver, settings=settings,
-                                        n_components=count,
-                                        target_shape=baseline.vertices if same else None,
-                                        solved=baseline_solve if variant == BASELINE else None))
+            out.append(evaluate_variant(
+                ids[variant], mesh, conditions, target, n_components=count,
+                target_shape=(shape.baseline.vertices if variant == OURS
+                              and np.array_equal(mesh.tets, shape.baseline.tets) else None),
+                solved=shape.baseline_solve if variant == BASELINE else None))
         except Exception as exc:
-            out.append(failed_variant(shape_id, method, variant, material, one_line(exc),
+            out.append(failed_variant(ids[variant], conditions.material, one_line(exc),
                                       n_components=count, mesh=mesh,
                                       wall_s=time.perf_counter() - start))
     for v in out:  # the view is the shape's, on every row (failed ones too)
-        v.row.update(target.columns())
+        v.row.update(view_columns(target))
         v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
                                          if target.search_iou is not None else {}))
-    return ShapeEvaluation(shape_id, method, out, target.image, made)
+    return ShapeEvaluation(shape.shape_id, shape.method, out, target.image, made)
 
 
 def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
@@ -404,22 +276,19 @@ def raw_component_count(path: Path) -> int:
     return count_components(*read_surface(path))
 
 
-def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
-                   n_components: int | None = None, scene: Scene = Scene(),
-                   solver: SolverSettings = SolverSettings(),
-                   settings: EvaluateSettings = EvaluateSettings(),
-                   recorded_settings: dict | None = None, material: Material | None = None,
+def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
+                   rest_path: Path | None = None, n_components: int | None = None,
+                   recorded_settings: dict | None = None,
                    baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
-    tet_path: the tetrahedralized baseline (rest shape and target geometry); rest_path: the
+    tet_path: the tetrahedralized baseline (rest shape and target geometry); conditions: the
+    material the material stage took and the entry's scene (the run's with the entry's
+    overrides: pipelines.stages.entry_settings), solver and evaluate settings; rest_path: the
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
-    stage's count of the raw output's components, or None to count them from entry.path.
-    ``scene`` is the entry's scene (the run's with the entry's overrides:
-    pipelines.run.entry_settings); ``material`` the one the material stage took (default:
-    the entry's), ``baseline_solve`` that stage's baseline solve (reused).
+    stage's count of the raw output's components, or None to count them from entry.path;
+    ``baseline_solve``: the material stage's baseline solve (reused where the scene is glued).
     """
-    material = material or entry.material
     more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
     inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
@@ -428,15 +297,15 @@ def evaluate_entry(entry, tet_path: Path, *, rest_path: Path | None = None,
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
         baseline = read_tetmesh(tet_path)
+        colours = read_vertex_colours(tet_path)
         ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
     if error is not None:
         return ShapeEvaluation(entry.id, entry.method, [
-            failed_variant(entry.id, entry.method, v, material, error, n_components=n_components)
-            for v in variants], None,
-            recorded(material, scene, solver, settings, more, {**inputs, "image": entry.image}))
-    return evaluate_shape(entry.id, entry.method, baseline, ours=ours, n_components=n_components,
-                          image_path=entry.image, material=material, scene=scene, solver=solver,
-                          settings=settings, recorded_settings=more, inputs=inputs,
-                          view=entry.view, baseline_solve=baseline_solve)
+            failed_variant(RowId(entry.id, entry.method, v), conditions.material, error,
+                           n_components=n_components) for v in variants], None,
+            recorded(conditions, more, {**inputs, "image": entry.image}))
+    return evaluate_shape(ShapeInputs(entry.id, entry.method, baseline, ours, n_components,
+                                      entry.image, entry.view, baseline_solve, colours),
+                          conditions, recorded_settings=more, inputs=inputs)

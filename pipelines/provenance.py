@@ -12,7 +12,7 @@ all store its dict under the key ``provenance``::
     created_at  UTC time of the record (ISO 8601)
 
 ``inputs`` uses the same ``{"file", "sha256"}`` description as the cache keys of
-:mod:`pipelines.run`, so a result can be traced to the exact bytes it came from.
+:mod:`pipelines.runner`, so a result can be traced to the exact bytes it came from.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from __future__ import annotations
 import datetime
 import functools
 import platform
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -37,6 +36,9 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
+    # heavy (importlib.metadata ~0.1 s: the email package; physcomp.fem.linsolve: the solver
+    # stack): imported when used
+    from importlib.metadata import PackageNotFoundError, version
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
@@ -51,6 +53,7 @@ def software_versions() -> dict:
 
 def host() -> dict:
     """The machine: its name, platform and the CPUs this process may use."""
+    # heavy (pipelines.backends: the mesher or solver stack): imported when used
     from pipelines.backends import available_cpus
 
     return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}

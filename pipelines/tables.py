@@ -3,7 +3,7 @@
 Everything here is a function of a :class:`MetricsData` (the metrics rows as a DataFrame plus
 the per-shape arrays), which comes either from fresh evaluations (:func:`from_evaluations`)
 or from metrics.h5 files read back (:func:`read_metrics_h5`, merged over shards with
-:func:`merge`), so ``physcomp evaluate`` and ``physcomp report`` write identical outputs
+:func:`merge_metrics`), so ``physcomp evaluate`` and ``physcomp report`` write identical outputs
 through :func:`write_outputs`.  Every file is written to a temporary name beside its final
 one and moved into place with ``os.replace``.
 
@@ -27,12 +27,14 @@ and timing attributes differ between two identical runs.
 from __future__ import annotations
 
 import json
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from physcomp import __version__
 from physcomp.errors import ConfigError, InputError
 from physcomp.mesh.io import atomic_output, write_text
 
@@ -42,9 +44,9 @@ from physcomp.mesh.io import atomic_output, write_text
 METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_components",
                   "mean_von_mises_kpa", "standable", "stand_margin_m", "stand_verdict",
                   "standable_dynamic", "dynamic_tilt_deg",
-                  "image_l1",
-                  "mask_iou", "view_azimuth_deg", "view_elevation_deg", "view_distance",
-                  "view_source",
+                  "image_l1", "image_l1_floor", "target_kind",
+                  "mask_iou", "silhouette_l1", "view_azimuth_deg", "view_elevation_deg",
+                  "view_distance", "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
                   "scene", "tilt_deg", "max_tilt_deg", "dynamic_max_tilt_deg", "slips",
@@ -59,13 +61,19 @@ OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "change_allowed_
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
 SUMMARY_METRICS = ("n_components", "dropped_volume_fraction", "mean_von_mises_kpa",
-                   "vw_mean_von_mises_kpa", "stand_margin_m", "tilt_deg", "image_l1",
-                   "mask_iou", "fracture_auc", "change_max_m", "target_gap_rms_m")
+                   "vw_mean_von_mises_kpa", "stand_margin_m", "tilt_deg", "mask_iou",
+                   "silhouette_l1", "fracture_auc", "change_max_m", "target_gap_rms_m")
 
 #: Metrics of the raw output, reported once per method (SPEC 4.1: ours is one piece by
 #: construction): ``n_components`` on the baseline row, on the ours row the volume fraction
 #: of the raw output its tetrahedralization left out.
 PER_METHOD = {"baseline": ("dropped_volume_fraction",), "ours": ("n_components",)}
+
+#: Image metrics summarized per target kind (``<metric>_<kind>_mean/std`` and ``n_<kind>`` in
+#: summary.csv), never over both: against a photo the loss includes appearance, against a
+#: render of the target geometry (kind ``render``) only the change of shape.
+KIND_METRICS = ("image_l1", "image_l1_floor")
+TARGET_KINDS = ("photo", "render")
 
 #: Percentages in summary.csv: name -> the rows it counts (standable by each verdict, the
 #: rows where the support-polygon and rigid-body verdicts agree, and the rows that stand
@@ -97,7 +105,10 @@ TABLE_COLUMNS = (
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
     ("Beyond tol. (%) stands / marginal", r"Beyond tol.\ (\%) stands / marginal",
      ("stands_pct", "marginal_pct"), "{:.1f}"),
-    ("Img. loss ↓", r"Img.\ loss $\downarrow$", ("image_l1",), "{:.4f}"),
+    ("Img. loss ↓ photo / render", r"Img.\ loss $\downarrow$ photo / render",
+     ("image_l1_photo", "image_l1_render"), "{:.4f}"),
+    ("Photo floor", "Photo floor", ("image_l1_floor_photo",), "{:.4f}"),
+    ("Shapes photo / render", "Shapes photo / render", ("n_photo", "n_render"), "{}"),
     ("Tilt (deg)", "Tilt (deg)", ("tilt_deg",), "{:.2f}"),
     ("Change max (mm) / allowed", "Change max (mm) / allowed",
      ("change_max_mm", "change_allowed_mm"), "{:.2f}"),
@@ -149,7 +160,7 @@ def from_evaluations(evaluations) -> MetricsData:
     return data
 
 
-def merge(parts: list[MetricsData]) -> MetricsData:
+def merge_metrics(parts: list[MetricsData]) -> MetricsData:
     """One MetricsData of several (shards); a shape id present twice is an error."""
     seen: set[str] = set()
     out = MetricsData(frame=metrics_frame([]))
@@ -187,9 +198,8 @@ def _attr_value(value):
 
 def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
     """Write ``data`` to an HDF5 file (layout in the module docstring)."""
+    # heavy (h5py): loaded when HDF5 is read or written
     import h5py
-
-    from physcomp import __version__
 
     with atomic_output(path) as tmp, h5py.File(tmp, "w", track_order=True) as f:
         f.attrs.update(format=H5_FORMAT, format_version=H5_VERSION, physcomp_version=__version__)
@@ -214,6 +224,7 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
 
 def read_metrics_h5(path: str | Path) -> MetricsData:
     """Read a metrics.h5 file back (images as float in [0, 1])."""
+    # heavy (h5py): loaded when HDF5 is read or written
     import h5py
 
     try:
@@ -248,7 +259,7 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> None:
     write_text(path, frame.to_csv(index=False, na_rep=""))
 
 
-def summarize(frame: pd.DataFrame) -> pd.DataFrame:
+def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
     """summary.csv: one row per (method, variant): counts, mean and std of each metric.
 
     Statistics are paired: over the shapes of the method whose variants are all ``ok``
@@ -279,13 +290,16 @@ def summarize(frame: pd.DataFrame) -> pd.DataFrame:
                 unused = metric in PER_METHOD.get(variant, ())
                 row[f"{metric}_mean"] = float(values.mean()) if len(values) and not unused else None
                 row[f"{metric}_std"] = float(values.std()) if len(values) and not unused else None
+            row.update(_per_kind(both))
             for name, counted in PERCENTAGES.items():
                 row[name] = 100.0 * float(counted(both).mean()) if len(both) else None
             row.update(_millimetres(both))
             row.update(_taken(group, variant))
             out.append(row)
     columns = (["method", "variant", "n_ok", "n_collapsed", "n_failed", "n_paired", "n_unpaired"]
-               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")] + list(PERCENTAGES)
+               + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")]
+               + [f"{m}_{k}_{s}" for m in KIND_METRICS for k in TARGET_KINDS
+                  for s in ("mean", "std")] + [f"n_{k}" for k in TARGET_KINDS] + list(PERCENTAGES)
                + ["change_max_mm", "change_allowed_mm"]
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
@@ -308,6 +322,20 @@ def _millimetres(rows: pd.DataFrame) -> dict:
     change, allowed = _values(rows, "change_max_m"), _values(rows, "change_allowed_m")
     return {"change_max_mm": 1e3 * float(change.max()) if len(change) else None,
             "change_allowed_mm": 1e3 * float(allowed.min()) if len(allowed) else None}
+
+
+def _per_kind(paired: pd.DataFrame) -> dict:
+    """Mean and std of each of KIND_METRICS over the paired rows of each target kind, and the
+    count of those rows (``n_<kind>``)."""
+    row = {}
+    for kind in TARGET_KINDS:
+        rows = paired[paired["target_kind"] == kind]
+        row[f"n_{kind}"] = len(rows)
+        for metric in KIND_METRICS:
+            values = _values(rows, metric)
+            row[f"{metric}_{kind}_mean"] = float(values.mean()) if len(values) else None
+            row[f"{metric}_{kind}_std"] = float(values.std()) if len(values) else None
+    return row
 
 
 def _counts(values) -> str:
@@ -339,18 +367,27 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
     return "" if mean is None else f"{fmt.format(mean)}{pm}{fmt.format(std)}"
 
 
+#: Header of Table 1 in Markdown and HTML (:func:`table1`).
+TABLE1_HEADER = ("Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS),
+                 "Shapes ok/collapsed/failed (paired)")
+
+
+def table1(summary: pd.DataFrame) -> list[list[str]]:
+    """The cells of Table 1, one list per summary row in TABLE1_HEADER's order (mean ± std;
+    the method named on its first row only)."""
+    out, previous = [], None
+    for row in summary.to_dict("records"):
+        out.append([row["method"] if row["method"] != previous else "", row["variant"],
+                    *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
+                    f"{row['n_ok']}/{row['n_collapsed']}/{row['n_failed']} ({row['n_paired']})"])
+        previous = row["method"]
+    return out
+
+
 def summary_markdown(summary: pd.DataFrame) -> str:
     """The paper's Table 1 as a Markdown table (mean ± std; methods as rows, variants paired)."""
-    header = ["Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS),
-              "Shapes ok/collapsed/failed (paired)"]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    previous = None
-    for row in summary.to_dict("records"):
-        cells = [row["method"] if row["method"] != previous else "", row["variant"],
-                 *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                 f"{row['n_ok']}/{row['n_collapsed']}/{row['n_failed']} ({row['n_paired']})"]
-        previous = row["method"]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines = ["| " + " | ".join(TABLE1_HEADER) + " |", "|" + "---|" * len(TABLE1_HEADER)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in table1(summary)]
     return "\n".join(lines) + "\n"
 
 
@@ -408,9 +445,11 @@ def plot_fracture_curves(curves: pd.DataFrame, path: str | Path,
     methods: the panels in order (default: those in ``curves``); a method without an ok
     shape gets an empty panel saying so.
     """
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     methods = methods or list(dict.fromkeys(curves["method"])) or ["(no ok shapes)"]
@@ -455,11 +494,11 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
     variants: variant -> (image (H, W, 3) or None, title suffix or, without an image, the
     error to show in its place).
     """
-    import textwrap
-
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     panels = [("target", target, "not available")] + [
@@ -484,8 +523,9 @@ def plot_side_by_side(path: str | Path, shape_id: str, target: np.ndarray | None
 def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) -> dict:
     """Write every evaluate output into out_dir; returns {name: path} of what was written.
 
-    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png and
-    images/<shape_id>.png (target | baseline static | ours static).
+    metrics.h5 (when ``h5``), metrics.csv, summary.csv/.md/.tex, fracture_curves.csv/.png,
+    images/<shape_id>.png (target | baseline static | ours static) and the same pictures one
+    by one (:func:`write_pictures`).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -494,7 +534,7 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
         write_metrics_h5(out / "metrics.h5", data)
         written["metrics.h5"] = out / "metrics.h5"
     _write_csv(out / "metrics.csv", data.frame)
-    summary = summarize(data.frame)
+    summary = summary_table(data.frame)
     _write_csv(out / "summary.csv", summary)
     write_text(out / "summary.md", summary_markdown(summary))
     write_text(out / "summary.tex", summary_latex(summary))
@@ -516,4 +556,31 @@ def write_outputs(out_dir: str | Path, data: MetricsData, *, h5: bool = True) ->
                                f" (L1 {row['image_l1']:.4f}{iou})" if ok else row["error"])
         plot_side_by_side(out / "images" / f"{sid}.png", sid, data.targets.get(sid), panels)
         written[f"images/{sid}.png"] = out / "images" / f"{sid}.png"
+        written.update(write_pictures(out, sid, data))
+    return written
+
+
+def picture_name(shape_id: str, picture: str) -> str:
+    """The relative path of one picture of a shape (``target`` or a variant) in the outputs."""
+    return f"images/{shape_id}/{picture}.png"
+
+
+def write_pictures(out: Path, shape_id: str, data: MetricsData) -> dict:
+    """images/<shape_id>/target.png and <variant>.png (the ok variants' static images), each
+    the image the metrics were computed on (uint8 PNG); returns {name: path}."""
+    # heavy (Pillow): imported where a picture is written
+    from PIL import Image
+
+    pictures = {"target": data.targets.get(shape_id)}
+    rows = data.frame[(data.frame["shape_id"] == shape_id) & (data.frame["status"] == "ok")]
+    for variant in rows["variant"]:
+        pictures[variant] = data.arrays.get((shape_id, variant), {}).get("image")
+    written = {}
+    for picture, image in pictures.items():
+        if image is None:
+            continue
+        name = picture_name(shape_id, picture)
+        with atomic_output(out / name) as tmp:
+            Image.fromarray(_to_uint8(image)).save(tmp, format="PNG")
+        written[name] = out / name
     return written

@@ -1,11 +1,14 @@
 """The tetrahedralize stage over files: INPUT (surface or tet mesh) -> OUT.vtu + OUT.json.
 
-The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
+A coloured surface (vertex colours or a texture, physcomp.mesh.io.read_coloured_surface) gives
+OUT.vtu the point data ``rgb`` (N, 3) in [0, 1] (:func:`tet_colours`), which the later stages
+draw and carry.  The sidecar JSON (the dict :func:`tetrahedralize_file` returns) records what was
 done: the input, the raw component count ``n_components`` (SPEC 4.1), counts, min
 dihedral angle, volume, which mesher made the mesh (``mesher_name``: gmsh, ftetwild or
 passthrough; ``mesher`` holds the details, with ``fallback_reason`` when the default
-failed), timings and the ``provenance`` (:func:`pipelines.provenance.provenance`:
-settings and options, the input's sha256, versions, host).
+failed), timings, whether the mesh got colours (``coloured``) and the ``provenance``
+(:func:`pipelines.provenance.provenance`: settings and options, the input's sha256, versions,
+host).
 """
 
 from __future__ import annotations
@@ -13,13 +16,17 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from physcomp.errors import ConfigError, InputError, MeshingError
 from physcomp.mesh import io as mesh_io
-from physcomp.mesh.quality import cell_components, min_dihedral_deg
-from physcomp.mesh.surface import count_components, up_rotation
+from physcomp.mesh.colour import SurfaceColour, transfer_colour
+from physcomp.mesh.components import cell_components
+from physcomp.mesh.quality import min_dihedral_deg
+from physcomp.mesh.surface import (SIZE_M, count_components, largest_component, normalization,
+                                   up_rotation)
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import (TetrahedralizeSettings, prepare_tetmesh,
                                           tetrahedralize_surface)
@@ -35,25 +42,31 @@ def sidecar_path(out_vtu: str | Path) -> Path:
 
 
 def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *, up: str = "z",
-                        normalize: bool = True, size_m: float = 0.05,
+                        size_m: float | None = SIZE_M,
                         keep_all_components: bool = False,
-                        flatten_base: float | None = None) -> dict:
+                        flatten_base: float | None = None,
+                        progress: Callable[[str], None] | None = None) -> dict:
     """Tetrahedralize (or pass through) one mesh file, write OUT.vtu and its sidecar OUT.json.
 
     A surface is welded, its components counted, the largest kept (unless
     ``keep_all_components``), turned z-up (``up`` names the file's up axis),
-    normalized to a longest side of ``size_m`` [m] (unless ``normalize`` is False),
+    normalized to a longest side of ``size_m`` [m] (None: not normalized),
     its bottom ``flatten_base`` metres clipped flat, thin parts thickened, and meshed
     with the configured mesher (the deterministic ``gmsh`` one by default, fTetWild as
     its fallback). A tet mesh is passed through (largest piece, z-up, normalized);
     with ``flatten_base`` its boundary is re-meshed instead. Raises InputError
     (bad file, degenerate geometry, unwritable output) or MeshingError (mesher
-    failure), each naming the file, before any meshing where it can.
+    failure), each naming the file, before any meshing where it can.  ``progress`` gets
+    the mesher's progress lines and the warning when it falls back to fTetWild.
     """
     t0 = time.perf_counter()
     path = input_file(input_path)
     up_rotation(up)            # an unknown axis is a ConfigError before any work
-    check_size(size_m)
+    normalize = size_m is not None
+    if normalize:
+        check_size(size_m)
+    else:
+        size_m = SIZE_M
     if flatten_base is not None and not 0 <= flatten_base < float("inf"):
         raise ConfigError(f"flatten_base: expected a depth >= 0 [m], got {flatten_base!r}")
     output_file(out_vtu, (".vtu",))
@@ -62,7 +75,7 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     t_read = time.perf_counter() - t0
     options = dict(up=up, normalize=normalize, size_m=size_m,
                    keep_all_components=keep_all_components, flatten_base=flatten_base)
-    mesh, info = _mesh_input(path, source, settings, options)
+    mesh, info = _mesh_input(path, source, settings, options, progress)
     timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
                                                                  "mesher_cpu_s") if k in info}}
     record = {
@@ -78,7 +91,10 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
         "provenance": provenance({"tetrahedralize": settings, "options": options},
                                  {"input": path}),
     }
-    mesh_io.write_vtu(out_vtu, mesh)
+    rgb = tet_colours(source, mesh, settings, options)
+    record["coloured"] = rgb is not None
+    mesh_io.write_vtu(out_vtu, mesh,
+                      point_data=None if rgb is None else {mesh_io.VERTEX_COLOURS: rgb})
     timings["total"] = time.perf_counter() - t0
     mesh_io.write_text(sidecar_path(out_vtu), to_json(record))
     return record
@@ -98,23 +114,51 @@ class InputMesh:
     """Connected components of the raw input (SPEC metric 1)."""
     counts: dict
     """input_vertices and input_faces or input_tets."""
+    colour: SurfaceColour | None = None
+    """The surface's colour in the file's frame (physcomp.mesh.io.read_coloured_surface)."""
 
 
 def read_input(path: Path) -> InputMesh:
     """Read a surface or tet-mesh file and count its pieces."""
     if mesh_io.mesh_kind(path) == "surface":
-        vertices, faces = mesh_io.read_surface(path)
+        vertices, faces, colour = mesh_io.read_coloured_surface(path)
         check_coordinates(path, vertices)
         return InputMesh("surface", (vertices, faces), None, int(count_components(vertices, faces)),
-                         {"input_vertices": len(vertices), "input_faces": len(faces)})
+                         {"input_vertices": len(vertices), "input_faces": len(faces)}, colour)
     mesh = mesh_io.read_tetmesh(path)
     check_tetmesh(path, mesh)
     return InputMesh("tets", None, mesh, int(cell_components(mesh.tets, mesh.n_vertices)[0]),
                      {"input_vertices": mesh.n_vertices, "input_tets": mesh.n_tets})
 
 
+def tet_colours(source: InputMesh, mesh: TetMesh, settings: TetrahedralizeSettings,
+                options: dict) -> np.ndarray | None:
+    """Vertex colours (N, 3) in [0, 1] of the tet mesh made from a coloured surface, or None.
+
+    The coloured surface is moved as the mesher's input was (its largest piece, unless all
+    are kept, turned z up and normalized: physcomp.mesh.tetrahedralize.prepare_surface), and
+    every tet vertex takes the colour of its nearest surface sample
+    (physcomp.mesh.colour.transfer_colour; interior vertices too, though never drawn).
+    """
+    if source.colour is None:
+        return None
+    vertices, faces = source.surface
+    if not options["keep_all_components"]:
+        vertices = largest_component(vertices, faces)[0]
+    rotation = up_rotation(options["up"])
+    origin, scale = np.zeros(3), 1.0
+    if options["normalize"]:
+        origin, scale = normalization(vertices @ rotation.T, options["size_m"])
+    edges = mesh.boundary_faces()
+    edges = mesh.vertices[edges] - mesh.vertices[np.roll(edges, 1, axis=1)]
+    spacing = settings.colour_spacing * float(np.linalg.norm(edges, axis=2).mean())
+    return transfer_colour(source.colour.transformed(rotation, origin, scale), mesh.vertices,
+                           spacing)
+
+
 def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
-                options: dict) -> tuple[TetMesh, dict]:
+                options: dict, progress: Callable[[str], None] | None = None
+                ) -> tuple[TetMesh, dict]:
     """The stage's tet mesh of ``source`` and what the mesher did: a tet mesh is passed
     through unless its base is flattened, anything else is meshed (gmsh, or its fTetWild
     fallback)."""
@@ -124,7 +168,11 @@ def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
                 "up", "normalize", "size_m", "keep_all_components")})
             return mesh, {"name": "passthrough", "remeshed": False}
         vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
-        mesh, info = tetrahedralize_surface(vertices, faces, settings, **options)
+        mesh, info = tetrahedralize_surface(
+            vertices, faces, settings, up=options["up"],
+            size_m=options["size_m"] if options["normalize"] else None,
+            keep_all_components=options["keep_all_components"],
+            flatten_base=options["flatten_base"], progress=progress)
         return mesh, {**info, "remeshed": True}
     except ValueError as exc:  # geometric impossibilities of the input (zero extent, ...)
         raise InputError(path, str(exc)) from None

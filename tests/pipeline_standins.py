@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
-from pipelines.run import Stage, StageCall
+from physcomp.inverse.settings import MaterialRuleSettings
+from pipelines.stages import PipelineStage, StageCall
 
 ROWS_FILE = "rows.npy"
 
@@ -36,6 +37,10 @@ class StandinSettings:
     """Sleep per stage [s]."""
     limits: dict = field(default_factory=lambda: {"threads": 1})
     """How, not what, tetrahedralize computes (left out of its cache key)."""
+    size_m: float = 0.05
+    """The run's size [m], read by the CLI's check of sizes before the work."""
+    material_rule: MaterialRuleSettings = field(default_factory=MaterialRuleSettings)
+    """Read by the same check (its max_sag)."""
 
 
 def _read(path: Path) -> np.ndarray:
@@ -103,11 +108,11 @@ def evaluate(call: StageCall) -> dict:
 
 
 STAGES = (
-    Stage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
+    PipelineStage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
           key_ignores=("limits.threads",)),
-    Stage("optimize", optimize, sections=("offset",), entry_fields=("material",),
+    PipelineStage("optimize", optimize, sections=("offset",), entry_fields=("material",),
           needs=("tetrahedralize",)),
-    Stage("evaluate", evaluate, entry_fields=("id", "method", "material"),
+    PipelineStage("evaluate", evaluate, entry_fields=("id", "method", "material"),
           needs=("tetrahedralize",), uses=("optimize",)),
 )
 
@@ -158,7 +163,7 @@ def wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> Non
 if __name__ == "__main__":
     # python tests/pipeline_standins.py MANIFEST OUT DELAY_S: a stand-in run (killed by tests).
     from pipelines.manifest import load_manifest
-    from pipelines.run import run_manifest
+    from pipelines.runner import run_manifest
 
     manifest, out, delay = sys.argv[1], sys.argv[2], float(sys.argv[3])
     summary = run_manifest(load_manifest(manifest), out, StandinSettings(delay_s=delay),

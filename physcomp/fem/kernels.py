@@ -5,7 +5,7 @@ the element forces (residual) and the vertex rotations of a step run over every 
 every iteration; as plain loops compiled by numba they take a few milliseconds for 15k tets,
 against tens of milliseconds as chains of numpy temporaries.  They are the compiled form of
 the formulas of :mod:`physcomp.fem.neohookean` and :mod:`physcomp.fem.elements`, which stay
-the readable reference (tests/test_fem.py checks that both agree).
+the readable reference (tests/fem/test_kernels.py checks that both agree).
 
 Energy and forces are computed from the displacement u = x - X (N, 3) [m] of reference
 positions X and the element offsets H0 = F(X) - I (Z, 3, 3), in terms of the displacement
@@ -394,3 +394,22 @@ def sparsity_pattern(tets, elem_local, n_free):
     couplings."""
     indptr, indices, col_start, cols = _pattern_rows(tets, elem_local, n_free)
     return indptr, indices, _pattern_slots(tets, elem_local, indptr, col_start, cols)
+
+
+
+#: The loops every Newton solve calls (physcomp.fem.energy, physcomp.fem.steps): what a first
+#: run compiles before its first solve (with the eigensystem loops they call).
+SOLVE_KERNELS = ("sparsity_pattern", "assemble", "elastic_energy", "element_forces",
+                 "vertex_rotations")
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache (``cache=True``: ``__pycache__`` beside the source, else
+    the user's cache folder) holds a fresh compiled form of every loop of
+    :data:`SOLVE_KERNELS`, so that this process loads them instead of compiling them (15-30 s
+    of CPU on the first run after an install or a change of this file)."""
+    # numba's cache has no public query: a dispatcher's index is empty when missing or stale
+    try:
+        return all(globals()[name]._cache._cache_file._load_index() for name in SOLVE_KERNELS)
+    except (AttributeError, OSError):     # another numba's internals, an unreadable cache
+        return True                       # (unknown: say nothing rather than something wrong)

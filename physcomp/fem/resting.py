@@ -297,7 +297,7 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
         below = ~contacts & (x[:, 2] < -floor.sink)
         pulling = _releases(contacts, R[:, 2], floor.pull) if not below.any() else below & False
         if not pulling.any() and not below.any():
-            return _accepted(floor, pose, x, Xp, contacts, R, rounds, iterations, res)
+            return _accepted(floor, pose, x, Xp, contacts, R, (rounds, iterations), res)
         contacts = (contacts & ~pulling) | below
         x = x.copy()
         x[below, 2] = 0.0
@@ -380,10 +380,12 @@ def solve_ramped(problem: StaticProblem, x0: np.ndarray, settings: SolverSetting
 
 
 def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts: np.ndarray,
-              R: np.ndarray, rounds: int, iterations: int, res: StaticResult) -> Resting:
-    """The resting equilibrium found: its support, margin and slips; a topple where the
+              R: np.ndarray, counts: tuple[int, int], res: StaticResult) -> Resting:
+    """The resting equilibrium found (``counts``: its active-set rounds and Newton
+    iterations): its support, margin and slips; a topple where the
     static shape turned more than ``max_tilt_deg`` from the depicted pose (a body held at a
     few sticking points that swings down about them: it falls over)."""
+    rounds, iterations = counts
     tilt = shape_tilt(floor.mesh.vertices, x)
     if tilt > floor.scene.max_tilt_deg:
         first = closest_point(mass_centre(Xp, floor.mesh.tets, floor.masses)[:2],

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 
 from physcomp.fem.contact import ground_contact
-from physcomp.errors import ConfigError
+from physcomp.errors import ConfigError, InvalidValue
 from physcomp.mesh.tetmesh import TetMesh
 
 GRAVITY = (0.0, 0.0, -9.8)
@@ -49,9 +49,10 @@ class Scene:
     fixed_vertices: tuple[int, ...] | None = None
     """0-based indices of the vertices to fix (replaces the fix_below rule); a manifest or
     ``--fixed`` gives them as a file, read by pipelines.scenes."""
-    contact: bool = False
-    """Penalty ground contact under the rest shape (physcomp.fem.contact); with fix_below null
-    and no fixed_vertices the shape rests on the ground instead of being attached to it."""
+    contact: bool = True
+    """Penalty ground contact under the rest shape (physcomp.fem.contact), as every profile of
+    ``physcomp run`` models it; with fix_below null and no fixed_vertices the shape rests on
+    the ground instead of being attached to it."""
     contact_tol: float = CONTACT_TOL
     """Vertices within this height of the lowest point touch the ground [m]: they stick to it
     under contact (the rest shape), and they span the support polygon of the standing loss
@@ -86,17 +87,17 @@ class Scene:
 
     def __post_init__(self):
         if self.kind not in ("resting", "glued"):
-            raise ValueError(f"scene kind must be resting or glued, got {self.kind!r}")
+            raise InvalidValue(f"scene kind must be resting or glued, got {self.kind!r}")
         if not self.friction >= 0 or not self.touch_tol > 0 or not self.pull_tol > 0:
-            raise ValueError("friction must be >= 0, touch_tol and pull_tol > 0")
+            raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0")
         if self.active_set_rounds < 1 or self.gravity_ramp < 1 or not 0 < self.max_tilt_deg < 90:
-            raise ValueError("active_set_rounds, gravity_ramp >= 1 and max_tilt_deg in (0, 90)")
+            raise InvalidValue("active_set_rounds, gravity_ramp >= 1 and max_tilt_deg in (0, 90)")
         if len(self.gravity) != 3:
-            raise ValueError("gravity must have 3 components")
+            raise InvalidValue("gravity must have 3 components")
         if self.fix_below is not None and not self.fix_below >= 0:
-            raise ValueError(f"fix_below must be >= 0 [m], got {self.fix_below}")
+            raise InvalidValue(f"fix_below must be >= 0 [m], got {self.fix_below}")
         if self.fixed_vertices is not None and any(i < 0 for i in self.fixed_vertices):
-            raise ValueError("fixed_vertices must be 0-based vertex indices (>= 0)")
+            raise InvalidValue("fixed_vertices must be 0-based vertex indices (>= 0)")
 
 
 def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
@@ -120,10 +121,16 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
-    """Refuse a scene with no fixed vertex and no contact: a free body has no equilibrium."""
+    """Refuse a scene with no fixed vertex and no contact (a free body has no equilibrium)
+    and one that fixes every vertex (nothing is free to move: a shape lying wholly within
+    the ``fix_below`` band)."""
     if not np.any(mask) and not contact:
         raise ConfigError(f"{where}: no vertex is fixed and the scene has no ground contact; "
                           "a free-floating body has no static equilibrium")
+    if mask.size and np.all(mask):
+        raise ConfigError(f"{where}: every vertex is fixed (the shape lies wholly within the "
+                          "fixed band or list), nothing is free to move; lower fix_below "
+                          "(--fix-below) or make the shape taller (size_m)")
 
 
 def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene"):

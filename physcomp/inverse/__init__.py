@@ -13,7 +13,7 @@
   rest shape of an Fp; :mod:`.paper`: method fp, the paper's optimization then refinement.
 - :mod:`.rest_shape`: the rest shape recovered from Fp and the refinement over rest positions
   (inverse statics, Gauss-Newton) that closes the gap left by an incompatible Fp.
-- :mod:`.scene_rule`: the scene built on a rest shape as the evaluate stage builds it.
+- :mod:`.scene_rule`: the scene built on a rest shape as the evaluation builds it.
 - :mod:`.levers`, :mod:`.standing`: deformations that make a shape stand, and the search for
   the nearest one that does by both verdicts (support polygon, rigid-body test).
 - :mod:`.realize`: a goal shape's rest shape (inverse statics, fallbacks) and its verification.
@@ -21,9 +21,16 @@
 - :mod:`.settings`: :class:`OptimizeSettings`, :class:`StandSettings`.
 - :mod:`.driver`: :func:`optimize_rest_shape`, the whole stage; :mod:`.outcome`,
   :mod:`.summary`: what it chose and its summary.
+
+The public names below are imported on first use (:mod:`physcomp.lazy`): the settings
+without the solver stack.
 """
 
-from physcomp.inverse.driver import OptimizeResult, optimize_rest_shape
-from physcomp.inverse.settings import OptimizeSettings, StandSettings
+from physcomp.lazy import lazy_attributes
 
-__all__ = ["OptimizeResult", "OptimizeSettings", "StandSettings", "optimize_rest_shape"]
+_SOURCES = {"OptimizeResult": "physcomp.inverse.driver",
+            "optimize_rest_shape": "physcomp.inverse.driver",
+            "OptimizeSettings": "physcomp.inverse.settings",
+            "StandSettings": "physcomp.inverse.settings"}
+__getattr__ = lazy_attributes(__name__, _SOURCES)
+__all__ = sorted(_SOURCES)

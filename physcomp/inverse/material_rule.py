@@ -17,44 +17,21 @@ returned, so that the stages after the rule need not solve it again.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene, build_constraints
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
-from physcomp.inverse.rest_shape import inverse_rest_positions
-from physcomp.inverse.settings import OptimizeSettings
+from physcomp.inverse.rest_shape import confirm_steps, inverse_steps
+from physcomp.inverse.settings import (DEFAULT_CANDIDATES, MAX_SAG,  # noqa: F401 (re-exported)
+                                       MaterialRuleSettings, OptimizeSettings)
 from physcomp.mesh.tetmesh import TetMesh
-
-DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
-"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
-
-MAX_SAG = 0.15
-"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-for a candidate not to count as collapsing.  The reference's own matching example (e547, at
-its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
-(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
-between 10 and 40 %."""
-
-
-@dataclass(frozen=True)
-class MaterialRuleSettings:
-    """How the rule judges a candidate (the candidates themselves come with the material)."""
-
-    max_sag: float = MAX_SAG
-    """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-    at which a candidate E still holds (:data:`MAX_SAG`)."""
-
-    hold_target: bool = True
-    """Also reject a candidate, while a stiffer one remains, at which the shape is an unstable
-    equilibrium of the rest shape inverse statics finds for it (module docstring)."""
-
-    def __post_init__(self):
-        if not 0 < self.max_sag < float("inf"):
-            raise ValueError(f"max_sag must be a positive number, got {self.max_sag}")
+from physcomp.metrics.evaluation import scene_constraints
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,8 +65,8 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
     candidate, at which the shape is no unstable equilibrium: :func:`unstable_target`); nu
     [-], rho [kg/m^3] as in :class:`~physcomp.fem.material.Material`."""
     if not len(candidates):
-        raise ValueError("material rule: no candidate E given")
-    size, max_sag = float(np.ptp(mesh.vertices, axis=0).max()), settings.max_sag
+        raise InvalidValue("material rule: no candidate E given")
+    size, max_sag = _size(mesh), settings.max_sag
     ordered = sorted(float(e) for e in candidates)
     rejected, sags, last = [], [], None
     for E in ordered:
@@ -107,7 +84,7 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
                    f"({100 * sag / size:.2g} % of the size)"
                    + "".join(f"; {e:.0e} rejected: {r}" for e, r in rejected))
             return MaterialChoice(material, True, why, tuple(rejected), res, sag, tuple(sags))
-        why = (f"the baseline solve did not converge ({res.message})" if not res.converged else
+        why = (f"does not converge under its weight ({res.message})" if not res.converged else
                f"collapses: RMS sag {sag:.3g} m is {100 * sag / size:.3g} % of the size "
                f"(limit {100 * max_sag:g} %)" if not held else
                f"holds (RMS sag {100 * sag / size:.2g} % of the size) but cannot hold its "
@@ -115,16 +92,45 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
         rejected.append((E, why))
         last = (material, res, sag)
     material, res, sag = last
+    # The stiffest is rejected only for not converging or collapsing under its weight.
+    advice = f"; a stiffer E or a smaller size_m (its longest side is {size:.3g} m) would hold it"
     return MaterialChoice(material, False, f"no candidate of {_list(candidates)} holds; the "
-                          f"stiffest {rejected[-1][1]}", tuple(rejected[:-1]), res, sag,
-                          tuple(sags))
+                          f"stiffest {rejected[-1][1]}{advice}", tuple(rejected[:-1]), res,
+                          sag, tuple(sags))
+
+
+def material_choice(mesh: TetMesh, material: Material, candidates: Sequence[float], scene: Scene,
+                    solver: SolverSettings = SolverSettings(),
+                    settings: MaterialRuleSettings = MaterialRuleSettings()) -> MaterialChoice:
+    """The material stage's choice: the rule's among ``candidates`` [Pa] with ``material``'s
+    nu and rho (:func:`choose_material`), or, where ``candidates`` is empty, ``material``
+    itself with its baseline solve (held; the reason gives its RMS sag)."""
+    if len(candidates):
+        return choose_material(mesh, scene, tuple(candidates), material.nu, material.rho,
+                               solver, settings)
+    res = baseline_solve(mesh, material, scene, solver)
+    sag = rms_sag(res, mesh)
+    return MaterialChoice(material, True, _fixed_reason(material, sag, _size(mesh)), (), res,
+                          sag, ((material.E, sag),))
+
+
+def _size(mesh: TetMesh) -> float:
+    return float(np.ptp(mesh.vertices, axis=0).max())
+
+
+def _fixed_reason(material: Material, sag: float, size: float) -> str:
+    given = f"preset {material.name}" if material.name not in ("custom", "default") else \
+        "given by the manifest"
+    held = (f"RMS sag {sag:.3g} m ({100 * sag / size:.2g} % of the size)"
+            if np.isfinite(sag) else "the baseline solve did not converge")
+    return f"E {material.E:.3g} Pa fixed ({given}, no candidates): {held}"
 
 
 def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
                    solver: SolverSettings = SolverSettings()) -> StaticResult:
     """The baseline static solve: ``mesh`` (its vertices the rest shape [m]) under gravity and
-    the constraints ``scene`` builds on it, from the rest shape, as the evaluate stage
-    solves its baseline."""
+    the constraints ``scene`` builds on it, from the rest shape, as the evaluation solves its
+    baseline (physcomp.metrics.evaluation)."""
     problem = baseline_problem(mesh, material, scene)
     return NewtonSolver.for_problem(problem, solver).solve(problem)
 
@@ -132,7 +138,7 @@ def baseline_solve(mesh: TetMesh, material: Material, scene: Scene,
 def baseline_problem(mesh: TetMesh, material: Material, scene: Scene) -> StaticProblem:
     """The static problem of the baseline: ``mesh`` as its own rest shape under gravity and
     the constraints ``scene`` builds on it."""
-    fixed, ground = build_constraints(mesh, scene, material.E, "material rule")
+    fixed, ground = scene_constraints(mesh, scene, material, "material rule")
     return StaticProblem.create(mesh, material, fixed, gravity=scene.gravity, ground=ground)
 
 
@@ -147,9 +153,16 @@ def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
 
 def _buckles(newton: NewtonSolver, problem: StaticProblem) -> str:
     """:func:`unstable_target` with the baseline's problem and its solver (its factorization
-    analysed once for both)."""
-    target = problem.mesh.vertices
-    ref = inverse_rest_positions(newton, problem, target, target, OptimizeSettings())
+    analysed once for both).  Where inverse statics reaches the target as an equilibrium, the
+    exact Newton matrix there was factorized last: when that Cholesky factorization succeeded
+    the equilibrium is stable and nothing more is solved; only where it failed does the static
+    solve from the target say how the shape buckles (inverse_rest_positions' verdict)."""
+    target, settings = problem.mesh.vertices, OptimizeSettings()
+    steps = inverse_steps(newton, problem, target, target, settings)
+    if (steps is None or steps.gap_m > settings.refine_rms_tol
+            or newton.is_stable(steps.problem, target)):
+        return ""
+    ref = confirm_steps(newton, steps, target, settings)
     return ref.message if ref.unstable else ""
 
 

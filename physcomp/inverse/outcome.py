@@ -9,8 +9,8 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
-from physcomp.inverse.standing import (Candidate, StandingChoice, Verdict, resting_verdict,
-                                       verdict)
+from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
+                                       resting_verdict, standing_verdicts)
 from physcomp.metrics.standability import tet_masses
 
 
@@ -52,11 +52,11 @@ class Baseline:
         return Realized(x, self.stage.mesh.vertices, x, True, "baseline",
                         "the initial shape, unchanged", self.result)
 
-    def verdict(self) -> Verdict:
-        return verdict_of(self.stage, self.stage.mesh.vertices, self.get().x)
+    def verdicts(self) -> StandingVerdicts:
+        return rest_verdicts(self.stage, self.stage.mesh.vertices, self.get().x)
 
 
-def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
+def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdicts:
     """Both standing verdicts of the rest shape X: resting, those of the evaluate stage (its
     own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
     glued, of its static shape x (support band, masses of X)."""
@@ -64,7 +64,7 @@ def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
         return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
                                stage.solver, stage.settings.stand)
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
-    return verdict(x, stage.mesh.tets, masses, stage.settings.stand, stage.scene.contact_tol,
-                   stage.scene.gravity)
+    return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
+                             stage.scene.contact_tol, stage.scene.gravity)
 
 

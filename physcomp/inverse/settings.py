@@ -1,11 +1,14 @@
 """Settings of the optimize stage (SPEC section 3): :class:`OptimizeSettings`, with the standing
-search's :class:`StandSettings` as its section ``stand``."""
+search's :class:`StandSettings` as its section ``stand``; and of the material rule
+(:mod:`physcomp.inverse.material_rule`): :class:`MaterialRuleSettings`.  Light on purpose (no
+solver import): the command line builds its help texts from them."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Literal
 
+from physcomp.errors import InvalidValue
 from physcomp.metrics.rigid import RigidSettings
 from physcomp.settings import check_ranges
 
@@ -51,21 +54,22 @@ class StandSettings:
     lean_max_iter: int = 8
     """Lean: iterations (static solves) of the root finding on the acceleration."""
     rigid: RigidSettings = field(default_factory=RigidSettings)
-    """The rigid-body standing test of the candidates; keep it equal to evaluate.rigid, so
-    that the optimized shape is judged as the evaluate stage will judge it."""
+    """The rigid-body standing test of the candidates: the evaluation's (a run's settings with
+    another than evaluate.rigid are refused, physcomp.profiles.PipelineSettings), so that the
+    optimized shape is judged as the evaluation will judge it."""
 
     def __post_init__(self):
         if not (self.safe_margin >= 0 and self.max_change >= 0 and self.max_removed_volume >= 0):
-            raise ValueError("stand: safe_margin, max_change and max_removed_volume must be >= 0")
+            raise InvalidValue("stand: safe_margin, max_change and max_removed_volume must be >= 0")
         known = {"feet", "squash", "lean", "feet+lean", "squash+lean"}
         unknown = set(self.levers) - known
         if unknown:
-            raise ValueError(f"stand: unknown lever(s) {', '.join(sorted(unknown))} "
+            raise InvalidValue(f"stand: unknown lever(s) {', '.join(sorted(unknown))} "
                              f"(known: {', '.join(sorted(known))})")
         if not all(h > 0 for h in self.heights):
-            raise ValueError("stand: heights must be > 0")
+            raise InvalidValue("stand: heights must be > 0")
         if not self.squash_gaps or not all(0 < g for g in self.squash_gaps):
-            raise ValueError("stand: squash_gaps must be > 0 (at least one)")
+            raise InvalidValue("stand: squash_gaps must be > 0 (at least one)")
 
 
 @dataclass(frozen=True)
@@ -82,8 +86,9 @@ class OptimizeSettings:
     the paper's Fp optimization with the standing penalty, then the refinement."""
     optimizer: Literal["lbfgs", "adam", "gd"] = "lbfgs"
     """Fp optimizer: L-BFGS (fewest equilibrium solves), Adam, or plain gradient steps (reference)."""
-    max_iter: int = 100
-    """Fp iteration budget (reference: 2000 for matching, 1000 for standing)."""
+    max_iter: int = 30
+    """Fp iteration budget (reference: 2000 for matching, 1000 for standing; L-BFGS needs
+    far fewer)."""
     max_seconds: float = 600.0
     """Wall-time budget of the whole stage for one shape [s]: the standing candidates and the
     Fp iterations stop when it is spent (optimize_status 'budget')."""
@@ -186,3 +191,32 @@ class OptimizeSettings:
             "move_tol": ">= 0", "refine_max_iter": "int >= 0", "refine_max_halvings": "int >= 0",
             "refine_rms_tol": ">= 0", "min_volume_ratio": "(0, 1)", "refine_solve_tol": "positive",
             "confirm_newton_cap": "int >= 1"})
+
+
+DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
+"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
+
+MAX_SAG = 0.15
+"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
+for a candidate not to count as collapsing.  The reference's own matching example (e547, at
+its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
+(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
+between 10 and 40 %."""
+
+
+@dataclass(frozen=True)
+class MaterialRuleSettings:
+    """How the rule judges a candidate (the candidates themselves come with the material)."""
+
+    max_sag: float = MAX_SAG
+    """Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
+    at which a candidate E still holds (:data:`MAX_SAG`)."""
+
+    hold_target: bool = True
+    """Also reject a candidate, while a stiffer one remains, at which the shape is an unstable
+    equilibrium of the rest shape inverse statics finds for it (physcomp.inverse.material_rule's
+    docstring)."""
+
+    def __post_init__(self):
+        if not 0 < self.max_sag < float("inf"):
+            raise InvalidValue(f"max_sag must be a positive number, got {self.max_sag}")

@@ -37,7 +37,7 @@ from physcomp.metrics.standability import center_of_mass, standability, tet_mass
 
 
 @dataclass(frozen=True)
-class Verdict:
+class StandingVerdicts:
     """Both standing verdicts of one static shape."""
 
     margin: float
@@ -52,27 +52,30 @@ class Verdict:
         return self.margin >= safe and self.margin > 0 and self.dynamic
 
 
-def verdict(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, settings: StandSettings,
-            contact_tol: float, gravity=GRAVITY) -> Verdict:
+def standing_verdicts(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+                      settings: StandSettings, contact_tol: float,
+                      gravity=GRAVITY) -> StandingVerdicts:
     """Both verdicts of the static shape x (N, 3) [m] with element masses (Z,) [kg]."""
     margin = standability(x, tets, masses, contact_tol)["stand_margin_m"]
     dyn = dynamic_standability(x, tets, masses, settings.rigid, gravity)
-    return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
+    return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
+                            float(dyn["dynamic_tilt_deg"]))
 
 
 def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: SolverSettings,
-                    settings: StandSettings) -> Verdict:
+                    settings: StandSettings) -> StandingVerdicts:
     """Both verdicts of a rest shape as the evaluate stage gives them: its resting
     equilibrium (physcomp.fem.simulation.simulate; the margin where it stands, else at most
     -0.0, -inf where no equilibrium was found) and the rigid-body test of that static shape."""
     sim = simulate(rest, material, scene, solver)
     r = sim.resting
     if not sim.converged or r is None:
-        return Verdict(float("-inf"), False, float("nan"))
+        return StandingVerdicts(float("-inf"), False, float("nan"))
     margin = r.margin_m if r.standable else min(float(np.nan_to_num(r.margin_m, nan=-np.inf)), -0.0)
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
     dyn = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid, scene.gravity)
-    return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
+    return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
+                            float(dyn["dynamic_tilt_deg"]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,11 +109,11 @@ class StandContext:
         return fixed_mask(self.mesh.with_vertices(shape), self.scene) | (
             z <= z.min() + self.scene.contact_tol)
 
-    def verdict(self, shape: np.ndarray) -> Verdict:
+    def verdicts(self, shape: np.ndarray) -> StandingVerdicts:
         """Both verdicts of ``shape`` (N, 3) as a static shape, masses of its own volumes."""
         masses = tet_masses(shape, self.mesh.tets, self.material.rho)
-        return verdict(shape, self.mesh.tets, masses, self.settings, self.scene.contact_tol,
-                       self.scene.gravity)
+        return standing_verdicts(shape, self.mesh.tets, masses, self.settings,
+                                 self.scene.contact_tol, self.scene.gravity)
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +121,7 @@ class Candidate:
     """A lever's deformation with its verdicts and its change from S."""
 
     deformation: levers.Deformation
-    verdict: Verdict | None
+    verdict: StandingVerdicts | None
     """None when the deformation failed."""
     change_rms_m: float
     change_max_m: float
@@ -154,7 +157,7 @@ class StandingChoice:
 def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
     """The verdicts of a deformation and its change from S."""
     dist = np.sqrt(((d.shape - ctx.S) ** 2).sum(axis=1))
-    return Candidate(d, ctx.verdict(d.shape) if d.ok else None, rms(d.shape, ctx.S),
+    return Candidate(d, ctx.verdicts(d.shape) if d.ok else None, rms(d.shape, ctx.S),
                      float(dist.max()), removed_volume_fraction(ctx.S, d.shape, ctx.mesh.tets))
 
 

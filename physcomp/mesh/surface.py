@@ -19,11 +19,9 @@ these functions make them ready for the mesher and the SPEC section 2 convention
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
-from physcomp.mesh.quality import cell_components
+from physcomp.errors import InvalidValue
+from physcomp.mesh.components import cell_components
 from physcomp.settings import check_choice
 
 
@@ -85,6 +83,11 @@ def dropped_volume_share(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 
 #: Proper rotations (det +1) taking the named axis of a file to +z.
+SIZE_M = 0.05
+"""The normalized size: longest side of the bounding box [m] (SPEC section 2: 5 cm, the scale
+of the paper's printed objects and of the reference code's examples); the default of every
+function that normalizes and of the run's ``size_m``."""
+
 UP_ROTATIONS = {
     "z": np.eye(3),
     "-z": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
@@ -101,18 +104,23 @@ def up_rotation(up: str) -> np.ndarray:
     return UP_ROTATIONS[check_choice(up, UP_ROTATIONS, "up")]
 
 
-def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
+def normalize(vertices: np.ndarray, size_m: float) -> np.ndarray:
     """SPEC section 2: uniform scale to longest bbox side ``size_m`` [m], x/y centred, min z 0.
 
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
     min z are exact to rounding (about 1e-16 relative).
     """
+    origin, scale = normalization(vertices, size_m)
+    return (vertices - origin) * scale
+
+
+def normalization(vertices: np.ndarray, size_m: float = SIZE_M) -> tuple[np.ndarray, float]:
+    """The (origin (3,), scale [m per unit]) of :func:`normalize`: v -> (v - origin) * scale."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
-        raise ValueError("the shape has zero extent")
-    origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    return (vertices - origin) * (size_m / extent)
+        raise InvalidValue("the shape has zero extent")
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), size_m / extent
 
 
 def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
@@ -125,7 +133,7 @@ def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
     """
     z0 = vertices[:, 2].min()
     if not 0 < depth < vertices[:, 2].max() - z0:
-        raise ValueError(f"base depth {depth} must be positive and below the shape height")
+        raise InvalidValue(f"base depth {depth} must be positive and below the shape height")
     out = vertices.copy()
     out[:, 2] = np.maximum(out[:, 2], z0 + depth) - depth
     return out
@@ -176,6 +184,8 @@ def sheet_faces(vertices: np.ndarray, faces: np.ndarray, *, probe: float,
     verdict of the nearest sampled face centroid. Thin but closed parts are solids
     here: their thickness is left to the mesher's envelope.
     """
+    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
+
     area = face_areas(vertices, faces)
     good = np.flatnonzero(area > 0)
     if len(good) == 0:
@@ -252,6 +262,10 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     choices agree) every orientable patch splits into two components, one per
     global orientation; each face keeps the choice of the lower-labelled one.
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     m = len(faces)
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     owner = np.repeat(np.arange(m), 3)
@@ -320,6 +334,10 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     not made of such loops are returned unchanged. The caps may cut the surface where a
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
+    import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
+    from scipy.sparse.csgraph import connected_components
+
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = np.sort(directed, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)

@@ -11,6 +11,9 @@ from functools import cached_property
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
+from physcomp.mesh.components import cell_components
+
 
 def signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Signed volume of each tet (Z,) in m^3: det[X1-X0, X2-X0, X3-X0] / 6."""
@@ -85,11 +88,11 @@ class TetMesh:
         v = np.ascontiguousarray(self.vertices, dtype=np.float64)
         t = np.ascontiguousarray(self.tets, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3:
-            raise ValueError(f"vertices must have shape (N, 3), got {v.shape}")
+            raise InvalidValue(f"vertices must have shape (N, 3), got {v.shape}")
         if t.ndim != 2 or t.shape[1] != 4:
-            raise ValueError(f"tets must have shape (Z, 4), got {t.shape}")
+            raise InvalidValue(f"tets must have shape (Z, 4), got {t.shape}")
         if len(t) and (t.min() < 0 or t.max() >= len(v)):
-            raise ValueError("tet indices out of range")
+            raise InvalidValue("tet indices out of range")
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "tets", t)
 
@@ -110,10 +113,8 @@ class TetMesh:
     @cached_property
     def pieces(self) -> tuple[int, np.ndarray]:
         """(count, labels (Z,)) of the mesh's pieces, tets sharing a vertex
-        (:func:`physcomp.mesh.quality.cell_components`); computed once per mesh, which the
+        (:func:`physcomp.mesh.components.cell_components`); computed once per mesh, which the
         static problems derived from it share."""
-        from physcomp.mesh.quality import cell_components  # quality imports this module
-
         return cell_components(self.tets, self.n_vertices)
 
     def volumes(self) -> np.ndarray:

@@ -22,14 +22,17 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from physcomp import settings as settings_mod
 from physcomp.mesh import surface
-from physcomp.errors import ConfigError, MeshingError
+from physcomp.errors import ConfigError, InvalidValue, MeshingError
 from physcomp.mesh.child import ChildResult, run_task
 from physcomp.mesh.tetmesh import TetMesh
+
+SIZE_M = surface.SIZE_M
 
 MESHERS = ("gmsh", "ftetwild")
 
@@ -149,35 +152,40 @@ class TetrahedralizeSettings:
     """Wall-clock limit of one mesher run [s]; past it the run fails with MeshingError."""
     memory_limit_gb: float = 8.0
     """Address-space limit of the mesher process [GiB]; 0 = none."""
+    colour_spacing: float = 0.25
+    """A coloured input's colours go to each tet vertex from the nearest of samples of its
+    surface this far apart, relative to the tet mesh's mean boundary edge (-)
+    (physcomp.mesh.colour)."""
 
     def __post_init__(self):
         settings_mod.check_ranges(self, {"stop_energy": "positive", "num_opt_iter": "int >= 0",
-                                         "num_threads": "int >= 0", "sheet_probe": "positive"})
+                                         "num_threads": "int >= 0", "sheet_probe": "positive",
+                                         "colour_spacing": "positive"})
         if self.mesher not in MESHERS:
-            raise ValueError(f"mesher must be one of {', '.join(MESHERS)}")
+            raise InvalidValue(f"mesher must be one of {', '.join(MESHERS)}")
         if not 0 < self.edge_length_fac <= 1 or not 0 < self.interior_edge_fac <= 1:
-            raise ValueError("edge_length_fac and interior_edge_fac must be in (0, 1]")
+            raise InvalidValue("edge_length_fac and interior_edge_fac must be in (0, 1]")
         if not 0 < self.epsilon < 1 or not 0 < self.min_edge_ratio <= 1:
-            raise ValueError("epsilon must be in (0, 1) and min_edge_ratio in (0, 1]")
+            raise InvalidValue("epsilon must be in (0, 1) and min_edge_ratio in (0, 1]")
         if self.size_grading <= 1 or self.grid_cells < 8 or self.max_grid_cells <= 0:
-            raise ValueError("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
+            raise InvalidValue("size_grading > 1, grid_cells >= 8 and max_grid_cells > 0 needed")
         if self.min_thickness < 0 or self.sheet_samples < 1 or self.time_limit_s <= 0:
-            raise ValueError("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
+            raise InvalidValue("min_thickness >= 0, sheet_samples >= 1 and time_limit_s > 0 needed")
         if self.memory_limit_gb < 0 or self.thin_miss_cells <= 0 or self.carve_cells <= 0:
-            raise ValueError("memory_limit_gb >= 0, thin_miss_cells > 0 and carve_cells > 0 needed")
+            raise InvalidValue("memory_limit_gb >= 0, thin_miss_cells > 0 and carve_cells > 0 needed")
         if self.max_error_ratio < 1 or self.remesh_attempts < 1:
-            raise ValueError("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
+            raise InvalidValue("max_error_ratio >= 1 and remesh_attempts >= 1 needed")
         if self.split_edge_ratio <= 0 or self.split_max_faces < 1 or self.max_surface_faces < 1:
-            raise ValueError("split_edge_ratio > 0, split_max_faces >= 1 and "
+            raise InvalidValue("split_edge_ratio > 0, split_max_faces >= 1 and "
                              "max_surface_faces >= 1 needed")
         if not 0 < self.refine_min_ratio <= 1 or self.iso_refine_hausd_factor < 1:
-            raise ValueError("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
+            raise InvalidValue("refine_min_ratio must be in (0, 1] and iso_refine_hausd_factor >= 1")
         if self.thin_hausd_ratio < 0 or self.thin_edge_ratio < 0:
-            raise ValueError("thin_hausd_ratio and thin_edge_ratio must be >= 0")
+            raise InvalidValue("thin_hausd_ratio and thin_edge_ratio must be >= 0")
         if not 0 < self.boundary_budget < 1 or self.iso_retry_ridge_deg < 0:
-            raise ValueError("boundary_budget must be in (0, 1) and iso_retry_ridge_deg >= 0")
+            raise InvalidValue("boundary_budget must be in (0, 1) and iso_retry_ridge_deg >= 0")
         if not 0 < self.refill_hausd_ratio <= 1:
-            raise ValueError("refill_hausd_ratio must be in (0, 1]")
+            raise InvalidValue("refill_hausd_ratio must be in (0, 1]")
 
 
 PROFILES = ("fast", "paper", "fine")
@@ -235,13 +243,14 @@ def mesher_options(mesher: str, settings: TetrahedralizeSettings, vertices: np.n
 
 
 def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
-               settings: TetrahedralizeSettings, num_threads: int) -> ChildResult:
+               settings: TetrahedralizeSettings, num_threads: int,
+               progress: Callable[[str], None] | None = None) -> ChildResult:
     """One mesher on a surface (V (N, 3), F (M, 3)) in its child process.
 
     The surface is moved to the unit frame and the result back. Returns the child's
     result with arrays vertices (N', 3) and tets (Z, 4) as the mesher orients them.
     MeshingError when it fails, crashes, passes the time or memory limit, or makes no tet
-    (so that the fallback gets its turn).
+    (so that the fallback gets its turn).  ``progress`` gets the mesher's progress lines.
     """
     lo = vertices.min(axis=0)
     length = float(np.ptp(vertices, axis=0).max())
@@ -249,7 +258,7 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
     result = run_task(mesher, {"vertices": unit, "faces": np.asarray(faces, dtype=np.int64)},
                       mesher_options(mesher, settings, unit, num_threads),
                       time_limit_s=settings.time_limit_s, memory_limit_gb=settings.memory_limit_gb,
-                      threads=num_threads)
+                      threads=num_threads, progress=progress)
     if len(result.arrays["tets"]) == 0:
         raise MeshingError(f"{mesher} produced no tets (the surface encloses no volume)")
     result.arrays["vertices"] = result.arrays["vertices"] * length + lo
@@ -257,28 +266,34 @@ def run_mesher(mesher: str, vertices: np.ndarray, faces: np.ndarray,
 
 
 def mesh_with_fallback(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings,
-                       num_threads: int) -> tuple[ChildResult, dict]:
+                       num_threads: int, progress: Callable[[str], None] | None = None
+                       ) -> tuple[ChildResult, dict]:
     """The configured mesher, then fTetWild if it fails and ``fallback`` is on.
 
     Returns (result, record) with record: name (the mesher that made the mesh),
-    fallback_reason (the default's error, or None) and the task's details.
+    fallback_reason (the default's error, or None) and the task's details.  ``progress``
+    gets one line per mesher and attempt, and a ``warning:`` line when the fallback runs.
     """
+    say = progress or (lambda line: None)
+    say(f"meshing with {settings.mesher} ({len(faces)} faces)")
     try:
-        result = run_mesher(settings.mesher, vertices, faces, settings, num_threads)
+        result = run_mesher(settings.mesher, vertices, faces, settings, num_threads, progress)
         return result, {"name": settings.mesher, "fallback_reason": None, **result.info}
     except MeshingError as exc:
         if not settings.fallback or settings.mesher == "ftetwild":
             raise
         reason = str(exc)
+    say(f"warning: {settings.mesher} failed ({reason}); falling back to fTetWild, which is "
+        "not deterministic (another run may give another mesh)")
     try:
-        result = run_mesher("ftetwild", vertices, faces, settings, num_threads)
+        result = run_mesher("ftetwild", vertices, faces, settings, num_threads, progress)
     except MeshingError as exc:
         raise MeshingError(f"{reason}; fallback ftetwild: {exc}") from None
     return result, {"name": "ftetwild", "fallback_reason": reason, **result.info}
 
 
 def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings, *,
-                    up: str = "z", normalize: bool = True, size_m: float = 1.0,
+                    up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
                     keep_all_components: bool = False,
                     flatten_base: float | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """The surface the mesher gets: pieces kept and turned outward, z up, normalized, base
@@ -302,7 +317,7 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
         vertices = surface.flatten_base(vertices, flatten_base)
     length = float(np.ptp(vertices, axis=0).max())
     if not length > 0:
-        raise ValueError("the shape has zero extent")
+        raise InvalidValue("the shape has zero extent")
     thickness = settings.min_thickness * length
     sheet = inflated = np.zeros(len(faces), dtype=bool)
     if thickness > 0:
@@ -350,22 +365,28 @@ def largest_piece(mesh: TetMesh) -> tuple[np.ndarray, int, float]:
 
 def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
                            settings: TetrahedralizeSettings = TetrahedralizeSettings(), *,
-                           up: str = "z", normalize: bool = True, size_m: float = 1.0,
+                           up: str = "z", size_m: float | None = SIZE_M,
                            keep_all_components: bool = False,
-                           flatten_base: float | None = None) -> tuple[TetMesh, dict]:
+                           flatten_base: float | None = None,
+                           progress: Callable[[str], None] | None = None
+                           ) -> tuple[TetMesh, dict]:
     """Surface (V (N, 3), F (M, 3), welded) to a normalized, positively oriented TetMesh.
+    ``size_m``: the longest side after normalization [m], or None to keep the input's units
+    (no normalization).  ``progress`` gets the mesher's progress lines
+    (:func:`mesh_with_fallback`).
 
     Returns (mesh, info): info holds what :func:`prepare_surface` did, which mesher made
     the mesh (``name``; ``fallback_reason`` when the default failed) and its details, the
     thread count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
     """
     t0 = time.perf_counter()
+    normalize, size_m = size_m is not None, SIZE_M if size_m is None else size_m
     v, f, info = prepare_surface(vertices, faces, settings, up=up, normalize=normalize,
                                  size_m=size_m, keep_all_components=keep_all_components,
                                  flatten_base=flatten_base)
     t1 = time.perf_counter()
     threads = settings.num_threads or allocated_threads()
-    result, record = mesh_with_fallback(v, f, settings, threads)
+    result, record = mesh_with_fallback(v, f, settings, threads, progress)
     mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], normalize=normalize,
                           size_m=size_m)
     pieces, share = 0, 0.0
@@ -382,7 +403,7 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     return mesh, info
 
 
-def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, size_m: float = 1.0,
+def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
                     keep_all_components: bool = False) -> TetMesh:
     """A tet-mesh input passed through: largest piece (tets sharing a vertex, by volume)
     unless all are kept, z up, normalized. Vertex order is kept where nothing is dropped."""

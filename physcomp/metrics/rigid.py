@@ -18,7 +18,7 @@ depend on the size), and leaning boxes and columns get the same verdict and tilt
 1.2 m.  The verdict is
 exact (the support-polygon one) for centres of mass more than 0.5 % of the base's half width
 from its edge; closer, MuJoCo's float32 mesh vertices (1e-8 of the size) and its contact
-selection make it chaotic (tests/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
+selection make it chaotic (tests/metrics/test_rigid.py, bench/bench_rigid.py).  MuJoCo is
 deterministic: the same input gives the same tilt bit for bit on one machine and version.
 """
 
@@ -27,8 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
+from physcomp.errors import InvalidValue
 from physcomp.fem.scene import FRICTION, GRAVITY
 
 
@@ -70,12 +70,12 @@ class RigidSettings:
     def __post_init__(self):
         if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0
                 and self.roll_damping_ratio >= 0):
-            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction and "
-                             "roll_damping_ratio >= 0")
+            raise InvalidValue("rigid: duration_s and time_step_s must be > 0, friction and "
+                               "roll_damping_ratio >= 0")
         if not self.contact_timeconst_s >= 2 * self.time_step_s:
-            raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
+            raise InvalidValue("rigid: contact_timeconst_s must be at least 2 time steps")
         if not 0.0 < self.contact_impedance < 1.0:
-            raise ValueError("rigid: contact_impedance must lie in (0, 1)")
+            raise InvalidValue("rigid: contact_impedance must lie in (0, 1)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +98,8 @@ def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody
     Each tet carries its (rest) mass spread uniformly over its current shape, so its second
     moment about the origin is m/20 (sum_i p_i p_i^T + s s^T), s = sum_i p_i, exactly.
     """
+    from scipy.spatial import ConvexHull, QhullError  # heavy: scipy, imported where needed
+
     x = np.asarray(x, dtype=np.float64)
     masses = np.asarray(masses, dtype=np.float64)
     p = x[tets]  # (Z, 4, 3)
@@ -111,7 +113,7 @@ def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody
     try:
         hull = x[ConvexHull(x).vertices]
     except QhullError as exc:
-        raise ValueError(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
+        raise InvalidValue(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
     return RigidBody(mass=mass, com=com, inertia=inertia, hull=hull)
 
 
@@ -164,6 +166,7 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
     deg), ``dynamic_max_tilt_deg`` (largest tilt over the run, deg) and ``dynamic_slide_m`` (how
     far the centre of mass moved horizontally, m).
     """
+    # heavy (MuJoCo): loaded for the rigid-body test only
     import mujoco
 
     model = mujoco.MjModel.from_xml_string(_model_xml(body, settings, gravity))
