@@ -23,3 +23,16 @@ def shared_data() -> Path:
 @pytest.fixture
 def box():
     return box_mesh()
+
+
+def evaluate_one(shape_id, method, baseline, *, material=None, scene=None, solver=None,
+                 settings=None, recorded_settings=None, **shape):
+    """pipelines.evaluate.evaluate_shape of one shape (ShapeInputs fields in ``shape``) under
+    these conditions (the library defaults where None: the resting scene)."""
+    from physcomp.metrics.evaluation import Conditions
+    from pipelines.evaluate import ShapeInputs, evaluate_shape
+
+    given = {"material": material, "scene": scene, "solver": solver, "evaluate": settings}
+    conditions = Conditions(**{k: v for k, v in given.items() if v is not None})
+    return evaluate_shape(ShapeInputs(shape_id, method, baseline, **shape), conditions,
+                          recorded_settings=recorded_settings)

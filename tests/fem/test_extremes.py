@@ -216,7 +216,7 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
 def test_free_floating_scene_is_refused():
     mesh = column()
     with pytest.raises(ConfigError, match="free-floating"):
-        build_constraints(mesh, Scene(kind="glued", fix_below=None), 5e5)
+        build_constraints(mesh, Scene(kind="glued", fix_below=None, contact=False), 5e5)
 
 
 def test_fixed_vertices_are_indices_and_the_file_is_read_outside_the_library(tmp_path):

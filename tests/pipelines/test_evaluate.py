@@ -6,23 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import E547, box_mesh
+from conftest import E547, box_mesh, evaluate_one as evaluate
 from physcomp.fem.material import Material
 from physcomp.metrics import EvaluateSettings
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
-from physcomp.metrics.evaluation import Conditions
-from pipelines.evaluate import ShapeInputs, evaluate_shape
 from pipelines.tables import METRIC_COLUMNS, from_evaluations, read_metrics_h5, write_outputs
-
-def evaluate(shape_id, method, baseline, *, material=Material(), scene=Scene(),
-             solver=SolverSettings(), settings=EvaluateSettings(), recorded_settings=None,
-             **shape):
-    """pipelines.evaluate.evaluate_shape of one shape under these conditions."""
-    return evaluate_shape(ShapeInputs(shape_id, method, baseline, **shape),
-                          Conditions(material, scene, solver, settings),
-                          recorded_settings=recorded_settings)
-
 
 #: Small images keep these tests fast; the metric definitions do not depend on the size.
 SMALL = EvaluateSettings(image_size=96)

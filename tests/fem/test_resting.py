@@ -20,7 +20,9 @@ from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
 from physcomp.metrics.change import hausdorff, surface_distance
 from physcomp.metrics.settings import EvaluateSettings
-from pipelines.evaluate import evaluate_shape, evaluate_variant
+from conftest import evaluate_one
+from physcomp.metrics.evaluation import evaluate_rest
+from pipelines.evaluate import evaluate_variant
 
 SMALL = EvaluateSettings(image_size=32)
 
@@ -67,8 +69,9 @@ def test_ours_is_simulated_from_its_rest_shape_not_from_the_target(saddle):
     the saddle's rest shape, simulated from itself, does not come back as the target: it
     fails (no stable equilibrium near it) instead of reporting the target's metrics."""
     T, X, material, _, _ = saddle
-    assert "initial_guess" not in inspect.signature(evaluate_variant).parameters
-    shape = evaluate_shape("saddle", "M", T, ours=X, material=material,
+    for f in (evaluate_variant, evaluate_rest):
+        assert not {"initial_guess", "x0", "start"} & set(inspect.signature(f).parameters)
+    shape = evaluate_one("saddle", "M", T, ours=X, material=material,
                            scene=Scene(kind="glued", fix_below=1e-9), settings=SMALL)
     ours = shape.variants[1].row
     assert ours["variant"] == "ours"
@@ -108,7 +111,7 @@ def test_a_column_just_inside_its_base_stands_and_just_outside_topples(size, E):
     stiff (the sag moves it by far less): the resting verdict and the rigid-body verdict
     agree, at 5 cm as at 1 m; the margin is the exact geometric one."""
     for lean, stands in ((0.96, True), (1.04, False)):
-        shape = evaluate_shape("col", "M", leaning_column(size, lean), material=Material(E=E),
+        shape = evaluate_one("col", "M", leaning_column(size, lean), material=Material(E=E),
                                settings=SMALL)
         row = shape.variants[0].row
         assert row["status"] == "ok", row["error"]
@@ -200,7 +203,7 @@ def test_a_rounded_base_settles_at_its_analytic_tilt():
     mesh, R = rocker(), 0.05
     c = mass_centre(mesh.vertices, mesh.tets, element_masses(mesh.vertices, mesh.tets, 1000.0))
     analytic = np.degrees(np.arctan2(c[0], R - c[2]))
-    shape = evaluate_shape("rocker", "M", mesh, material=Material(E=1e8), settings=SMALL)
+    shape = evaluate_one("rocker", "M", mesh, material=Material(E=1e8), settings=SMALL)
     row = shape.variants[0].row
     assert row["status"] == "ok", row["error"]
     assert row["standable"] and abs(row["tilt_deg"] - analytic) < 1.0
