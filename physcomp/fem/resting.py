@@ -243,6 +243,12 @@ class _Floor:
     """A normal reaction below -pull [N] pulls (Scene.pull_tol times the weight)."""
     sink: float
     """Penetration [m] past which a free vertex joins the contacts."""
+    band: float
+    """Height [m] within which the vertices of the settled pose start as contacts
+    (:func:`sag_band`)."""
+    k_floor: float
+    """Stiffness of the floor's guarding spring per vertex [N/m] (physcomp.fem.contact:
+    ``contact_stiffness`` E h)."""
 
 
 def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
@@ -254,8 +260,11 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
     size = float(np.ptp(X, axis=0).max()) or 1.0
     masses = element_masses(X, tets, material.rho)
     weight = float(masses.sum() * np.linalg.norm(scene.gravity))
+    k_floor = ground_contact(X, tets, material.E, tol=0.0,
+                             stiffness=scene.contact_stiffness).k_normal
     floor = _Floor(mesh, material, scene, solver, masses, scene.touch_tol * size,
-                   scene.pull_tol * weight, scene.pull_tol * size)
+                   scene.pull_tol * weight, scene.pull_tol * size,
+                   sag_band(mesh, material, scene), k_floor)
     pose, first = settle_rigid(X, mass_centre(X, tets, masses), floor.touch, scene.max_tilt_deg)
     if pose.toppled:
         return _toppled(floor, pose, pose.apply(X), first, 0, 0,
@@ -264,10 +273,17 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
 
 
 def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
-    """The elastic active-set rounds from the rigidly settled pose (module docstring, 2-3)."""
+    """The elastic active-set rounds from the rigidly settled pose (module docstring, 2-3).
+
+    Each round holds the contacts and lets the floor guard the other vertices
+    (:func:`_held_solve`): free vertices it stops join the contacts, pulling contacts are
+    released.  Where joins and releases come back to a contact set already tried (a
+    near-flat sole, whose vertices lie within micrometres of the floor), the rounds go on
+    releasing only, and the vertices the floor stops carry their share as the floor's
+    spring (no friction; their penetration stays below a micrometre at 5 cm)."""
     Xp = pose.apply(floor.mesh.vertices)
-    x, contacts, iterations = _predicted(floor, Xp)
-    seen, tets = set(), floor.mesh.tets
+    (x, contacts), iterations = _touching(Xp, floor.band), 0
+    seen, tets, joining = set(), floor.mesh.tets, True
     for rounds in range(1, floor.scene.active_set_rounds + 1):
         com = mass_centre(x, tets, floor.masses)
         if closest_point(com[:2], hull_2d(x[contacts, :2]))[1] <= 0:
@@ -280,62 +296,72 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
                                 f"{floor.scene.max_tilt_deg:g} deg" if step.toppled else ""))
             Xp, (x, contacts) = step.apply(Xp), _touching(step.apply(x), floor.touch)
         key = np.packbits(contacts).tobytes()
-        if key in seen:
+        if key in seen and not joining:
             return _failed(floor, pose, x, contacts, rounds, iterations,
                            "the contact set cycles (no resting equilibrium found)")
+        joining = joining and key not in seen
         seen.add(key)
-        problem = StaticProblem.create(floor.mesh.with_vertices(Xp), floor.material, contacts,
-                                       gravity=floor.scene.gravity)
-        res = solve_ramped(problem, x, dataclasses.replace(
-            floor.solver, max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio)),
-            floor.scene.gravity_ramp)
+        res, problem, below = _held_solve(floor, Xp, x, contacts, exact=joining)
         iterations += res.iterations
         if not res.converged:
             return _failed(floor, pose, res.x, contacts, rounds, iterations,
                            f"static solve did not converge: {res.message}", res)
-        x, R = res.x, np.where(contacts[:, None], reactions(problem, res.x), 0.0)
-        below = ~contacts & (x[:, 2] < -floor.sink)
-        pulling = _releases(contacts, R[:, 2], floor.pull) if not below.any() else below & False
-        if not pulling.any() and not below.any():
-            return _accepted(floor, pose, x, Xp, contacts, R, (rounds, iterations), res)
-        contacts = (contacts & ~pulling) | below
-        x = x.copy()
-        x[below, 2] = 0.0
+        if joining and below.any():      # the floor stopped vertices the contacts did not hold
+            contacts = contacts | below
+            x = res.x.copy()
+            x[below, 2] = 0.0
+            continue
+        x, carried = res.x, contacts | below
+        R = np.where(carried[:, None], reactions(problem, res.x), 0.0)
+        pulling = _releases(contacts, R[:, 2], floor.pull)
+        if not pulling.any():
+            return _accepted(floor, pose, x, Xp, carried, R, (rounds, iterations), res)
+        contacts = contacts & ~pulling
     return _failed(floor, pose, x, contacts, rounds, iterations,
                    f"the contact set did not settle in {floor.scene.active_set_rounds} rounds")
 
 
-def _predicted(floor: _Floor, Xp: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """The first contact set: from a penalty solve of the settled pose Xp (N, 3), the floor a
-    stiff one-sided spring (physcomp.fem.contact, ``contact_stiffness`` E h per vertex) and
-    the vertices touching it held against sliding by springs (the others slide freely here:
-    a spring on a vertex above the floor would hold a moment); the vertices it pushes into
-    the floor carry load.  Returns (the start of the active set: that shape
-    with its contacts put on the floor, the contacts (N,) bool, Newton iterations).  Where it
-    does not converge, the vertices touching the settled pose start the active set.  Saves
-    the active set the many rounds of a near-flat sole (a raw scan's base within tens of
-    micrometres of flat), which held on three points sinks into the floor everywhere."""
-    band = np.flatnonzero(Xp[:, 2] <= floor.touch)
-    k = ground_contact(Xp, floor.mesh.tets, floor.material.E, tol=0.0,
-                       stiffness=floor.scene.contact_stiffness).k_normal
-    ground = GroundContact(0.0, k, k, band, Xp[band, :2].copy())
-    problem = StaticProblem.create(floor.mesh.with_vertices(Xp), floor.material,
-                                   np.zeros(len(Xp), dtype=bool), gravity=floor.scene.gravity,
-                                   ground=ground)
-    # Straight Newton steps: the rotation-aware path does not see the penalty's kinks (the
-    # chair of the shared meshes: 200 iterations unconverged with it, 55 converged without).
-    # Short steps (MAX_STEP of the size): a long Newton step can carry the body over the
-    # barrier of tipping to a lower minimum, lying on its side (the ogre of the shared
-    # meshes, 84 deg, with steps of a quarter of its size).
-    settings = dataclasses.replace(floor.solver, rotation_aware=False,
+def _held_solve(floor: _Floor, Xp: np.ndarray, x: np.ndarray, contacts: np.ndarray,
+                exact: bool = True) -> tuple[StaticResult, StaticProblem, np.ndarray]:
+    """The static solve of the settled rest pose Xp (N, 3) from x (N, 3) with the contacts
+    (N,) bool held, the floor guarding the others: (the solve, its problem, the free
+    vertices (N,) bool the floor stopped more than ``floor.sink`` below it).
+
+    First a guarded solve: the floor a stiff one-sided spring on the free vertices (no
+    friction), so that the Newton path cannot carry the body through it -- held at a few
+    points of a near-flat sole, an unguarded solve swings it about them, down to hanging
+    upside down from them (the armadillo of the shared meshes on 3 vertices: 176 deg).
+    With ``exact``, where the floor stopped no vertex, the exact solve with the contacts
+    alone, from there (the spring's forces below ``sink`` are not reactions)."""
+    mesh, gravity = floor.mesh.with_vertices(Xp), floor.scene.gravity
+    settings = dataclasses.replace(floor.solver,
                                    max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio))
-    res = NewtonSolver.for_problem(problem, settings).solve(problem, Xp)
-    if not res.converged or shape_tilt(Xp, res.x) > floor.scene.max_tilt_deg:
-        return (*_touching(Xp, floor.touch), res.iterations)
-    x = res.x.copy()
-    contacts = x[:, 2] < 0.0
-    x[contacts, 2] = 0.0
-    return x, contacts, res.iterations
+    guard = GroundContact(0.0, floor.k_floor, 0.0, np.empty(0, dtype=np.int64), np.empty((0, 2)))
+    guarded = StaticProblem.create(mesh, floor.material, contacts, gravity=gravity, ground=guard)
+    # Straight Newton steps: the rotation-aware path does not see the spring's kinks.
+    res = solve_ramped(guarded, x, dataclasses.replace(settings, rotation_aware=False),
+                       floor.scene.gravity_ramp)
+    below = ~contacts & (res.x[:, 2] < -floor.sink)
+    if not exact or not res.converged or below.any():
+        return res, guarded, below
+    problem = StaticProblem.create(mesh, floor.material, contacts, gravity=gravity)
+    out = solve_ramped(problem, res.x, settings, floor.scene.gravity_ramp)
+    out = dataclasses.replace(out, iterations=res.iterations + out.iterations)
+    return out, problem, ~contacts & (out.x[:, 2] < -floor.sink)
+
+
+def sag_band(mesh: TetMesh, material: Material, scene: Scene) -> float:
+    """Height above the floor [m] within which the vertices of a settled pose start as
+    contacts: the scale of the body's sag under its weight, rho |g| H^2 / E (H its height;
+    49 um for a 5 cm body at E = 5e5 Pa, 0.2 um at 1e8), at least ``scene.touch_tol`` and at
+    most ``scene.sag_band_max`` of the size.  The floor meets a near-flat sole over that
+    band: held at the few vertices touching it to 50 nm instead, a body on point supports
+    is as soft as the few tets around them and the first Newton steps swing it over (the
+    armadillo of the shared meshes on 3 vertices)."""
+    X = mesh.vertices
+    size = float(np.ptp(X, axis=0).max()) or 1.0
+    sag = material.rho * float(np.linalg.norm(scene.gravity)) * float(np.ptp(X[:, 2])) ** 2 / material.E
+    return float(np.clip(sag, scene.touch_tol * size, scene.sag_band_max * size))
 
 
 def _releases(contacts: np.ndarray, normal: np.ndarray, pull: float) -> np.ndarray:

@@ -72,6 +72,9 @@ class Scene:
     """A contact whose normal reaction is below minus this fraction of the weight pulls
     and is released [-]; the same bound on a penetration (as a fraction of the size) adds
     a free vertex to the contacts."""
+    sag_band_max: float = 1.0e-2
+    """Largest height of the first contact band, a fraction of the size [-]
+    (physcomp.fem.resting.sag_band: 0.5 mm at 5 cm)."""
     active_set_rounds: int = 40
     """Largest number of contact-set changes (releases, joins, rolls) of one resting solve."""
     max_tilt_deg: float = 20.0
@@ -88,8 +91,10 @@ class Scene:
     def __post_init__(self):
         if self.kind not in ("resting", "glued"):
             raise InvalidValue(f"scene kind must be resting or glued, got {self.kind!r}")
-        if not self.friction >= 0 or not self.touch_tol > 0 or not self.pull_tol > 0:
-            raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0")
+        if not (self.friction >= 0 and self.touch_tol > 0 and self.pull_tol > 0
+                and self.sag_band_max >= self.touch_tol):
+            raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0, "
+                               "sag_band_max >= touch_tol")
         if self.active_set_rounds < 1 or self.gravity_ramp < 1 or not 0 < self.max_tilt_deg < 90:
             raise InvalidValue("active_set_rounds, gravity_ramp >= 1 and max_tilt_deg in (0, 90)")
         if len(self.gravity) != 3:
