@@ -8,7 +8,6 @@ contacts can carry it) and by the standability metric (:mod:`physcomp.metrics.st
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 #: Relative size (of the contact patch) below which contacts count as collinear.
 COLLINEAR_RTOL = 1e-9
@@ -18,6 +17,8 @@ def hull_2d(points: np.ndarray) -> np.ndarray:
     """Convex hull of points (M, 2) [m], M >= 1: counter-clockwise hull vertices (K, 2) for
     K >= 3, the two end points of a segment (K = 2) when the points are collinear, or one
     point (K = 1) when they coincide."""
+    from scipy.spatial import ConvexHull, QhullError  # heavy: scipy, imported where needed
+
     pts = np.unique(np.asarray(points, dtype=np.float64), axis=0)
     if len(pts) == 1:
         return pts
