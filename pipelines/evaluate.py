@@ -150,7 +150,7 @@ def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, targe
     extra = {**measured.extra, "wall_s": time.perf_counter() - start,
              "iterations": sim.iterations, "rel_residual": sim.rel_residual,
              "linear_solver": newton.linear_solver if newton is not None else None,
-             "solve_message": sim.message, "solve_reused": solved is not None,
+             "solve_message": sim.message, "solve_reused": measured.reused,
              "max_displacement_m": float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
              **measured.timings}
     return VariantEvaluation(row=row, extra=dict(extra), arrays=dict(measured.arrays))

@@ -72,6 +72,13 @@ class Scene:
     """A contact whose normal reaction is below minus this fraction of the weight pulls
     and is released [-]; the same bound on a penetration (as a fraction of the size) adds
     a free vertex to the contacts."""
+    hold_band: float = 4.0e-3
+    """Resting: the height above the lowest point within which a shape's vertices are its
+    floor vertices, a fraction of the size [-] (0.2 mm at 5 cm): what the holding model of
+    the optimizer and the material rule holds (:func:`floor_vertices`; the glued band,
+    fix_below, is the reference's).  Wide enough that a raw output's sole, flat within a few
+    hundred micrometres, holds more than a point (the scans of the shared meshes: 10-222
+    vertices at 5 cm, one vertex at 50 um)."""
     sag_band_max: float = 1.0e-2
     """Largest height of the first contact band, a fraction of the size [-]
     (physcomp.fem.resting.sag_band: 0.5 mm at 5 cm)."""
@@ -95,6 +102,8 @@ class Scene:
                 and self.sag_band_max >= self.touch_tol):
             raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0, "
                                "sag_band_max >= touch_tol")
+        if not 0 < self.hold_band < 1:
+            raise InvalidValue("hold_band must be in (0, 1) (a fraction of the size)")
         if self.active_set_rounds < 1 or self.gravity_ramp < 1 or not 0 < self.max_tilt_deg < 90:
             raise InvalidValue("active_set_rounds, gravity_ramp >= 1 and max_tilt_deg in (0, 90)")
         if len(self.gravity) != 3:
@@ -111,8 +120,7 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
     naming ``where``."""
     mask = np.zeros(mesh.n_vertices, dtype=bool)
     if not scene.glued:
-        z = mesh.vertices[:, 2]
-        mask = z < z.min() + (scene.fix_below if scene.fix_below is not None else scene.contact_tol)
+        return floor_vertices(mesh.vertices, scene)
     elif scene.fixed_vertices is not None:
         idx = np.asarray(scene.fixed_vertices, dtype=np.int64)
         if idx.size and idx.max() >= mesh.n_vertices:
@@ -123,6 +131,26 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
         z = mesh.vertices[:, 2]
         mask = z < z.min() + scene.fix_below
     return mask
+
+
+def floor_vertices(vertices: np.ndarray, scene: Scene) -> np.ndarray:
+    """(N,) bool: the floor vertices of a shape (N, 3) [m] in the resting scene's holding
+    model, those within ``scene.hold_band`` of the size above its lowest point."""
+    z = vertices[:, 2]
+    size = float(np.ptp(vertices, axis=0).max()) or 1.0
+    return z <= z.min() + scene.hold_band * size
+
+
+def on_floor(vertices: np.ndarray, scene: Scene) -> np.ndarray:
+    """The shape (N, 3) [m] with its floor vertices (:func:`floor_vertices`) put on the plane
+    of its lowest point: the target a rest shape is optimized for in the resting scene (the
+    floor holds what touches it; a vertex of the band left above the floor would hang from
+    the holding model), a change of at most the band.  Glued scenes: the shape itself."""
+    if scene.glued:
+        return vertices
+    out = np.array(vertices, dtype=np.float64, copy=True)
+    out[floor_vertices(out, scene), 2] = out[:, 2].min()
+    return out
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
@@ -142,17 +170,15 @@ def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene
     """What the scene declares for this mesh: (fixed (N,) bool, GroundContact or None).
 
     Glued: only the terms the scene declares are built; an under-constrained scene is refused.
-    Resting: the holding model the optimizer works in (SPEC section 3, inverse statics in
-    this scene): the target's floor vertices -- the band within ``fix_below`` of the lowest
-    point (``contact_tol`` where that is null); a narrower band holds a single vertex of many
-    raw outputs, whose inverse statics is then singular -- held, penalty contact for the
-    others.  The resting
-    equilibrium itself, which every verdict and metric comes from, is
-    :func:`physcomp.fem.resting.rest_on_floor`.
+    Resting: the holding model the optimizer and the material rule work in (SPEC section 3,
+    inverse statics in this scene): the floor vertices (:func:`floor_vertices`) held, the
+    floor a one-sided penalty spring for the others (no friction: a spring holding a vertex
+    above the floor would hold a moment).  The resting equilibrium itself, which every
+    verdict and metric comes from, is :func:`physcomp.fem.resting.rest_on_floor`.
     """
     fixed = fixed_mask(mesh, scene, where)
     if not scene.glued:
-        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=scene.contact_tol,
+        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=0.0,
                                      stiffness=scene.contact_stiffness)
     require_constrained(fixed, where, scene.contact)
     ground = None

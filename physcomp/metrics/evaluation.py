@@ -175,6 +175,8 @@ class ShapeMetrics:
     timings: dict = field(default_factory=dict)
     """Wall time of each step {solve_s, stress_s, standability_s, dynamic_s, image_s,
     fracture_s} [s] (the steps reached)."""
+    reused: bool = False
+    """The solve given (``solved``) was used instead of a new one."""
     collapsed: bool = False
     """The shape has no stable equilibrium under its weight (a saddle, or a last iterate
     strained past solver.soft_strain): what gravity does to it, not a solver failure."""
@@ -218,7 +220,8 @@ def evaluate_rest(rest: TetMesh, conditions: Conditions, target: Target, *,
     """
     material, scene, settings = conditions.material, conditions.scene, conditions.evaluate
     clock = _Laps()
-    sim = (_reused(rest, scene, material, solved, where) if solved is not None and scene.glued
+    reused = solved is not None and scene.glued
+    sim = (_reused(rest, scene, material, solved, where) if reused
            else simulate(rest, material, scene, conditions.solver, where))
     clock.lap("solve")
     if not sim.converged:
@@ -234,7 +237,7 @@ def evaluate_rest(rest: TetMesh, conditions: Conditions, target: Target, *,
         return ShapeMetrics(sim, f"non-finite metric(s) {', '.join(bad)} (degenerate "
                             "static shape)", timings=clock.timings)
     values.update(_gaps(sim.x, target_shape, rest))
-    return ShapeMetrics(sim, "", values, extra, arrays, clock.timings)
+    return ShapeMetrics(sim, "", values, extra, arrays, clock.timings, reused)
 
 
 def scene_name(scene: Scene) -> str:

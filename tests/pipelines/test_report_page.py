@@ -34,7 +34,8 @@ def page(tmp_path_factory):
                         Conditions(material=Material(E=1e7), scene=Scene(contact=False),
                                    evaluate=SMALL))
     bad = evaluate_shape(ShapeInputs("bad", "B", mesh, n_components=1),
-                         Conditions(scene=Scene(fix_below=None, contact=False), evaluate=SMALL))
+                         Conditions(scene=Scene(kind="glued", fix_below=None, contact=False),
+                                    evaluate=SMALL))
     data = from_evaluations([ok, bad])
     write_outputs(out, data)
     (out / "entries" / "col" / "optimize").mkdir(parents=True)

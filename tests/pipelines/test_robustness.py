@@ -66,19 +66,20 @@ def _cli(*args):
 def test_a_scene_that_fixes_every_vertex_is_one_line(tmp_path):
     flat = box_mesh(3, 3, 1, size=(0.04, 0.04, 0.004))       # 4 mm tall: all in the 5 mm band
     with pytest.raises(ConfigError, match="every vertex is fixed"):
-        build_constraints(flat, Scene(fix_below=5e-3, contact=True), 5e4, "flat")
+        build_constraints(flat, Scene(kind="glued", fix_below=5e-3, contact=True), 5e4, "flat")
     everything = Scene(fix_below=None, fixed_vertices=tuple(range(flat.n_vertices)))
     with pytest.raises(ConfigError, match="nothing is free to move"):
         build_constraints(flat, everything, 5e4, "flat")
     write_vtu(tmp_path / "s4.vtu", flat)
-    result = _cli("simulate", tmp_path / "s4.vtu", "-o", tmp_path / "r.vtu", "--E", "5e4")
+    result = _cli("simulate", tmp_path / "s4.vtu", "-o", tmp_path / "r.vtu", "--E", "5e4",
+                  "--fix-below", "0.005")
     _one_line_error(result, "s4.vtu", "every vertex is fixed", "--fix-below")
 
 
 def test_in_a_run_such_a_shape_fails_its_entry_with_that_line(tmp_path):
     write_vtu(tmp_path / "s4.vtu", box_mesh(3, 3, 1, size=(0.04, 0.04, 0.004)))
     (tmp_path / "m.yaml").write_text(
-        "defaults: {size_m: 0.04, material: {E: 5.0e+4}}\n"
+        "defaults: {size_m: 0.04, material: {E: 5.0e+4}, scene: {kind: glued}}\n"
         "entries:\n  - {id: s4, method: A, path: s4.vtu}\n")
     manifest = load_manifest(tmp_path / "m.yaml")
     summary = run_manifest(manifest, tmp_path / "out", run_settings(manifest),
