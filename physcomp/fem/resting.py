@@ -9,14 +9,18 @@ touches it by sticking friction.  A resting solve of a stress-free rest shape X 
    nearest to it, towards it, until another vertex touches; it settles where the projection
    lies inside.  A body whose lowest facet is tilted rocks onto its hull this way, and one
    that would turn more than ``max_tilt_deg`` from its depicted pose topples (said at once).
-2. Elastic active set (:func:`rest_on_floor`): the contact vertices are held on the floor
+2. Elastic active set (:func:`rest_on_floor`): the vertices of the settled pose within the
+   sag band of the floor (:func:`sag_band`) are the sticking contacts, held on the floor
    where they touch (all three DOFs: on the plane and, sticking, against sliding, which also
    holds the horizontal translation and the spin a floor alone leaves free); their reactions
-   are the residuals of those eliminated DOFs.  A contact whose normal reaction pulls is
-   released and the solve repeated; a free vertex passing below the floor joins.  A contact
-   set whose support no longer holds the (deformed) centre of mass -- shrunk to a segment or
-   a point, or the sag moved the centre off it -- rolls rigidly again (step 1, from the
-   deformed shape) and the elastic solve goes on from there.
+   are the residuals of those eliminated DOFs.  Under the other vertices the floor is a stiff
+   one-sided spring (penalty, ``contact_stiffness`` E h per vertex, frictionless), which
+   carries what the sag brings down to it.  A sticking contact whose normal reaction pulls
+   is released and the solve repeated.  A contact set whose support no longer holds the
+   (deformed) centre of mass -- shrunk to a segment or a point, or the sag moved the centre
+   off it -- rolls rigidly again (step 1, from the deformed shape) and the elastic solve
+   goes on from there.  A static shape turned more than ``max_tilt_deg`` from its depicted
+   pose (tipped, or bent over under its weight) topples.
 3. The equilibrium counts only where the exact Hessian with the contacts held is positive
    definite (a stable equilibrium); the tangential reactions above ``friction`` times the
    normal ones are counted as slips.
@@ -241,8 +245,6 @@ class _Floor:
     """Touching distance [m]."""
     pull: float
     """A normal reaction below -pull [N] pulls (Scene.pull_tol times the weight)."""
-    sink: float
-    """Penetration [m] past which a free vertex joins the contacts."""
     band: float
     """Height [m] within which the vertices of the settled pose start as contacts
     (:func:`sag_band`)."""
@@ -263,7 +265,7 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
     k_floor = ground_contact(X, tets, material.E, tol=0.0,
                              stiffness=scene.contact_stiffness).k_normal
     floor = _Floor(mesh, material, scene, solver, masses, scene.touch_tol * size,
-                   scene.pull_tol * weight, scene.pull_tol * size,
+                   scene.pull_tol * weight,
                    sag_band(mesh, material, scene), k_floor)
     pose, first = settle_rigid(X, mass_centre(X, tets, masses), floor.touch, scene.max_tilt_deg)
     if pose.toppled:
@@ -275,15 +277,12 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
 def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
     """The elastic active-set rounds from the rigidly settled pose (module docstring, 2-3).
 
-    Each round holds the contacts and lets the floor guard the other vertices
-    (:func:`_held_solve`): free vertices it stops join the contacts, pulling contacts are
-    released.  Where joins and releases come back to a contact set already tried (a
-    near-flat sole, whose vertices lie within micrometres of the floor), the rounds go on
-    releasing only, and the vertices the floor stops carry their share as the floor's
-    spring (no friction; their penetration stays below a micrometre at 5 cm)."""
+    The sticking contacts start as the vertices within the sag band of the floor
+    (:func:`sag_band`); each round holds them and lets the floor carry the other vertices
+    as a stiff one-sided spring (:func:`_floor_solve`), and releases the sticking contacts
+    that pull.  Releases only: the set shrinks every round, so the rounds end."""
     Xp = pose.apply(floor.mesh.vertices)
-    (x, contacts), iterations = _touching(Xp, floor.band), 0
-    seen, tets, joining = set(), floor.mesh.tets, True
+    (x, contacts), iterations, tets = _touching(Xp, floor.band), 0, floor.mesh.tets
     for rounds in range(1, floor.scene.active_set_rounds + 1):
         com = mass_centre(x, tets, floor.masses)
         if closest_point(com[:2], hull_2d(x[contacts, :2]))[1] <= 0:
@@ -295,25 +294,17 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
                                 "of mass off its support)" + (f" and it rolls past "
                                 f"{floor.scene.max_tilt_deg:g} deg" if step.toppled else ""))
             Xp, (x, contacts) = step.apply(Xp), _touching(step.apply(x), floor.touch)
-        key = np.packbits(contacts).tobytes()
-        if key in seen and not joining:
-            return _failed(floor, pose, x, contacts, rounds, iterations,
-                           "the contact set cycles (no resting equilibrium found)")
-        joining = joining and key not in seen
-        seen.add(key)
-        res, problem, below = _held_solve(floor, Xp, x, contacts, exact=joining)
+        res, problem = _floor_solve(floor, Xp, x, contacts)
         iterations += res.iterations
         if not res.converged:
             return _failed(floor, pose, res.x, contacts, rounds, iterations,
                            f"static solve did not converge: {res.message}", res)
-        if joining and below.any():      # the floor stopped vertices the contacts did not hold
-            contacts = contacts | below
-            x = res.x.copy()
-            x[below, 2] = 0.0
-            continue
-        x, carried = res.x, contacts | below
+        tilt = shape_tilt(floor.mesh.vertices, res.x)
+        if tilt > floor.scene.max_tilt_deg:     # it fell over (bent or tipped): said at once
+            return _fallen(floor, pose, res.x, Xp, contacts, tilt, (rounds, iterations))
+        x, carried = res.x, contacts | (res.x[:, 2] < 0.0)
         R = np.where(carried[:, None], reactions(problem, res.x), 0.0)
-        pulling = _releases(contacts, R[:, 2], floor.pull)
+        pulling = contacts & (R[:, 2] < -floor.pull)
         if not pulling.any():
             return _accepted(floor, pose, x, Xp, carried, R, (rounds, iterations), res)
         contacts = contacts & ~pulling
@@ -321,33 +312,22 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
                    f"the contact set did not settle in {floor.scene.active_set_rounds} rounds")
 
 
-def _held_solve(floor: _Floor, Xp: np.ndarray, x: np.ndarray, contacts: np.ndarray,
-                exact: bool = True) -> tuple[StaticResult, StaticProblem, np.ndarray]:
-    """The static solve of the settled rest pose Xp (N, 3) from x (N, 3) with the contacts
-    (N,) bool held, the floor guarding the others: (the solve, its problem, the free
-    vertices (N,) bool the floor stopped more than ``floor.sink`` below it).
-
-    First a guarded solve: the floor a stiff one-sided spring on the free vertices (no
-    friction), so that the Newton path cannot carry the body through it -- held at a few
-    points of a near-flat sole, an unguarded solve swings it about them, down to hanging
-    upside down from them (the armadillo of the shared meshes on 3 vertices: 176 deg).
-    With ``exact``, where the floor stopped no vertex, the exact solve with the contacts
-    alone, from there (the spring's forces below ``sink`` are not reactions)."""
-    mesh, gravity = floor.mesh.with_vertices(Xp), floor.scene.gravity
-    settings = dataclasses.replace(floor.solver,
-                                   max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio))
+def _floor_solve(floor: _Floor, Xp: np.ndarray, x: np.ndarray,
+                 contacts: np.ndarray) -> tuple[StaticResult, StaticProblem]:
+    """The static solve of the settled rest pose Xp (N, 3) from x (N, 3) with the sticking
+    contacts (N,) bool held and the floor a stiff one-sided spring under the other vertices
+    (``floor.k_floor`` per vertex, no friction: their penetration is their share of the
+    weight over k, under a micrometre at 5 cm), and its problem.  The spring also keeps the
+    Newton path from passing through the floor: held at a few points of a near-flat sole, a
+    solve without it swings the body about them, down to hanging upside down from them (the
+    armadillo of the shared meshes on 3 vertices: 176 deg)."""
     guard = GroundContact(0.0, floor.k_floor, 0.0, np.empty(0, dtype=np.int64), np.empty((0, 2)))
-    guarded = StaticProblem.create(mesh, floor.material, contacts, gravity=gravity, ground=guard)
+    problem = StaticProblem.create(floor.mesh.with_vertices(Xp), floor.material, contacts,
+                                   gravity=floor.scene.gravity, ground=guard)
     # Straight Newton steps: the rotation-aware path does not see the spring's kinks.
-    res = solve_ramped(guarded, x, dataclasses.replace(settings, rotation_aware=False),
-                       floor.scene.gravity_ramp)
-    below = ~contacts & (res.x[:, 2] < -floor.sink)
-    if not exact or not res.converged or below.any():
-        return res, guarded, below
-    problem = StaticProblem.create(mesh, floor.material, contacts, gravity=gravity)
-    out = solve_ramped(problem, res.x, settings, floor.scene.gravity_ramp)
-    out = dataclasses.replace(out, iterations=res.iterations + out.iterations)
-    return out, problem, ~contacts & (out.x[:, 2] < -floor.sink)
+    settings = dataclasses.replace(floor.solver, rotation_aware=False,
+                                   max_step_ratio=min(MAX_STEP, floor.solver.max_step_ratio))
+    return solve_ramped(problem, x, settings, floor.scene.gravity_ramp), problem
 
 
 def sag_band(mesh: TetMesh, material: Material, scene: Scene) -> float:
@@ -362,18 +342,6 @@ def sag_band(mesh: TetMesh, material: Material, scene: Scene) -> float:
     size = float(np.ptp(X, axis=0).max()) or 1.0
     sag = material.rho * float(np.linalg.norm(scene.gravity)) * float(np.ptp(X[:, 2])) ** 2 / material.E
     return float(np.clip(sag, scene.touch_tol * size, scene.sag_band_max * size))
-
-
-def _releases(contacts: np.ndarray, normal: np.ndarray, pull: float) -> np.ndarray:
-    """The contacts (N,) bool to release: of those pulling (normal reaction below -pull [N]),
-    the ones pulling at least half as hard as the hardest.  Penetrations are resolved first
-    (no release in a round that adds contacts), and the weak pulls wait for the strong ones'
-    release, which often lifts them too: releasing every pulling contact at once overshoots
-    (the body tips, released vertices come back) and can cycle."""
-    pulling = contacts & (normal < -pull)
-    if not pulling.any():
-        return pulling
-    return pulling & (normal <= 0.5 * normal[pulling].min())
 
 
 def _touching(x: np.ndarray, touch: float) -> tuple[np.ndarray, np.ndarray]:
@@ -408,19 +376,9 @@ def solve_ramped(problem: StaticProblem, x0: np.ndarray, settings: SolverSetting
 def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts: np.ndarray,
               R: np.ndarray, counts: tuple[int, int], res: StaticResult) -> Resting:
     """The resting equilibrium found (``counts``: its active-set rounds and Newton
-    iterations): its support, margin and slips; a topple where the
-    static shape turned more than ``max_tilt_deg`` from the depicted pose (a body held at a
-    few sticking points that swings down about them: it falls over)."""
+    iterations): its support, margin and slips."""
     rounds, iterations = counts
     tilt = shape_tilt(floor.mesh.vertices, x)
-    if tilt > floor.scene.max_tilt_deg:
-        first = closest_point(mass_centre(Xp, floor.mesh.tets, floor.masses)[:2],
-                              hull_2d(x[contacts, :2]))[1]
-        out = _toppled(floor, pose, x, min(first, -0.0), rounds, iterations,
-                       f"topples: the static shape on its {int(contacts.sum())} contacts turns "
-                       f"{tilt:.3g} deg from its depicted pose (more than "
-                       f"{floor.scene.max_tilt_deg:g})")
-        return dataclasses.replace(out, tilt=tilt)
     carrying = contacts & (R[:, 2] > floor.pull)
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     support = hull_2d(x[carrying if carrying.any() else contacts, :2])
@@ -433,6 +391,21 @@ def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts
                    contacts=contacts, reactions=R, margin_m=margin, support=support, com=com,
                    slips=slips, rounds=rounds, iterations=iterations,
                    rel_residual=res.rel_residual, newton=res)
+
+
+def _fallen(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts: np.ndarray,
+            tilt: float, counts: tuple[int, int]) -> Resting:
+    """A topple found by the elastic solve: the static shape x (N, 3) on its contacts turned
+    ``tilt`` [deg] from its depicted pose, more than ``max_tilt_deg`` (a body held at a few
+    sticking points that swings down about them, or one that bends over under its weight:
+    it falls over)."""
+    first = closest_point(mass_centre(Xp, floor.mesh.tets, floor.masses)[:2],
+                          hull_2d(x[contacts, :2]))[1]
+    out = _toppled(floor, pose, x, min(first, -0.0), *counts,
+                   f"topples: the static shape on its {int(contacts.sum())} contacts turns "
+                   f"{tilt:.3g} deg from its depicted pose (more than "
+                   f"{floor.scene.max_tilt_deg:g}): it tips or bends over under its weight")
+    return dataclasses.replace(out, tilt=tilt)
 
 
 def _toppled(floor: _Floor, pose: Pose, x: np.ndarray, first: float, rounds: int,

@@ -70,8 +70,7 @@ class Scene:
     touches it, in the rigid settling and for the first contact set [-] (50 nm at 5 cm)."""
     pull_tol: float = 1.0e-6
     """A contact whose normal reaction is below minus this fraction of the weight pulls
-    and is released [-]; the same bound on a penetration (as a fraction of the size) adds
-    a free vertex to the contacts."""
+    and is released [-]."""
     hold_band: float = 4.0e-3
     """Resting: the height above the lowest point within which a shape's vertices are its
     floor vertices, a fraction of the size [-] (0.2 mm at 5 cm): what the holding model of
@@ -141,18 +140,6 @@ def floor_vertices(vertices: np.ndarray, scene: Scene) -> np.ndarray:
     return z <= z.min() + scene.hold_band * size
 
 
-def on_floor(vertices: np.ndarray, scene: Scene) -> np.ndarray:
-    """The shape (N, 3) [m] with its floor vertices (:func:`floor_vertices`) put on the plane
-    of its lowest point: the target a rest shape is optimized for in the resting scene (the
-    floor holds what touches it; a vertex of the band left above the floor would hang from
-    the holding model), a change of at most the band.  Glued scenes: the shape itself."""
-    if scene.glued:
-        return vertices
-    out = np.array(vertices, dtype=np.float64, copy=True)
-    out[floor_vertices(out, scene), 2] = out[:, 2].min()
-    return out
-
-
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
     """Refuse a scene with no fixed vertex and no contact (a free body has no equilibrium)
     and one that fixes every vertex (nothing is free to move: a shape lying wholly within
@@ -172,13 +159,13 @@ def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene
     Glued: only the terms the scene declares are built; an under-constrained scene is refused.
     Resting: the holding model the optimizer and the material rule work in (SPEC section 3,
     inverse statics in this scene): the floor vertices (:func:`floor_vertices`) held, the
-    floor a one-sided penalty spring for the others (no friction: a spring holding a vertex
-    above the floor would hold a moment).  The resting equilibrium itself, which every
+    floor a one-sided penalty spring for the others, the vertices within ``contact_tol``
+    sticking (a shape held at one floor vertex would otherwise spin freely about it).  The resting equilibrium itself, which every
     verdict and metric comes from, is :func:`physcomp.fem.resting.rest_on_floor`.
     """
     fixed = fixed_mask(mesh, scene, where)
     if not scene.glued:
-        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=0.0,
+        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=scene.contact_tol,
                                      stiffness=scene.contact_stiffness)
     require_constrained(fixed, where, scene.contact)
     ground = None

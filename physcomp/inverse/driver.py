@@ -37,7 +37,7 @@ import numpy as np
 
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene, on_floor
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import levers, paper
 from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
@@ -79,15 +79,13 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
                         progress: Callable[[dict], None] | None = None) -> OptimizeResult:
     """The rest shape of ``mesh`` (its vertices X_init) whose static equilibrium under the
     ``scene`` (built on the rest shape, as the evaluation builds it) is the goal of the
-    task: the target (default: the mesh itself, the reconstruction as depicted; resting, its
-    floor vertices put on the floor: physcomp.fem.scene.on_floor), or the shape
+    task: the target (default: the mesh itself, the reconstruction as depicted), or the shape
     nearest to it that stands (module docstring).  ``baseline``: the static solve of X_init
     under that scene where it is already known (the material rule made it); ``progress`` is
     called with every Fp history row.
     """
     with blas_threads(solver.blas_threads):
-        T = on_floor(mesh.vertices if target is None else np.asarray(target, dtype=np.float64),
-                     scene)
+        T = mesh.vertices if target is None else np.asarray(target, dtype=np.float64)
         t0 = time.perf_counter()
         stage = Stage(mesh, material, scene, settings, solver,
                       SceneRule(mesh, material, scene, solver, t0 + settings.max_seconds), T, t0)

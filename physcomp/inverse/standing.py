@@ -263,7 +263,8 @@ def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
     C = lean_compliance(ctx, S, base)
     a, x, com = np.zeros(2), S.copy(), info["com"][:2]
     for _ in range(s.lean_max_iter):
-        a = a + np.linalg.solve(C, aim - com)
+        # least squares: a base that holds the lean in one direction makes C singular
+        a = a + np.linalg.lstsq(C, aim - com, rcond=None)[0]
         d = levers.lean(ctx.mesh, S, ctx.material, base, a, x, ctx.solver)
         if not d.ok:
             return d
