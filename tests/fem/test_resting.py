@@ -123,6 +123,25 @@ def test_a_column_just_inside_its_base_stands_and_just_outside_topples(size, E):
             assert row["tilt_deg"] > 20 and row["stand_verdict"] == "topples"
 
 
+@pytest.mark.parametrize("E,stands", [(3e4, False), (1e7, True)])
+def test_a_slender_column_below_its_buckling_modulus_bends_over(E, stands):
+    """A 4 mm square, 5 cm column resting on its foot, leaning 0.1 of its width: its
+    self-weight buckling modulus (clamped foot, free top) is 12 rho g L^3 / (7.837 a^2) =
+    1.2e5 Pa.  Below it (3e4) the resting solve finds it bent over, turned past 20 deg
+    (topples, no margin); far above it (1e7) it stands nearly straight: the soft shapes that
+    the reference's glued band held up are judged by their own physics."""
+    a, L = 4e-3, 0.05
+    m = box_mesh(2, 2, 25, size=(a, a, L))
+    v = m.vertices.copy()
+    v[:, 0] += 0.1 * a * v[:, 2] / L
+    r = rest_on_floor(TetMesh(v, m.tets), Material(E=E, nu=0.45, rho=1000.0))
+    assert r.standable is stands, r.message
+    if stands:
+        assert r.tilt_deg < 1.0 and r.margin_m > 0
+    else:
+        assert r.toppled and r.tilt_deg > 20.0 and "over" in r.message
+
+
 def test_a_topple_is_said_at_once():
     """A column whose centre of mass lies outside its base has no resting equilibrium: the
     solve says so without a Newton iteration of the resting scene."""
