@@ -3,14 +3,17 @@
 The floor is the plane z = 0 under the lowest point; it pushes, never pulls, and holds what
 touches it by sticking friction.  A resting solve of a stress-free rest shape X (N, 3):
 
-1. Rigid settling (:func:`settle_rigid`): the body, rigid, rolls quasi-statically on its
-   convex hull: while the ground projection of its centre of mass lies outside the support
-   (the hull of the vertices on the floor), it turns about the support's edge or vertex
-   nearest to it, towards it, until another vertex touches; it settles where the projection
-   lies inside.  A body whose lowest facet is tilted rocks onto its hull this way, and one
-   that would turn more than ``max_tilt_deg`` from its depicted pose topples (said at once).
-2. Elastic active set (:func:`rest_on_floor`): the vertices of the settled pose within the
-   sag band of the floor (:func:`sag_band`) are the sticking contacts, held on the floor
+1. Rigid settling (:func:`settle_rigid`), where the support is lost: the body, rigid, rolls
+   quasi-statically on its convex hull: while the ground projection of its centre of mass
+   lies outside the support (the hull of the vertices on the floor), it turns about the
+   support's edge or vertex nearest to it, towards it, until another vertex touches; it
+   settles where the projection lies inside.  It runs first where the rest shape's floor
+   vertices are a point or an edge, and after an elastic round whose static shape's centre
+   of mass left its support; one that would turn more than ``max_tilt_deg`` from its
+   depicted pose topples (said at once).
+2. Elastic active set (:func:`rest_on_floor`): the vertices within ``hold_band`` of the
+   floor (the holding model's floor vertices, physcomp.fem.scene.floor_vertices) are the
+   first sticking contacts, held on the floor
    where they touch (all three DOFs: on the plane and, sticking, against sliding, which also
    holds the horizontal translation and the spin a floor alone leaves free); their reactions
    are the residuals of those eliminated DOFs.  Under the other vertices the floor is a stiff
@@ -245,9 +248,6 @@ class _Floor:
     """Touching distance [m]."""
     pull: float
     """A normal reaction below -pull [N] pulls (Scene.pull_tol times the weight)."""
-    band: float
-    """Height [m] within which the vertices of the settled pose start as contacts
-    (:func:`sag_band`)."""
     k_floor: float
     """Stiffness of the floor's guarding spring per vertex [N/m] (physcomp.fem.contact:
     ``contact_stiffness`` E h)."""
@@ -265,27 +265,37 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
     k_floor = ground_contact(X, tets, material.E, tol=0.0,
                              stiffness=scene.contact_stiffness).k_normal
     floor = _Floor(mesh, material, scene, solver, masses, scene.touch_tol * size,
-                   scene.pull_tol * weight,
-                   sag_band(mesh, material, scene), k_floor)
-    pose, first = settle_rigid(X, mass_centre(X, tets, masses), floor.touch, scene.max_tilt_deg)
-    if pose.toppled:
-        return _toppled(floor, pose, pose.apply(X), first, 0, 0,
-                        f"topples: rolls past {scene.max_tilt_deg:g} deg on its hull")
-    return _active_set(floor, pose, first)
+                   scene.pull_tol * weight, k_floor)
+    pose = Pose(t=np.array([0.0, 0.0, -X[:, 2].min()]))
+    Xp = pose.apply(X)
+    band = Xp[:, 2] <= scene.hold_band * size
+    first = closest_point(mass_centre(Xp, tets, masses)[:2], hull_2d(Xp[band, :2]))[1]
+    if len(hull_2d(Xp[band, :2])) < 3:      # a point or an edge: it rolls onto its hull first
+        pose, first = settle_rigid(X, mass_centre(X, tets, masses), floor.touch,
+                                   scene.max_tilt_deg)
+        if pose.toppled:
+            return _toppled(floor, pose, pose.apply(X), first, 0, 0,
+                            f"topples: rolls past {scene.max_tilt_deg:g} deg on its hull")
+        Xp = pose.apply(X)
+        band = Xp[:, 2] <= floor.touch
+    return _active_set(floor, pose, Xp, band, first)
 
 
-def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
-    """The elastic active-set rounds from the rigidly settled pose (module docstring, 2-3).
+def _active_set(floor: _Floor, pose: Pose, Xp: np.ndarray, band: np.ndarray,
+                first: float) -> Resting:
+    """The elastic active-set rounds (module docstring, 2-3) from the rest pose Xp (N, 3) on
+    the floor, its vertices ``band`` (N,) bool the first sticking contacts.
 
-    The sticking contacts start as the vertices within the sag band of the floor
-    (:func:`sag_band`); each round holds them and lets the floor carry the other vertices
-    as a stiff one-sided spring (:func:`_floor_solve`), and releases the sticking contacts
-    that pull.  Releases only: the set shrinks every round, so the rounds end."""
-    Xp = pose.apply(floor.mesh.vertices)
-    (x, contacts), iterations, tets = _touching(Xp, floor.band), 0, floor.mesh.tets
+    Each round holds the sticking contacts and lets the floor carry the other vertices as a
+    stiff one-sided spring (:func:`_floor_solve`), and releases the sticking contacts that
+    pull.  The first round deforms the body before any rigid roll: a soft rest shape made
+    to deform into a standing one (the optimizer's) gets there long before it could tip, its
+    elastic time scale far below that of tipping."""
+    (x, contacts), iterations, tets = _touching(Xp, 0.0, band), 0, floor.mesh.tets
     for rounds in range(1, floor.scene.active_set_rounds + 1):
         com = mass_centre(x, tets, floor.masses)
-        if closest_point(com[:2], hull_2d(x[contacts, :2]))[1] <= 0:
+        carrying = contacts | (x[:, 2] < 0.0)     # the sticking contacts and the floor's spring
+        if rounds > 1 and closest_point(com[:2], hull_2d(x[carrying, :2]))[1] <= 0:
             step, _ = settle_rigid(x, com, floor.touch, floor.scene.max_tilt_deg, contacts, pose.R)
             pose = pose.then(step)
             if step.toppled or step.rolls == 0:
@@ -308,6 +318,8 @@ def _active_set(floor: _Floor, pose: Pose, first: float) -> Resting:
         if not pulling.any():
             return _accepted(floor, pose, x, Xp, carried, R, (rounds, iterations), res)
         contacts = contacts & ~pulling
+        if not contacts.any():        # every sticking contact pulls: the spring's carry it
+            x, contacts = _touching(x, 0.0, carried & ~pulling)
     return _failed(floor, pose, x, contacts, rounds, iterations,
                    f"the contact set did not settle in {floor.scene.active_set_rounds} rounds")
 
@@ -330,23 +342,11 @@ def _floor_solve(floor: _Floor, Xp: np.ndarray, x: np.ndarray,
     return solve_ramped(problem, x, settings, floor.scene.gravity_ramp), problem
 
 
-def sag_band(mesh: TetMesh, material: Material, scene: Scene) -> float:
-    """Height above the floor [m] within which the vertices of a settled pose start as
-    contacts: the scale of the body's sag under its weight, rho |g| H^2 / E (H its height;
-    49 um for a 5 cm body at E = 5e5 Pa, 0.2 um at 1e8), at least ``scene.touch_tol`` and at
-    most ``scene.sag_band_max`` of the size.  The floor meets a near-flat sole over that
-    band: held at the few vertices touching it to 50 nm instead, a body on point supports
-    is as soft as the few tets around them and the first Newton steps swing it over (the
-    armadillo of the shared meshes on 3 vertices)."""
-    X = mesh.vertices
-    size = float(np.ptp(X, axis=0).max()) or 1.0
-    sag = material.rho * float(np.linalg.norm(scene.gravity)) * float(np.ptp(X[:, 2])) ** 2 / material.E
-    return float(np.clip(sag, scene.touch_tol * size, scene.sag_band_max * size))
-
-
-def _touching(x: np.ndarray, touch: float) -> tuple[np.ndarray, np.ndarray]:
-    """(x (N, 3) with the vertices within ``touch`` [m] of the floor put on it, their mask)."""
-    contacts = x[:, 2] <= touch
+def _touching(x: np.ndarray, touch: float,
+              contacts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(x (N, 3) with the vertices within ``touch`` [m] of the floor (or those of the mask
+    ``contacts`` (N,) bool) put on it, their mask)."""
+    contacts = x[:, 2] <= touch if contacts is None else contacts
     x = x.copy()
     x[contacts, 2] = 0.0
     return x, contacts

@@ -78,9 +78,6 @@ class Scene:
     fix_below, is the reference's).  Wide enough that a raw output's sole, flat within a few
     hundred micrometres, holds more than a point (the scans of the shared meshes: 10-222
     vertices at 5 cm, one vertex at 50 um)."""
-    sag_band_max: float = 1.0e-2
-    """Largest height of the first contact band, a fraction of the size [-]
-    (physcomp.fem.resting.sag_band: 0.5 mm at 5 cm)."""
     active_set_rounds: int = 40
     """Largest number of contact-set changes (releases, joins, rolls) of one resting solve."""
     max_tilt_deg: float = 20.0
@@ -97,10 +94,8 @@ class Scene:
     def __post_init__(self):
         if self.kind not in ("resting", "glued"):
             raise InvalidValue(f"scene kind must be resting or glued, got {self.kind!r}")
-        if not (self.friction >= 0 and self.touch_tol > 0 and self.pull_tol > 0
-                and self.sag_band_max >= self.touch_tol):
-            raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0, "
-                               "sag_band_max >= touch_tol")
+        if not (self.friction >= 0 and self.touch_tol > 0 and self.pull_tol > 0):
+            raise InvalidValue("friction must be >= 0, touch_tol and pull_tol > 0")
         if not 0 < self.hold_band < 1:
             raise InvalidValue("hold_band must be in (0, 1) (a fraction of the size)")
         if self.active_set_rounds < 1 or self.gravity_ramp < 1 or not 0 < self.max_tilt_deg < 90:
@@ -132,12 +127,21 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
     return mask
 
 
+#: Fewest floor vertices of the holding model: three (not all on one line in any raw output
+#: met so far) hold the rigid motions a point or an edge would leave free.
+MIN_FLOOR = 3
+
+
 def floor_vertices(vertices: np.ndarray, scene: Scene) -> np.ndarray:
     """(N,) bool: the floor vertices of a shape (N, 3) [m] in the resting scene's holding
-    model, those within ``scene.hold_band`` of the size above its lowest point."""
+    model, those within ``scene.hold_band`` of the size above its lowest point, at least its
+    :data:`MIN_FLOOR` lowest."""
     z = vertices[:, 2]
     size = float(np.ptp(vertices, axis=0).max()) or 1.0
-    return z <= z.min() + scene.hold_band * size
+    floor = z <= z.min() + scene.hold_band * size
+    if floor.sum() < MIN_FLOOR:      # a point or an edge would leave the body free to turn
+        floor[np.argsort(z, kind="stable")[:MIN_FLOOR]] = True
+    return floor
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:
@@ -159,13 +163,13 @@ def build_constraints(mesh: TetMesh, scene: Scene, E: float, where: str = "scene
     Glued: only the terms the scene declares are built; an under-constrained scene is refused.
     Resting: the holding model the optimizer and the material rule work in (SPEC section 3,
     inverse statics in this scene): the floor vertices (:func:`floor_vertices`) held, the
-    floor a one-sided penalty spring for the others, the vertices within ``contact_tol``
-    sticking (a shape held at one floor vertex would otherwise spin freely about it).  The resting equilibrium itself, which every
+    floor a one-sided penalty spring for the others (frictionless: a spring holding a vertex
+    above the floor in place would hold a moment).  The resting equilibrium itself, which every
     verdict and metric comes from, is :func:`physcomp.fem.resting.rest_on_floor`.
     """
     fixed = fixed_mask(mesh, scene, where)
     if not scene.glued:
-        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=scene.contact_tol,
+        return fixed, ground_contact(mesh.vertices, mesh.tets, E, tol=0.0,
                                      stiffness=scene.contact_stiffness)
     require_constrained(fixed, where, scene.contact)
     ground = None

@@ -111,17 +111,19 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     inverse statics started from ``start`` (N, 3) (default: the goal itself).  A static shape
     can have more than one stress-free rest shape where the sag is large (wheat_spike at E
     5e4 sags 8 % of its size): the start picks the one near it."""
-    with stage.timed("inverse"):
-        ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
-    inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0 for h in ref.history)
-    fp = None
-    if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
-        fp_ref, fp = _fp_fallback(stage, goal, progress)
-        if fp_ref is not None and _closer(fp_ref, ref, goal):
-            ref, method = fp_ref, "fp"
-    if not ref.history:
-        raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
-    return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
+    with stage.rule.holding_floor_of(goal):
+        with stage.timed("inverse"):
+            ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
+        inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0
+                          for h in ref.history)
+        fp = None
+        if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
+            fp_ref, fp = _fp_fallback(stage, goal, progress)
+            if fp_ref is not None and _closer(fp_ref, ref, goal):
+                ref, method = fp_ref, "fp"
+        if not ref.history:
+            raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
+        return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
 
 
 def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:

@@ -13,6 +13,7 @@ new construction).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -20,7 +21,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene import Scene, floor_vertices
 from physcomp.fem.static import SolverSettings
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import scene_constraints
@@ -41,6 +42,25 @@ class SceneRule:
         self._problems: dict[bytes, StaticProblem] = {}
         self._solvers: dict[tuple[bytes, bool], NewtonSolver] = {}
         self._last: tuple[np.ndarray, StaticProblem] | None = None
+        self._floor: np.ndarray | None = None
+        """Resting, while a goal is realized (:meth:`holding_floor_of`): its floor vertices
+        (N,) bool, held whatever the rest shape."""
+
+    @contextlib.contextmanager
+    def holding_floor_of(self, goal: np.ndarray):
+        """Within the block, the resting holding model holds the floor vertices of ``goal``
+        (N, 3) [m] (physcomp.fem.scene.floor_vertices) on every rest shape: the goal stands on
+        them, and a band rebuilt on each rest shape X would gain and lose vertices as the
+        pre-sag of X moves them (a narrow band: inverse statics then chases its own held
+        set).  Glued scenes: nothing changes (their band is the rest shape's)."""
+        if self.scene.glued:
+            yield
+            return
+        self._floor, self._last = floor_vertices(goal, self.scene), None
+        try:
+            yield
+        finally:
+            self._floor, self._last = None, None
 
     def problem(self, X: np.ndarray) -> StaticProblem:
         """The static problem of the stress-free rest shape X (N, 3) [m] under the scene
@@ -55,6 +75,8 @@ class SceneRule:
     def _build(self, X: np.ndarray) -> StaticProblem:
         rest = self.mesh.with_vertices(X)
         fixed, ground = scene_constraints(rest, self.scene, self.material, "optimize")
+        if self._floor is not None:
+            fixed = self._floor
         key = np.packbits(fixed).tobytes()
         if key not in self._problems:
             self._problems[key] = StaticProblem.create(self.mesh, self.material, fixed,

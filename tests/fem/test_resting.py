@@ -144,9 +144,10 @@ def test_a_slender_column_below_its_buckling_modulus_bends_over(E, stands):
 
 def test_a_topple_is_said_at_once():
     """A column whose centre of mass lies outside its base has no resting equilibrium: the
-    solve says so without a Newton iteration of the resting scene."""
+    solve says so after its first elastic round (which a soft rest shape made to deform
+    into a standing one needs), without churning contact sets; the margin is the base's."""
     r = rest_on_floor(leaning_column(0.05, 1.5), Material(E=5e5), Scene())
-    assert r.toppled and not r.standable and r.iterations == 0 and "topples" in r.message
+    assert r.toppled and not r.standable and r.rounds <= 2 and "topples" in r.message
     assert r.margin_m == pytest.approx(-0.25 * 0.2 * 0.05)
 
 
