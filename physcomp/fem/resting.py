@@ -291,7 +291,10 @@ def _active_set(floor: _Floor, pose: Pose, Xp: np.ndarray, band: np.ndarray,
     pull.  The first round deforms the body before any rigid roll: a soft rest shape made
     to deform into a standing one (the optimizer's) gets there long before it could tip, its
     elastic time scale far below that of tipping."""
-    (x, contacts), iterations, tets = _touching(Xp, 0.0, band), 0, floor.mesh.tets
+    # The band is held where it is (within hold_band of the floor, as the holding model
+    # holds it): put down, a designed rest shape's floor would be moved off its design.
+    x, contacts, iterations, tets = Xp.copy(), band, 0, floor.mesh.tets
+    seen = set()
     for rounds in range(1, floor.scene.active_set_rounds + 1):
         com = mass_centre(x, tets, floor.masses)
         carrying = contacts | (x[:, 2] < 0.0)     # the sticking contacts and the floor's spring
@@ -304,6 +307,11 @@ def _active_set(floor: _Floor, pose: Pose, Xp: np.ndarray, band: np.ndarray,
                                 "of mass off its support)" + (f" and it rolls past "
                                 f"{floor.scene.max_tilt_deg:g} deg" if step.toppled else ""))
             Xp, (x, contacts) = step.apply(Xp), _touching(step.apply(x), floor.touch)
+        key = np.packbits(contacts).tobytes()
+        if key in seen:
+            return _failed(floor, pose, x, contacts, rounds, iterations,
+                           "the contact set cycles (no resting equilibrium found)")
+        seen.add(key)
         res, problem = _floor_solve(floor, Xp, x, contacts)
         iterations += res.iterations
         if not res.converged:
