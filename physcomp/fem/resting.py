@@ -248,16 +248,22 @@ class _Floor:
     """Touching distance [m]."""
     pull: float
     """A normal reaction below -pull [N] pulls (Scene.pull_tol times the weight)."""
+    depicted: np.ndarray
+    """The shape (N, 3) [m] whose pose tilts are measured from: the depicted one."""
     k_floor: float
     """Stiffness of the floor's guarding spring per vertex [N/m] (physcomp.fem.contact:
     ``contact_stiffness`` E h)."""
 
 
 def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
-                  solver: SolverSettings = SolverSettings()) -> Resting:
+                  solver: SolverSettings = SolverSettings(),
+                  depicted: np.ndarray | None = None) -> Resting:
     """The resting equilibrium of ``mesh`` (its vertices the stress-free rest shape [m]) on
-    the floor under its lowest point (module docstring).  Never raises for a shape that does
-    not stand or whose solve fails: the result says so."""
+    the floor under its lowest point (module docstring).  ``depicted`` (N, 3) [m]: the shape
+    as depicted, from which the static shape's tilt is measured (default: the rest shape; an
+    optimized rest shape is pre-deformed against its sag, and its target is the pose it is
+    meant to stand in).  Never raises for a shape that does not stand or whose solve fails:
+    the result says so."""
     X, tets = mesh.vertices, mesh.tets
     size = float(np.ptp(X, axis=0).max()) or 1.0
     masses = element_masses(X, tets, material.rho)
@@ -265,7 +271,7 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
     k_floor = ground_contact(X, tets, material.E, tol=0.0,
                              stiffness=scene.contact_stiffness).k_normal
     floor = _Floor(mesh, material, scene, solver, masses, scene.touch_tol * size,
-                   scene.pull_tol * weight, k_floor)
+                   scene.pull_tol * weight, X if depicted is None else depicted, k_floor)
     pose = Pose(t=np.array([0.0, 0.0, -X[:, 2].min()]))
     Xp = pose.apply(X)
     band = Xp[:, 2] <= scene.hold_band * size
@@ -317,7 +323,7 @@ def _active_set(floor: _Floor, pose: Pose, Xp: np.ndarray, band: np.ndarray,
         if not res.converged:
             return _failed(floor, pose, res.x, contacts, rounds, iterations,
                            f"static solve did not converge: {res.message}", res)
-        tilt = shape_tilt(floor.mesh.vertices, res.x)
+        tilt = shape_tilt(floor.depicted, res.x)
         if tilt > floor.scene.max_tilt_deg:     # it fell over (bent or tipped): said at once
             return _fallen(floor, pose, res.x, Xp, contacts, tilt, (rounds, iterations))
         x, carried = res.x, contacts | (res.x[:, 2] < 0.0)
@@ -386,7 +392,7 @@ def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts
     """The resting equilibrium found (``counts``: its active-set rounds and Newton
     iterations): its support, margin and slips."""
     rounds, iterations = counts
-    tilt = shape_tilt(floor.mesh.vertices, x)
+    tilt = shape_tilt(floor.depicted, x)
     carrying = contacts & (R[:, 2] > floor.pull)
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     support = hull_2d(x[carrying if carrying.any() else contacts, :2])

@@ -60,14 +60,17 @@ class Simulated:
 
 
 def simulate(rest: TetMesh, material: Material, scene: Scene = Scene(),
-             solver: SolverSettings = SolverSettings(), where: str = "scene") -> Simulated:
+             solver: SolverSettings = SolverSettings(), where: str = "scene",
+             depicted: np.ndarray | None = None) -> Simulated:
     """The static shape of ``rest`` (its vertices the stress-free rest shape [m]) under
-    gravity in ``scene`` (module docstring); never raises for a solve that fails."""
+    gravity in ``scene`` (module docstring); ``depicted`` (N, 3) [m]: the pose tilts are
+    measured from (physcomp.fem.resting.rest_on_floor; default the rest shape).  Never
+    raises for a solve that fails."""
     if scene.glued:
         res, fixed = held_solve(rest, material, scene, solver, where)
         return Simulated(res.x, rest.vertices, res.converged, res.message, fixed,
                          res.iterations, res.rel_residual, None, res)
-    resting = rest_on_floor(rest, material, scene, solver)
+    resting = rest_on_floor(rest, material, scene, solver, depicted)
     if not resting.toppled:
         return Simulated(resting.x, resting.rest_pose, resting.converged, resting.message,
                          resting.contacts, resting.iterations, resting.rel_residual, resting,

@@ -62,7 +62,7 @@ def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdict
     glued, of its static shape x (support band, masses of X)."""
     if not stage.scene.glued:
         return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
-                               stage.solver, stage.settings.stand)
+                               stage.solver, stage.settings.stand, stage.target)
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
     return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
                              stage.scene.contact_tol, stage.scene.gravity)

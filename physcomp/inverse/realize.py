@@ -25,7 +25,8 @@ import numpy as np
 
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene
+from physcomp.fem.resting import element_masses, reactions
+from physcomp.fem.scene import MIN_FLOOR, Scene, floor_vertices
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse.fp_stage import FpOutcome, FpTask, fp_optimize, fp_rest
 from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
@@ -110,8 +111,39 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring),
     inverse statics started from ``start`` (N, 3) (default: the goal itself).  A static shape
     can have more than one stress-free rest shape where the sag is large (wheat_spike at E
-    5e4 sags 8 % of its size): the start picks the one near it."""
-    with stage.rule.holding_floor_of(goal):
+    5e4 sags 8 % of its size): the start picks the one near it.
+
+    Resting: the goal's floor vertices are held (physcomp.fem.scene.floor_vertices), and
+    their reactions at the goal checked: where some pull (the goal would need the floor to
+    pull it down), they are let go and the goal is realized again on the others, so that the
+    rest shape's own resting equilibrium, which the evaluation finds, has the goal's
+    contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
+    left), the last one found is returned and its message says that the floor pulls: the
+    resting evaluation of it then says what that does."""
+    if stage.scene.glued:
+        return _realize_held(stage, goal, progress, start, None)
+    floor, held = floor_vertices(goal, stage.scene), None
+    for _ in range(stage.scene.active_set_rounds):
+        r = _realize_held(stage, goal, progress, start, floor)
+        if not r.converged:       # on fewer floor vertices no rest shape: the last one found
+            return r if held is None else held
+        pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -_pull(stage, goal))
+        if not pulling.any():
+            return r
+        held = dataclasses.replace(r, message=(
+            f"{r.message}; the floor pulls {int(pulling.sum())} of its {int(floor.sum())} "
+            "floor vertices down"))
+        if (floor & ~pulling).sum() < MIN_FLOOR:
+            return held
+        floor = floor & ~pulling
+    return held
+
+
+def _realize_held(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
+                  floor: np.ndarray | None) -> Realized:
+    """:func:`realize` with the floor vertices ``floor`` (N,) bool held (None: the scene's
+    own attachment)."""
+    with stage.rule.holding_floor(floor):
         with stage.timed("inverse"):
             ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
         inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0
@@ -124,6 +156,22 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
         if not ref.history:
             raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
         return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
+
+
+def _floor_reactions(stage: Stage, X: np.ndarray, goal: np.ndarray,
+                     floor: np.ndarray) -> np.ndarray:
+    """Normal reactions (N,) [N] of the held floor vertices at the goal (N, 3) [m] under the
+    rest shape X (N, 3): +z pushes up (physcomp.fem.resting.reactions)."""
+    with stage.rule.holding_floor(floor):
+        problem = stage.rule.problem(X)
+    return np.where(floor, reactions(problem, goal)[:, 2], 0.0)
+
+
+def _pull(stage: Stage, goal: np.ndarray) -> float:
+    """The normal reaction [N] below minus which a floor vertex pulls: Scene.pull_tol of the
+    goal's weight."""
+    masses = element_masses(goal, stage.mesh.tets, stage.material.rho)
+    return stage.scene.pull_tol * float(masses.sum() * np.linalg.norm(stage.scene.gravity))
 
 
 def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:

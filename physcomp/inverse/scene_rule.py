@@ -21,7 +21,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene, floor_vertices
+from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import scene_constraints
@@ -43,20 +43,20 @@ class SceneRule:
         self._solvers: dict[tuple[bytes, bool], NewtonSolver] = {}
         self._last: tuple[np.ndarray, StaticProblem] | None = None
         self._floor: np.ndarray | None = None
-        """Resting, while a goal is realized (:meth:`holding_floor_of`): its floor vertices
+        """Resting, while a goal is realized (:meth:`holding_floor`): its floor vertices
         (N,) bool, held whatever the rest shape."""
 
     @contextlib.contextmanager
-    def holding_floor_of(self, goal: np.ndarray):
-        """Within the block, the resting holding model holds the floor vertices of ``goal``
-        (N, 3) [m] (physcomp.fem.scene.floor_vertices) on every rest shape: the goal stands on
-        them, and a band rebuilt on each rest shape X would gain and lose vertices as the
+    def holding_floor(self, floor: np.ndarray | None):
+        """Within the block, the resting holding model holds the floor vertices ``floor``
+        (N,) bool on every rest shape (None: the floor band of each rest shape): a goal's
+        floor vertices, which a band rebuilt on each rest shape X would gain and lose as the
         pre-sag of X moves them (a narrow band: inverse statics then chases its own held
         set).  Glued scenes: nothing changes (their band is the rest shape's)."""
-        if self.scene.glued:
+        if self.scene.glued or floor is None:
             yield
             return
-        self._floor, self._last = floor_vertices(goal, self.scene), None
+        self._floor, self._last = np.asarray(floor, dtype=bool), None
         try:
             yield
         finally:

@@ -63,11 +63,14 @@ def standing_verdicts(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
 
 
 def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: SolverSettings,
-                    settings: StandSettings) -> StandingVerdicts:
+                    settings: StandSettings, depicted: np.ndarray | None = None
+                    ) -> StandingVerdicts:
     """Both verdicts of a rest shape as the evaluate stage gives them: its resting
     equilibrium (physcomp.fem.simulation.simulate; the margin where it stands, else at most
-    -0.0, -inf where no equilibrium was found) and the rigid-body test of that static shape."""
-    sim = simulate(rest, material, scene, solver)
+    -0.0, -inf where no equilibrium was found) and the rigid-body test of that static shape;
+    ``depicted`` (N, 3) [m]: the target pose its tilt is measured from (default the rest
+    shape)."""
+    sim = simulate(rest, material, scene, solver, depicted=depicted)
     r = sim.resting
     if not sim.converged or r is None:
         return StandingVerdicts(float("-inf"), False, float("nan"))

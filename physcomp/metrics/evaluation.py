@@ -203,7 +203,8 @@ def evaluate_rest(rest: TetMesh, conditions: Conditions, target: Target, *,
       From :func:`make_target` (images of conditions.evaluate.image_size).
     target_shape : (N, 3) float [m], optional
       The target geometry where it shares ``rest``'s vertices: the ``target_gap_*``,
-      ``change_max_m`` and ``removed_volume_fraction`` values.  Never a start: every solve
+      ``change_max_m`` and ``removed_volume_fraction`` values, and the pose the tilt is
+      measured from (an optimized rest shape is pre-deformed).  Never a start: every solve
       starts from the rest shape.
     solved : StaticResult, optional
       This very solve made already in a glued scene (from the rest shape, same material,
@@ -221,8 +222,10 @@ def evaluate_rest(rest: TetMesh, conditions: Conditions, target: Target, *,
     material, scene, settings = conditions.material, conditions.scene, conditions.evaluate
     clock = _Laps()
     reused = solved is not None and scene.glued
+    same = target_shape is not None and target_shape.shape == rest.vertices.shape
+    depicted = target_shape if same else None
     sim = (_reused(rest, scene, material, solved, where) if reused
-           else simulate(rest, material, scene, conditions.solver, where))
+           else simulate(rest, material, scene, conditions.solver, where, depicted))
     clock.lap("solve")
     if not sim.converged:
         what = "no stable equilibrium" if sim.unstable else "static solve did not converge"
