@@ -212,8 +212,8 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
                 shape.create_dataset("target_image", data=_to_uint8(data.targets[sid]),
                                      compression="gzip", track_times=False)
             group = shape.create_group(variant)
-            scalars = {**{k: v for k, v in row.items() if v is not None},
-                       **data.extra.get((sid, variant), {})}
+            scalars = {k: v for k, v in {**row, **data.extra.get((sid, variant), {})}.items()
+                       if v is not None}
             for key, value in scalars.items():
                 group.attrs[key] = value
             for name, array in data.arrays.get((sid, variant), {}).items():

@@ -11,9 +11,9 @@ touches it by sticking friction.  A resting solve of a stress-free rest shape X 
    vertices are a point or an edge, and after an elastic round whose static shape's centre
    of mass left its support; one that would turn more than ``max_tilt_deg`` from its
    depicted pose topples (said at once).
-2. Elastic active set (:func:`rest_on_floor`): the vertices within ``hold_band`` of the
-   floor (the holding model's floor vertices, physcomp.fem.scene.floor_vertices) are the
-   first sticking contacts, held on the floor
+2. Elastic active set (:func:`rest_on_floor`): the holding model's floor vertices (within
+   ``hold_band`` of the floor, the band widened where they span too little:
+   physcomp.fem.scene.floor_vertices) are the first sticking contacts, held on the floor
    where they touch (all three DOFs: on the plane and, sticking, against sliding, which also
    holds the horizontal translation and the spin a floor alone leaves free); their reactions
    are the residuals of those eliminated DOFs.  Under the other vertices the floor is a stiff
@@ -44,7 +44,7 @@ from physcomp.fem.contact import GroundContact, ground_contact
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene import Scene, floor_vertices
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.fem.support import closest_point, hull_2d
 from physcomp.mesh.tetmesh import TetMesh
@@ -274,7 +274,7 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
                    scene.pull_tol * weight, X if depicted is None else depicted, k_floor)
     pose = Pose(t=np.array([0.0, 0.0, -X[:, 2].min()]))
     Xp = pose.apply(X)
-    band = Xp[:, 2] <= scene.hold_band * size
+    band = floor_vertices(Xp, scene)
     first = closest_point(mass_centre(Xp, tets, masses)[:2], hull_2d(Xp[band, :2]))[1]
     if len(hull_2d(Xp[band, :2])) < 3:      # a point or an edge: it rolls onto its hull first
         pose, first = settle_rigid(X, mass_centre(X, tets, masses), floor.touch,

@@ -20,6 +20,7 @@ import numpy as np
 
 from physcomp.fem.contact import ground_contact
 from physcomp.errors import ConfigError, InvalidValue
+from physcomp.fem.support import hull_2d
 from physcomp.mesh.tetmesh import TetMesh
 
 GRAVITY = (0.0, 0.0, -9.8)
@@ -127,21 +128,37 @@ def fixed_mask(mesh: TetMesh, scene: Scene, where: str = "scene") -> np.ndarray:
     return mask
 
 
-#: Fewest floor vertices of the holding model: three (not all on one line in any raw output
-#: met so far) hold the rigid motions a point or an edge would leave free.
+#: Smallest support of the holding model's floor vertices: the side of a square of the same
+#: area, a fraction of the size [-].  A point, an edge or a sliver (a tentacle tip's three
+#: vertices) would leave the body free to turn about it.
+MIN_FLOOR_SPAN = 0.01
+
+#: Fewest floor vertices the holding model holds.
 MIN_FLOOR = 3
 
 
 def floor_vertices(vertices: np.ndarray, scene: Scene) -> np.ndarray:
     """(N,) bool: the floor vertices of a shape (N, 3) [m] in the resting scene's holding
-    model, those within ``scene.hold_band`` of the size above its lowest point, at least its
-    :data:`MIN_FLOOR` lowest."""
-    z = vertices[:, 2]
+    model, those within ``scene.hold_band`` of the size above its lowest point; the band is
+    doubled (at most ten times) until their support spans :data:`MIN_FLOOR_SPAN` of the size."""
+    z = vertices[:, 2] - vertices[:, 2].min()
     size = float(np.ptp(vertices, axis=0).max()) or 1.0
-    floor = z <= z.min() + scene.hold_band * size
-    if floor.sum() < MIN_FLOOR:      # a point or an edge would leave the body free to turn
-        floor[np.argsort(z, kind="stable")[:MIN_FLOOR]] = True
+    band = scene.hold_band * size
+    for _ in range(10):
+        floor = z <= band
+        hull = hull_2d(vertices[floor, :2])
+        if floor.sum() >= MIN_FLOOR and _area(hull) >= (MIN_FLOOR_SPAN * size) ** 2:
+            break
+        band *= 2.0
     return floor
+
+
+def _area(polygon: np.ndarray) -> float:
+    """Area [m^2] of a polygon (K, 2) (0 for K < 3)."""
+    if len(polygon) < 3:
+        return 0.0
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:

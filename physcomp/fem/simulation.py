@@ -3,9 +3,11 @@
 
 Resting (the default): :func:`physcomp.fem.resting.rest_on_floor`, the active-set
 equilibrium on the floor in the settled pose.  A shape that topples has no resting
-equilibrium; what gravity does to it is then reported as the static shape held at its floor
-vertices (the holding model of :func:`physcomp.fem.scene.build_constraints`) in its depicted
-pose, and the verdict says it topples.  Glued: the reference's attachment, one Newton solve
+equilibrium; one that tips or bends over under its weight is reported in the shape it fell
+to (turned past the tilt allowed on its contacts), one that rolls over rigidly as the static
+shape held at its floor vertices (the holding model of
+:func:`physcomp.fem.scene.build_constraints`) in its depicted pose; the verdict says it
+topples.  Glued: the reference's attachment, one Newton solve
 from the rest shape.  Every solve starts from the rest shape itself and counts only at a
 stable equilibrium (:class:`~physcomp.fem.newton.NewtonSolver`).
 """
@@ -75,6 +77,9 @@ def simulate(rest: TetMesh, material: Material, scene: Scene = Scene(),
         return Simulated(resting.x, resting.rest_pose, resting.converged, resting.message,
                          resting.contacts, resting.iterations, resting.rel_residual, resting,
                          resting.newton)
+    if resting.tilt is not None:     # it fell over elastically: the shape it fell to
+        return Simulated(resting.x, resting.rest_pose, True, resting.message,
+                         resting.contacts, resting.iterations, resting.rel_residual, resting)
     res, fixed = held_solve(rest, material, scene, solver, where)
     message = (f"{resting.message}; static shape held at its {int(fixed.sum())} floor "
                f"vertices: {res.message}")
