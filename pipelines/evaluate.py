@@ -156,22 +156,6 @@ def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, targe
     return VariantEvaluation(row=row, extra=dict(extra), arrays=dict(measured.arrays))
 
 
-def _standing(sim: Simulated, rest: TetMesh, masses: np.ndarray, scene: Scene,
-              settings: EvaluateSettings) -> dict:
-    """The standability columns (SPEC 4.3): resting, the resting equilibrium's verdict,
-    margin on the support carrying the reactions, tilt and slips; glued, the support band."""
-    tol = settings.stand_tol * float(np.ptp(rest.vertices, axis=0).max())
-    r = sim.resting
-    if r is None:
-        stand = standability(sim.x, rest.tets, masses, scene.contact_tol)
-        return {**stand, "stand_verdict": stand_verdict(stand["stand_margin_m"], tol),
-                "tilt_deg": 0.0}
-    return {"standable": r.standable, "stand_margin_m": float(r.margin_m),
-            "stand_verdict": "topples" if not r.standable else stand_verdict(r.margin_m, tol),
-            "tilt_deg": r.tilt_deg, "max_tilt_deg": r.pose.max_tilt_deg, "slips": r.slips,
-            "n_contacts": int(r.contacts.sum()), "com": r.com, "support_polygon": r.support}
-
-
 def target_view(target_mesh: TetMesh, settings: EvaluateSettings, image_path: Path | None = None,
                 view: View | None = None, colours: np.ndarray | None = None) -> Target:
     """physcomp.metrics.evaluation.make_target with the picture at ``image_path`` (read here),
