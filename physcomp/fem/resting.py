@@ -185,6 +185,8 @@ class Resting:
     newton: StaticResult | None = field(default=None, repr=False)
     """The last elastic solve."""
 
+    depicted: np.ndarray | None = field(default=None, repr=False)
+    """The shape as depicted (N, 3) [m] that the tilts are measured from."""
     tilt: float | None = None
     """Tilt of the static shape from the depicted rest shape [deg]: the rotation of the
     best-fit rigid motion between them (:func:`shape_tilt`), which adds to the rigid
@@ -202,12 +204,18 @@ class Resting:
         return bool(self.converged and not self.toppled and self.margin_m > 0)
 
 
-def shape_tilt(X: np.ndarray, x: np.ndarray) -> float:
-    """Tilt [deg] of the best-fit rotation (Kabsch) taking the shape X (N, 3) to x (N, 3)."""
+def best_fit_rotation(X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The rotation R (3, 3) that best takes the shape X (N, 3) to x (N, 3) about their
+    centroids (Kabsch): x - mean(x) ~ (X - mean(X)) R^T."""
     A, B = X - X.mean(axis=0), x - x.mean(axis=0)
     U, _, Vt = np.linalg.svd(B.T @ A)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return tilt_of(U @ D @ Vt)
+    return U @ D @ Vt
+
+
+def shape_tilt(X: np.ndarray, x: np.ndarray) -> float:
+    """Tilt [deg] of the best-fit rotation taking the shape X (N, 3) to x (N, 3)."""
+    return tilt_of(best_fit_rotation(X, x))
 
 
 def element_masses(X: np.ndarray, tets: np.ndarray, rho: float) -> np.ndarray:
@@ -399,7 +407,7 @@ def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts
     margin = closest_point(com[:2], support)[1]
     slips = int(np.sum(contacts & (np.linalg.norm(R[:, :2], axis=1)
                                    > floor.scene.friction * R[:, 2] + floor.pull)))
-    return Resting(x=x, rest_pose=Xp, pose=pose, converged=True, toppled=False, stable=True,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=Xp, pose=pose, converged=True, toppled=False, stable=True,
                    message=f"rests on {int(carrying.sum())} of {int(contacts.sum())} contacts "
                            f"after {rounds} round(s), tilted {tilt:.3g} deg", tilt=tilt,
                    contacts=contacts, reactions=R, margin_m=margin, support=support, com=com,
@@ -427,7 +435,7 @@ def _toppled(floor: _Floor, pose: Pose, x: np.ndarray, first: float, rounds: int
     """A body with no resting equilibrium within the tilt allowed (x: its last pose)."""
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     contacts = x[:, 2] <= x[:, 2].min() + floor.touch
-    return Resting(x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
                    toppled=True, stable=None, message=message, contacts=contacts,
                    reactions=np.zeros_like(x), margin_m=min(first, -0.0),
                    support=hull_2d(x[contacts, :2]), com=com, rounds=rounds,
@@ -439,7 +447,7 @@ def _failed(floor: _Floor, pose: Pose, x: np.ndarray, contacts: np.ndarray, roun
     """A resting solve that found no equilibrium (a saddle, a solve that did not converge)."""
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     stable = False if res is not None and res.unstable else None
-    return Resting(x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
                    toppled=False, stable=stable, message=message, contacts=contacts,
                    reactions=np.zeros_like(x), margin_m=float("nan"),
                    support=hull_2d(x[contacts, :2]), com=com, rounds=rounds,

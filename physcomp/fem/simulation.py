@@ -21,7 +21,7 @@ import numpy as np
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.resting import Resting, rest_on_floor
+from physcomp.fem.resting import Resting, best_fit_rotation, rest_on_floor
 from physcomp.fem.scene import Scene, build_constraints
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.mesh.tetmesh import TetMesh
@@ -49,11 +49,15 @@ class Simulated:
     """The last Newton solve."""
 
     def depicted(self) -> np.ndarray:
-        """The static shape (N, 3) [m] turned back to the depicted orientation (for the
-        rigid-body cross-check, which settles it on its own as DSO's protocol does)."""
-        if self.resting is None:
+        """The static shape (N, 3) [m] turned back to the depicted orientation by its
+        best-fit rotation from the depicted shape (the rotation its tilt measures: a rigid
+        roll and an elastic fall alike), for the rigid-body cross-check, which settles it on
+        its own as DSO's protocol does and so measures its tilt from the depicted pose."""
+        r = self.resting
+        if r is None or r.depicted is None:
             return self.x
-        return (self.x - self.resting.pose.t) @ self.resting.pose.R
+        R = best_fit_rotation(r.depicted, self.x)
+        return (self.x - self.x.mean(axis=0)) @ R + r.depicted.mean(axis=0)
 
     @property
     def unstable(self) -> bool:
