@@ -48,16 +48,15 @@ class Simulated:
     newton: StaticResult | None = None
     """The last Newton solve."""
 
-    def depicted(self) -> np.ndarray:
-        """The static shape (N, 3) [m] turned back to the depicted orientation by its
-        best-fit rotation from the depicted shape (the rotation its tilt measures: a rigid
-        roll and an elastic fall alike), for the rigid-body cross-check, which settles it on
-        its own as DSO's protocol does and so measures its tilt from the depicted pose."""
+    def up(self) -> np.ndarray:
+        """The depicted up axis (3,) in the static shape's pose: +z turned by the best-fit
+        rotation from the depicted shape to the static shape (the rotation its tilt
+        measures); +z in a glued scene.  The rigid-body cross-check simulates the static shape
+        as it stands and measures its tilt from this axis, so from the depicted pose."""
         r = self.resting
         if r is None or r.depicted is None:
-            return self.x
-        R = best_fit_rotation(r.depicted, self.x)
-        return (self.x - self.x.mean(axis=0)) @ R + r.depicted.mean(axis=0)
+            return np.array([0.0, 0.0, 1.0])
+        return best_fit_rotation(r.depicted, self.x)[:, 2]
 
     @property
     def unstable(self) -> bool:

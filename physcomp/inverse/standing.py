@@ -76,7 +76,7 @@ def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: Sol
         return StandingVerdicts(float("-inf"), False, float("nan"))
     margin = r.margin_m if r.standable else min(float(np.nan_to_num(r.margin_m, nan=-np.inf)), -0.0)
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
-    dyn = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid, scene.gravity)
+    dyn = dynamic_standability(sim.x, rest.tets, masses, settings.rigid, scene.gravity, sim.up())
     return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
                             float(dyn["dynamic_tilt_deg"]))
 

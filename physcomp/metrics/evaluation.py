@@ -317,8 +317,8 @@ def _metrics(rest: TetMesh, sim: Simulated, conditions: Conditions, target: Targ
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
     stand = _standing(sim, rest, masses, scene, settings)
     clock.lap("standability")
-    dynamic = dynamic_standability(sim.depicted(), rest.tets, masses, settings.rigid,
-                                   scene.gravity)
+    dynamic = dynamic_standability(sim.x, rest.tets, masses, settings.rigid, scene.gravity,
+                                   sim.up())
     clock.lap("dynamic")
     rgb, mask = render(x, rest.boundary_faces(), target.camera, settings.image_size,
                        target.colours_of(rest))

@@ -159,12 +159,13 @@ def _joints(body: RigidBody, settings: RigidSettings, gravity, shift: np.ndarray
 
 
 def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings(),
-                      gravity=GRAVITY) -> dict:
+                      gravity=GRAVITY, up=(0.0, 0.0, 1.0)) -> dict:
     """Simulate the body resting on the plane; returns the verdict and the tilt.
 
     ``standable_dynamic`` (bool: final tilt <= tilt_tol_deg), ``dynamic_tilt_deg`` (final tilt,
     deg), ``dynamic_max_tilt_deg`` (largest tilt over the run, deg) and ``dynamic_slide_m`` (how
-    far the centre of mass moved horizontally, m).
+    far the centre of mass moved horizontally, m).  The tilt is the angle between +z and the
+    body's axis ``up`` (3,), given in the body's starting pose (default +z: from the start).
     """
     # heavy (MuJoCo): loaded for the rigid-body test only
     import mujoco
@@ -174,11 +175,12 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
     steps = int(round(settings.duration_s / settings.time_step_s))
     mujoco.mj_forward(model, data)
     start = data.xipos[1].copy()
-    max_cos = 1.0
+    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    max_cos = float(data.xmat[1][6:9] @ up)
     for _ in range(steps):
         mujoco.mj_step(model, data)
-        max_cos = min(max_cos, float(data.xmat[1][8]))
-    tilt = float(np.degrees(np.arccos(np.clip(data.xmat[1][8], -1.0, 1.0))))
+        max_cos = min(max_cos, float(data.xmat[1][6:9] @ up))
+    tilt = float(np.degrees(np.arccos(np.clip(data.xmat[1][6:9] @ up, -1.0, 1.0))))
     return {"standable_dynamic": bool(tilt <= settings.tilt_tol_deg), "dynamic_tilt_deg": tilt,
             "dynamic_max_tilt_deg": float(np.degrees(np.arccos(np.clip(max_cos, -1.0, 1.0)))),
             "dynamic_slide_m": float(np.linalg.norm(data.xipos[1][:2] - start[:2]))}
@@ -186,6 +188,7 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
 
 def dynamic_standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
                          settings: RigidSettings = RigidSettings(),
-                         gravity=GRAVITY) -> dict:
-    """:func:`simulate_standing` of :func:`rigid_body` (x (N, 3) [m], tets (Z, 4), masses (Z,))."""
-    return simulate_standing(rigid_body(x, tets, masses), settings, gravity)
+                         gravity=GRAVITY, up=(0.0, 0.0, 1.0)) -> dict:
+    """:func:`simulate_standing` of :func:`rigid_body` (x (N, 3) [m], tets (Z, 4), masses (Z,)),
+    its tilt measured from the axis ``up`` (3,) of x."""
+    return simulate_standing(rigid_body(x, tets, masses), settings, gravity, up)
