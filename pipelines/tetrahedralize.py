@@ -62,18 +62,15 @@ def tetrahedralize_file(input_path, out_vtu, settings: TetrahedralizeSettings, *
     t0 = time.perf_counter()
     path = input_file(input_path)
     up_rotation(up)            # an unknown axis is a ConfigError before any work
-    normalize = size_m is not None
-    if normalize:
+    if size_m is not None:
         check_size(size_m)
-    else:
-        size_m = SIZE_M
     if flatten_base is not None and not 0 <= flatten_base < float("inf"):
         raise ConfigError(f"flatten_base: expected a depth >= 0 [m], got {flatten_base!r}")
     output_file(out_vtu, (".vtu",))
     output_file(sidecar_path(out_vtu))
     source = read_input(path)
     t_read = time.perf_counter() - t0
-    options = dict(up=up, normalize=normalize, size_m=size_m,
+    options = dict(up=up, size_m=size_m,
                    keep_all_components=keep_all_components, flatten_base=flatten_base)
     mesh, info = _mesh_input(path, source, settings, options, progress)
     timings = {"read": t_read, **{k[:-2]: info.pop(k) for k in ("prepare_s", "mesher_s",
@@ -147,7 +144,7 @@ def tet_colours(source: InputMesh, mesh: TetMesh, settings: TetrahedralizeSettin
         vertices = largest_component(vertices, faces)[0]
     rotation = up_rotation(options["up"])
     origin, scale = np.zeros(3), 1.0
-    if options["normalize"]:
+    if options["size_m"] is not None:
         origin, scale = normalization(vertices @ rotation.T, options["size_m"])
     edges = mesh.boundary_faces()
     edges = mesh.vertices[edges] - mesh.vertices[np.roll(edges, 1, axis=1)]
@@ -165,12 +162,12 @@ def _mesh_input(path: Path, source: InputMesh, settings: TetrahedralizeSettings,
     try:
         if source.kind == "tets" and options["flatten_base"] is None:
             mesh = prepare_tetmesh(source.tets, **{k: options[k] for k in (
-                "up", "normalize", "size_m", "keep_all_components")})
+                "up", "size_m", "keep_all_components")})
             return mesh, {"name": "passthrough", "remeshed": False}
         vertices, faces = source.surface or (source.tets.vertices, source.tets.boundary_faces())
         mesh, info = tetrahedralize_surface(
             vertices, faces, settings, up=options["up"],
-            size_m=options["size_m"] if options["normalize"] else None,
+            size_m=options["size_m"],
             keep_all_components=options["keep_all_components"],
             flatten_base=options["flatten_base"], progress=progress)
         return mesh, {**info, "remeshed": True}

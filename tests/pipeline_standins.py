@@ -9,7 +9,9 @@ every stage down so that a test can kill a run mid-way.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -149,6 +151,24 @@ def standin_process(manifest: Path, out: Path, delay_s: float) -> subprocess.Pop
                                                         os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, str(here), str(manifest), str(out), str(delay_s)],
                             env=env, stderr=subprocess.PIPE)
+
+
+@contextlib.contextmanager
+def reaped(proc: subprocess.Popen):
+    """``proc`` within the block; killed and waited for after it if still running (a test
+    that fails leaves no child behind)."""
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def terminate(proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
+    """Send ``proc`` SIGTERM; its exit code."""
+    proc.send_signal(signal.SIGTERM)
+    return proc.wait(timeout=timeout_s)
 
 
 def wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:

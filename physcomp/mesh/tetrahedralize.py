@@ -293,14 +293,15 @@ def mesh_with_fallback(vertices: np.ndarray, faces: np.ndarray, settings: Tetrah
 
 
 def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: TetrahedralizeSettings, *,
-                    up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
+                    up: str = "z", size_m: float | None = SIZE_M,
                     keep_all_components: bool = False,
                     flatten_base: float | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """The surface the mesher gets: pieces kept and turned outward, z up, normalized, base
     flattened, thin pieces inflated, sheets thickened.
 
-    vertices (N, 3) welded, faces (M, 3). ``flatten_base`` is a depth in metres of
-    the normalized shape (of the input's units with normalize=False). Returns
+    vertices (N, 3) welded, faces (M, 3). ``size_m``: the longest side after normalization
+    [m], or None to keep the input's units. ``flatten_base`` is a depth in metres of
+    the normalized shape (of the input's units without normalization). Returns
     (V, F, info) with info: n_faces_kept, n_sheet_faces, n_inflated_faces (of closed
     pieces thinner than the minimum thickness), min_thickness_m (absolute).
     """
@@ -310,7 +311,7 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
         vertices, faces = surface.remove_unreferenced(vertices, faces)
     faces = surface.orient_outward(vertices, faces)
     vertices = vertices @ surface.up_rotation(up).T
-    vertices = surface.normalize(vertices, size_m) if normalize else vertices
+    vertices = vertices if size_m is None else surface.normalize(vertices, size_m)
     if flatten_base is not None:
         vertices = surface.flatten_base(vertices, flatten_base)
     length = float(np.ptp(vertices, axis=0).max())
@@ -331,9 +332,10 @@ def prepare_surface(vertices: np.ndarray, faces: np.ndarray, settings: Tetrahedr
     return vertices, faces, info
 
 
-def finish_tetmesh(vertices: np.ndarray, tets: np.ndarray, *, normalize: bool,
-                   size_m: float) -> TetMesh:
-    """Positively oriented, unreferenced vertices dropped, normalized exactly (SPEC 2).
+def finish_tetmesh(vertices: np.ndarray, tets: np.ndarray, *,
+                   size_m: float | None) -> TetMesh:
+    """Positively oriented, unreferenced vertices dropped, normalized exactly to a longest
+    side of ``size_m`` [m] (SPEC 2; None: the input's units kept).
 
     MeshingError when no tet is left or a tet has zero volume.
     """
@@ -341,7 +343,7 @@ def finish_tetmesh(vertices: np.ndarray, tets: np.ndarray, *, normalize: bool,
                                                  np.asarray(tets, dtype=np.int64))
     if len(tets) == 0:
         raise MeshingError("the mesher produced no tets (the surface encloses no volume)")
-    if normalize:
+    if size_m is not None:
         vertices = surface.normalize(vertices, size_m)
     mesh = TetMesh.oriented(vertices, tets)
     if not np.all(mesh.volumes() > 0):
@@ -377,20 +379,18 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     thread count, the wall times [s] of preparation and meshing and the mesher's CPU time [s].
     """
     t0 = time.perf_counter()
-    normalize, size_m = size_m is not None, SIZE_M if size_m is None else size_m
-    v, f, info = prepare_surface(vertices, faces, settings, up=up, normalize=normalize,
+    v, f, info = prepare_surface(vertices, faces, settings, up=up,
                                  size_m=size_m, keep_all_components=keep_all_components,
                                  flatten_base=flatten_base)
     t1 = time.perf_counter()
     threads = settings.num_threads or allocated_threads()
     result, record = mesh_with_fallback(v, f, settings, threads, progress)
-    mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], normalize=normalize,
-                          size_m=size_m)
+    mesh = finish_tetmesh(result.arrays["vertices"], result.arrays["tets"], size_m=size_m)
     pieces, share = 0, 0.0
     if not keep_all_components:  # a repair can split a part joined only by a thin neck
         tets, pieces, share = largest_piece(mesh)
         if pieces:
-            mesh = finish_tetmesh(mesh.vertices, tets, normalize=normalize, size_m=size_m)
+            mesh = finish_tetmesh(mesh.vertices, tets, size_m=size_m)
     info.update(tet_pieces_dropped=pieces, dropped_volume_fraction=share)
     # CPU time of the mesher process: a measure of its cost that a busy machine does not inflate
     info.update(record, num_threads=threads, prepare_s=t1 - t0, mesher_s=result.wall_s,
@@ -398,10 +398,11 @@ def tetrahedralize_surface(vertices: np.ndarray, faces: np.ndarray,
     return mesh, info
 
 
-def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", normalize: bool = True, size_m: float = SIZE_M,
+def prepare_tetmesh(mesh: TetMesh, *, up: str = "z", size_m: float | None = SIZE_M,
                     keep_all_components: bool = False) -> TetMesh:
     """A tet-mesh input passed through: largest piece (tets sharing a vertex, by volume)
-    unless all are kept, z up, normalized. Vertex order is kept where nothing is dropped."""
+    unless all are kept, z up, normalized to ``size_m`` [m] (None: not normalized). Vertex
+    order is kept where nothing is dropped."""
     tets = mesh.tets if keep_all_components else largest_piece(mesh)[0]
     vertices = mesh.vertices @ surface.up_rotation(up).T
-    return finish_tetmesh(vertices, tets, normalize=normalize, size_m=size_m)
+    return finish_tetmesh(vertices, tets, size_m=size_m)

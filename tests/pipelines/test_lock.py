@@ -104,12 +104,12 @@ def test_a_concurrent_second_run_is_refused_and_sigterm_releases(tmp_path, monke
     import pipelines.config
     import pipelines.stages
     from physcomp_cli.app import app
-    from pipeline_standins import STAGES, StandinSettings, standin_process, wait_for, write_dataset
+    from pipeline_standins import (STAGES, StandinSettings, reaped, standin_process, terminate,
+                                   wait_for, write_dataset)
 
     manifest = write_dataset(tmp_path / "data", n=4)
     out = tmp_path / "out"
-    holder = standin_process(manifest, out, 2.0)
-    try:
+    with reaped(standin_process(manifest, out, 2.0)) as holder:
         wait_for(out / WHOLE, holder)
         monkeypatch.setattr(pipelines.stages, "STAGES", STAGES)
         monkeypatch.setattr(pipelines.config, "load_settings",
@@ -120,12 +120,7 @@ def test_a_concurrent_second_run_is_refused_and_sigterm_releases(tmp_path, monke
         assert len(lines) == 1 and lines[0].startswith(f"error: {out}: locked by"), lines
         assert f"pid {holder.pid}" in lines[0]
         assert holder.poll() is None                       # the holder runs on undisturbed
-        holder.send_signal(signal.SIGTERM)
-        assert holder.wait(timeout=60) == 128 + signal.SIGTERM
-    finally:
-        if holder.poll() is None:
-            holder.kill()
-            holder.wait()
+        assert terminate(holder) == 128 + signal.SIGTERM
     assert not (out / WHOLE).exists()
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(out)])
     assert again.exit_code == 0, again.output

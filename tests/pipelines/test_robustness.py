@@ -38,8 +38,8 @@ from physcomp.fem.scene import Scene, build_constraints
 from physcomp.mesh.io import read_surface, read_tetmesh, write_surface, write_vtu
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
 from physcomp_cli.app import app
-from pipeline_standins import STAGES as STANDINS, StandinSettings, standin_process, wait_for, \
-    write_dataset
+from pipeline_standins import (STAGES as STANDINS, StandinSettings, reaped, standin_process,
+                               terminate, wait_for, write_dataset)
 from pipelines.manifest import load_manifest
 from pipelines.runner import CACHED, RunOptions, run_manifest, run_settings
 from pipelines.stages import STAGES
@@ -283,15 +283,9 @@ def test_one_picture_is_singular():
 def test_sigterm_is_logged_and_the_run_resumes(tmp_path):
     manifest = write_dataset(tmp_path / "data", n=4)
     out = tmp_path / "out"
-    proc = standin_process(manifest, out, 0.5)
-    try:
+    with reaped(standin_process(manifest, out, 0.5)) as proc:
         wait_for(out / "entries" / "s3" / "tetrahedralize.json", proc)   # one entry done
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        assert terminate(proc) == 128 + signal.SIGTERM
     log = (out / "run.log").read_text()
     assert "stopped by SIGTERM" in log and "rerun the same command to resume" in log
     again = run_manifest(load_manifest(manifest), out, StandinSettings(), stages=STANDINS)
