@@ -35,6 +35,7 @@ from typing import Callable
 
 import numpy as np
 
+from physcomp.errors import NotConvergedError
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
@@ -152,7 +153,11 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         if stage.out_of_time():
             attempts.append("time budget reached before the next candidate")
             break
-        r = _realize_candidate(stage, base, cand, progress)
+        try:
+            r = _realize_candidate(stage, base, cand, progress)
+        except NotConvergedError as err:     # the next candidate may still be realized
+            attempts.append(f"{cand.deformation.lever}: its rest shape was not found ({err})")
+            continue
         v = rest_verdicts(stage, r.X, r.x)
         how = "stands as it is" if cand.deformation.lever == "none" else \
             f"made to stand by the lever {cand.deformation.lever}"

@@ -175,8 +175,9 @@ def _pull(stage: Stage, goal: np.ndarray) -> float:
 
 
 def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:
-    """Whether a's static shape is closer to the goal than b's (b without a history: none)."""
-    return not b.history or rms(a.x, goal) < rms(b.x, goal)
+    """Whether a's static shape is closer to the goal than b's (one without a history has
+    none: a refinement that failed at its start reports the goal itself as its x)."""
+    return bool(a.history) and (not b.history or rms(a.x, goal) < rms(b.x, goal))
 
 
 def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult, str, int]:

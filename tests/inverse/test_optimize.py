@@ -417,3 +417,17 @@ def test_optimize_file_takes_the_material_rules_choice(tmp_path):
     assert "baseline" not in s["timings_s"]          # the rule's solve was reused
     saved = json.loads((tmp_path / "opt" / "summary.json").read_text())
     assert saved["optimize_status"] == "converged"
+
+
+def test_a_refinement_that_failed_at_its_start_is_never_the_closer():
+    """A failed start reports the goal itself as its x (RMS 0): it must not replace a
+    refinement that got somewhere (octopus: the Fp fallback's failure replaced it)."""
+    from physcomp.inverse.realize import _closer
+    from physcomp.inverse.rest_shape import RefineResult
+
+    goal = np.zeros((4, 3))
+    failed = RefineResult(goal.copy(), goal.copy(), False, 0, [], "the target has no finite forces",
+                          solved=False)
+    partial = RefineResult(goal.copy(), goal + 1e-3, False, 2, [{}, {}, {}], "budget")
+    assert not _closer(failed, partial, goal)
+    assert _closer(partial, failed, goal)

@@ -337,3 +337,20 @@ def test_the_stand_task_changes_the_rest_shape_by_the_lever_only():
     assert s["standable"] and s["standable_dynamic"]
     lever_change = min(c["change_rms_m"] for c in s["candidates"] if c["lever"] == "lean")
     assert abs(s["rest_change_rms_m"] - lever_change) < 0.2 * lever_change
+
+
+def test_a_lever_whose_rest_shape_is_not_found_is_an_attempt_not_a_failure(monkeypatch):
+    """The stand search goes on past a candidate whose realization raises (octopus's squash
+    did: the whole ours row failed); here the only one fails, and the target is matched."""
+    from physcomp.errors import NotConvergedError
+    from physcomp.inverse import driver
+
+    def not_found(stage, base, cand, progress):
+        raise NotConvergedError("no rest shape was found for the goal shape: made up")
+
+    monkeypatch.setattr(driver, "_realize_candidate", not_found)
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=WIDE))
+    res = optimize_rest_shape(leaning_column(), MATERIAL, SCENE, settings)
+    assert res.summary["optimize_status"] in ("cannot_stand", "dropped", "thin")
+    assert "lean: its rest shape was not found (no rest shape was found for the goal shape: " \
+           "made up)" in res.summary["optimize_reason"]
