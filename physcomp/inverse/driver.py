@@ -131,7 +131,7 @@ def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
 def match(stage: Stage, base: Baseline, progress) -> Outcome:
     """The rest shape for the target (:func:`never_worse` then drops it for the baseline
     where it ends farther from the target)."""
-    r = realize(stage, stage.target, progress)
+    r = realize(stage, stage.target, progress, fp=base.holds)
     if r.converged:
         return Outcome(r, "converged", "the verified static shape is the goal")
     return Outcome(r, "budget" if r.out_of_budget else "stalled", f"the verified static shape is "
@@ -198,10 +198,10 @@ def _realize_candidate(stage: Stage, base: Baseline, cand: Candidate, progress) 
         # The lever changed the baseline's static shape: start from X_init changed alike, so
         # that the rest shape found is the one nearest X_init.
         start = stage.mesh.vertices + (cand.deformation.shape - base.get().x)
-        return realize(stage, cand.deformation.shape, progress, start)
+        return realize(stage, cand.deformation.shape, progress, start, base.holds)
     if lever == "baseline":
         return base.realized()
-    return realize(stage, cand.deformation.shape, progress)
+    return realize(stage, cand.deformation.shape, progress, fp=base.holds)
 
 
 def _cannot_stand(stage: Stage, base: Baseline, search: StandingChoice, attempts: list,

@@ -9,6 +9,7 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
+from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
                                        resting_verdict, standing_verdicts)
 from physcomp.metrics.standability import tet_masses
@@ -46,6 +47,16 @@ class Baseline:
             raise NotConvergedError(f"the baseline static solve did not converge "
                                     f"({self.result.message})")
         return self.result
+
+    def holds(self) -> bool:
+        """Whether the material holds the shape: the baseline's RMS sag at most
+        ``fp_max_sag`` of the size, its solve converged (where it does not, the Fp fallback
+        is not tried)."""
+        try:
+            sag = rms(self.get().x, self.stage.mesh.vertices)
+        except NotConvergedError:
+            return False
+        return sag <= self.stage.settings.fp_max_sag * self.stage.size
 
     def realized(self) -> Realized:
         x = self.get().x

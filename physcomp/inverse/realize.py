@@ -107,11 +107,12 @@ class Realized:
 
 
 def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | None = None,
-            start: np.ndarray | None = None) -> Realized:
+            start: np.ndarray | None = None, fp: Callable[[], bool] = lambda: True) -> Realized:
     """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring),
     inverse statics started from ``start`` (N, 3) (default: the goal itself).  A static shape
     can have more than one stress-free rest shape where the sag is large (wheat_spike at E
-    5e4 sags 8 % of its size): the start picks the one near it.
+    5e4 sags 8 % of its size): the start picks the one near it.  ``fp()``: whether the Fp
+    fallback may run where inverse statics does not converge (asked only then).
 
     Resting: the goal's floor vertices are held (physcomp.fem.scene.floor_vertices), and
     their reactions at the goal checked: where some pull (the goal would need the floor to
@@ -121,10 +122,10 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     left), the last one found is returned and its message says that the floor pulls: the
     resting evaluation of it then says what that does."""
     if stage.scene.glued:
-        return _realize_held(stage, goal, progress, start, None)
+        return _realize_held(stage, goal, progress, start, None, fp)
     floor, held = floor_vertices(goal, stage.scene), None
     for _ in range(stage.scene.active_set_rounds):
-        r = _realize_held(stage, goal, progress, start, floor)
+        r = _realize_held(stage, goal, progress, start, floor, fp)
         if not r.converged:       # on fewer floor vertices no rest shape: the last one found
             return r if held is None else held
         pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -_pull(stage, goal))
@@ -140,7 +141,7 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
 
 
 def _realize_held(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
-                  floor: np.ndarray | None) -> Realized:
+                  floor: np.ndarray | None, fp: Callable[[], bool]) -> Realized:
     """:func:`realize` with the floor vertices ``floor`` (N,) bool held (None: the scene's
     own attachment)."""
     with stage.rule.holding_floor(floor):
@@ -148,14 +149,15 @@ def _realize_held(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | 
             ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
         inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0
                           for h in ref.history)
-        fp = None
-        if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
-            fp_ref, fp = _fp_fallback(stage, goal, progress)
+        fp_out = None
+        if (not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time()
+                and fp()):
+            fp_ref, fp_out = _fp_fallback(stage, goal, progress)
             if fp_ref is not None and _closer(fp_ref, ref, goal):
                 ref, method = fp_ref, "fp"
         if not ref.history:
             raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
-        return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
+        return _verified(stage, goal, ref, method, fp_out, rounds, inverse_its)
 
 
 def _floor_reactions(stage: Stage, X: np.ndarray, goal: np.ndarray,

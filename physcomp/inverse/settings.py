@@ -13,6 +13,17 @@ from physcomp.metrics.rigid import RigidSettings
 from physcomp.settings import check_ranges
 
 
+DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
+"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
+
+MAX_SAG = 0.15
+"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
+for a candidate not to count as collapsing.  The reference's own matching example (e547, at
+its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
+(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
+between 10 and 40 %."""
+
+
 @dataclass(frozen=True)
 class StandSettings:
     """The nearest standing shape (tasks both and stand: physcomp.inverse.standing). Lengths
@@ -89,6 +100,12 @@ class OptimizeSettings:
     max_iter: int = 30
     """Fp iteration budget (reference: 2000 for matching, 1000 for standing; L-BFGS needs
     far fewer)."""
+    fp_max_sag: float = MAX_SAG
+    """The Fp fallback (method inverse) runs only where the baseline's RMS sag is at most
+    this fraction of the size [-]: at a material that collapses under the shape's own weight
+    (no candidate E holds) its forward solves take 100-150 Newton iterations each and its
+    rest shapes came no nearer the goal than 46 % of the size (shared manifest, resting, E
+    5e5: chair 224 s, human 91 s, bean_flower 67 s of Fp for no result)."""
     max_seconds: float = 600.0
     """Wall-time budget of the whole stage for one shape [s]: the standing candidates and the
     Fp iterations stop when it is spent (optimize_status 'budget')."""
@@ -180,7 +197,7 @@ class OptimizeSettings:
 
     def __post_init__(self):
         check_ranges(self, {
-            "max_iter": "int >= 0", "max_seconds": "positive or inf", "lbfgs_restarts": "int >= 0",
+            "max_iter": "int >= 0", "fp_max_sag": "positive or inf", "max_seconds": "positive or inf", "lbfgs_restarts": "int >= 0",
             "scene_rounds": "int >= 1", "verify_rms_tol": "positive", "gd_step": "positive",
             "adam_lr": "positive", "adam_beta1": "[0, 1)", "adam_beta2": "[0, 1)",
             "adam_eps": "positive", "failed_step_halvings": "int >= 0",
@@ -191,17 +208,6 @@ class OptimizeSettings:
             "move_tol": ">= 0", "refine_max_iter": "int >= 0", "refine_max_halvings": "int >= 0",
             "refine_rms_tol": ">= 0", "min_volume_ratio": "(0, 1)", "refine_solve_tol": "positive",
             "confirm_newton_cap": "int >= 1"})
-
-
-DEFAULT_CANDIDATES = (5.0e4, 5.0e5)
-"""Candidate Young's moduli [Pa] (SPEC section 2, the paper's two values)."""
-
-MAX_SAG = 0.15
-"""Largest RMS displacement of the baseline static shape, as a fraction of the size [-],
-for a candidate not to count as collapsing.  The reference's own matching example (e547, at
-its E 5e5) sags 13 %; on the shared meshes at 5 cm every candidate rejected sags 40-82 %
-(a collapse), every one taken at most 8.3 %, so no verdict there depends on the bound
-between 10 and 40 %."""
 
 
 @dataclass(frozen=True)

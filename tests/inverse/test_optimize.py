@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from physcomp.errors import NotPositiveDefinite
 from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene
 from physcomp.mesh.io import read_tetmesh, write_vtu
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse import parameters as fp
@@ -388,11 +389,12 @@ def test_a_stalled_line_search_restarts_with_shorter_steps():
 
 def test_the_fp_stage_takes_over_where_the_refinement_falls_short():
     """Method inverse: where inverse statics and Gauss-Newton run out of steps, the Fp stage
-    runs towards the goal (then the same refinement from its rest shape), within max_iter."""
+    runs towards the goal (then the same refinement from its rest shape), within max_iter.
+    (E 5e6: the cantilever's RMS sag, 2 % of its length, within fp_max_sag.)"""
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     scene = holding(mesh.vertices[:, 0] < 1e-9)
     settings = OptimizeSettings(task="match", max_iter=3, refine_max_iter=1, solve_baseline=True)
-    res = optimize_rest_shape(mesh, Material(E=5e5), scene, settings)
+    res = optimize_rest_shape(mesh, Material(E=5e6), scene, settings)
     s = res.summary
     assert 1 <= s["fp_iterations"] <= 3 and len(res.history) == s["fp_iterations"] + 1
     assert s["optimize_status"] in ("budget", "converged")
@@ -431,3 +433,31 @@ def test_a_refinement_that_failed_at_its_start_is_never_the_closer():
     partial = RefineResult(goal.copy(), goal + 1e-3, False, 2, [{}, {}, {}], "budget")
     assert not _closer(failed, partial, goal)
     assert _closer(partial, failed, goal)
+
+
+@pytest.mark.parametrize("sag, tried", [(0.001, True), (0.02, False)])
+def test_the_fp_fallback_runs_only_where_the_material_holds_the_shape(monkeypatch, sag, tried):
+    """Where inverse statics does not converge, the Fp fallback is tried, unless the
+    baseline's RMS sag exceeds fp_max_sag of the size (15 %: 7.5 mm of this 5 cm column):
+    at a collapsing material it cost 67-224 s per shared shape for no result."""
+    from physcomp.fem.static import StaticResult
+    from physcomp.inverse import realize
+    from physcomp.inverse.rest_shape import RefineResult
+
+    mesh = box_mesh(2, 2, 10, size=(0.005, 0.005, 0.05))
+    T = mesh.vertices
+
+    def stalls(stage, goal, X):
+        rows = [{"iteration": 0, "method": "inverse"}, {"iteration": 1, "method": "inverse"}]
+        return RefineResult(X, goal + 1e-4, False, 1, rows, "stalled"), "inverse statics", 1
+
+    calls = []
+    monkeypatch.setattr(realize, "refine", stalls)
+    monkeypatch.setattr(realize, "_fp_fallback", lambda *a: calls.append(1) or (None, None))
+    sagged = T - np.array([0.0, 0.0, sag]) * (T[:, 2:] / 0.05)
+    baseline = StaticResult(x=sagged, converged=True, iterations=1, rel_residual=0.0,
+                            residual_history=np.zeros(1))
+    settings = OptimizeSettings(task="match", max_iter=3, verify_cold=False)
+    optimize_rest_shape(mesh, Material(E=5e5, nu=0.45, rho=1000.0), Scene(kind="glued"),
+                        settings, baseline=baseline)
+    assert bool(calls) == tried
