@@ -9,7 +9,9 @@ baseline can still be too soft to be made physical: where no stress-free rest sh
 shape itself as a stable equilibrium (inverse statics finds one whose equilibrium it is, but
 an unstable one), the optimize stage cannot match it at that E, so with ``hold_target`` such
 a candidate is rejected too while a stiffer one remains (scorpion at 5e4 sags 8.6 %, but its
-target buckles: 600 s of optimization for nothing).  Softer candidates are tried first;
+target buckles: 600 s of optimization for nothing); in the resting scene also where that rest
+shape, put on the floor, falls over although the target stands as depicted (the leaning
+figure at 5e4: :func:`_falls`).  Softer candidates are tried first;
 every rejected one is listed with its reason, and the accepted one's baseline solve is
 returned, so that the stages after the rule need not solve it again.
 """
@@ -25,8 +27,10 @@ from physcomp.errors import InvalidValue
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
-from physcomp.fem.scene import Scene
+from physcomp.fem.resting import element_masses, mass_centre, rest_on_floor
+from physcomp.fem.scene import Scene, floor_vertices
 from physcomp.fem.static import SolverSettings, StaticResult
+from physcomp.fem.support import closest_point, hull_2d
 from physcomp.inverse.rest_shape import confirm_steps, inverse_steps
 from physcomp.inverse.settings import (DEFAULT_CANDIDATES, MAX_SAG,  # noqa: F401 (re-exported)
                                        MaterialRuleSettings, OptimizeSettings)
@@ -77,7 +81,7 @@ def choose_material(mesh: TetMesh, scene: Scene, candidates=DEFAULT_CANDIDATES, 
         sag = rms_sag(res, mesh)
         sags.append((E, sag))
         held = res.converged and sag < max_sag * size
-        buckles = (_buckles(newton, problem)
+        buckles = (_buckles(newton, problem, scene, solver)
                    if held and settings.hold_target and E < ordered[-1] else "")
         if held and not buckles:
             why = (f"softest of {_list(candidates)} that holds: RMS sag {sag:.3g} m "
@@ -148,22 +152,42 @@ def unstable_target(mesh: TetMesh, material: Material, scene: Scene,
     that inverse statics finds for it under the scene built on it, or "" (stable, or not
     found within the default budget: the optimize stage then decides)."""
     problem = baseline_problem(mesh, material, scene)
-    return _buckles(NewtonSolver.for_problem(problem, solver), problem)
+    return _buckles(NewtonSolver.for_problem(problem, solver), problem, scene, solver)
 
 
-def _buckles(newton: NewtonSolver, problem: StaticProblem) -> str:
+def _buckles(newton: NewtonSolver, problem: StaticProblem, scene: Scene,
+             solver: SolverSettings) -> str:
     """:func:`unstable_target` with the baseline's problem and its solver (its factorization
     analysed once for both).  Where inverse statics reaches the target as an equilibrium, the
     exact Newton matrix there was factorized last: when that Cholesky factorization succeeded
-    the equilibrium is stable and nothing more is solved; only where it failed does the static
-    solve from the target say how the shape buckles (inverse_rest_positions' verdict)."""
+    the equilibrium is stable and nothing more is solved but, resting, :func:`_falls`; only
+    where it failed does the static solve from the target say how the shape buckles
+    (inverse_rest_positions' verdict)."""
     target, settings = problem.mesh.vertices, OptimizeSettings()
     steps = inverse_steps(newton, problem, target, target, settings)
-    if (steps is None or steps.gap_m > settings.refine_rms_tol
-            or newton.is_stable(steps.problem, target)):
+    if steps is None or steps.gap_m > settings.refine_rms_tol:
         return ""
+    if newton.is_stable(steps.problem, target):
+        return _falls(problem, steps.X, scene, solver)
     ref = confirm_steps(newton, steps, target, settings)
     return ref.message if ref.unstable else ""
+
+
+def _falls(problem: StaticProblem, X: np.ndarray, scene: Scene, solver: SolverSettings) -> str:
+    """Resting: why the rest shape X (N, 3) [m] found for a target that stands as depicted
+    (the centre of mass over its floor vertices) falls over on the floor, or "".  Held at its
+    floor, the target needs the floor to pull where its centre of mass lies off the middle of
+    its sole; on a table that part lifts, and a soft body then bends further over its
+    shortened support (the leaning figure of the embedded data at E 5e4 tips over so, at 5e5
+    it stands)."""
+    target, tets = problem.mesh.vertices, problem.mesh.tets
+    if scene.glued:
+        return ""
+    com = mass_centre(target, tets, element_masses(target, tets, problem.material.rho))
+    if closest_point(com[:2], hull_2d(target[floor_vertices(target, scene), :2]))[1] <= 0:
+        return ""                   # it does not stand as depicted: no material makes it
+    rest = rest_on_floor(problem.mesh.with_vertices(X), problem.material, scene, solver, target)
+    return "" if rest.converged else f"its rest shape for the target, put on the floor, {rest.message}"
 
 
 def rms_sag(res: StaticResult, mesh: TetMesh) -> float:

@@ -4,7 +4,9 @@ static solve from the target runs and no extra factorization is made; only where
 Cholesky factorization fails does the confirming solve run, with the verdict as before.
 
 The case is test_standing's slender column (1 mm x 1 mm x 5 cm): stable at 5e6, its target
-buckles at 5e4 (Greenhill's self-weight buckling height 15 mm at 5e4, 29 cm at 5e6).
+buckles at 5e4 (Greenhill's self-weight buckling height 15 mm at 5e4, 29 cm at 5e6), in
+the glued scene (resting, a stable target's rest shape is also put on the floor: a resting
+solve, by design).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def _column():
 
 
 def test_a_stable_target_is_judged_from_the_factorization_at_hand(counted):
-    mesh, scene = _column(), Scene(contact=False)
+    mesh, scene = _column(), Scene(kind="glued", contact=False)
     problem = material_rule.baseline_problem(mesh, Material(E=5e6), scene)
     newton = NewtonSolver.for_problem(problem)
     steps = material_rule.inverse_steps(newton, problem, mesh.vertices, mesh.vertices,
@@ -58,6 +60,6 @@ def test_a_stable_target_is_judged_from_the_factorization_at_hand(counted):
 
 
 def test_a_buckling_target_still_gets_its_confirming_solve_and_verdict(counted):
-    mesh, scene = _column(), Scene(contact=False)
+    mesh, scene = _column(), Scene(kind="glued", contact=False)
     assert "not a stable one" in material_rule.unstable_target(mesh, Material(E=5e4), scene)
     assert counted["confirm"] == 1

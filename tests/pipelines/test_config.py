@@ -63,14 +63,12 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 19, open: in the resting scene the leaning figure's ours rest "
-                   "shape, held at the few sole vertices the contact prediction finds (E 5e4), "
-                   "swings 80 deg about them in the elastic solve and is called toppled, where "
-                   "the rigid-body test stands it at 0.2 deg (see the report)", strict=False)
 def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
     """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
-    material rule; the embedded manifest's): the figure stands as designed but bends forward
-    under its own weight until it topples; its optimized rest shape stands and matches."""
+    material rule; the embedded manifest's): the figure stands as designed, but at E 5e4 the
+    rest shape made for it tips over on the floor (its heel must pull where the floor held
+    it; on a table it lifts and the soft body bends further over), so the rule takes 5e5,
+    where both stand and the optimized rest shape matches the target closer."""
     import pandas as pd
     import yaml
     from typer.testing import CliRunner
@@ -85,13 +83,15 @@ def test_real_stages_on_the_embedded_leaning_figure(tmp_path):
     result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     table = pd.read_csv(tmp_path / "out" / "metrics.csv").set_index("variant")
-    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e4}
-    assert "softest of 5e+04, 5e+05 that holds" in table.loc["baseline", "E_reason"]
-    assert not table.loc["baseline", "standable"] and not table.loc["baseline", "standable_dynamic"]
-    assert table.loc["ours", "standable"] and table.loc["ours", "standable_dynamic"]
+    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e5}
+    assert "5e+04 rejected: holds" in table.loc["baseline", "E_reason"]
+    assert "put on the floor, topples" in table.loc["baseline", "E_reason"]
+    for variant in ("baseline", "ours"):
+        assert table.loc[variant, "standable"] and table.loc[variant, "standable_dynamic"]
     assert table.loc["ours", "optimize_status"] == "converged"
     assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
-    assert table.loc["ours", "image_l1"] < 0.5 * table.loc["baseline", "image_l1"]
+    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    assert table.loc["ours", "tilt_deg"] < table.loc["baseline", "tilt_deg"]
     again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
     assert again.exit_code == 0, again.output
     for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
