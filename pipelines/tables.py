@@ -89,7 +89,8 @@ PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
 
 #: The optimize stage's statuses (physcomp.inverse: docs/physics.md, "Status and figures"),
 #: counted per method in summary.csv (``n_<status>`` on the ours rows).
-OPTIMIZE_STATUSES = ("converged", "thin", "stalled", "budget", "dropped", "cannot_stand")
+OPTIMIZE_STATUSES = ("converged", "off_goal", "thin", "stalled", "budget", "dropped",
+                     "cannot_stand")
 
 #: Table-1 columns of summary.md / summary.tex, the paper's layout kept compact (mask IoU,
 #: fracture AUC, margins and the status counts are in summary.csv):

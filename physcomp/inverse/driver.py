@@ -50,6 +50,7 @@ from physcomp.inverse.standing import (Candidate, StandContext, StandingChoice, 
                                        nearest_standing, within)
 from physcomp.inverse.summary import summarize
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.change import hausdorff
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +162,10 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         v = rest_verdicts(stage, r.X, r.x)
         how = "stands as it is" if cand.deformation.lever == "none" else \
             f"made to stand by the lever {cand.deformation.lever}"
+        off = _landing_off(stage, v)
+        if r.converged and v.stands(safe) and off:
+            return Outcome(r, "off_goal", f"{how}, but {off}: margin {v.margin:.3g} m, "
+                           f"rigid-body test stands", cand, search, attempts)
         if r.converged and v.stands(safe):
             return Outcome(r, "converged", f"{how}: margin {v.margin:.3g} m, rigid-body test "
                            f"stands", cand, search, attempts)
@@ -174,6 +179,20 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
     if thin is not None:
         return thin
     return _cannot_stand(stage, base, search, attempts, progress)
+
+
+def _landing_off(stage: Stage, v: StandingVerdicts) -> str:
+    """Resting: why the resting equilibrium the verdicts come from lands off the target
+    (farther than the allowed change: symmetric Hausdorff distance of the boundaries), or
+    "".  The rest shape is made in the holding model, whose floor vertices the resting solve
+    may release (they pull) and the body then tilts (the bunny of the shared meshes at 5e4:
+    3.1 degrees)."""
+    if v.x is None:
+        return ""
+    allowed = stage.settings.stand.max_change * stage.size
+    off = hausdorff(stage.target, v.x, stage.mesh.boundary_faces())
+    return (f"its resting equilibrium lands {off:.3g} m from the target (more than the allowed "
+            f"{allowed:.3g} m)" if off > allowed else "")
 
 
 def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:

@@ -46,6 +46,9 @@ class StandingVerdicts:
     """MuJoCo's verdict: the final tilt stays below the toppling angle."""
     tilt_deg: float
     """MuJoCo's final tilt [deg]."""
+    x: np.ndarray | None = None
+    """Resting: the static shape the verdicts are of, the resting equilibrium (N, 3) [m]
+    (None: glued, or no equilibrium found)."""
 
     def stands(self, safe: float) -> bool:
         """Stands by both verdicts, the geometric one with at least ``safe`` [m] to spare."""
@@ -78,7 +81,7 @@ def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: Sol
     masses = tet_masses(rest.vertices, rest.tets, material.rho)
     dyn = dynamic_standability(sim.x, rest.tets, masses, settings.rigid, scene.gravity, sim.up())
     return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
-                            float(dyn["dynamic_tilt_deg"]))
+                            float(dyn["dynamic_tilt_deg"]), sim.x)
 
 
 @dataclass(frozen=True, eq=False)

@@ -354,3 +354,23 @@ def test_a_lever_whose_rest_shape_is_not_found_is_an_attempt_not_a_failure(monke
     assert res.summary["optimize_status"] in ("cannot_stand", "dropped", "thin")
     assert "lean: its rest shape was not found (no rest shape was found for the goal shape: " \
            "made up)" in res.summary["optimize_reason"]
+
+
+@pytest.mark.parametrize("shift, status", [(0.0, "converged"), (0.005, "off_goal")])
+def test_a_result_whose_resting_equilibrium_lands_off_the_target_is_not_converged(
+        monkeypatch, shift, status):
+    """Resting: 'converged' also asks the resting equilibrium the verdicts come from to lie
+    within the allowed change of the target (5 % of 4 cm: 2 mm); one 5 mm off is 'off_goal'
+    (the holding model's floor pulled, the resting solve let go and the body tilted)."""
+    from physcomp.inverse import outcome
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    real = outcome.resting_verdict
+
+    def landing(rest, *args, **kwargs):
+        v = real(rest, *args, **kwargs)
+        return dataclasses.replace(v, x=v.x + np.array([shift, 0.0, 0.0]))
+
+    monkeypatch.setattr(outcome, "resting_verdict", landing)
+    res = optimize_rest_shape(mesh, MATERIAL, Scene(), OptimizeSettings(task="both"))
+    assert res.summary["optimize_status"] == status
