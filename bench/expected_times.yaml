@@ -27,14 +27,14 @@ figures:
     measured: 2026-12-15
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
-    readme_s: 50            # README: 50 s after set-up (load 1.5)
+    readme_s: 363           # README: 6 min 3 s, resting scene, load 4-6 (an upper bound)
     factor: null
-    measured: 2026-12-15
+    measured: 2026-12-20
   - id: shared_run
     what: "`physcomp run bench/shared_manifest.yaml --jobs 2` (13 entries)"
-    readme_s: 87            # README: 1 min 27 s (load 0.8-1.9)
+    readme_s: 984           # README: 16 min 24 s, resting scene, load 4-6 (an upper bound)
     factor: null
-    measured: 2026-12-15
+    measured: 2026-12-20
   - id: tetrahedralize_bunny_paper
     what: stanford-bunny.obj at the paper profile (bench/bench_tetrahedralize.py's wall s)
     readme_s: 14.4          # README / docs/tetrahedralize.md table
