@@ -25,8 +25,7 @@ from physcomp.inverse.material_rule import DEFAULT_CANDIDATES, MaterialChoice, m
 from physcomp.mesh.surface import count_components, weld
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.mesh.tetrahedralize import tetrahedralize_surface
-from physcomp.metrics.evaluation import (Conditions, ShapeMetrics, evaluate_rest, make_target,
-                                         ours_start)
+from physcomp.metrics.evaluation import Conditions, ShapeMetrics, evaluate_rest, make_target
 from physcomp.metrics.view import View
 from physcomp.profiles import PipelineSettings
 
@@ -77,8 +76,8 @@ class Physical:
     choice: MaterialChoice
     """The material taken (``choice.material``), why, and the baseline static solve."""
     result: OptimizeResult | None
-    """The optimization (rest shape, static shape, ``summary``); None when no candidate E
-    holds the shape (``choice.reason`` says why)."""
+    """The optimization (rest shape, static shape, ``summary``) at the E taken (the stiffest
+    candidate where none holds the shape: ``choice.reason`` says so); None: not optimized."""
 
     @property
     def rest(self) -> TetMesh | None:
@@ -101,7 +100,8 @@ def make_physical(mesh: TetMesh, settings: PipelineSettings = PipelineSettings()
     material : Material
       nu [-] and rho [kg/m^3]; E [Pa] too where ``candidates`` is empty.
     candidates : tuple of float
-      Candidate E [Pa]: the softest that holds the shape is taken.
+      Candidate E [Pa]: the softest that holds the shape is taken, else the stiffest (SPEC
+      section 4: no shape leaves the table for a physical reason).
 
     Returns
     -------
@@ -109,8 +109,6 @@ def make_physical(mesh: TetMesh, settings: PipelineSettings = PipelineSettings()
     """
     choice = material_choice(mesh, material, candidates, settings.scene, settings.solver,
                              settings.material_rule)
-    if not choice.held:
-        return Physical(mesh, choice, None)
     result = optimize_rest_shape(mesh, choice.material, settings.scene, settings.optimize,
                                  settings.solver, baseline=choice.baseline)
     return Physical(mesh, choice, result)
@@ -147,7 +145,7 @@ def evaluate(physical: Physical, settings: PipelineSettings = PipelineSettings()
     out = {"baseline": evaluate_rest(baseline, conditions, target,
                                      solved=physical.choice.baseline)}
     if physical.rest is not None:
+        same = np.array_equal(physical.rest.tets, baseline.tets)
         out["ours"] = evaluate_rest(physical.rest, conditions, target,
-                                    initial_guess=ours_start(physical.rest, baseline,
-                                                             settings.evaluate))
+                                    target_shape=baseline.vertices if same else None)
     return out

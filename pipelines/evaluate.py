@@ -2,8 +2,9 @@
 
 Variants (SPEC section 4): ``baseline`` takes the tetrahedralized output as the rest shape;
 ``ours`` takes the optimized rest shape stress-free (Fp = I), as it would be fabricated.  Each
-is evaluated by the library (:func:`physcomp.metrics.evaluation.evaluate`: the static solve
-under the scene and the five metrics) against the same target
+is simulated on its own from its rest shape and measured by the library
+(:func:`physcomp.metrics.evaluation.evaluate_rest`: the static shape in the scene and the five
+metrics) against the same target
 (:func:`physcomp.metrics.evaluation.make_target`): the manifest's picture when given, else a
 render of the baseline rest geometry ("the baseline output as depicted"), from the entry's
 view, the view found by matching the picture's silhouette, or the default view.
@@ -32,7 +33,7 @@ from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import (Conditions, Target, evaluate_rest, make_target,
-                                         ours_start)
+                                         scene_name)
 from physcomp.metrics.image import read_picture
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.metrics.view import View
@@ -42,6 +43,11 @@ from pipelines.tables import METRIC_COLUMNS, OPTIMIZE_COLUMNS
 
 BASELINE = "baseline"
 OURS = "ours"
+COLLAPSED = "collapsed"
+"""The status of a row whose shape has no stable equilibrium under its weight (a collapse or
+a saddle): it stays in the table with its verdict (not standable) and the solver's message,
+without the metrics of an equilibrium; ``ok`` and ``failed`` (unreadable, unmeshable, a
+solver failure) are the others."""
 
 
 @dataclass(eq=False)
@@ -119,27 +125,33 @@ def failed_variant(row_id: RowId, material: Material, error: str, *,
 
 
 def evaluate_variant(row_id: RowId, rest: TetMesh, conditions: Conditions, target: Target, *,
-                     n_components: int | None, initial_guess: np.ndarray | None = None,
+                     n_components: int | None, target_shape: np.ndarray | None = None,
                      solved: StaticResult | None = None) -> VariantEvaluation:
-    """The row of one variant: ``rest`` evaluated by physcomp.metrics.evaluation.evaluate_rest
-    (``initial_guess``, ``solved``: see there); a shape the library cannot measure (a
-    non-converged solve, a shape hanging through the ground, a non-finite metric) gives a
-    failed row saying so; other errors propagate."""
+    """The row of one variant: ``rest`` evaluated on its own from itself by
+    physcomp.metrics.evaluation.evaluate_rest (``target_shape``, ``solved``: see there).  A
+    shape with no stable equilibrium under its weight is a :data:`COLLAPSED` row; one the
+    library cannot measure (a solver failure, a shape hanging through the ground, a
+    non-finite metric) gives a failed row saying so; other errors propagate."""
     start = time.perf_counter()
-    measured = evaluate_rest(rest, conditions, target, initial_guess=initial_guess,
+    measured = evaluate_rest(rest, conditions, target, target_shape=target_shape,
                              solved=solved, where=f"{row_id.shape_id}/{row_id.variant}")
-    result, material = measured.solve, conditions.material
+    sim, material = measured.sim, conditions.material
     if not measured.ok:
-        return failed_variant(row_id, material, measured.error, n_components=n_components,
-                              mesh=rest, wall_s=time.perf_counter() - start,
-                              converged=result.converged)
+        out = failed_variant(row_id, material, measured.error, n_components=n_components,
+                             mesh=rest, wall_s=time.perf_counter() - start,
+                             converged=sim.converged)
+        if measured.collapsed:     # what gravity does to it: in the table, not failed
+            out.row.update(status=COLLAPSED, standable=False, stand_verdict="topples",
+                           scene=scene_name(conditions.scene))
+        return out
     row = _base_row(row_id, material, n_components, rest)
     row.update(measured.values, status="ok", converged=True)
+    newton = sim.newton
     extra = {**measured.extra, "wall_s": time.perf_counter() - start,
-             "iterations": result.iterations, "rel_residual": result.rel_residual,
-             "linear_solver": result.linear_solver, "warm_started": initial_guess is not None,
-             "solve_reused": solved is not None,
-             "max_displacement_m": float(np.linalg.norm(result.x - rest.vertices, axis=1).max()),
+             "iterations": sim.iterations, "rel_residual": sim.rel_residual,
+             "linear_solver": newton.linear_solver if newton is not None else None,
+             "solve_message": sim.message, "solve_reused": measured.reused,
+             "max_displacement_m": float(np.linalg.norm(sim.x - sim.reference, axis=1).max()),
              **measured.timings}
     return VariantEvaluation(row=row, extra=dict(extra), arrays=dict(measured.arrays))
 
@@ -212,8 +224,8 @@ def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
         try:
             out.append(evaluate_variant(
                 ids[variant], mesh, conditions, target, n_components=count,
-                initial_guess=(ours_start(mesh, shape.baseline, conditions.evaluate)
-                               if variant == OURS else None),
+                target_shape=(shape.baseline.vertices if variant == OURS
+                              and np.array_equal(mesh.tets, shape.baseline.tets) else None),
                 solved=shape.baseline_solve if variant == BASELINE else None))
         except Exception as exc:
             out.append(failed_variant(ids[variant], conditions.material, one_line(exc),
@@ -227,13 +239,15 @@ def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
 
 
 def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
-                      mesher: str | None = None, optimize: dict | None = None) -> None:
+                      mesher: str | None = None, dropped: float | None = None,
+                      optimize: dict | None = None) -> None:
     """Fill the rows' columns that come from the other stages (in place): ``E_reason`` (the
-    material stage's reason for the E taken) and ``mesher`` (the tetrahedralize stage's) on
-    every row, and on the ``ours`` rows :data:`pipelines.tables.OPTIMIZE_COLUMNS` from the
-    optimize stage's summary ``optimize`` (None: it did not succeed; the cells stay empty)."""
+    material stage's reason for the E taken), ``mesher`` and ``dropped_volume_fraction``
+    (the tetrahedralize stage's: what ours leaves out of the raw output) on every row, and
+    on the ``ours`` rows :data:`pipelines.tables.OPTIMIZE_COLUMNS` from the optimize stage's
+    summary ``optimize`` (None: it did not succeed; the cells stay empty)."""
     for row in rows:
-        row.update(E_reason=E_reason, mesher=mesher)
+        row.update(E_reason=E_reason, mesher=mesher, dropped_volume_fraction=dropped)
         if row["variant"] == OURS and optimize is not None:
             row.update({c: optimize.get(c) for c in OPTIMIZE_COLUMNS})
 
@@ -249,8 +263,7 @@ def raw_component_count(path: Path) -> int:
 def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
                    rest_path: Path | None = None, n_components: int | None = None,
                    recorded_settings: dict | None = None,
-                   baseline_solve: StaticResult | None = None,
-                   unmeasured: str | None = None) -> ShapeEvaluation:
+                   baseline_solve: StaticResult | None = None) -> ShapeEvaluation:
     """Evaluate a manifest entry (pipelines.manifest.Entry) from its stage outputs.
 
     tet_path: the tetrahedralized baseline (rest shape and target geometry); conditions: the
@@ -258,20 +271,18 @@ def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
     overrides: pipelines.stages.entry_settings), solver and evaluate settings; rest_path: the
     optimize stage's rest.vtu, or None (no ``ours`` row); n_components: the tetrahedralize
     stage's count of the raw output's components, or None to count them from entry.path;
-    ``baseline_solve``: the material stage's baseline solve (reused); ``unmeasured``: why the
-    shape cannot be measured (no candidate E holds it), which every row then says.
+    ``baseline_solve``: the material stage's baseline solve (reused where the scene is glued).
     """
     more = {"entry": {"up": entry.up, "size_m": entry.size_m}, **(recorded_settings or {})}
     inputs = {"mesh": entry.path, "tet_mesh": tet_path, "rest_mesh": rest_path}
     variants = [BASELINE] + ([OURS] if rest_path is not None else [])
-    error = unmeasured
+    error = None
     try:
         if n_components is None:
             n_components = raw_component_count(Path(entry.path))
-        if error is None:
-            baseline = read_tetmesh(tet_path)
-            colours = read_vertex_colours(tet_path)
-            ours = read_tetmesh(rest_path) if rest_path is not None else None
+        baseline = read_tetmesh(tet_path)
+        colours = read_vertex_colours(tet_path)
+        ours = read_tetmesh(rest_path) if rest_path is not None else None
     except Exception as exc:
         error = one_line(exc)
     if error is not None:

@@ -49,14 +49,25 @@ METRIC_COLUMNS = ("shape_id", "method", "variant", "status", "error", "n_compone
                   "view_distance", "view_source",
                   "fracture_auc",
                   "n_vertices", "n_tets", "mesher", "E", "E_reason", "nu", "rho", "converged",
-                  "optimize_status", "lever", "change_rms_m")
+                  "scene", "tilt_deg", "max_tilt_deg", "dynamic_max_tilt_deg", "slips",
+                  "n_contacts", "vw_mean_von_mises_kpa", "target_gap_rms_m", "target_gap_max_m",
+                  "optimize_status", "lever", "change_rms_m", "change_max_m",
+                  "change_allowed_m", "removed_volume_fraction", "dropped_volume_fraction")
 
-#: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only.
-OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m")
+#: metrics.csv columns from the optimize stage's summary.json, on the ``ours`` rows only
+#: (``change_max_m`` and ``removed_volume_fraction`` are the evaluate stage's own, measured
+#: between the target and ours's static shape).
+OPTIMIZE_COLUMNS = ("optimize_status", "lever", "change_rms_m", "change_allowed_m")
 
 #: Metrics summarized as mean and std in summary.csv (standable becomes a percentage).
-SUMMARY_METRICS = ("n_components", "mean_von_mises_kpa", "stand_margin_m", "mask_iou",
-                   "silhouette_l1", "fracture_auc")
+SUMMARY_METRICS = ("n_components", "dropped_volume_fraction", "mean_von_mises_kpa",
+                   "vw_mean_von_mises_kpa", "stand_margin_m", "tilt_deg", "mask_iou",
+                   "silhouette_l1", "fracture_auc", "change_max_m", "target_gap_rms_m")
+
+#: Metrics of the raw output, reported once per method (SPEC 4.1: ours is one piece by
+#: construction): ``n_components`` on the baseline row, on the ours row the volume fraction
+#: of the raw output its tetrahedralization left out.
+PER_METHOD = {"baseline": ("dropped_volume_fraction",), "ours": ("n_components",)}
 
 #: Image metrics summarized per target kind (``<metric>_<kind>_mean/std`` and ``n_<kind>`` in
 #: summary.csv), never over both: against a photo the loss includes appearance, against a
@@ -71,19 +82,25 @@ PERCENTAGES = {"standable_pct": lambda ok: ok["standable"].astype(bool),
                "stands_pct": lambda ok: ok["stand_verdict"] == "stands",
                "marginal_pct": lambda ok: ok["stand_verdict"] == "marginal",
                "standable_dynamic_pct": lambda ok: ok["standable_dynamic"].astype(bool),
+               "standable_both_pct": lambda ok: (ok["standable"].astype(bool)
+                                                 & ok["standable_dynamic"].astype(bool)),
                "stand_agreement_pct": lambda ok: (ok["standable"].astype(bool)
                                                   == ok["standable_dynamic"].astype(bool))}
 
 #: The optimize stage's statuses (physcomp.inverse: docs/physics.md, "Status and figures"),
 #: counted per method in summary.csv (``n_<status>`` on the ours rows).
-OPTIMIZE_STATUSES = ("converged", "thin", "stalled", "budget", "dropped", "cannot_stand")
+OPTIMIZE_STATUSES = ("converged", "off_goal", "thin", "stalled", "budget", "dropped",
+                     "cannot_stand")
 
 #: Table-1 columns of summary.md / summary.tex, the paper's layout kept compact (mask IoU,
 #: fracture AUC, margins and the status counts are in summary.csv):
 #: (Markdown header, LaTeX header, summary.csv column(s), number format).
 TABLE_COLUMNS = (
-    ("#CC ↓", r"\#CC $\downarrow$", ("n_components",), "{:.2f}"),
-    ("Mean stress (kPa) ↓", r"Mean stress (kPa) $\downarrow$", ("mean_von_mises_kpa",), "{:.3f}"),
+    ("#CC ↓ / dropped vol.", r"\#CC $\downarrow$ / dropped vol.",
+     ("n_components", "dropped_volume_fraction"), "{:.2f}"),
+    ("Mean stress (kPa) ↓ tets / vol.-weighted",
+     r"Mean stress (kPa) $\downarrow$ tets / vol.-weighted",
+     ("mean_von_mises_kpa", "vw_mean_von_mises_kpa"), "{:.3f}"),
     ("Standable (%) ↑ polygon / rigid", r"Standable (\%) $\uparrow$ polygon / rigid",
      ("standable_pct", "standable_dynamic_pct"), "{:.1f}"),
     ("Agree (%)", r"Agree (\%)", ("stand_agreement_pct",), "{:.1f}"),
@@ -93,6 +110,9 @@ TABLE_COLUMNS = (
      ("image_l1_photo", "image_l1_render"), "{:.4f}"),
     ("Photo floor", "Photo floor", ("image_l1_floor_photo",), "{:.4f}"),
     ("Shapes photo / render", "Shapes photo / render", ("n_photo", "n_render"), "{}"),
+    ("Tilt (deg)", "Tilt (deg)", ("tilt_deg",), "{:.2f}"),
+    ("Change max (mm) / allowed", "Change max (mm) / allowed",
+     ("change_max_mm", "change_allowed_mm"), "{:.2f}"),
     ("E taken (Pa)", "$E$ taken (Pa)", ("E_taken",), "{}"),
     ("Optimize status", "Optimize status", ("optimize_status_counts",), "{}"),
 )
@@ -193,8 +213,8 @@ def write_metrics_h5(path: str | Path, data: MetricsData) -> None:
                 shape.create_dataset("target_image", data=_to_uint8(data.targets[sid]),
                                      compression="gzip", track_times=False)
             group = shape.create_group(variant)
-            scalars = {**{k: v for k, v in row.items() if v is not None},
-                       **data.extra.get((sid, variant), {})}
+            scalars = {k: v for k, v in {**row, **data.extra.get((sid, variant), {})}.items()
+                       if v is not None}
             for key, value in scalars.items():
                 group.attrs[key] = value
             for name, array in data.arrays.get((sid, variant), {}).items():
@@ -243,46 +263,77 @@ def _write_csv(path: Path, frame: pd.DataFrame) -> None:
 def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
     """summary.csv: one row per (method, variant): counts, mean and std of each metric.
 
-    Statistics over the ``ok`` rows; std is the population std (ddof = 0, so one shape
-    gives 0); ``standable_pct`` is the percentage of ok rows that stand.  Methods keep their
-    first-appearance order, baseline before ours.  Groups with no ok row have empty metrics.
+    Statistics are paired: over the shapes of the method whose variants are all ``ok``
+    (``n_paired``; ``n_unpaired`` ok rows left out because the other variant failed), so
+    that baseline and ours are compared on the same shapes; std is the population std
+    (ddof = 0, so one shape gives 0); ``standable_pct`` is the percentage of those rows that
+    stand.  #CC is reported once per method (:data:`PER_METHOD`).  Methods keep their
+    first-appearance order, baseline before ours.  Groups with no paired row have empty
+    metrics; ``n_ok`` / ``n_collapsed`` / ``n_failed`` count the rows per status.
     """
     out = []
     methods = list(dict.fromkeys(frame["method"]))
     for method in methods:
+        paired = _paired(frame[frame["method"] == method])
         for variant in VARIANT_ORDER:
             group = frame[(frame["method"] == method) & (frame["variant"] == variant)]
             if group.empty:
                 continue
             ok = group[group["status"] == "ok"]
+            both = ok[ok["shape_id"].isin(paired)]
+            collapsed = int((group["status"] == "collapsed").sum())
             row = {"method": method, "variant": variant, "n_ok": len(ok),
-                   "n_failed": len(group) - len(ok)}
+                   "n_collapsed": collapsed, "n_failed": len(group) - len(ok) - collapsed,
+                   "n_paired": len(both),
+                   "n_unpaired": len(ok) - len(both)}
             for metric in SUMMARY_METRICS:
-                values = ok[metric].astype(float).to_numpy()
-                row[f"{metric}_mean"] = float(values.mean()) if len(values) else None
-                row[f"{metric}_std"] = float(values.std()) if len(values) else None
-            row.update(_per_kind(ok))
+                values = _values(both, metric)
+                unused = metric in PER_METHOD.get(variant, ())
+                row[f"{metric}_mean"] = float(values.mean()) if len(values) and not unused else None
+                row[f"{metric}_std"] = float(values.std()) if len(values) and not unused else None
+            row.update(_per_kind(both))
             for name, counted in PERCENTAGES.items():
-                row[name] = 100.0 * float(counted(ok).mean()) if len(ok) else None
+                row[name] = 100.0 * float(counted(both).mean()) if len(both) else None
+            row.update(_millimetres(both))
             row.update(_taken(group, variant))
             out.append(row)
-    columns = (["method", "variant", "n_ok", "n_failed"]
+    columns = (["method", "variant", "n_ok", "n_collapsed", "n_failed", "n_paired", "n_unpaired"]
                + [f"{m}_{s}" for m in SUMMARY_METRICS for s in ("mean", "std")]
                + [f"{m}_{k}_{s}" for m in KIND_METRICS for k in TARGET_KINDS
                   for s in ("mean", "std")] + [f"n_{k}" for k in TARGET_KINDS] + list(PERCENTAGES)
+               + ["change_max_mm", "change_allowed_mm"]
                + ["E_taken", "optimize_status_counts"] + [f"n_{s}" for s in OPTIMIZE_STATUSES])
     return pd.DataFrame(out, columns=columns, dtype=object)
 
 
-def _per_kind(ok: pd.DataFrame) -> dict:
-    """Mean and std of each of KIND_METRICS over the ok rows of each target kind, and the
+def _paired(rows: pd.DataFrame) -> set:
+    """The shape ids of one method's rows whose every variant is ok."""
+    ok = rows.groupby("shape_id")["status"].apply(lambda s: bool((s == "ok").all()))
+    return set(ok[ok].index)
+
+
+def _values(rows: pd.DataFrame, metric: str) -> np.ndarray:
+    """The metric's finite values over the rows (empty cells left out)."""
+    values = pd.to_numeric(rows[metric], errors="coerce").astype(float).to_numpy()
+    return values[np.isfinite(values)]
+
+
+def _millimetres(rows: pd.DataFrame) -> dict:
+    """The largest change over the rows and the smallest allowed, in mm (Table 1)."""
+    change, allowed = _values(rows, "change_max_m"), _values(rows, "change_allowed_m")
+    return {"change_max_mm": 1e3 * float(change.max()) if len(change) else None,
+            "change_allowed_mm": 1e3 * float(allowed.min()) if len(allowed) else None}
+
+
+def _per_kind(paired: pd.DataFrame) -> dict:
+    """Mean and std of each of KIND_METRICS over the paired rows of each target kind, and the
     count of those rows (``n_<kind>``)."""
     row = {}
     for kind in TARGET_KINDS:
-        rows = ok[ok["target_kind"] == kind]
+        rows = paired[paired["target_kind"] == kind]
         row[f"n_{kind}"] = len(rows)
         for metric in KIND_METRICS:
-            values = rows[metric].dropna().astype(float).to_numpy()
+            values = _values(rows, metric)
             row[f"{metric}_{kind}_mean"] = float(values.mean()) if len(values) else None
             row[f"{metric}_{kind}_std"] = float(values.std()) if len(values) else None
     return row
@@ -318,7 +369,8 @@ def _cell(row: dict, columns: tuple[str, ...], fmt: str, pm: str) -> str:
 
 
 #: Header of Table 1 in Markdown and HTML (:func:`table1`).
-TABLE1_HEADER = ("Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS), "Shapes (ok/failed)")
+TABLE1_HEADER = ("Method", "Variant", *(h for h, _, _, _ in TABLE_COLUMNS),
+                 "Shapes ok/collapsed/failed (paired)")
 
 
 def table1(summary: pd.DataFrame) -> list[list[str]]:
@@ -328,7 +380,7 @@ def table1(summary: pd.DataFrame) -> list[list[str]]:
     for row in summary.to_dict("records"):
         out.append([row["method"] if row["method"] != previous else "", row["variant"],
                     *(_cell(row, c, fmt, " ± ") for _, _, c, fmt in TABLE_COLUMNS),
-                    f"{row['n_ok']}/{row['n_failed']}"])
+                    f"{row['n_ok']}/{row['n_collapsed']}/{row['n_failed']} ({row['n_paired']})"])
         previous = row["method"]
     return out
 

@@ -35,6 +35,7 @@ from typing import Callable
 
 import numpy as np
 
+from physcomp.errors import NotConvergedError
 from physcomp.fem.linsolve import blas_threads
 from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
@@ -46,9 +47,10 @@ from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.inverse.standing import (Candidate, StandContext, StandingChoice, StandingVerdicts,
-                                       nearest_standing)
+                                       nearest_standing, within)
 from physcomp.inverse.summary import summarize
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.change import hausdorff
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,7 +132,7 @@ def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
 def match(stage: Stage, base: Baseline, progress) -> Outcome:
     """The rest shape for the target (:func:`never_worse` then drops it for the baseline
     where it ends farther from the target)."""
-    r = realize(stage, stage.target, progress)
+    r = realize(stage, stage.target, progress, fp=base.holds)
     if r.converged:
         return Outcome(r, "converged", "the verified static shape is the goal")
     return Outcome(r, "budget" if r.out_of_budget else "stalled", f"the verified static shape is "
@@ -147,23 +149,50 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         feasible = list(search.feasible)
         if stage.settings.task == "both" and search.tried[0] not in feasible:
             feasible = _with_baseline(ctx, base, feasible)
-    attempts = []
+    attempts, thin, safe = [], None, stage.settings.stand.safe_margin * stage.size
     for cand in feasible:
         if stage.out_of_time():
             attempts.append("time budget reached before the next candidate")
             break
-        r = _realize_candidate(stage, base, cand, progress)
+        try:
+            r = _realize_candidate(stage, base, cand, progress)
+        except NotConvergedError as err:     # the next candidate may still be realized
+            attempts.append(f"{cand.deformation.lever}: its rest shape was not found ({err})")
+            continue
         v = rest_verdicts(stage, r.X, r.x)
-        if r.converged and v.stands(0.0):
-            how = "stands as it is" if cand.deformation.lever == "none" else \
-                f"made to stand by the lever {cand.deformation.lever}"
+        how = "stands as it is" if cand.deformation.lever == "none" else \
+            f"made to stand by the lever {cand.deformation.lever}"
+        off = _landing_off(stage, v)
+        if r.converged and v.stands(safe) and off:
+            return Outcome(r, "off_goal", f"{how}, but {off}: margin {v.margin:.3g} m, "
+                           f"rigid-body test stands", cand, search, attempts)
+        if r.converged and v.stands(safe):
             return Outcome(r, "converged", f"{how}: margin {v.margin:.3g} m, rigid-body test "
                            f"stands", cand, search, attempts)
+        if r.converged and v.stands(0.0) and thin is None:   # 'converged' only at the safe margin
+            thin = Outcome(r, "thin", f"{how} below the safe margin {safe:.3g} m: margin "
+                           f"{v.margin:.3g} m, rigid-body test stands", cand, search, attempts)
         attempts.append(f"{cand.deformation.lever}: " + (
             f"its rest shape was not found ({r.message})" if not r.converged else
             f"its verified static shape does not stand (margin {v.margin:.3g} m, rigid-body "
             f"test {'stands' if v.dynamic else 'topples'})"))
+    if thin is not None:
+        return thin
     return _cannot_stand(stage, base, search, attempts, progress)
+
+
+def _landing_off(stage: Stage, v: StandingVerdicts) -> str:
+    """Resting: why the resting equilibrium the verdicts come from lands off the target
+    (farther than the allowed change: symmetric Hausdorff distance of the boundaries), or
+    "".  The rest shape is made in the holding model, whose floor vertices the resting solve
+    may release (they pull) and the body then tilts (the bunny of the shared meshes at 5e4:
+    3.1 degrees)."""
+    if v.x is None:
+        return ""
+    allowed = stage.settings.stand.max_change * stage.size
+    off = hausdorff(stage.target, v.x, stage.mesh.boundary_faces())
+    return (f"its resting equilibrium lands {off:.3g} m from the target (more than the allowed "
+            f"{allowed:.3g} m)" if off > allowed else "")
 
 
 def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
@@ -171,11 +200,10 @@ def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
     the safe margin within the allowed change, in order of change."""
     x = base.get().x
     v = base.verdicts()
-    change = rms(x, ctx.S)
-    if not (v.stands(ctx.safe) and change <= ctx.settings.max_change * ctx.size):
-        return feasible
     dist = float(np.sqrt(((x - ctx.S) ** 2).sum(axis=1)).max())
-    cand = Candidate(levers.Deformation("baseline", x, True), v, change, dist)
+    cand = Candidate(levers.Deformation("baseline", x, True), v, rms(x, ctx.S), dist)
+    if not (v.stands(ctx.safe) and within(ctx, cand)):
+        return feasible
     return sorted(feasible + [cand], key=lambda c: c.change_rms_m)
 
 
@@ -189,10 +217,10 @@ def _realize_candidate(stage: Stage, base: Baseline, cand: Candidate, progress) 
         # The lever changed the baseline's static shape: start from X_init changed alike, so
         # that the rest shape found is the one nearest X_init.
         start = stage.mesh.vertices + (cand.deformation.shape - base.get().x)
-        return realize(stage, cand.deformation.shape, progress, start)
+        return realize(stage, cand.deformation.shape, progress, start, base.holds)
     if lever == "baseline":
         return base.realized()
-    return realize(stage, cand.deformation.shape, progress)
+    return realize(stage, cand.deformation.shape, progress, fp=base.holds)
 
 
 def _cannot_stand(stage: Stage, base: Baseline, search: StandingChoice, attempts: list,

@@ -9,8 +9,9 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
+from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
-                                       standing_verdicts)
+                                       resting_verdict, standing_verdicts)
 from physcomp.metrics.standability import tet_masses
 
 
@@ -47,6 +48,16 @@ class Baseline:
                                     f"({self.result.message})")
         return self.result
 
+    def holds(self) -> bool:
+        """Whether the material holds the shape: the baseline's RMS sag at most
+        ``fp_max_sag`` of the size, its solve converged (where it does not, the Fp fallback
+        is not tried)."""
+        try:
+            sag = rms(self.get().x, self.stage.mesh.vertices)
+        except NotConvergedError:
+            return False
+        return sag <= self.stage.settings.fp_max_sag * self.stage.size
+
     def realized(self) -> Realized:
         x = self.get().x
         return Realized(x, self.stage.mesh.vertices, x, True, "baseline",
@@ -57,7 +68,12 @@ class Baseline:
 
 
 def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdicts:
-    """Both standing verdicts of the static shape x of the rest shape X (its masses)."""
+    """Both standing verdicts of the rest shape X: resting, those of the evaluate stage (its
+    own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
+    glued, of its static shape x (support band, masses of X)."""
+    if not stage.scene.glued:
+        return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
+                               stage.solver, stage.settings.stand, stage.target)
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
     return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
                              stage.scene.contact_tol, stage.scene.gravity)

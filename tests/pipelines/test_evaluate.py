@@ -6,27 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import E547, box_mesh
+from conftest import E547, box_mesh, evaluate_one as evaluate
 from physcomp.fem.material import Material
 from physcomp.metrics import EvaluateSettings
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings
-from physcomp.metrics.evaluation import Conditions
-from pipelines.evaluate import ShapeInputs, evaluate_shape
 from pipelines.tables import METRIC_COLUMNS, from_evaluations, read_metrics_h5, write_outputs
-
-GLUED = Scene(contact=False)
-"""The scene these tests are written for: the attachment band alone, no ground contact."""
-
-
-def evaluate(shape_id, method, baseline, *, material=Material(), scene=GLUED,
-             solver=SolverSettings(), settings=EvaluateSettings(), recorded_settings=None,
-             **shape):
-    """pipelines.evaluate.evaluate_shape of one shape under these conditions."""
-    return evaluate_shape(ShapeInputs(shape_id, method, baseline, **shape),
-                          Conditions(material, scene, solver, settings),
-                          recorded_settings=recorded_settings)
-
 
 #: Small images keep these tests fast; the metric definitions do not depend on the size.
 SMALL = EvaluateSettings(image_size=96)
@@ -82,31 +67,19 @@ def test_fracture_curve_of_a_simulated_shape():
         np.trapezoid(curve, arrays["fracture_thresholds_kpa"]))
 
 
-def test_warm_started_ours_reaches_the_same_equilibrium():
-    base = column(n=4)
-    pre = base.with_vertices(base.vertices * [1.0, 1.0, 1.05])  # a pre-stretched rest shape
-    x = {}
-    for warm in (False, True):
-        settings = EvaluateSettings(image_size=32, warm_start_ours=warm)
-        shape = evaluate("c", "M", base, ours=pre, material=Material(E=2e5), settings=settings)
-        ours = shape.variants[1]
-        assert ours.row["status"] == "ok" and ours.extra["warm_started"] == warm
-        x[warm] = ours.arrays["static_vertices"]
-    assert np.abs(x[True] - pre.vertices).max() > 0.01  # it sags visibly
-    np.testing.assert_allclose(x[True], x[False], atol=1e-7)
-
-
 def test_non_converged_solve_is_a_failed_row_with_the_message():
     shape = evaluate("soft", "M", column(), material=Material(E=1e3), settings=SMALL,
                            solver=SolverSettings(max_iter=1))
     row = shape.variants[0].row
-    assert row["status"] == "failed" and row["converged"] is False
+    # strained past soft_strain when it stopped: what gravity does to it (collapsed), in the table
+    assert row["status"] in ("failed", "collapsed") and row["converged"] is False
     assert row["error"].startswith("static solve did not converge")
     assert "\n" not in row["error"]
 
 
 def test_unconstrained_scene_fails_clearly():
-    shape = evaluate("free", "M", column(), scene=Scene(fix_below=None, contact=False), settings=SMALL)
+    shape = evaluate("free", "M", column(), scene=Scene(kind="glued", fix_below=None, contact=False),
+                     settings=SMALL)
     row = shape.variants[0].row
     assert row["status"] == "failed" and "no vertex is fixed" in row["error"]
 
@@ -224,7 +197,7 @@ def test_summary_counts_the_E_taken_and_the_optimize_statuses_per_method():
     assert (ours["n_converged"], ours["n_cannot_stand"], ours["n_thin"]) == (2, 1, 0)
     assert base["optimize_status_counts"] == "" and base["n_converged"] is None
     md = summary_markdown(summary)
-    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/1 |" in md
+    assert "| 5e+04 (3), 5e+05 (1) | converged (2), cannot_stand (1) | 3/0/1 (3) |" in md
     assert r"converged (2), cannot\_stand (1)" in summary_latex(summary)
 
 
@@ -233,7 +206,7 @@ def two_shapes():
     """An ok shape (baseline and ours) and a failed one."""
     ok = evaluate("col", "A", column(), ours=column(height=0.8), n_components=3,
                   material=Material(E=1e7), settings=SMALL, recorded_settings={"size_m": 1.0})
-    bad = evaluate("bad", "B", column(), scene=Scene(fix_below=None, contact=False),
+    bad = evaluate("bad", "B", column(), scene=Scene(kind="glued", fix_below=None, contact=False),
                    n_components=1, settings=SMALL)
     return from_evaluations([ok, bad])
 
@@ -309,7 +282,8 @@ def test_e547_reference_images_rank_opt_above_static(shared_data):
 @pytest.mark.slow
 def test_e547_baseline_reproduces_the_reference_forward_solve(shared_data):
     base = _e547(shared_data, "reconstruct_res")
-    shape = evaluate("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000))
+    shape = evaluate("e547", "ref", base, material=Material(E=5e5, nu=0.45, rho=1000),
+                     scene=Scene(kind="glued", contact=False))
     v = shape.variants[0]
     assert v.row["status"] == "ok", v.row["error"]
     reference = _e547(shared_data, "static_eq_debug").vertices
@@ -384,7 +358,7 @@ def test_shape_sinking_through_the_ground_is_a_failed_row(scale):
     keep = ~((centroids[:, 0] > 0.1) & (centroids[:, 2] < 0.05))
     used, tets = np.unique(mesh.tets[keep], return_inverse=True)
     arm = TetMesh(mesh.vertices[used] * scale, tets.reshape(-1, 4))
-    scene = Scene(fix_below=5e-3 * scale, contact=False)
+    scene = Scene(kind="glued", fix_below=5e-3 * scale, contact=False)
     soft = evaluate("arm", "M", arm, material=Material(E=2e4 * scale), settings=SMALL,
                           scene=scene)
     row = soft.variants[0].row
