@@ -15,11 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from physcomp.errors import ConfigError
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene_settings import Scene
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse.settings import MaterialRuleSettings, OptimizeSettings
-from physcomp.mesh.surface import SIZE_M
-from physcomp.mesh.tetrahedralize import TetrahedralizeSettings, load_profile
+from physcomp.mesh.settings import SIZE_M, TetrahedralizeSettings, load_profile
 from physcomp.metrics.settings import EvaluateSettings
 from physcomp.settings import config_dir, from_mapping, load_yaml, merge, replace
 

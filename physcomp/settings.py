@@ -21,7 +21,6 @@ import math
 import dataclasses
 import functools
 import inspect
-import textwrap
 import typing
 from importlib import resources
 from pathlib import Path
@@ -123,12 +122,19 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
     return value
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints`` of a dataclass, evaluated once per class (its annotations are
+    strings; read only)."""
+    return typing.get_type_hints(cls)
+
+
 def from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "settings") -> T:
     """Build the frozen dataclass ``cls`` from ``data``; missing fields keep defaults.
 
     Unknown keys and values of the wrong type raise ConfigError naming ``where``.
     """
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
@@ -205,7 +211,7 @@ def field_default(cls: type, name: str) -> Any:
 
 def field_choices(cls: type, name: str) -> tuple:
     """The values a ``Literal[...]`` field (or ``Literal[...] | None``) may take, in order."""
-    hint = typing.get_type_hints(cls)[_field(cls, name).name]
+    hint = _type_hints(cls)[_field(cls, name).name]
     for candidate in (hint, *typing.get_args(hint)):
         if typing.get_origin(candidate) is typing.Literal:
             return typing.get_args(candidate)
@@ -221,16 +227,32 @@ def field_docs(cls: type) -> dict[str, str]:
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):
         try:
-            source = textwrap.dedent(inspect.getsource(klass))
-        except (OSError, TypeError):
+            body = _class_nodes(inspect.getsourcefile(klass))[klass.__qualname__].body
+        except (OSError, TypeError, KeyError):      # no source (a builtin, a class in a function)
             continue
-        body = ast.parse(source).body[0].body
         for node, after in zip(body, body[1:]):
             if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
                     and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
                     and isinstance(after.value.value, str)):
                 docs[node.target.id] = " ".join(after.value.value.split())
     return docs
+
+
+@functools.cache
+def _class_nodes(filename: str) -> dict[str, ast.ClassDef]:
+    """{qualified name: its ClassDef} of the classes of a source file, parsed once per file
+    (inspect.getsource parses a class's whole module again for each class: the command
+    line's help reads a dozen)."""
+    nodes: dict[str, ast.ClassDef] = {}
+
+    def visit(body: list, prefix: str) -> None:
+        for node in body:
+            if isinstance(node, ast.ClassDef):
+                nodes.setdefault(prefix + node.name, node)
+                visit(node.body, f"{prefix}{node.name}.")
+
+    visit(ast.parse(Path(filename).read_text(encoding="utf-8")).body, "")
+    return nodes
 
 
 def format_value(value: Any) -> str:

@@ -1,7 +1,5 @@
 """`physcomp ablation MESH -o OUT`: the Young's-modulus ablation (rest and static shapes per E)."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, Optional
 

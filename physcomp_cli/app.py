@@ -1,7 +1,5 @@
 """The ``physcomp`` Typer application: one module per command, registered here."""
 
-from __future__ import annotations
-
 import typer
 
 from physcomp import __version__

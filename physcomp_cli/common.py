@@ -5,8 +5,6 @@ docstring, choices and default: :func:`physcomp.settings.field_docs` and friends
 default profile, so no default is typed twice.
 """
 
-from __future__ import annotations
-
 import contextlib
 import functools
 import inspect

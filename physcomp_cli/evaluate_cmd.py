@@ -1,7 +1,5 @@
 """`physcomp evaluate`: the five metrics of every manifest entry, baseline and ours."""
 
-from __future__ import annotations
-
 import json
 from pathlib import Path
 from typing import Annotated, Optional

@@ -1,7 +1,5 @@
 """`physcomp optimize TET -o OUTDIR`: the rest shape whose static equilibrium matches and stands."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, Optional
 

@@ -1,7 +1,5 @@
 """`physcomp report`: merge run or shard folders into one set of tables and plots."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 

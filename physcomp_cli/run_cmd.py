@@ -1,7 +1,5 @@
 """`physcomp run`: all three stages over a manifest, resumable, in parallel or as a job-array shard."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 

@@ -1,13 +1,11 @@
 """`physcomp simulate TET -o STATIC.vtu`: static equilibrium under gravity."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from physcomp.mesh.io import TET_SUFFIXES
+from physcomp.mesh.settings import TET_SUFFIXES
 from physcomp_cli.common import (PhysicalOptions, SetsOption, add_command, console, err_console,
                                  parse_sets, physical_options, profile_help, setting_help,
                                  working)

@@ -1,15 +1,12 @@
 """`physcomp tetrahedralize INPUT -o OUT.vtu`: one mesh file to a normalized tet mesh."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from physcomp.mesh.io import SURFACE_SUFFIXES, TET_SUFFIXES
-from physcomp.mesh.surface import UP_ROTATIONS
-from physcomp.mesh.tetrahedralize import PROFILES, TetrahedralizeSettings
+from physcomp.mesh.settings import (PROFILES, SURFACE_SUFFIXES, TET_SUFFIXES, UP_ROTATION_ROWS,
+                                    TetrahedralizeSettings)
 from physcomp.settings import field_default, field_docs, merge
 from physcomp_cli.common import (SetsOption, add_command, console, err_console, parse_sets,
                                  profile_help)
@@ -26,7 +23,7 @@ def tetrahedralize(
         "--resolution", "-r", help=f"Resolution profile: {', '.join(PROFILES)} "
         "(configs/tetrahedralize.yaml). Default: the profile's (configs/profiles.yaml).")] = None,
     up: Annotated[str, typer.Option(
-        "--up", help=f"Up axis of the input: {', '.join(UP_ROTATIONS)}.")] = "z",
+        "--up", help=f"Up axis of the input: {', '.join(UP_ROTATION_ROWS)}.")] = "z",
     normalize: Annotated[bool, typer.Option(
         "--normalize/--no-normalize", help="Scale to longest side SIZE_M, centre x/y, "
         "min z 0.")] = True,

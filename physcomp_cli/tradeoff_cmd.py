@@ -1,7 +1,5 @@
 """`physcomp tradeoff MESH... -o OUT`: speed versus accuracy over a grid of settings."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 

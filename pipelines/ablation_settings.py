@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass, field
 
 from physcomp.errors import ConfigError
-from physcomp.mesh.surface import UP_ROTATIONS
+from physcomp.mesh.settings import UP_ROTATION_ROWS
 from physcomp.settings import check_choice
 from pipelines.config import DEFAULT_PROFILE, check_size
 
@@ -63,7 +63,7 @@ class AblationSettings:
             raise ConfigError("ablation: E values repeat (to 3 significant digits): give each "
                               "Young's modulus once")
         check_choice(self.task, ABLATION_TASKS, "ablation: task")
-        check_choice(self.up, UP_ROTATIONS, "ablation: up")
+        check_choice(self.up, UP_ROTATION_ROWS, "ablation: up")
         if self.size_m is not None:
             check_size(self.size_m, "ablation: size_m")
         if not (self.panel_px >= 16 and self.panel_inches > 0 and self.dpi > 0):

@@ -29,7 +29,7 @@ import typing
 from typing import Callable, Iterable, Iterator, Literal, TypeVar
 
 from physcomp.errors import ConfigError, PhyscompError
-from physcomp.mesh.tetrahedralize import allocated_threads as available_cpus
+from physcomp.mesh.settings import allocated_threads as available_cpus
 
 T = TypeVar("T")
 R = TypeVar("R")

@@ -42,11 +42,11 @@ from typing import Any, Mapping
 
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene_settings import Scene
 from physcomp.inverse.settings import DEFAULT_CANDIDATES, OptimizeSettings
-from physcomp.mesh.surface import UP_ROTATIONS
-from physcomp.metrics.render import CameraSettings
-from physcomp.metrics.view import View, load_view
+from physcomp.mesh.settings import UP_ROTATION_ROWS
+from physcomp.metrics.settings import CameraSettings
+from physcomp.metrics.view_spec import View, load_view
 from physcomp.settings import (check_choice, field_choices, field_default, from_mapping, load_yaml,
                                merge)
 from pipelines.config import check_size, profile_names
@@ -54,7 +54,7 @@ from pipelines.config import check_size, profile_names
 #: Optimization tasks: those of :class:`physcomp.inverse.OptimizeSettings` ``task``.
 TASKS: tuple[str, ...] = field_choices(OptimizeSettings, "task")
 #: Up axes a file may have: those :data:`physcomp.mesh.surface.UP_ROTATIONS` turns to +z.
-UP_AXES: tuple[str, ...] = tuple(UP_ROTATIONS)
+UP_AXES: tuple[str, ...] = tuple(UP_ROTATION_ROWS)
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 _TOP_KEYS = ("defaults", "entries", "description")
 _DEFAULT_KEYS = ("material", "size_m", "profile", "task", "up", "scene", "camera")

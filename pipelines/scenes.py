@@ -10,15 +10,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
-import numpy as np
-
 from physcomp.errors import InputError
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene_settings import Scene
 from physcomp.settings import replace
 
 
 def read_vertex_list(path: str | Path) -> tuple[int, ...]:
     """0-based vertex indices from a text file, one integer >= 0 per line."""
+    import numpy as np  # heavy: numpy, where a file is read (config and manifests stay light)
+
     path = Path(path)
     try:
         idx = np.loadtxt(path, dtype=np.float64, ndmin=1)

@@ -40,15 +40,14 @@ import json
 import os
 import secrets
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-import numpy as np
-
 from physcomp.errors import InputError, PhyscompError
-from physcomp.mesh.io import ensure_folder, write_text
+from physcomp.files import ensure_folder, write_text
 
 OK = "ok"
 FAILED = "failed"
@@ -99,9 +98,10 @@ def within(root: str | Path, path: str | Path) -> Path:
 
 
 def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
+    np = sys.modules.get("numpy")   # a numpy value comes only from code that imported numpy
+    if np is not None and isinstance(obj, np.generic):
         return obj.item()
-    if isinstance(obj, np.ndarray):
+    if np is not None and isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, Path):
         return str(obj)

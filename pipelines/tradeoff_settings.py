@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from physcomp.errors import ConfigError
-from physcomp.mesh.tetrahedralize import PROFILES
+from physcomp.mesh.settings import PROFILES
 from physcomp.settings import check_choice
 from pipelines.config import DEFAULT_PROFILE, profile_names
 from pipelines.manifest import TASKS

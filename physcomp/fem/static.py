@@ -8,11 +8,12 @@ The solve itself: the problem (:mod:`physcomp.fem.problem`), its potential and d
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
-
-import numpy as np
+from typing import TYPE_CHECKING, Literal
 
 from physcomp.settings import check_ranges
+
+if TYPE_CHECKING:       # light module (the command line's help reads SolverSettings)
+    import numpy as np
 
 
 @dataclass(frozen=True)
@@ -127,5 +128,7 @@ class StaticResult:
 
 def max_green_strain(F: np.ndarray) -> float:
     """Largest absolute principal Green strain of deformation gradients F (Z, 3, 3) [-]."""
+    import numpy as np  # heavy: numpy (this module stays light for the command line)
+
     E = 0.5 * (np.swapaxes(F, 1, 2) @ F - np.eye(3))
     return float(np.abs(np.linalg.eigvalsh(E)).max()) if len(F) else 0.0

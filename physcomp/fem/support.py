@@ -2,7 +2,7 @@
 point (a centre of mass) lies with respect to it.
 
 Used by the resting scene (:mod:`physcomp.fem.resting`: which way a body tips, whether its
-contacts can carry it) and by the standability metric (:mod:`physcomp.metrics.standability`).
+contacts can carry it) and by the standability metric (:mod:`physcomp.metrics.stand`).
 """
 
 from __future__ import annotations

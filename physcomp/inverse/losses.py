@@ -2,7 +2,7 @@
 
 Each loss returns (value [m^2], dL/dx (N, 3), dL/dm or None) where m are the element masses
 (Z,) [kg]: the standing loss depends on them through the centre of mass (the standability
-metric's, :func:`physcomp.metrics.standability.center_of_mass`), and they depend on the rest
+metric's, :func:`physcomp.metrics.stand.center_of_mass`), and they depend on the rest
 shape, so the adjoint needs that partial derivative too.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from physcomp.metrics.standability import center_of_mass, stand_margin, support_polygon
+from physcomp.metrics.stand import center_of_mass, stand_margin, support_polygon
 
 
 def match_loss(x: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, None]:
@@ -37,7 +37,7 @@ def stand_target(x: np.ndarray, contact_tol: float, safe_margin: float) -> Stand
 
 
 def margin_gradient(p: np.ndarray, polygon: np.ndarray) -> tuple[float, np.ndarray]:
-    """The signed margin (:func:`~physcomp.metrics.standability.stand_margin`) of p (2,) in the
+    """The signed margin (:func:`~physcomp.metrics.stand.stand_margin`) of p (2,) in the
     polygon (K, 2) and its gradient (2,): the inward normal of the nearest edge inside, the
     unit vector from p towards the nearest boundary point outside."""
     m = stand_margin(p, polygon)

@@ -24,7 +24,7 @@ from physcomp.inverse import parameters as fp
 from physcomp.inverse.adjoint import adjoint_solve, rest_matrix_sensitivity
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.mesh.tetmesh import edge_matrices
-from physcomp.metrics.standability import standability
+from physcomp.metrics.stand import standability
 
 
 @dataclass(frozen=True, eq=False)

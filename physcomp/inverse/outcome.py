@@ -11,7 +11,7 @@ from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
 from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
                                        resting_verdict, standing_verdicts)
-from physcomp.metrics.standability import tet_masses
+from physcomp.metrics.stand import tet_masses
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from physcomp.errors import InvalidValue
-from physcomp.metrics.rigid import RigidSettings
+from physcomp.metrics.settings import RigidSettings
 from physcomp.settings import check_ranges
 
 

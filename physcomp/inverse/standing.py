@@ -1,7 +1,7 @@
 """The nearest shape that stands: a lever (:mod:`physcomp.inverse.levers`) chosen by least change.
 
 A shape S' stands when both verdicts of the evaluate stage say so: the geometric one (the
-support-polygon margin of :mod:`physcomp.metrics.standability`, at least the safe margin) and
+support-polygon margin of :mod:`physcomp.metrics.stand`, at least the safe margin) and
 the dynamic one (MuJoCo, :mod:`physcomp.metrics.rigid`).  At 5 cm the two disagree on shapes
 whose lowest hull facet is tilted or whose feet float 1-3 mm above the support band, so every
 candidate is judged by both.  The masses are those of S' itself (rho times its tet volumes):
@@ -33,7 +33,7 @@ from physcomp.inverse.settings import StandSettings
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.change import removed_volume_fraction
 from physcomp.metrics.rigid import dynamic_standability
-from physcomp.metrics.standability import center_of_mass, standability, tet_masses
+from physcomp.metrics.stand import center_of_mass, standability, tet_masses
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import numpy as np
 
 from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
+from physcomp.mesh.settings import SIZE_M, UP_ROTATION_ROWS
 from physcomp.settings import check_choice
 
 
@@ -82,20 +83,8 @@ def dropped_volume_share(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(1.0 - volume[np.argmax(area)] / total) if total > 0 else 0.0
 
 
-#: Proper rotations (det +1) taking the named axis of a file to +z.
-SIZE_M = 0.05
-"""The normalized size: longest side of the bounding box [m] (SPEC section 2: 5 cm, the scale
-of the paper's printed objects and of the reference code's examples); the default of every
-function that normalizes and of the run's ``size_m``."""
-
-UP_ROTATIONS = {
-    "z": np.eye(3),
-    "-z": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
-    "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
-    "-y": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
-    "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]),
-    "-x": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
-}
+#: Proper rotations (3, 3) taking the named axis of a file to +z (physcomp.mesh.settings.UP_ROTATION_ROWS).
+UP_ROTATIONS = {axis: np.array(rows) for axis, rows in UP_ROTATION_ROWS.items()}
 
 
 def up_rotation(up: str) -> np.ndarray:

@@ -32,7 +32,7 @@ from physcomp.metrics.image import (foreground_picture, image_l1, mask_iou, silh
 from physcomp.metrics.render import Camera, render
 from physcomp.metrics.rigid import dynamic_standability
 from physcomp.metrics.settings import EvaluateSettings
-from physcomp.metrics.standability import stand_verdict, standability, tet_masses
+from physcomp.metrics.stand import stand_verdict, standability, tet_masses
 from physcomp.metrics.stress_stats import von_mises_stats
 from physcomp.metrics.view import View, search_view
 

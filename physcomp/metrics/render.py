@@ -30,22 +30,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from physcomp.errors import InvalidValue
-
-
-@dataclass(frozen=True)
-class CameraSettings:
-    """How the default camera frames and shades a shape."""
-
-    margin: float = 0.1
-    """Frame half width = (1 + margin) x half the longer side of the box bounding the framed
-    shape's projection (fraction)."""
-    light: tuple[float, float, float] = (-0.4, -1.0, 0.6)
-    """Direction towards the directional light in the camera's frame (image right, viewing
-    direction, image up), which is the world's (x, y, z) in the default view (any length)."""
-    ambient: float = 0.25
-    """Ambient intensity in [0, 1]."""
-    diffuse: float = 0.7
-    """Diffuse (Lambert) intensity in [0, 1]; ambient + diffuse <= 1 keeps shades below white."""
+# the camera's settings (light, for the command line), here beside the renderer that uses them
+from physcomp.metrics.settings import CameraSettings
 
 
 @dataclass(frozen=True)

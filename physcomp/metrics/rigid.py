@@ -1,6 +1,6 @@
 """Dynamic standability (SPEC section 4, metric 3): the static shape as a rigid body on a plane.
 
-The support-polygon test (:mod:`physcomp.metrics.standability`) is the static criterion.  This
+The support-polygon test (:mod:`physcomp.metrics.stand`) is the static criterion.  This
 module is the dynamic one of DSO (2025), with MuJoCo: the static shape becomes one rigid body
 (mass, centre of mass and inertia tensor integrated exactly over its tets, at the material
 density; :func:`rigid_body`), its contact geometry the convex hull of its vertices (exact for a
@@ -29,53 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from physcomp.errors import InvalidValue
-from physcomp.fem.scene import FRICTION, GRAVITY
-
-
-@dataclass(frozen=True)
-class RigidSettings:
-    """The rigid-body standing test (DSO 2025 protocol; MuJoCo)."""
-
-    duration_s: float = 10.0
-    """Simulated time [s]."""
-    time_step_s: float = 1e-3
-    """Integration time step [s]."""
-    friction: float = FRICTION
-    """Sliding (Coulomb) friction coefficient between body and plane [-], the resting scene's
-    (physcomp.fem.scene.FRICTION, 0.5: plastics on a table); no rolling or torsional friction
-    (MuJoCo condim 3).  The reference's rigid-IPC used 0.1; what matters for a tilt is that the
-    base does not slide while it rocks, which 0.5 ensures for tilts below atan(0.5) = 27 deg."""
-    roll_damping_ratio: float = 1.0
-    """Damping of the body's rotation (a ball joint at its centre of mass; translations are
-    free), as a fraction of the critical damping of rocking about its lowest point,
-    2 sqrt(I m g h) with I the largest moment of inertia about that point and h the height of
-    the centre of mass [-].  A rigid body that rolls without slipping on a rigid plane never
-    comes to rest (no rolling resistance), so the final tilt of an undamped run is wherever
-    its rocking is at the end; damped, it settles at its resting tilt, while a body that
-    topples still falls (the damped inverted pendulum diverges at 0.41 of its rocking
-    frequency: tens of milliseconds at 5 cm).  0: the free joint, undamped."""
-    contact_timeconst_s: float = 5e-3
-    """Time constant of MuJoCo's soft contact (solref[0]) [s]; at least 2 time steps. Smaller is
-    stiffer: the resting penetration grows with its square (3.2e-7 m at 5e-3 s)."""
-    contact_dampratio: float = 1.0
-    """Damping ratio of the contact (solref[1]) [-]; 1 = critically damped, no restitution."""
-    contact_impedance: float = 0.99
-    """MuJoCo's contact impedance in (0, 1), constant (solimp dmin = dmax): closer to 1 is
-    harder.  MuJoCo's default rises from 0.9 to 0.95 over 1 mm of penetration, which is not
-    scale-free: a 1 x 6 column whose centre of mass is 2 % of the half width inside its base
-    falls at 6 cm and stands at 1.2 m; a constant 0.9 or 0.95 fails at 1 %, 0.99 at neither."""
-    tilt_tol_deg: float = 20.0
-    """Toppled when the final tilt from the start exceeds this [deg]."""
-
-    def __post_init__(self):
-        if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0
-                and self.roll_damping_ratio >= 0):
-            raise InvalidValue("rigid: duration_s and time_step_s must be > 0, friction and "
-                               "roll_damping_ratio >= 0")
-        if not self.contact_timeconst_s >= 2 * self.time_step_s:
-            raise InvalidValue("rigid: contact_timeconst_s must be at least 2 time steps")
-        if not 0.0 < self.contact_impedance < 1.0:
-            raise InvalidValue("rigid: contact_impedance must lie in (0, 1)")
+from physcomp.fem.scene_settings import GRAVITY
+# the test's settings (light, for the command line), here beside the simulation that uses them
+from physcomp.metrics.settings import RigidSettings
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,75 +21,13 @@ margin, so a render of the default camera is found as itself.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Mapping
-
 import numpy as np
 
-from physcomp.errors import ConfigError, InvalidValue
 from physcomp.metrics.image import frame_picture, mask_iou, silhouette
-from physcomp.metrics.render import CameraSettings, frame_camera, render_mask
-from physcomp.settings import config_dir, from_mapping, load_yaml, preset
-
-
-@dataclass(frozen=True)
-class View:
-    """A camera direction and projection."""
-
-    azimuth_deg: float = 0.0
-    """Azimuth [deg] (physcomp.metrics.render)."""
-    elevation_deg: float = 0.0
-    """Elevation [deg], in (-90, 90)."""
-    distance: float | None = None
-    """Perspective camera distance from the shape's bounding-box centre [longest sides, >= 1];
-    None: orthographic."""
-
-    def __post_init__(self):
-        if not -90.0 < self.elevation_deg < 90.0:
-            raise InvalidValue(f"elevation_deg must lie strictly between -90 and 90, "
-                             f"got {self.elevation_deg}")
-        if self.distance is not None and not self.distance >= 1.0:
-            raise InvalidValue(f"distance must be at least 1 (longest sides), got {self.distance}")
-
-    def camera(self, vertices: np.ndarray, settings: CameraSettings = CameraSettings()):
-        """The camera of this view framing ``vertices`` (N, 3) [m]."""
-        return frame_camera(vertices, settings, self.azimuth_deg, self.elevation_deg,
-                            self.distance)
-
-
-@dataclass(frozen=True)
-class ViewSearchSettings:
-    """The views :func:`search_view` tries."""
-
-    azimuth_step_deg: float = 15.0
-    """Grid azimuths 0, step, 2 step, ... below 360 [deg]."""
-    elevations_deg: tuple[float, ...] = (0.0, 15.0, -15.0, 30.0, 45.0)
-    """Grid elevations [deg], in the order ties are kept."""
-    grid_distance: float = 2.0
-    """The grid's perspective camera distance [longest sides] (beside the orthographic one)."""
-    distances: tuple[float, ...] = (3.0, 2.0, 1.5)
-    """Perspective distances of the refinement [longest sides], far to near (after orthographic)."""
-    grid_size: int = 48
-    """Side of the silhouettes compared on the grid [pixels]."""
-    refine_size: int = 128
-    """Side of the silhouettes compared in the refinement [pixels]."""
-    refine_step_deg: float = 8.0
-    """First angular step of the refinement [deg]."""
-    min_step_deg: float = 1.0
-    """The refinement stops when the step falls below this [deg]."""
-    max_elevation_deg: float = 80.0
-    """Elevations searched lie within +- this [deg]."""
-    default_preference: float = 0.01
-    """The default view is kept unless the best view's IoU beats it by more than this [-]:
-    smaller differences do not tell views apart (the project's own renders of the default
-    camera, with their fTetWild boundaries, are matched 0.0005-0.0085 better 1-20 degrees off)."""
-
-    def __post_init__(self):
-        if not (self.azimuth_step_deg > 0 and self.min_step_deg > 0
-                and self.refine_step_deg >= self.min_step_deg):
-            raise InvalidValue("view search: steps must be > 0 and refine_step_deg >= min_step_deg")
-        if min(self.grid_size, self.refine_size) < 8:
-            raise InvalidValue("view search: grid_size and refine_size must be at least 8 pixels")
+from physcomp.metrics.render import render_mask
+from physcomp.metrics.settings import CameraSettings, ViewSearchSettings
+# the views a manifest gives (light, for the command line), here beside the search
+from physcomp.metrics.view_spec import View, load_view, view_presets  # noqa: F401
 
 
 class _Scorer:
@@ -149,20 +87,3 @@ def search_view(vertices: np.ndarray, faces: np.ndarray, target_mask: np.ndarray
     if score - fine(View()) <= settings.default_preference:
         return View(), fine(View())
     return View(best.azimuth_deg % 360.0, best.elevation_deg, best.distance), score
-
-
-def view_presets() -> dict[str, View]:
-    """The named views of ``configs/views.yaml``."""
-    path = config_dir() / "views.yaml"
-    return {name: from_mapping(View, spec, f"{path}: {name}")
-            for name, spec in load_yaml(path).items()}
-
-
-def load_view(spec) -> View:
-    """A View from a preset name (configs/views.yaml) or a mapping of View fields."""
-    if isinstance(spec, str):
-        return preset(view_presets(), spec, "view")
-    if isinstance(spec, Mapping):
-        return from_mapping(View, spec, "view")
-    raise ConfigError(f"view: expected a preset name or a mapping with azimuth_deg, "
-                      f"elevation_deg and optionally distance, got {spec!r}")

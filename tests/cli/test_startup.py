@@ -1,7 +1,8 @@
 """Start-up stays light: the command line's help, its options' defaults and every command's
-``--help`` come from the settings dataclasses without importing the solver stack (numba,
-scipy.sparse.linalg, CHOLMOD, the meshers, MuJoCo, the table and plot libraries: seconds at
-start-up); each command imports what its work needs in its body.
+``--help`` come from the settings dataclasses without importing numpy or the solver stack
+(scipy, numba, CHOLMOD, the meshers, MuJoCo, the table and plot libraries: seconds at
+start-up) or the library's array modules; each command imports what its work needs in its
+body.
 
 Each check runs in a fresh interpreter (this process has long imported everything).
 """
@@ -18,23 +19,38 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: Modules a command imports only where its work needs them.
-HEAVY = ("numba", "scipy.sparse.linalg", "sksparse", "gmsh", "mujoco", "trimesh", "h5py",
-         "pandas", "matplotlib", "meshio", "igl", "mmgpy", "pytetwild", "dask", "joblib")
+#: Modules a command imports only where its work needs them: the libraries, and the
+#: library's and the pipelines' modules of arrays and solvers (each imports numpy or more).
+HEAVY = ("numpy", "scipy", "numba", "sksparse", "gmsh", "mujoco", "trimesh", "h5py", "pandas",
+         "matplotlib", "meshio", "igl", "mmgpy", "pytetwild", "dask", "joblib",
+         "physcomp.fem.newton", "physcomp.fem.kernels", "physcomp.fem.scene",
+         "physcomp.fem.simulation", "physcomp.mesh.tetmesh", "physcomp.mesh.io",
+         "physcomp.mesh.tetrahedralize", "physcomp.metrics.stand", "physcomp.metrics.render",
+         "physcomp.metrics.view", "physcomp.inverse.driver", "pipelines.simulate",
+         "pipelines.optimize", "pipelines.evaluate", "pipelines.runner", "pipelines.report")
 
 COMMANDS = ("tetrahedralize", "simulate", "optimize", "evaluate", "run", "report", "tradeoff",
             "ablation")
 
 #: Imports the app, shows the root's and every command's help (through Typer, in process),
-#: and prints which heavy modules got imported, with each help's exit code.
+#: and prints which heavy modules got imported, with each help's exit code and the options
+#: of the command that its help does not show.
 _PROBE = """
 import json, sys
+import typer
 from typer.testing import CliRunner
 from physcomp_cli.app import app
 after_import = sorted(m for m in {heavy} if m in sys.modules)
-codes = {{c: CliRunner().invoke(app, [*c.split(), "--help"]).exit_code for c in {commands}}}
+group = typer.main.get_command(app)
+codes, unshown = {{}}, {{}}
+for c in {commands}:
+    result = CliRunner().invoke(app, [*c.split(), "--help"], terminal_width=200)
+    command = group.commands[c] if c else group
+    codes[c] = result.exit_code
+    unshown[c] = [o for p in command.params for o in p.opts
+                  if p.param_type_name == "option" and o not in result.output]
 print(json.dumps({{"import": after_import, "help": sorted(m for m in {heavy} if m in sys.modules),
-                  "codes": codes}}))
+                  "codes": codes, "unshown": unshown}}))
 """
 
 
@@ -51,6 +67,7 @@ def test_app_import_and_every_help_skip_the_solver_stack():
     assert probe["import"] == [], f"importing the CLI app pulls in {probe['import']}"
     assert probe["help"] == [], f"--help pulls in {probe['help']}"
     assert probe["codes"] == {c: 0 for c in ("",) + COMMANDS}
+    assert probe["unshown"] == {c: [] for c in ("",) + COMMANDS}, "options missing in --help"
 
 
 def test_physcomp_help_in_a_subprocess():
@@ -70,7 +87,7 @@ def test_lazy_public_names_resolve(package, names):
     (functions and classes, also after their submodules are imported: ``standability``)."""
     code = (f"import importlib, sys; p = importlib.import_module({package!r}); "
             f"[importlib.import_module(m) for m in sorted(sys.modules) if m.startswith(p.__name__)]; "
-            f"import physcomp.metrics.standability, physcomp.metrics.image; "
+            f"import physcomp.metrics.stand, physcomp.metrics.image; "
             f"print(all(getattr(p, n).__name__ == n and callable(getattr(p, n)) for n in {names!r}))")
     out = _python(code)
     assert out.returncode == 0, out.stderr
@@ -82,11 +99,13 @@ def test_lazy_public_names_resolve(package, names):
 def test_settings_modules_skip_the_solver_stack():
     """The modules the command line takes its defaults from stay light."""
     modules = ("pipelines.config", "pipelines.manifest", "pipelines.stages", "pipelines.backends",
-               "pipelines.ablation_settings", "pipelines.tradeoff_settings",
+               "pipelines.store", "pipelines.scenes", "pipelines.ablation_settings",
+               "pipelines.tradeoff_settings", "physcomp.profiles", "physcomp.files",
+               "physcomp.fem.scene_settings", "physcomp.fem.static", "physcomp.fem.material",
                "physcomp.inverse.settings", "physcomp.metrics.settings",
-               "physcomp.mesh.tetrahedralize", "physcomp.mesh.io")
+               "physcomp.metrics.view_spec", "physcomp.mesh.settings")
     code = (f"import importlib, sys\nfor m in {modules!r}: importlib.import_module(m)\n"
-            f"print(sorted(m for m in {HEAVY!r} + ('scipy',) if m in sys.modules))")
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))")
     out = _python(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

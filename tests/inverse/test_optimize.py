@@ -257,7 +257,7 @@ def leaning_column():
 def test_fp_method_makes_a_leaning_column_standable():
     """Method fp (the paper's), task stand: the standing penalty moves the centre of mass
     inside the support polygon."""
-    from physcomp.metrics.standability import stand_margin, support_polygon
+    from physcomp.metrics.stand import stand_margin, support_polygon
 
     mesh = leaning_column()
     fixed = mesh.vertices[:, 2] < 1e-9

@@ -15,7 +15,7 @@ from physcomp.inverse.losses import StandTarget, margin_gradient, stand_loss
 from physcomp.inverse.material_rule import MaterialRuleSettings, choose_material, unstable_target
 from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest_standing
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
-from physcomp.metrics.standability import standability, tet_masses
+from physcomp.metrics.stand import standability, tet_masses
 
 SCENE = Scene(kind="glued", contact=True)   # the reference's band with ground contact
 MATERIAL = Material(E=5e5, nu=0.45, rho=1000.0)
