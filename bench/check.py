@@ -48,7 +48,7 @@ def simulate_e547(work: Path) -> dict:
     wall, text = _command(["simulate", str(E547 / "reconstruct_res.veg"), "-o",
                            str(work / "static.vtu"), "--E", str(E547_MATERIAL.E),
                            "--nu", str(E547_MATERIAL.nu), "--rho", str(E547_MATERIAL.rho)])
-    solve = float(re.search(r", ([0-9.]+) s \(\w+\)\s*$", text.strip()).group(1))
+    solve = float(re.search(r", ([0-9.]+) s \(\w+\)$", text, re.MULTILINE).group(1))
     return {"e547_simulate_command": wall, "e547_simulate_solve": solve}
 
 

@@ -6,8 +6,10 @@
 # is remeasured (with its factor) on an idle machine.
 figures:
   - id: e547_simulate_solve
-    what: e547 forward solve, the solve inside `physcomp simulate` (its printed time)
-    readme_s: 0.67          # README: 0.65-0.69 s in three runs
+    what: "e547 forward solve, the solve inside `physcomp simulate` (its printed time; since
+      issue 23 with the problem's set-up and the kernels' first load, before it the Newton
+      iterations alone)"
+    readme_s: 0.67          # README: 0.65-0.69 s in three runs (Newton alone: to remeasure)
     factor: null
     measured: 2026-12-15
   - id: e547_simulate_command

@@ -26,6 +26,7 @@ from typing import Any, Mapping
 from physcomp import __version__
 from physcomp.errors import InputError
 from physcomp.settings import to_dict
+from pipelines.backends import available_cpus
 from pipelines.store import file_digest
 
 #: Distributions whose versions are recorded (besides physcomp and Python).
@@ -53,9 +54,6 @@ def software_versions() -> dict:
 
 def host() -> dict:
     """The machine: its name, platform and the CPUs this process may use."""
-    # heavy (pipelines.backends: the mesher or solver stack): imported when used
-    from pipelines.backends import available_cpus
-
     return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}
 
 

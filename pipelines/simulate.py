@@ -3,6 +3,7 @@ resting on the floor, physcomp.fem.simulation), written as .vtu."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +22,11 @@ from pipelines.provenance import provenance
 from pipelines.store import to_json
 
 
-def static_summary(mesh: TetMesh, sim: Simulated, vm: np.ndarray) -> dict:
+def static_summary(mesh: TetMesh, sim: Simulated, vm: np.ndarray, wall_s: float) -> dict:
     """JSON-safe figures of a static solve: iterations, residual, displacement (from the rest
-    shape in the settled pose), stress, and the resting verdict where the scene rests."""
+    shape in the settled pose), stress, the resting verdict where the scene rests, and
+    ``wall_s``, the solve's wall time [s] (the problem's set-up and every Newton solve of it:
+    the resting scene's rounds, the first kernel loads of the process)."""
     disp = np.linalg.norm(sim.x - sim.reference, axis=1)
     res, r = sim.newton, sim.resting
     out = {
@@ -40,7 +43,7 @@ def static_summary(mesh: TetMesh, sim: Simulated, vm: np.ndarray) -> dict:
         "n_vertices": mesh.n_vertices,
         "n_tets": mesh.n_tets,
         "n_fixed": int(sim.held.sum()),
-        "wall_s": res.wall_s if res is not None else 0.0,
+        "wall_s": wall_s,
         "scene": "resting" if r is not None else "glued",
     }
     if r is not None:
@@ -62,12 +65,14 @@ def simulate_file(tet_path: str | Path, out_vtu: str | Path, *, material: Materi
     output_file(Path(out_vtu).with_suffix(".json"))
     mesh = read_tetmesh(tet_path)
     check_tetmesh(tet_path, mesh)
+    start = time.perf_counter()
     res = simulate(mesh, material, scene, solver, str(tet_path))
+    wall_s = time.perf_counter() - start
     if not res.converged:
         raise NotConvergedError(f"{tet_path}: no stable static equilibrium: {res.message} "
                                 f"(relative residual {res.rel_residual:.2e}, tol {solver.tol:g})")
     vm = von_mises(mesh, res.x, material)
-    summary = static_summary(mesh, res, vm)
+    summary = static_summary(mesh, res, vm, wall_s)
     summary.update(input=str(tet_path), provenance=provenance(
         {"material": material, "scene": scene, "solver": solver}, {"input": tet_path}))
     write_vtu(out_vtu, mesh.with_vertices(res.x), cell_data={"von_mises": vm},

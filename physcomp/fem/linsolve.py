@@ -16,7 +16,6 @@ import contextlib
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from threadpoolctl import threadpool_limits
 
 from physcomp.errors import ConfigError, NotPositiveDefinite
@@ -72,6 +71,9 @@ class SymmetricSolver:
             except _cholmod.CholmodNotPositiveDefiniteError:
                 raise NotPositiveDefinite("stiffness matrix is not positive definite") from None
             return
+        # heavy (scipy.sparse.linalg, about 0.1 s to import): the scipy backend's alone
+        import scipy.sparse.linalg as spla
+
         self._lu = None
         try:
             lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
