@@ -15,6 +15,9 @@ app = typer.Typer(
     pretty_exceptions_enable=False,  # plain tracebacks for cluster logs
     add_completion=False,
     rich_markup_mode=None,  # help texts hold units in brackets, e.g. [Pa]: not markup
+    # the root's --help unset is False, not None: Typer checks a None flag's value with
+    # pydantic, which every `physcomp COMMAND ...` then imported (0.15 s of `COMMAND --help`)
+    context_settings={"default_map": {"help": False}},
 )
 
 

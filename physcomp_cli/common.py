@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Annotated, List, Optional
 
 import typer
-from rich.console import Console
 
 from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
@@ -21,8 +20,29 @@ from physcomp.settings import field_default, field_docs, format_value
 from pipelines.config import DEFAULT_PROFILE, profile_names
 from pipelines.lock import Terminated
 
-console = Console(stderr=False, highlight=False)
-err_console = Console(stderr=True, highlight=False)
+
+
+class LazyConsole:
+    """A rich Console made when first used (importing rich takes 40 ms, and --help, which Typer
+    formats without it here, needs none); its attributes are the Console's, :attr:`console`
+    is the Console itself (for rich's own classes)."""
+
+    def __init__(self, **options):
+        self._options = options
+
+    @functools.cached_property
+    def console(self):
+        # heavy (rich, 40 ms): imported when a command first prints
+        from rich.console import Console
+
+        return Console(**self._options)
+
+    def __getattr__(self, name: str):
+        return getattr(self.console, name)
+
+
+console = LazyConsole(stderr=False, highlight=False)
+err_console = LazyConsole(stderr=True, highlight=False)
 
 #: Set by the ``--debug`` option of the app callback: show tracebacks.
 state = {"debug": False}
@@ -145,10 +165,16 @@ def _value(text: str):
 def profile_help(default: str = DEFAULT_PROFILE) -> str:
     """Help of a ``--profile`` option: the profiles of configs/profiles.yaml and the default."""
     try:
-        names = " | ".join(profile_names())
+        names = " | ".join(_profile_names())
     except PhyscompError:   # a broken profiles.yaml is reported when a command loads it
         names = "a profile"
     return f"{names} (configs/profiles.yaml); default: {default}."
+
+
+@functools.cache
+def _profile_names() -> tuple[str, ...]:
+    """The profiles of configs/profiles.yaml, read once for the help of every ``--profile``."""
+    return tuple(profile_names())
 
 
 @functools.cache

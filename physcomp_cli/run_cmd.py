@@ -23,7 +23,7 @@ class StageProgress:
 
         self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                 console=err_console, transient=False)
+                                 console=err_console.console, transient=False)
         self.entries = self.progress.add_task(f"entries: {note}" if note else "entries",
                                               total=total)
         self.counts = {name: {} for name in stage_names}
