@@ -83,7 +83,8 @@ def dropped_volume_share(vertices: np.ndarray, faces: np.ndarray) -> float:
     return float(1.0 - volume[np.argmax(area)] / total) if total > 0 else 0.0
 
 
-#: Proper rotations (3, 3) taking the named axis of a file to +z (physcomp.mesh.settings.UP_ROTATION_ROWS).
+#: Proper rotations (3, 3) taking the named axis of a file to +z
+#: (physcomp.mesh.settings.UP_ROTATION_ROWS, as arrays).
 UP_ROTATIONS = {axis: np.array(rows) for axis, rows in UP_ROTATION_ROWS.items()}
 
 
