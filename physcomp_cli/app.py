@@ -1,6 +1,6 @@
 """The ``physcomp`` Typer application: one module per command, registered here."""
 
-from __future__ import annotations
+import gc
 
 import typer
 
@@ -15,6 +15,9 @@ app = typer.Typer(
     pretty_exceptions_enable=False,  # plain tracebacks for cluster logs
     add_completion=False,
     rich_markup_mode=None,  # help texts hold units in brackets, e.g. [Pa]: not markup
+    # the root's --help unset is False, not None: Typer checks a None flag's value with
+    # pydantic, which every `physcomp COMMAND ...` then imported (0.15 s of `COMMAND --help`)
+    context_settings={"default_map": {"help": False}},
 )
 
 
@@ -46,7 +49,13 @@ _register()
 
 
 def main():
-    app()
+    """The ``physcomp`` script: the app, in a process that ends when it returns."""
+    try:
+        app()
+    finally:
+        # The process ends here: frozen, the objects the solver stack made (1.4 million after
+        # the e547 solve) are spared the interpreter's last collection, 0.4 s of its exit.
+        gc.freeze()
 
 
 if __name__ == "__main__":

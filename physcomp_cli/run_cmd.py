@@ -1,7 +1,5 @@
 """`physcomp run`: all three stages over a manifest, resumable, in parallel or as a job-array shard."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 
@@ -25,7 +23,7 @@ class StageProgress:
 
         self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                 console=err_console, transient=False)
+                                 console=err_console.console, transient=False)
         self.entries = self.progress.add_task(f"entries: {note}" if note else "entries",
                                               total=total)
         self.counts = {name: {} for name in stage_names}

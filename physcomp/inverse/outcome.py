@@ -12,7 +12,7 @@ from physcomp.inverse.realize import Realized, Stage
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
                                        resting_verdict, standing_verdicts)
-from physcomp.metrics.standability import tet_masses
+from physcomp.metrics.stand import tet_masses
 
 
 @dataclass(frozen=True, eq=False)
