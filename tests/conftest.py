@@ -25,6 +25,28 @@ def box():
     return box_mesh()
 
 
+@pytest.fixture(scope="session")
+def leaning_figure_run(tmp_path_factory) -> tuple[Path, Path]:
+    """(manifest, run folder) of ``physcomp run`` on the embedded manifest's leaning figure
+    alone, at its defaults: the one run that the slow tests reading its rows share (each
+    made its own: 80 s apiece)."""
+    import yaml
+    from typer.testing import CliRunner
+
+    from physcomp_cli.app import app
+
+    root = Path(__file__).resolve().parents[1]
+    data = yaml.safe_load((root / "data_manifest.yaml").read_text())
+    (entry,) = [e for e in data["entries"] if e["id"] == "leaning_figure_triposr"]
+    entry.update({k: str(root / entry[k]) for k in ("path", "image")})
+    folder = tmp_path_factory.mktemp("leaning_figure")
+    manifest = folder / "m.yaml"
+    manifest.write_text(yaml.safe_dump({"defaults": data["defaults"], "entries": [entry]}))
+    result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(folder / "out")])
+    assert result.exit_code == 0, result.output
+    return manifest, folder / "out"
+
+
 def evaluate_one(shape_id, method, baseline, *, material=None, scene=None, solver=None,
                  settings=None, recorded_settings=None, **shape):
     """pipelines.evaluate.evaluate_shape of one shape (ShapeInputs fields in ``shape``) under

@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SHAPE = "leaning_figure_triposr"
@@ -49,25 +48,15 @@ def test_the_snippet_names_its_shape_and_imports_no_file_layer():
 
 
 @pytest.mark.slow
-def test_the_readme_snippet_reproduces_the_cli_rows(tmp_path):
-    from typer.testing import CliRunner
-
-    from physcomp_cli.app import app
-
+def test_the_readme_snippet_reproduces_the_cli_rows(leaning_figure_run):
     run = subprocess.run([sys.executable, "-c", RUNNER], input=readme_snippet(), cwd=ROOT,
                          capture_output=True, text=True, timeout=1800)
     assert run.returncode == 0, run.stderr[-3000:]
     got = json.loads(run.stdout.split("RESULT", 1)[1])
     assert got.pop("upward") == []
 
-    data = yaml.safe_load((ROOT / "data_manifest.yaml").read_text())
-    (entry,) = [e for e in data["entries"] if e["id"] == SHAPE]
-    entry.update({k: str(ROOT / entry[k]) for k in ("path", "image")})
-    manifest = tmp_path / "m.yaml"
-    manifest.write_text(yaml.safe_dump({"defaults": data["defaults"], "entries": [entry]}))
-    result = CliRunner().invoke(app, ["run", str(manifest), "-o", str(tmp_path / "out")])
-    assert result.exit_code == 0, result.output
-    with open(tmp_path / "out" / "metrics.csv", newline="") as f:
+    _, out = leaning_figure_run      # physcomp run of the same entry (tests/conftest.py)
+    with open(out / "metrics.csv", newline="") as f:
         rows = {r["variant"]: r for r in csv.DictReader(f)}
     assert [int(rows[v]["n_components"]) for v in ("baseline", "ours")] == got["n_components"]
     for variant in ("baseline", "ours"):
