@@ -21,7 +21,6 @@ from pipelines.config import DEFAULT_PROFILE, profile_names
 from pipelines.lock import Terminated
 
 
-
 class LazyConsole:
     """A rich Console made when first used (importing rich takes 40 ms, and --help, which Typer
     formats without it here, needs none); its attributes are the Console's, :attr:`console`

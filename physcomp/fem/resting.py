@@ -224,6 +224,12 @@ def element_masses(X: np.ndarray, tets: np.ndarray, rho: float) -> np.ndarray:
     return rho * np.abs(np.linalg.det(e)) / 6.0
 
 
+def pull_force(masses: np.ndarray, scene: Scene) -> float:
+    """The normal reaction [N] below minus which a contact pulls: ``scene.pull_tol`` of the
+    weight of the element masses (Z,) [kg]."""
+    return scene.pull_tol * float(masses.sum() * np.linalg.norm(scene.gravity))
+
+
 def mass_centre(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> np.ndarray:
     """Centre of mass (3,) [m] of positions x (N, 3), tet masses (Z,) at tet centroids."""
     return masses @ x[tets].mean(axis=1) / masses.sum()
@@ -275,11 +281,10 @@ def rest_on_floor(mesh: TetMesh, material: Material, scene: Scene = Scene(),
     X, tets = mesh.vertices, mesh.tets
     size = float(np.ptp(X, axis=0).max()) or 1.0
     masses = element_masses(X, tets, material.rho)
-    weight = float(masses.sum() * np.linalg.norm(scene.gravity))
     k_floor = ground_contact(X, tets, material.E, tol=0.0,
                              stiffness=scene.contact_stiffness).k_normal
     floor = _Floor(mesh, material, scene, solver, masses, scene.touch_tol * size,
-                   scene.pull_tol * weight, X if depicted is None else depicted, k_floor)
+                   pull_force(masses, scene), X if depicted is None else depicted, k_floor)
     pose = Pose(t=np.array([0.0, 0.0, -X[:, 2].min()]))
     Xp = pose.apply(X)
     band = floor_vertices(Xp, scene)
@@ -407,7 +412,8 @@ def _accepted(floor: _Floor, pose: Pose, x: np.ndarray, Xp: np.ndarray, contacts
     margin = closest_point(com[:2], support)[1]
     slips = int(np.sum(contacts & (np.linalg.norm(R[:, :2], axis=1)
                                    > floor.scene.friction * R[:, 2] + floor.pull)))
-    return Resting(depicted=floor.depicted, x=x, rest_pose=Xp, pose=pose, converged=True, toppled=False, stable=True,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=Xp, pose=pose, converged=True,
+                   toppled=False, stable=True,
                    message=f"rests on {int(carrying.sum())} of {int(contacts.sum())} contacts "
                            f"after {rounds} round(s), tilted {tilt:.3g} deg", tilt=tilt,
                    contacts=contacts, reactions=R, margin_m=margin, support=support, com=com,
@@ -435,8 +441,8 @@ def _toppled(floor: _Floor, pose: Pose, x: np.ndarray, first: float, rounds: int
     """A body with no resting equilibrium within the tilt allowed (x: its last pose)."""
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     contacts = x[:, 2] <= x[:, 2].min() + floor.touch
-    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
-                   toppled=True, stable=None, message=message, contacts=contacts,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices),
+                   pose=pose, converged=False, toppled=True, stable=None, message=message, contacts=contacts,
                    reactions=np.zeros_like(x), margin_m=min(first, -0.0),
                    support=hull_2d(x[contacts, :2]), com=com, rounds=rounds,
                    iterations=iterations)
@@ -447,8 +453,8 @@ def _failed(floor: _Floor, pose: Pose, x: np.ndarray, contacts: np.ndarray, roun
     """A resting solve that found no equilibrium (a saddle, a solve that did not converge)."""
     com = mass_centre(x, floor.mesh.tets, floor.masses)
     stable = False if res is not None and res.unstable else None
-    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices), pose=pose, converged=False,
-                   toppled=False, stable=stable, message=message, contacts=contacts,
+    return Resting(depicted=floor.depicted, x=x, rest_pose=pose.apply(floor.mesh.vertices),
+                   pose=pose, converged=False, toppled=False, stable=stable, message=message, contacts=contacts,
                    reactions=np.zeros_like(x), margin_m=float("nan"),
                    support=hull_2d(x[contacts, :2]), com=com, rounds=rounds,
                    iterations=iterations, newton=res,

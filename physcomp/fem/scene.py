@@ -21,7 +21,7 @@ from physcomp.errors import ConfigError
 from physcomp.fem.contact import ground_contact
 # the scene's settings and constants, here beside the array code that uses them
 from physcomp.fem.scene_settings import CONTACT_TOL, FRICTION, GRAVITY, Scene  # noqa: F401
-from physcomp.fem.support import hull_2d
+from physcomp.fem.support import hull_2d, polygon_area
 from physcomp.mesh.tetmesh import TetMesh
 
 
@@ -63,18 +63,10 @@ def floor_vertices(vertices: np.ndarray, scene: Scene) -> np.ndarray:
     for _ in range(10):
         floor = z <= band
         hull = hull_2d(vertices[floor, :2])
-        if floor.sum() >= MIN_FLOOR and _area(hull) >= (MIN_FLOOR_SPAN * size) ** 2:
+        if floor.sum() >= MIN_FLOOR and polygon_area(hull) >= (MIN_FLOOR_SPAN * size) ** 2:
             break
         band *= 2.0
     return floor
-
-
-def _area(polygon: np.ndarray) -> float:
-    """Area [m^2] of a polygon (K, 2) (0 for K < 3)."""
-    if len(polygon) < 3:
-        return 0.0
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
 
 
 def require_constrained(mask: np.ndarray, where: str = "scene", contact: bool = False) -> None:

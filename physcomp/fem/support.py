@@ -33,6 +33,14 @@ def hull_2d(points: np.ndarray) -> np.ndarray:
     return pts[[np.argmin(t), np.argmax(t)]]
 
 
+def polygon_area(polygon: np.ndarray) -> float:
+    """Area [m^2] of a polygon (K, 2) from :func:`hull_2d` (0 for a point or a segment)."""
+    if len(polygon) < 3:
+        return 0.0
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+
+
 def closest_point(p: np.ndarray, polygon: np.ndarray) -> tuple[np.ndarray, float]:
     """(the point (2,) of the polygon's boundary (K, 2) from :func:`hull_2d` nearest to p (2,),
     the signed distance [m] of p to that boundary: positive inside, negative outside; a

@@ -162,13 +162,11 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         v = rest_verdicts(stage, r.X, r.x)
         how = "stands as it is" if cand.deformation.lever == "none" else \
             f"made to stand by the lever {cand.deformation.lever}"
-        off = _landing_off(stage, v)
-        if r.converged and v.stands(safe) and off:
-            return Outcome(r, "off_goal", f"{how}, but {off}: margin {v.margin:.3g} m, "
-                           f"rigid-body test stands", cand, search, attempts)
         if r.converged and v.stands(safe):
-            return Outcome(r, "converged", f"{how}: margin {v.margin:.3g} m, rigid-body test "
-                           f"stands", cand, search, attempts)
+            off = _landing_off(stage, v)
+            status, how = ("off_goal", f"{how}, but {off}") if off else ("converged", how)
+            return Outcome(r, status, f"{how}: margin {v.margin:.3g} m, rigid-body test stands",
+                           cand, search, attempts)
         if r.converged and v.stands(0.0) and thin is None:   # 'converged' only at the safe margin
             thin = Outcome(r, "thin", f"{how} below the safe margin {safe:.3g} m: margin "
                            f"{v.margin:.3g} m, rigid-body test stands", cand, search, attempts)

@@ -25,7 +25,7 @@ import numpy as np
 
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
-from physcomp.fem.resting import element_masses, reactions
+from physcomp.fem.resting import element_masses, pull_force, reactions
 from physcomp.fem.scene import MIN_FLOOR, Scene, floor_vertices
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse.fp_stage import FpOutcome, FpTask, fp_optimize, fp_rest
@@ -124,11 +124,12 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     if stage.scene.glued:
         return _realize_held(stage, goal, progress, start, None, fp)
     floor, held = floor_vertices(goal, stage.scene), None
+    pull = pull_force(element_masses(goal, stage.mesh.tets, stage.material.rho), stage.scene)
     for _ in range(stage.scene.active_set_rounds):
         r = _realize_held(stage, goal, progress, start, floor, fp)
         if not r.converged:       # on fewer floor vertices no rest shape: the last one found
             return r if held is None else held
-        pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -_pull(stage, goal))
+        pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -pull)
         if not pulling.any():
             return r
         held = dataclasses.replace(r, message=(
@@ -167,13 +168,6 @@ def _floor_reactions(stage: Stage, X: np.ndarray, goal: np.ndarray,
     with stage.rule.holding_floor(floor):
         problem = stage.rule.problem(X)
     return np.where(floor, reactions(problem, goal)[:, 2], 0.0)
-
-
-def _pull(stage: Stage, goal: np.ndarray) -> float:
-    """The normal reaction [N] below minus which a floor vertex pulls: Scene.pull_tol of the
-    goal's weight."""
-    masses = element_masses(goal, stage.mesh.tets, stage.material.rho)
-    return stage.scene.pull_tol * float(masses.sum() * np.linalg.norm(stage.scene.gravity))
 
 
 def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:
