@@ -5,23 +5,43 @@ docstring, choices and default: :func:`physcomp.settings.field_docs` and friends
 default profile, so no default is typed twice.
 """
 
-from __future__ import annotations
-
 import contextlib
 import functools
+import inspect
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, List, Optional
 
 import typer
-from rich.console import Console
 
 from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
 from physcomp.settings import field_default, field_docs, format_value
 from pipelines.config import DEFAULT_PROFILE, profile_names
+from pipelines.lock import Terminated
 
-console = Console(stderr=False, highlight=False)
-err_console = Console(stderr=True, highlight=False)
+
+class LazyConsole:
+    """A rich Console made when first used (importing rich takes 40 ms, and --help, which Typer
+    formats without it here, needs none); its attributes are the Console's, :attr:`console`
+    is the Console itself (for rich's own classes)."""
+
+    def __init__(self, **options):
+        self._options = options
+
+    @functools.cached_property
+    def console(self):
+        # heavy (rich, 40 ms): imported when a command first prints
+        from rich.console import Console
+
+        return Console(**self._options)
+
+    def __getattr__(self, name: str):
+        return getattr(self.console, name)
+
+
+console = LazyConsole(stderr=False, highlight=False)
+err_console = LazyConsole(stderr=True, highlight=False)
 
 #: Set by the ``--debug`` option of the app callback: show tracebacks.
 state = {"debug": False}
@@ -45,6 +65,9 @@ def user_errors(func):
         except KeyboardInterrupt:
             err_console.print("interrupted", markup=False)
             raise typer.Exit(130) from None
+        except Terminated as exc:          # SIGTERM during a run: as Ctrl-C, its own code
+            err_console.print("interrupted by SIGTERM", markup=False)
+            raise typer.Exit(exc.code) from None
 
     return wrapper
 
@@ -85,16 +108,17 @@ def material_from_options(name, E, nu, rho) -> Material:
 
 def scene_options(fixed: Path | None, fix_below: float | None,
                   contact: bool | None = None) -> dict:
-    """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` and ``--contact/
-    --no-contact`` (unset options keep the profile's), as overrides for
+    """The Scene fields set by ``--fixed FILE``, ``--fix-below H`` (both make the scene
+    glued) and ``--contact/--no-contact`` (unset options keep the profile's; ``--set
+    scene.kind=glued`` is the band rule alone), as overrides for
     :func:`pipelines.config.shape_settings`."""
     from pipelines.checks import input_file
 
     out: dict = {}
-    if fixed is not None:
-        out["fixed_vertices"] = str(input_file(fixed))
+    if fixed is not None:   # an explicit attachment is the glued scene (the reference's)
+        out.update(kind="glued", fixed_vertices=str(input_file(fixed)))
     if fix_below is not None:
-        out["fix_below"] = fix_below
+        out.update(kind="glued", fix_below=fix_below)
     if contact is not None:
         out["contact"] = contact
     return out
@@ -140,10 +164,16 @@ def _value(text: str):
 def profile_help(default: str = DEFAULT_PROFILE) -> str:
     """Help of a ``--profile`` option: the profiles of configs/profiles.yaml and the default."""
     try:
-        names = " | ".join(profile_names())
+        names = " | ".join(_profile_names())
     except PhyscompError:   # a broken profiles.yaml is reported when a command loads it
         names = "a profile"
     return f"{names} (configs/profiles.yaml); default: {default}."
+
+
+@functools.cache
+def _profile_names() -> tuple[str, ...]:
+    """The profiles of configs/profiles.yaml, read once for the help of every ``--profile``."""
+    return tuple(profile_names())
 
 
 @functools.cache
@@ -187,12 +217,62 @@ EOption = Annotated[Optional[float], typer.Option("--E", help=field_docs(Materia
 NuOption = Annotated[Optional[float], typer.Option("--nu", help=field_docs(Material)["nu"])]
 RhoOption = Annotated[Optional[float], typer.Option("--rho", help=field_docs(Material)["rho"])]
 FixedOption = Annotated[Optional[Path], typer.Option(
-    "--fixed", help="File of 0-based vertex indices to fix, one per line (replaces the "
-    "--fix-below rule).")]
+    "--fixed", help="File of 0-based vertex indices to fix, one per line: the glued scene "
+    "(replaces the --fix-below rule; the default scene rests on the floor).")]
 FixBelowOption = Annotated[Optional[float], typer.Option(
     "--fix-below", help=setting_help("scene", "fix_below"))]
 ContactOption = Annotated[Optional[bool], typer.Option(
     "--contact/--no-contact", help=setting_help("scene", "contact"))]
+
+
+@dataclass(frozen=True)
+class PhysicalOptions:
+    """The material and scene options of a command that simulates (:func:`physical_options`)."""
+
+    material: str | None = None
+    E: float | None = None
+    nu: float | None = None
+    rho: float | None = None
+    fixed: Path | None = None
+    fix_below: float | None = None
+    contact: bool | None = None
+
+    def the_material(self) -> Material:
+        """The Material of ``--material`` and ``--E/--nu/--rho``."""
+        return material_from_options(self.material, self.E, self.nu, self.rho)
+
+    def scene(self) -> dict:
+        """The Scene overrides of ``--fixed``, ``--fix-below`` and ``--contact``."""
+        return scene_options(self.fixed, self.fix_below, self.contact)
+
+
+#: The options of :class:`PhysicalOptions`, declared once for every command that takes them.
+_PHYSICAL = {"material": MaterialOption, "E": EOption, "nu": NuOption, "rho": RhoOption,
+             "fixed": FixedOption, "fix_below": FixBelowOption, "contact": ContactOption}
+
+
+def physical_options(*, without: tuple[str, ...] = ()):
+    """Decorator of a command: adds the material and scene options (those not ``without``)
+    after the command's own and hands them to it as its ``physical`` parameter, a
+    :class:`PhysicalOptions`."""
+    def decorate(func):
+        names = [n for n in _PHYSICAL if n not in without]
+        own = [p for p in inspect.signature(func, eval_str=True).parameters.values()
+               if p.name != "physical"]
+        extra = [inspect.Parameter(n, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=None,
+                                   annotation=_PHYSICAL[n]) for n in names]
+
+        @functools.wraps(func)
+        def command(*args, **kwargs):
+            physical = PhysicalOptions(**{n: kwargs.pop(n, None) for n in names})
+            return func(*args, physical=physical, **kwargs)
+
+        command.__signature__ = inspect.Signature(own + extra)
+        command.__annotations__ = {p.name: p.annotation for p in own + extra}
+        return command
+    return decorate
+
+
 BreakLockOption = Annotated[bool, typer.Option(
     "--break-lock", help="Take over the run folder's lock even from a writer that seems alive "
     "(one on another host, killed less than lock.stale_after_s ago; docs/pipeline.md).")]
@@ -201,4 +281,4 @@ JobsOption = Annotated[int, typer.Option(
     "among them).")]
 SetsOption = Annotated[Optional[List[str]], typer.Option(
     "--set", help="Override a setting of the profile: section.field=value (repeatable), e.g. "
-    "solver.tol=1e-8 (sections: the fields of pipelines.config.PipelineSettings).")]
+    "solver.tol=1e-8 (sections: the fields of physcomp.profiles.PipelineSettings).")]

@@ -1,7 +1,5 @@
 """`physcomp report`: merge run or shard folders into one set of tables and plots."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 
@@ -14,7 +12,8 @@ def describe_written(written: dict) -> str:
     """The files a report wrote, with the per-shape images counted rather than listed."""
     names = sorted(n for n in written if not n.startswith("images/"))
     images = len(written) - len(names)
-    return ", ".join(names + ([f"images/ ({images} pictures)"] if images else []))
+    plural = "picture" if images == 1 else "pictures"
+    return ", ".join(names + ([f"images/ ({images} {plural})"] if images else []))
 
 
 def report(

@@ -1,7 +1,5 @@
 """`physcomp run`: all three stages over a manifest, resumable, in parallel or as a job-array shard."""
 
-from __future__ import annotations
-
 from pathlib import Path
 from typing import Annotated, List, Optional
 
@@ -25,7 +23,7 @@ class StageProgress:
 
         self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                 console=err_console, transient=False)
+                                 console=err_console.console, transient=False)
         self.entries = self.progress.add_task(f"entries: {note}" if note else "entries",
                                               total=total)
         self.counts = {name: {} for name in stage_names}
@@ -101,9 +99,9 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     manifest's defaults, ``--set``), its shard run with progress bars, the outcome printed;
     exit code 1 when an entry failed.  Returns the :class:`pipelines.runner.RunSummary`."""
     from pipelines.backends import check_backend
-    from pipelines.checks import input_file, writable_folder
+    from pipelines.checks import input_file, weight_warnings, writable_folder
     from pipelines.manifest import load_manifest
-    from pipelines.runner import run_manifest, run_settings
+    from pipelines.runner import RunOptions, run_manifest, run_settings
     from pipelines.stages import STAGES as stages   # read when called: the tests swap them
     from pipelines.sharding import resolve_shard
 
@@ -113,9 +111,15 @@ def run_with_progress(manifest: Path, out: Path, *, profile: str | None,
     check_backend(options.get("backend", "loky"), options.get("jobs", 1),
                   options.get("scheduler"))
     writable_folder(out)
+    notes = weight_warnings(the_shard.select(loaded.entries), settings.size_m,
+                            settings.material_rule.max_sag)
+    for note in notes:
+        err_console.print(f"warning: {note}", markup=False, soft_wrap=True)
     with StageProgress([s.name for s in stages], len(the_shard.select(loaded.entries)),
                        compile_note()) as bars:
-        summary = run_manifest(loaded, out, settings, shard=the_shard, progress=bars, **options)
+        summary = run_manifest(loaded, out, settings,
+                               RunOptions(shard=the_shard, notes=tuple(notes), **options),
+                               progress=bars)
     print_outcome(summary, out, the_shard)
     return summary
 

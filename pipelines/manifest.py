@@ -10,7 +10,7 @@ A manifest is a YAML file (paths relative to it)::
       profile: paper           # fast | paper | accurate (configs/profiles.yaml)
       task: both               # match | stand | both
       up: z                    # up axis of the outputs: x y z -x -y -z
-      scene: {fix_below: 5.0e-3}                  # overrides of physcomp.fem.scene.Scene
+      scene: resting                              # or glued, or overrides of physcomp.fem.scene.Scene
       camera: {margin: 0.1}                       # overrides of physcomp.metrics.render.CameraSettings
     entries:
       - id: bunny_triposr      # unique; letters, digits, . _ -; used in file names
@@ -42,11 +42,11 @@ from typing import Any, Mapping
 
 from physcomp.errors import ConfigError, PhyscompError
 from physcomp.fem.material import Material, load_material
-from physcomp.fem.scene import Scene
+from physcomp.fem.scene_settings import Scene
 from physcomp.inverse.settings import DEFAULT_CANDIDATES, OptimizeSettings
-from physcomp.mesh.surface import UP_ROTATIONS
-from physcomp.metrics.render import CameraSettings
-from physcomp.metrics.view import View, load_view
+from physcomp.mesh.settings import UP_ROTATION_ROWS
+from physcomp.metrics.settings import CameraSettings
+from physcomp.metrics.view_spec import View, load_view
 from physcomp.settings import (check_choice, field_choices, field_default, from_mapping, load_yaml,
                                merge)
 from pipelines.config import check_size, profile_names
@@ -54,7 +54,7 @@ from pipelines.config import check_size, profile_names
 #: Optimization tasks: those of :class:`physcomp.inverse.OptimizeSettings` ``task``.
 TASKS: tuple[str, ...] = field_choices(OptimizeSettings, "task")
 #: Up axes a file may have: those :data:`physcomp.mesh.surface.UP_ROTATIONS` turns to +z.
-UP_AXES: tuple[str, ...] = tuple(UP_ROTATIONS)
+UP_AXES: tuple[str, ...] = tuple(UP_ROTATION_ROWS)
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 _TOP_KEYS = ("defaults", "entries", "description")
 _DEFAULT_KEYS = ("material", "size_m", "profile", "task", "up", "scene", "camera")
@@ -291,9 +291,14 @@ def _section(cls: type, value: Any, key: str):
 
 def _scene(value: Any, folder: Path) -> dict:
     """Scene overrides, validated against Scene; a ``fixed_vertices`` file path made absolute
-    (it is read when the stage runs: pipelines.scenes)."""
+    (it is read when the stage runs: pipelines.scenes); ``resting`` or ``glued`` alone names
+    the kind, and an attachment (``fix_below``, ``fixed_vertices``) without a kind is glued."""
+    if isinstance(value, str):
+        value = {"kind": value}
     if not isinstance(value, Mapping):
-        raise ConfigError("scene: expected a mapping")
+        raise ConfigError("scene: expected a mapping, or resting | glued")
+    if "kind" not in value and ("fix_below" in value or "fixed_vertices" in value):
+        value = {**value, "kind": "glued"}      # an attachment is the glued scene, as --fix-below
     path = value.get("fixed_vertices")
     _section(Scene, {k: v for k, v in value.items() if not (k == "fixed_vertices" and isinstance(path, str))},
              "scene")

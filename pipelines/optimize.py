@@ -1,8 +1,10 @@
 """The optimize stage: rest shape of one tet mesh, written as rest/static meshes and tables.
 
 OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free); a carved
-                    body's with point data ``input_vertex`` (physcomp.inverse.carve)
+                    body's with point data ``input_vertex`` and ``carved_target``
+                    (physcomp.inverse.carve)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
+                    (both with the input's vertex colours ``rgb``, point data, where it has them)
 OUTDIR/rest.stl     the rest shape's boundary surface (with a carving: the void's surface too,
                     its normals pointing into the void)
 OUTDIR/section.png  with a carving: a cut through the carved rest shape at its centre of mass
@@ -22,6 +24,7 @@ import io
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import pandas as pd
 
 from physcomp.errors import InputError
@@ -30,9 +33,10 @@ from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
-from physcomp.inverse.carve import INPUT_VERTEX
+from physcomp.inverse.carve import carved_point_data
 from physcomp.inverse.material_rule import MaterialChoice
-from physcomp.mesh.io import read_tetmesh, write_surface, write_text, write_vtu
+from physcomp.mesh.io import (VERTEX_COLOURS, read_tetmesh, read_vertex_colours, write_surface,
+                              write_text, write_vtu)
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
@@ -53,18 +57,18 @@ def history_frame(fp_rows: list[dict], refine_rows: list[dict]) -> pd.DataFrame:
     return frame
 
 
-def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Material = Material(),
-                  scene: Scene = Scene(), settings: OptimizeSettings = OptimizeSettings(),
+def optimize_file(tet_path: str | Path, outdir: str | Path, *,
+                  material: Material | MaterialChoice = Material(), scene: Scene = Scene(),
+                  settings: OptimizeSettings = OptimizeSettings(),
                   solver: SolverSettings = SolverSettings(), target_path: str | Path | None = None,
-                  material_choice: MaterialChoice | None = None,
                   progress: Callable[[dict], None] | None = None) -> dict:
     """Optimize the rest shape of ``tet_path`` (X_init, and the target unless ``target_path``
     names a tet mesh with the same vertices) and write OUTDIR's files. Returns the summary.
 
-    ``material_choice``: the material rule's choice for this mesh and scene
-    (:func:`physcomp.inverse.material_rule.choose_material`); its material replaces
-    ``material``, its baseline solve is reused, and the summary records ``E_reason`` and
-    ``E_held``.  Everything that can be checked is checked before optimizing: OUTDIR
+    ``material``: a Material, or the material rule's choice for this mesh and scene
+    (:func:`physcomp.inverse.material_rule.material_choice`), whose material is taken, whose
+    baseline solve is reused, and whose reason the summary records (``E_reason``,
+    ``E_held``).  Everything that can be checked is checked before optimizing: OUTDIR
     writable, the meshes readable and not degenerate, the solver usable."""
     outdir = writable_folder(outdir)
     check_solver(solver)
@@ -78,6 +82,7 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
             raise InputError(target_path, f"target has {tmesh.n_vertices} vertices, the mesh "
                              f"{tet_path} has {mesh.n_vertices}: targets must share the vertices")
         target = tmesh.vertices
+    material_choice = material if isinstance(material, MaterialChoice) else None
     baseline = None
     if material_choice is not None:
         material, baseline = material_choice.material, material_choice.baseline
@@ -86,10 +91,16 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *, material: Materia
     rest = result.mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
     carved = result.carving is not None
-    source = {INPUT_VERTEX: result.carving.source} if carved else {}
-    write_vtu(outdir / "rest.vtu", rest, point_data=source or None)
-    write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
-              point_data={"displacement": result.x_static - result.X_rest, **source})
+    point_data = carved_point_data(result.carving) if carved else {}
+    colours = read_vertex_colours(tet_path)     # a coloured input's, moving with the vertices
+    if colours is not None:
+        # A carved body's void vertices take vertex 0's colour: they are never drawn.
+        point_data[VERTEX_COLOURS] = colours[np.maximum(result.carving.source, 0)] if carved \
+            else colours
+    write_vtu(outdir / "rest.vtu", rest, point_data=point_data or None)
+    moved = {"displacement": result.x_static - result.X_rest, **point_data}
+    write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static),
+              cell_data={"von_mises": vm}, point_data=moved)
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
     if carved:
         write_section(outdir / "section.png", rest, material.rho, scene.contact_tol,

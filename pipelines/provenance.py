@@ -26,6 +26,7 @@ from typing import Any, Mapping
 from physcomp import __version__
 from physcomp.errors import InputError
 from physcomp.settings import to_dict
+from pipelines.backends import available_cpus
 from pipelines.store import file_digest
 
 #: Distributions whose versions are recorded (besides physcomp and Python).
@@ -36,8 +37,9 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 @functools.cache
 def software_versions() -> dict:
     """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
-    from importlib.metadata import PackageNotFoundError, version  # ~0.1 s: the email package
-
+    # heavy (importlib.metadata ~0.1 s: the email package; physcomp.fem.linsolve: the solver
+    # stack): imported when used
+    from importlib.metadata import PackageNotFoundError, version
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
@@ -52,8 +54,6 @@ def software_versions() -> dict:
 
 def host() -> dict:
     """The machine: its name, platform and the CPUs this process may use."""
-    from pipelines.backends import available_cpus
-
     return {"name": platform.node(), "platform": platform.platform(), "cpus": available_cpus()}
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from physcomp.mesh.io import atomic_output
 from physcomp.mesh.tetmesh import TetMesh
-from physcomp.metrics.standability import center_of_mass, support_polygon, tet_masses
+from physcomp.metrics.stand import center_of_mass, support_polygon, tet_masses
 
 _EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 

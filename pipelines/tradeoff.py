@@ -53,15 +53,16 @@ import pandas as pd
 
 from physcomp.errors import PhyscompError
 from physcomp.fem.material import Material
-from physcomp.inverse.carve import INPUT_VERTEX, outer_faces
-from physcomp.mesh.io import (atomic_output, ensure_folder, mesh_kind, read_point_data,
+from physcomp.inverse.carve import outer_faces
+from physcomp.mesh.io import (INPUT_VERTEX, atomic_output, ensure_folder, mesh_kind, read_point_data,
                               read_tetmesh, write_text)
 from physcomp.mesh.quality import distances_to_surface, sample_surface
 from physcomp.mesh.tetrahedralize import PROFILES, load_profile
+from physcomp.metrics.evaluation import Conditions
 from physcomp.settings import merge, to_dict
 from pipelines.checks import input_file, writable_folder
 from pipelines.config import PipelineSettings, load_settings, shape_settings
-from pipelines.evaluate import BASELINE, OURS, evaluate_shape
+from pipelines.evaluate import BASELINE, OURS, ShapeInputs, evaluate_shape
 from pipelines.optimize import optimize_file
 from pipelines.provenance import provenance
 from pipelines.store import one_line, to_json
@@ -204,8 +205,8 @@ def _evaluate_point(mesh_id: str, tet_path: Path, workdir: Path, point: GridPoin
     baseline, ours = read_tetmesh(tet_path), read_tetmesh(outdir / "rest.vtu")
     source = read_point_data(outdir / "rest.vtu", INPUT_VERTEX)
     t0 = time.perf_counter()
-    shape = evaluate_shape(mesh_id, "tradeoff", baseline, ours=ours, material=material,
-                           scene=s.scene, solver=s.solver, settings=s.evaluate)
+    shape = evaluate_shape(ShapeInputs(mesh_id, "tradeoff", baseline, ours=ours),
+                           Conditions(material, s.scene, s.solver, s.evaluate))
     t_eval = time.perf_counter() - t0
     row = {"optimize_s": t_opt, "evaluate_s": t_eval, "opt_rms_m": summary["final_rms_m"],
            "newton_iterations": summary["newton_iterations"],
@@ -396,9 +397,11 @@ def plot_tradeoff(frame: pd.DataFrame, path: Path) -> None:
     the Pareto front, hollow ones off it.  Zero errors (the reference row) cannot be drawn
     on log axes and are left out.
     """
+    # heavy (matplotlib): loaded for plots only
     import matplotlib
 
     matplotlib.use("Agg")
+    # heavy (matplotlib): loaded for plots only
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 8))

@@ -9,7 +9,9 @@ every stage down so that a test can kill a run mid-way.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -19,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.errors import InputError
-from pipelines.stages import Stage, StageCall
+from physcomp.inverse.settings import MaterialRuleSettings
+from pipelines.stages import PipelineStage, StageCall
 
 ROWS_FILE = "rows.npy"
 
@@ -36,6 +39,10 @@ class StandinSettings:
     """Sleep per stage [s]."""
     limits: dict = field(default_factory=lambda: {"threads": 1})
     """How, not what, tetrahedralize computes (left out of its cache key)."""
+    size_m: float = 0.05
+    """The run's size [m], read by the CLI's check of sizes before the work."""
+    material_rule: MaterialRuleSettings = field(default_factory=MaterialRuleSettings)
+    """Read by the same check (its max_sag)."""
 
 
 def _read(path: Path) -> np.ndarray:
@@ -103,11 +110,11 @@ def evaluate(call: StageCall) -> dict:
 
 
 STAGES = (
-    Stage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
+    PipelineStage("tetrahedralize", tetrahedralize, sections=("scale", "limits"), entry_fields=("path",),
           key_ignores=("limits.threads",)),
-    Stage("optimize", optimize, sections=("offset",), entry_fields=("material",),
+    PipelineStage("optimize", optimize, sections=("offset",), entry_fields=("material",),
           needs=("tetrahedralize",)),
-    Stage("evaluate", evaluate, entry_fields=("id", "method", "material"),
+    PipelineStage("evaluate", evaluate, entry_fields=("id", "method", "material"),
           needs=("tetrahedralize",), uses=("optimize",)),
 )
 
@@ -144,6 +151,24 @@ def standin_process(manifest: Path, out: Path, delay_s: float) -> subprocess.Pop
                                                         os.environ.get("PYTHONPATH", "")])}
     return subprocess.Popen([sys.executable, str(here), str(manifest), str(out), str(delay_s)],
                             env=env, stderr=subprocess.PIPE)
+
+
+@contextlib.contextmanager
+def reaped(proc: subprocess.Popen):
+    """``proc`` within the block; killed and waited for after it if still running (a test
+    that fails leaves no child behind)."""
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def terminate(proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
+    """Send ``proc`` SIGTERM; its exit code."""
+    proc.send_signal(signal.SIGTERM)
+    return proc.wait(timeout=timeout_s)
 
 
 def wait_for(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:

@@ -41,48 +41,18 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from physcomp.errors import MeshingError
+from physcomp.inverse.settings import CarveSettings
 from physcomp.mesh.child import run_task
 from physcomp.mesh.implicit import surface_distances
+from physcomp.mesh.io import CARVED_TARGET, INPUT_VERTEX
 from physcomp.mesh.quality import sample_surface
 from physcomp.mesh.tetmesh import TetMesh, boundary_faces, face_adjacency
-from physcomp.metrics.standability import stand_margin, support_polygon, tet_masses
-from physcomp.settings import check_ranges
+from physcomp.metrics.stand import stand_margin, support_polygon, tet_masses
 
 #: Relative distance [-] (of the size) within which gmsh's output vertex is the input's.
 _SAME_POINT_RTOL = 1e-9
 #: Area-uniform samples of the void surface for its wall thickness (plus its vertices).
 _WALL_SAMPLES = 20_000
-
-
-@dataclass(frozen=True)
-class CarveSettings:
-    """The carving lever (physcomp.inverse.carve); lengths as fractions of the size."""
-
-    enabled: bool = True
-    """Try carving before the deformation levers (and combined with them)."""
-    min_wall: float = 0.03
-    """Minimum wall thickness between the void and the outer surface, as a fraction of the
-    size [-] (1.5 mm at 5 cm, a common minimum for FDM and resin prints)."""
-    cell: float = 0.02
-    """Interior tet size of the refill, as a fraction of the size [-] (1 mm at 5 cm): the
-    resolution of the void."""
-    aim: float = 1.25
-    """The carving aims at this multiple of the safe margin [-] (the rest shape's masses
-    differ slightly from the target's)."""
-    directions: int = 32
-    """Directions scanned around the circle (besides the support edges' inward normals),
-    and again across the best one's neighbourhood in each refinement round."""
-    rounds: int = 2
-    """Refinement rounds of the direction (each narrower by directions / 2)."""
-    time_limit_s: float = 300.0
-    """Wall-time limit of the refill's gmsh child process [s]."""
-    memory_limit_gb: float = 8.0
-    """Address-space limit of that child [GiB] (0: none)."""
-
-    def __post_init__(self):
-        check_ranges(self, {"min_wall": "positive", "cell": "positive", "aim": ">= 0",
-                            "directions": "int >= 1", "rounds": "int >= 0", "time_limit_s": "positive",
-                            "memory_limit_gb": ">= 0"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,9 +82,10 @@ class Carving:
         return self.source >= 0
 
 
-#: Point data of a carved rest.vtu / static.vtu: the input mesh's vertex at the same place
-#: (outer surface), -1 for the refill's own vertices (pipelines.optimize).
-INPUT_VERTEX = "input_vertex"
+def carved_point_data(carving: "Carving") -> dict:
+    """The point data that a carved result's rest.vtu carries: :data:`INPUT_VERTEX` and
+    :data:`CARVED_TARGET`."""
+    return {INPUT_VERTEX: carving.source, CARVED_TARGET: carving.mesh.vertices}
 
 
 def on_input(points: np.ndarray, input_vertex: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

@@ -9,8 +9,10 @@ import numpy as np
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.realize import Realized, Stage
-from physcomp.inverse.standing import Candidate, StandingChoice, Verdict, verdict
-from physcomp.metrics.standability import tet_masses
+from physcomp.inverse.rest_shape import rms
+from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
+                                       resting_verdict, standing_verdicts)
+from physcomp.metrics.stand import tet_masses
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,19 +55,34 @@ class Baseline:
                                     f"({self.result.message})")
         return self.result
 
+    def holds(self) -> bool:
+        """Whether the material holds the shape: the baseline's RMS sag at most
+        ``fp_max_sag`` of the size, its solve converged (where it does not, the Fp fallback
+        is not tried)."""
+        try:
+            sag = rms(self.get().x, self.stage.mesh.vertices)
+        except NotConvergedError:
+            return False
+        return sag <= self.stage.settings.fp_max_sag * self.stage.size
+
     def realized(self) -> Realized:
         x = self.get().x
         return Realized(x, self.stage.mesh.vertices, x, True, "baseline",
                         "the initial shape, unchanged", self.result)
 
-    def verdict(self) -> Verdict:
-        return verdict_of(self.stage, self.stage.mesh.vertices, self.get().x)
+    def verdicts(self) -> StandingVerdicts:
+        return rest_verdicts(self.stage, self.stage.mesh.vertices, self.get().x)
 
 
-def verdict_of(stage: Stage, X: np.ndarray, x: np.ndarray) -> Verdict:
-    """Both standing verdicts of the static shape x of the rest shape X (its masses)."""
+def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdicts:
+    """Both standing verdicts of the rest shape X: resting, those of the evaluate stage (its
+    own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
+    glued, of its static shape x (support band, masses of X)."""
+    if not stage.scene.glued:
+        return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
+                               stage.solver, stage.settings.stand, stage.target)
     masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
-    return verdict(x, stage.mesh.tets, masses, stage.settings.stand, stage.scene.contact_tol,
-                   stage.scene.gravity)
+    return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
+                             stage.scene.contact_tol, stage.scene.gravity)
 
 

@@ -25,7 +25,8 @@ import numpy as np
 
 from physcomp.errors import NotConvergedError
 from physcomp.fem.material import Material
-from physcomp.fem.scene import Scene
+from physcomp.fem.resting import element_masses, pull_force, reactions
+from physcomp.fem.scene import MIN_FLOOR, Scene, floor_vertices
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse.fp_stage import FpOutcome, FpTask, fp_optimize, fp_rest
 from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
@@ -113,27 +114,73 @@ class Realized:
 
 
 def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | None = None,
-            start: np.ndarray | None = None) -> Realized:
+            start: np.ndarray | None = None, fp: Callable[[], bool] = lambda: True) -> Realized:
     """The rest shape whose stress-free static equilibrium is ``goal`` (module docstring),
     inverse statics started from ``start`` (N, 3) (default: the goal itself).  A static shape
     can have more than one stress-free rest shape where the sag is large (wheat_spike at E
-    5e4 sags 8 % of its size): the start picks the one near it."""
-    with stage.timed("inverse"):
-        ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
-    inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0 for h in ref.history)
-    fp = None
-    if not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time():
-        fp_ref, fp = _fp_fallback(stage, goal, progress)
-        if fp_ref is not None and _closer(fp_ref, ref, goal):
-            ref, method = fp_ref, "fp"
-    if not ref.history:
-        raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
-    return _verified(stage, goal, ref, method, fp, rounds, inverse_its)
+    5e4 sags 8 % of its size): the start picks the one near it.  ``fp()``: whether the Fp
+    fallback may run where inverse statics does not converge (asked only then).
+
+    Resting: the goal's floor vertices are held (physcomp.fem.scene.floor_vertices), and
+    their reactions at the goal checked: where some pull (the goal would need the floor to
+    pull it down), they are let go and the goal is realized again on the others, so that the
+    rest shape's own resting equilibrium, which the evaluation finds, has the goal's
+    contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
+    left), the last one found is returned and its message says that the floor pulls: the
+    resting evaluation of it then says what that does."""
+    if stage.scene.glued:
+        return _realize_held(stage, goal, progress, start, None, fp)
+    floor, held = floor_vertices(goal, stage.scene), None
+    pull = pull_force(element_masses(goal, stage.mesh.tets, stage.material.rho), stage.scene)
+    for _ in range(stage.scene.active_set_rounds):
+        r = _realize_held(stage, goal, progress, start, floor, fp)
+        if not r.converged:       # on fewer floor vertices no rest shape: the last one found
+            return r if held is None else held
+        pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -pull)
+        if not pulling.any():
+            return r
+        held = dataclasses.replace(r, message=(
+            f"{r.message}; the floor pulls {int(pulling.sum())} of its {int(floor.sum())} "
+            "floor vertices down"))
+        if (floor & ~pulling).sum() < MIN_FLOOR:
+            return held
+        floor = floor & ~pulling
+    return held
+
+
+def _realize_held(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
+                  floor: np.ndarray | None, fp: Callable[[], bool]) -> Realized:
+    """:func:`realize` with the floor vertices ``floor`` (N,) bool held (None: the scene's
+    own attachment)."""
+    with stage.rule.holding_floor(floor):
+        with stage.timed("inverse"):
+            ref, method, rounds = refine(stage, goal, goal.copy() if start is None else start)
+        inverse_its = sum(h.get("method") == "inverse" and h["iteration"] > 0
+                          for h in ref.history)
+        fp_out = None
+        if (not ref.converged and stage.settings.max_iter > 0 and not stage.out_of_time()
+                and fp()):
+            fp_ref, fp_out = _fp_fallback(stage, goal, progress)
+            if fp_ref is not None and _closer(fp_ref, ref, goal):
+                ref, method = fp_ref, "fp"
+        if not ref.history:
+            raise NotConvergedError(f"no rest shape was found for the goal shape: {ref.message}")
+        return _verified(stage, goal, ref, method, fp_out, rounds, inverse_its)
+
+
+def _floor_reactions(stage: Stage, X: np.ndarray, goal: np.ndarray,
+                     floor: np.ndarray) -> np.ndarray:
+    """Normal reactions (N,) [N] of the held floor vertices at the goal (N, 3) [m] under the
+    rest shape X (N, 3): +z pushes up (physcomp.fem.resting.reactions)."""
+    with stage.rule.holding_floor(floor):
+        problem = stage.rule.problem(X)
+    return np.where(floor, reactions(problem, goal)[:, 2], 0.0)
 
 
 def _closer(a: RefineResult, b: RefineResult, goal: np.ndarray) -> bool:
-    """Whether a's static shape is closer to the goal than b's (b without a history: none)."""
-    return not b.history or rms(a.x, goal) < rms(b.x, goal)
+    """Whether a's static shape is closer to the goal than b's (one without a history has
+    none: a refinement that failed at its start reports the goal itself as its x)."""
+    return bool(a.history) and (not b.history or rms(a.x, goal) < rms(b.x, goal))
 
 
 def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult, str, int]:

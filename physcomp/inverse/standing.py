@@ -1,7 +1,7 @@
 """The nearest shape that stands: a lever (:mod:`physcomp.inverse.levers`) chosen by least change.
 
 A shape S' stands when both verdicts of the evaluate stage say so: the geometric one (the
-support-polygon margin of :mod:`physcomp.metrics.standability`, at least the safe margin) and
+support-polygon margin of :mod:`physcomp.metrics.stand`, at least the safe margin) and
 the dynamic one (MuJoCo, :mod:`physcomp.metrics.rigid`).  At 5 cm the two disagree on shapes
 whose lowest hull facet is tilted or whose feet float 1-3 mm above the support band, so every
 candidate is judged by both.  The masses are those of S' itself (rho times its tet volumes):
@@ -13,8 +13,9 @@ change) and, where it does not stand, the lever families on the carved body ('ca
 ...) and on the solid: for each lever family of the settings, its heights from the smallest
 up until one stands ('feet', 'squash'); the lean, root-found so that the centre of mass
 reaches the safe margin.  It takes the candidate with the least change (RMS of S' - S; of
-S' - T for the carved ones) within the allowed change, a carved one on a tie; the rows of
-every candidate tried are kept for the summary.
+S' - T for the carved ones) within the allowed change (its largest vertex distance and
+removed volume), a carved one on a tie; the rows of every candidate tried are kept for the
+summary.
 """
 
 from __future__ import annotations
@@ -28,18 +29,20 @@ from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
 from physcomp.fem.problem import StaticProblem
 from physcomp.fem.scene import GRAVITY, Scene, fixed_mask
+from physcomp.fem.simulation import simulate
 from physcomp.fem.static import SolverSettings
 from physcomp.inverse import levers
 from physcomp.inverse.carve import carve
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.settings import StandSettings
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.change import removed_volume_fraction
 from physcomp.metrics.rigid import dynamic_standability
-from physcomp.metrics.standability import center_of_mass, standability, tet_masses
+from physcomp.metrics.stand import center_of_mass, standability, tet_masses
 
 
 @dataclass(frozen=True)
-class Verdict:
+class StandingVerdicts:
     """Both standing verdicts of one static shape."""
 
     margin: float
@@ -48,18 +51,42 @@ class Verdict:
     """MuJoCo's verdict: the final tilt stays below the toppling angle."""
     tilt_deg: float
     """MuJoCo's final tilt [deg]."""
+    x: np.ndarray | None = None
+    """Resting: the static shape the verdicts are of, the resting equilibrium (N, 3) [m]
+    (None: glued, or no equilibrium found)."""
 
     def stands(self, safe: float) -> bool:
         """Stands by both verdicts, the geometric one with at least ``safe`` [m] to spare."""
         return self.margin >= safe and self.margin > 0 and self.dynamic
 
 
-def verdict(x: np.ndarray, tets: np.ndarray, masses: np.ndarray, settings: StandSettings,
-            contact_tol: float, gravity=GRAVITY) -> Verdict:
+def standing_verdicts(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
+                      settings: StandSettings, contact_tol: float,
+                      gravity=GRAVITY) -> StandingVerdicts:
     """Both verdicts of the static shape x (N, 3) [m] with element masses (Z,) [kg]."""
     margin = standability(x, tets, masses, contact_tol)["stand_margin_m"]
     dyn = dynamic_standability(x, tets, masses, settings.rigid, gravity)
-    return Verdict(float(margin), bool(dyn["standable_dynamic"]), float(dyn["dynamic_tilt_deg"]))
+    return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
+                            float(dyn["dynamic_tilt_deg"]))
+
+
+def resting_verdict(rest: TetMesh, material: Material, scene: Scene, solver: SolverSettings,
+                    settings: StandSettings, depicted: np.ndarray | None = None
+                    ) -> StandingVerdicts:
+    """Both verdicts of a rest shape as the evaluate stage gives them: its resting
+    equilibrium (physcomp.fem.simulation.simulate; the margin where it stands, else at most
+    -0.0, -inf where no equilibrium was found) and the rigid-body test of that static shape;
+    ``depicted`` (N, 3) [m]: the target pose its tilt is measured from (default the rest
+    shape)."""
+    sim = simulate(rest, material, scene, solver, depicted=depicted)
+    r = sim.resting
+    if not sim.converged or r is None:
+        return StandingVerdicts(float("-inf"), False, float("nan"))
+    margin = r.margin_m if r.standable else min(float(np.nan_to_num(r.margin_m, nan=-np.inf)), -0.0)
+    masses = tet_masses(rest.vertices, rest.tets, material.rho)
+    dyn = dynamic_standability(sim.x, rest.tets, masses, settings.rigid, scene.gravity, sim.up())
+    return StandingVerdicts(float(margin), bool(dyn["standable_dynamic"]),
+                            float(dyn["dynamic_tilt_deg"]), sim.x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,11 +122,11 @@ class StandContext:
         return fixed_mask(self.mesh.with_vertices(shape), self.scene) | (
             z <= z.min() + self.scene.contact_tol)
 
-    def verdict(self, shape: np.ndarray) -> Verdict:
+    def verdicts(self, shape: np.ndarray) -> StandingVerdicts:
         """Both verdicts of ``shape`` (N, 3) as a static shape, masses of its own volumes."""
         masses = tet_masses(shape, self.mesh.tets, self.material.rho)
-        return verdict(shape, self.mesh.tets, masses, self.settings, self.scene.contact_tol,
-                       self.scene.gravity)
+        return standing_verdicts(shape, self.mesh.tets, masses, self.settings,
+                                 self.scene.contact_tol, self.scene.gravity)
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,10 +134,12 @@ class Candidate:
     """A lever's deformation with its verdicts and its change from S."""
 
     deformation: levers.Deformation
-    verdict: Verdict | None
+    verdict: StandingVerdicts | None
     """None when the deformation failed."""
     change_rms_m: float
     change_max_m: float
+    removed_volume_fraction: float = 0.0
+    """Volume removed from S, as a fraction of S's volume [-] (negative: added)."""
 
     def stands(self, safe: float) -> bool:
         return self.verdict is not None and self.verdict.stands(safe)
@@ -120,7 +149,9 @@ class Candidate:
         d, v = self.deformation, self.verdict
         return {"lever": d.lever, "height_m": d.height_m, "accel_m_s2": d.accel, "ok": d.ok,
                 "message": d.message, "change_rms_m": self.change_rms_m,
-                "change_max_m": self.change_max_m, "margin_m": v.margin if v else None,
+                "change_max_m": self.change_max_m,
+                "removed_volume_fraction": self.removed_volume_fraction,
+                "margin_m": v.margin if v else None,
                 "standable_dynamic": v.dynamic if v else None,
                 "carved_volume_fraction": d.carving.removed_volume_fraction if d.carving
                 else None}
@@ -141,8 +172,16 @@ class StandingChoice:
 def judge(ctx: StandContext, d: levers.Deformation) -> Candidate:
     """The verdicts of a deformation and its change from S."""
     dist = np.sqrt(((d.shape - ctx.S) ** 2).sum(axis=1))
-    change = (rms(d.shape, ctx.S), float(dist.max()))
-    return Candidate(d, ctx.verdict(d.shape) if d.ok else None, *change)
+    return Candidate(d, ctx.verdicts(d.shape) if d.ok else None, rms(d.shape, ctx.S),
+                     float(dist.max()), removed_volume_fraction(ctx.S, d.shape, ctx.mesh.tets))
+
+
+def within(ctx: StandContext, c: Candidate) -> bool:
+    """Whether a candidate's change is allowed: its largest vertex distance and its removed
+    volume within the settings' bounds."""
+    s = ctx.settings
+    return (c.change_max_m <= s.max_change * ctx.size
+            and c.removed_volume_fraction <= s.max_removed_volume)
 
 
 def nearest_standing(ctx: StandContext) -> StandingChoice:
@@ -153,7 +192,7 @@ def nearest_standing(ctx: StandContext) -> StandingChoice:
     none = judge(ctx, levers.Deformation("none", ctx.S.copy(), True))
     if none.stands(safe):
         return StandingChoice([none], [none])
-    fits = lambda c: c.stands(safe) and c.change_rms_m <= allowed  # noqa: E731
+    fits = lambda c: c.stands(safe) and within(ctx, c)  # noqa: E731
     tried = [none] + carved(ctx, fits)
     if not any(c.deformation.lever == "carve" and fits(c) for c in tried):
         # The solid's levers too: on the refilled mesh a band lever can need more change.
@@ -237,9 +276,11 @@ def _why_not(tried: list, safe: float, allowed: float) -> str:
     judged = [c for c in tried if c.verdict is not None]
     standing = [c for c in judged if c.stands(safe)]
     if standing:
-        least = min(standing, key=lambda c: c.change_rms_m)
-        return (f"the least change that stands ({least.deformation.lever}, "
-                f"{least.change_rms_m:.3g} m RMS) exceeds the allowed {allowed:.3g} m")
+        least = min(standing, key=lambda c: c.change_max_m)
+        return (f"the least change that stands ({least.deformation.lever}, largest distance "
+                f"{least.change_max_m:.3g} m, removed volume "
+                f"{100 * least.removed_volume_fraction:.2g} %) exceeds the allowed "
+                f"{allowed:.3g} m or volume")
     best = max(judged, key=lambda c: (c.verdict.dynamic, c.verdict.margin))
     dyn = "stands" if best.verdict.dynamic else "topples"
     return (f"no lever within the allowed change reaches the safe margin {safe:.3g} m by both "
@@ -275,17 +316,18 @@ def lean_to_margin(ctx: StandContext, S: np.ndarray) -> levers.Deformation:
     C = lean_compliance(ctx, S, base)
     a, x, com = np.zeros(2), S.copy(), info["com"][:2]
     for _ in range(s.lean_max_iter):
-        a = a + np.linalg.solve(C, aim - com)
+        # least squares: a base that holds the lean in one direction makes C singular
+        a = a + np.linalg.lstsq(C, aim - com, rcond=None)[0]
         d = levers.lean(ctx.mesh, S, ctx.material, base, a, x, ctx.solver)
         if not d.ok:
             return d
         x, com = d.shape, center_of_mass(d.shape, tets, masses)[:2]
         if np.linalg.norm(com - aim) <= s.lean_tol * ctx.safe:
             return d
-        change = rms(x, ctx.S)
+        change = float(np.sqrt(((x - ctx.S) ** 2).sum(axis=1)).max())
         if change > s.max_change * ctx.size:  # no candidate any more: stop paying for it
             return levers.Deformation("lean", x, False, f"the lean needs more than the allowed "
-                                      f"change ({change:.3g} m RMS)",
+                                      f"change ({change:.3g} m largest distance)",
                                       accel=float(np.linalg.norm(a)))
     return levers.Deformation("lean", x, False, f"the centre of mass did not reach the aim in "
                               f"{s.lean_max_iter} steps", accel=float(np.linalg.norm(a)))

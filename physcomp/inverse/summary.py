@@ -17,7 +17,7 @@ import numpy as np
 
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.carve import min_wall
-from physcomp.inverse.outcome import Outcome, verdict_of
+from physcomp.inverse.outcome import Outcome, rest_verdicts
 from physcomp.inverse.realize import Stage
 from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.tetmesh import signed_volumes
@@ -32,7 +32,7 @@ def summarize(stage: Stage, baseline: StaticResult | None, out: Outcome) -> dict
     """The summary of one optimize stage (module docstring)."""
     r, where = out.final, out.where(stage)
     T, mesh = where.target, where.mesh
-    v = verdict_of(where, r.X, r.x)
+    v = rest_verdicts(where, r.X, r.x)
     return {
         "optimize_status": out.status,
         "optimize_reason": out.reason,
@@ -77,6 +77,7 @@ def _standing(stage: Stage, out: Outcome) -> dict:
         "lever_accel_m_s2": d.accel if d is not None else None,
         "change_rms_m": rms(out.final.goal, out.where(stage).target),
         "change_max_m": _max_distance(out.final.goal, out.where(stage).target),
+        "change_allowed_m": stage.settings.stand.max_change * stage.size,
         "safe_margin_m": stage.settings.stand.safe_margin * stage.size,
         "target_margin_m": target.margin if target is not None else None,
         "target_standable_dynamic": target.dynamic if target is not None else None,
@@ -121,7 +122,7 @@ def _newton_iterations(stage: Stage, baseline: StaticResult | None, r) -> int:
 def _baseline(stage: Stage, baseline: StaticResult | None) -> dict:
     if baseline is None:
         return {"baseline_margin_m": None, "baseline_standable_dynamic": None}
-    v = verdict_of(stage, stage.mesh.vertices, baseline.x)
+    v = rest_verdicts(stage, stage.mesh.vertices, baseline.x)
     return {"baseline_margin_m": v.margin, "baseline_standable_dynamic": v.dynamic}
 
 

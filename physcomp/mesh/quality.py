@@ -91,8 +91,8 @@ def distances_to_surface(points: np.ndarray, vertices: np.ndarray, faces: np.nda
     circumradius (about its centroid) can be nearest; the exact point-triangle
     distance is taken over those.
     """
-    from scipy.spatial import cKDTree  # heavy: scipy, imported where needed
-
+    # heavy (scipy, trimesh): loaded when used
+    from scipy.spatial import cKDTree
     from trimesh.triangles import closest_point
 
     tri = vertices[faces]

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from physcomp.errors import InvalidValue
 from physcomp.mesh.components import cell_components
+from physcomp.mesh.settings import SIZE_M, UP_ROTATION_ROWS
 from physcomp.settings import check_choice
 
 
@@ -66,15 +68,24 @@ def largest_component(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     return remove_unreferenced(vertices, faces)
 
 
-#: Proper rotations (det +1) taking the named axis of a file to +z.
-UP_ROTATIONS = {
-    "z": np.eye(3),
-    "-z": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
-    "y": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
-    "-y": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
-    "x": np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]]),
-    "-x": np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
-}
+def dropped_volume_share(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """The volume fraction [-] of a surface (V (N, 3), F (M, 3)) outside the component that
+    :func:`largest_component` keeps; each component's volume by the divergence theorem (its
+    absolute value: exact for a closed piece, an estimate for an open one)."""
+    n, labels = cell_components(faces, len(vertices))
+    if n <= 1:
+        return 0.0
+    t = vertices[faces] - vertices.mean(axis=0)
+    signed = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
+    volume = np.abs(np.bincount(labels, weights=signed, minlength=n))
+    area = np.bincount(labels, weights=face_areas(vertices, faces), minlength=n)
+    total = volume.sum()
+    return float(1.0 - volume[np.argmax(area)] / total) if total > 0 else 0.0
+
+
+#: Proper rotations (3, 3) taking the named axis of a file to +z
+#: (physcomp.mesh.settings.UP_ROTATION_ROWS, as arrays).
+UP_ROTATIONS = {axis: np.array(rows) for axis, rows in UP_ROTATION_ROWS.items()}
 
 
 def up_rotation(up: str) -> np.ndarray:
@@ -83,18 +94,23 @@ def up_rotation(up: str) -> np.ndarray:
     return UP_ROTATIONS[check_choice(up, UP_ROTATIONS, "up")]
 
 
-def normalize(vertices: np.ndarray, size_m: float = 1.0) -> np.ndarray:
+def normalize(vertices: np.ndarray, size_m: float) -> np.ndarray:
     """SPEC section 2: uniform scale to longest bbox side ``size_m`` [m], x/y centred, min z 0.
 
     vertices (N, 3) in any unit; returns (N, 3) in metres. The longest side and
     min z are exact to rounding (about 1e-16 relative).
     """
+    origin, scale = normalization(vertices, size_m)
+    return (vertices - origin) * scale
+
+
+def normalization(vertices: np.ndarray, size_m: float = SIZE_M) -> tuple[np.ndarray, float]:
+    """The (origin (3,), scale [m per unit]) of :func:`normalize`: v -> (v - origin) * scale."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extent = float((hi - lo).max())
     if not extent > 0:
-        raise ValueError("the shape has zero extent")
-    origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    return (vertices - origin) * (size_m / extent)
+        raise InvalidValue("the shape has zero extent")
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), size_m / extent
 
 
 def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
@@ -107,7 +123,7 @@ def flatten_base(vertices: np.ndarray, depth: float) -> np.ndarray:
     """
     z0 = vertices[:, 2].min()
     if not 0 < depth < vertices[:, 2].max() - z0:
-        raise ValueError(f"base depth {depth} must be positive and below the shape height")
+        raise InvalidValue(f"base depth {depth} must be positive and below the shape height")
     out = vertices.copy()
     out[:, 2] = np.maximum(out[:, 2], z0 + depth) - depth
     return out
@@ -237,6 +253,7 @@ def consistent_winding(faces: np.ndarray) -> np.ndarray:
     global orientation; each face keeps the choice of the lower-labelled one.
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     m = len(faces)
@@ -308,6 +325,7 @@ def cap_holes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     hole is far from flat; the mesher checks. Returns (V (N', 3), F (M', 3), holes capped).
     """
     import scipy.sparse as sp  # heavy: scipy, imported where needed
+    # heavy (scipy.sparse): imported where needed
     from scipy.sparse.csgraph import connected_components
 
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)

@@ -1,6 +1,6 @@
 """Dynamic standability (SPEC section 4, metric 3): the static shape as a rigid body on a plane.
 
-The support-polygon test (:mod:`physcomp.metrics.standability`) is the static criterion.  This
+The support-polygon test (:mod:`physcomp.metrics.stand`) is the static criterion.  This
 module is the dynamic one of DSO (2025), with MuJoCo: the static shape becomes one rigid body
 (mass, centre of mass and inertia tensor integrated exactly over its tets, at the material
 density; :func:`rigid_body`), its contact geometry the convex hull of its vertices (exact for a
@@ -28,40 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from physcomp.fem.scene import GRAVITY
-
-
-@dataclass(frozen=True)
-class RigidSettings:
-    """The rigid-body standing test (DSO 2025 protocol; MuJoCo)."""
-
-    duration_s: float = 10.0
-    """Simulated time [s]."""
-    time_step_s: float = 1e-3
-    """Integration time step [s]."""
-    friction: float = 0.8
-    """Sliding (Coulomb) friction coefficient between body and plane [-]; no rolling or
-    torsional friction (MuJoCo condim 3)."""
-    contact_timeconst_s: float = 5e-3
-    """Time constant of MuJoCo's soft contact (solref[0]) [s]; at least 2 time steps. Smaller is
-    stiffer: the resting penetration grows with its square (3.2e-7 m at 5e-3 s)."""
-    contact_dampratio: float = 1.0
-    """Damping ratio of the contact (solref[1]) [-]; 1 = critically damped, no restitution."""
-    contact_impedance: float = 0.99
-    """MuJoCo's contact impedance in (0, 1), constant (solimp dmin = dmax): closer to 1 is
-    harder.  MuJoCo's default rises from 0.9 to 0.95 over 1 mm of penetration, which is not
-    scale-free: a 1 x 6 column whose centre of mass is 2 % of the half width inside its base
-    falls at 6 cm and stands at 1.2 m; a constant 0.9 or 0.95 fails at 1 %, 0.99 at neither."""
-    tilt_tol_deg: float = 20.0
-    """Toppled when the final tilt from the start exceeds this [deg]."""
-
-    def __post_init__(self):
-        if not (self.duration_s > 0 and self.time_step_s > 0 and self.friction >= 0):
-            raise ValueError("rigid: duration_s and time_step_s must be > 0, friction >= 0")
-        if not self.contact_timeconst_s >= 2 * self.time_step_s:
-            raise ValueError("rigid: contact_timeconst_s must be at least 2 time steps")
-        if not 0.0 < self.contact_impedance < 1.0:
-            raise ValueError("rigid: contact_impedance must lie in (0, 1)")
+from physcomp.errors import InvalidValue
+from physcomp.fem.scene_settings import GRAVITY
+# the test's settings (light, for the command line), here beside the simulation that uses them
+from physcomp.metrics.settings import RigidSettings
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,7 +69,7 @@ def rigid_body(x: np.ndarray, tets: np.ndarray, masses: np.ndarray) -> RigidBody
     try:
         hull = x[ConvexHull(x).vertices]
     except QhullError as exc:
-        raise ValueError(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
+        raise InvalidValue(f"the shape has no 3-D convex hull ({str(exc).splitlines()[0]})") from None
     return RigidBody(mass=mass, com=com, inertia=inertia, hull=hull)
 
 
@@ -120,7 +90,7 @@ def _model_xml(body: RigidBody, settings: RigidSettings, gravity) -> str:
   <worldbody>
     <geom name="ground" type="plane" size="0 0 1" {contact}/>
     <body name="shape">
-      <freejoint/>
+      {_joints(body, settings, gravity, shift)}
       <inertial pos="{_numbers(body.com + shift)}" mass="{body.mass:.17g}"
                 fullinertia="{_numbers([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])}"/>
       <geom type="mesh" mesh="hull" {contact}/>
@@ -129,14 +99,31 @@ def _model_xml(body: RigidBody, settings: RigidSettings, gravity) -> str:
 </mujoco>"""
 
 
+def _joints(body: RigidBody, settings: RigidSettings, gravity, shift: np.ndarray) -> str:
+    """The body's joints: free (undamped), or three slides and a damped ball at the centre of
+    mass (RigidSettings.roll_damping_ratio)."""
+    if settings.roll_damping_ratio == 0:
+        return "<freejoint/>"
+    h = max(float(body.com[2] - body.hull[:, 2].min()), 1e-12)
+    about_base = body.inertia + body.mass * h * h * np.eye(3)
+    inertia = float(np.linalg.eigvalsh(about_base).max())
+    g = float(np.linalg.norm(gravity))
+    damping = settings.roll_damping_ratio * 2.0 * np.sqrt(inertia * body.mass * g * h)
+    slides = "".join(f'<joint type="slide" axis="{a}"/>' for a in ("1 0 0", "0 1 0", "0 0 1"))
+    return (f'{slides}<joint type="ball" pos="{_numbers(body.com + shift)}" '
+            f'damping="{damping:.17g}"/>')
+
+
 def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings(),
-                      gravity=GRAVITY) -> dict:
+                      gravity=GRAVITY, up=(0.0, 0.0, 1.0)) -> dict:
     """Simulate the body resting on the plane; returns the verdict and the tilt.
 
     ``standable_dynamic`` (bool: final tilt <= tilt_tol_deg), ``dynamic_tilt_deg`` (final tilt,
     deg), ``dynamic_max_tilt_deg`` (largest tilt over the run, deg) and ``dynamic_slide_m`` (how
-    far the centre of mass moved horizontally, m).
+    far the centre of mass moved horizontally, m).  The tilt is the angle between +z and the
+    body's axis ``up`` (3,), given in the body's starting pose (default +z: from the start).
     """
+    # heavy (MuJoCo): loaded for the rigid-body test only
     import mujoco
 
     model = mujoco.MjModel.from_xml_string(_model_xml(body, settings, gravity))
@@ -144,11 +131,12 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
     steps = int(round(settings.duration_s / settings.time_step_s))
     mujoco.mj_forward(model, data)
     start = data.xipos[1].copy()
-    max_cos = 1.0
+    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    max_cos = float(data.xmat[1][6:9] @ up)
     for _ in range(steps):
         mujoco.mj_step(model, data)
-        max_cos = min(max_cos, float(data.xmat[1][8]))
-    tilt = float(np.degrees(np.arccos(np.clip(data.xmat[1][8], -1.0, 1.0))))
+        max_cos = min(max_cos, float(data.xmat[1][6:9] @ up))
+    tilt = float(np.degrees(np.arccos(np.clip(data.xmat[1][6:9] @ up, -1.0, 1.0))))
     return {"standable_dynamic": bool(tilt <= settings.tilt_tol_deg), "dynamic_tilt_deg": tilt,
             "dynamic_max_tilt_deg": float(np.degrees(np.arccos(np.clip(max_cos, -1.0, 1.0)))),
             "dynamic_slide_m": float(np.linalg.norm(data.xipos[1][:2] - start[:2]))}
@@ -156,6 +144,7 @@ def simulate_standing(body: RigidBody, settings: RigidSettings = RigidSettings()
 
 def dynamic_standability(x: np.ndarray, tets: np.ndarray, masses: np.ndarray,
                          settings: RigidSettings = RigidSettings(),
-                         gravity=GRAVITY) -> dict:
-    """:func:`simulate_standing` of :func:`rigid_body` (x (N, 3) [m], tets (Z, 4), masses (Z,))."""
-    return simulate_standing(rigid_body(x, tets, masses), settings, gravity)
+                         gravity=GRAVITY, up=(0.0, 0.0, 1.0)) -> dict:
+    """:func:`simulate_standing` of :func:`rigid_body` (x (N, 3) [m], tets (Z, 4), masses (Z,)),
+    its tilt measured from the axis ``up`` (3,) of x."""
+    return simulate_standing(rigid_body(x, tets, masses), settings, gravity, up)

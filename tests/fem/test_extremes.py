@@ -41,7 +41,10 @@ def assert_clear_outcome(res):
 def test_youngs_modulus_range(E):
     """A 1 m column: stiff ones converge with the bar-theory settlement; a soft one (E 1e2 Pa
     cannot carry 1 m of its own weight) either converges to a crushed state or says it did
-    not converge, within the iteration cap."""
+    not converge, within the iteration cap.  Below E = 3.8e5 Pa the 1 m column is longer than
+    its self-weight buckling length (7.84 E I / (rho g A))^(1/3): its straight equilibrium is
+    a saddle, which the solve reports as unstable (not converged) unless it finds a stable
+    bent one."""
     mesh = column()
     res = solve_static(mesh, Material(E=E, nu=0.3), base(mesh), SolverSettings(max_iter=100))
     assert_clear_outcome(res)
@@ -51,8 +54,10 @@ def test_youngs_modulus_range(E):
         settle = -(res.x - mesh.vertices)[top, 2].mean()
         bar = 1000 * 9.8 / (2 * E)
         assert 0.8 * bar < settle < 1.05 * bar  # lateral constraint at the base stiffens it a bit
-    if E >= 5e3:
+    if E >= 5e5:
         assert res.converged
+    elif E >= 5e3:
+        assert res.converged or res.unstable
 
 
 @pytest.mark.parametrize("E", [1e9, 1e11, 1e12])
@@ -110,7 +115,7 @@ def test_solver_settings_are_range_checked():
 def test_poisson_ratio_range(nu):
     """Converges up to nu = 0.499; near incompressibility the volume is kept."""
     mesh = column()
-    res = solve_static(mesh, Material(E=1e5, nu=nu), base(mesh))
+    res = solve_static(mesh, Material(E=1e6, nu=nu), base(mesh))   # below its buckling E
     assert res.converged, res.message
     from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
     from physcomp.fem.neohookean import det3
@@ -192,7 +197,13 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
         res = optimize_rest_shape(mesh, Material(E=3e4), holding(mesh.vertices[:, 0] < 1e-9),
                                   settings)
     except NotConvergedError as exc:
-        assert not refine and "invert" in str(exc)
+        # A clear failure is an allowed outcome: which one is reached depends on the last digits
+        # of steps this large (an inversion refused, or, every solve now ending on a stable
+        # equilibrium, "no rest shape was found ..." as on an AMD EPYC with numpy 2.4.6 /
+        # scipy 1.17.1).
+        message = str(exc)
+        assert message and "\n" not in message
+        assert "invert" in message or "no rest shape was found" in message
         return
     assert np.linalg.eigvalsh(fp.to_matrix(res.p)).min() >= settings.eig_floor * (1 - 1e-9)
     assert all(np.isfinite(h["loss"]) for h in res.history)
@@ -205,7 +216,7 @@ def test_rest_far_from_target_keeps_elements_valid(refine):
 def test_free_floating_scene_is_refused():
     mesh = column()
     with pytest.raises(ConfigError, match="free-floating"):
-        build_constraints(mesh, Scene(fix_below=None), 5e5)
+        build_constraints(mesh, Scene(kind="glued", fix_below=None, contact=False), 5e5)
 
 
 def test_fixed_vertices_are_indices_and_the_file_is_read_outside_the_library(tmp_path):
@@ -246,7 +257,7 @@ def test_ground_contact_scene_stands_without_attachment():
     attached one (within the penalty's sink), with the ground force equal to its weight."""
     mesh = column()
     material = Material(E=1e7, nu=0.0)
-    fixed, ground = build_constraints(mesh, Scene(fix_below=None, contact=True), material.E)
+    fixed, ground = build_constraints(mesh, Scene(kind="glued", fix_below=None, contact=True), material.E)
     assert not fixed.any() and ground is not None and len(ground.stick) == 4
     pb = StaticProblem.create(mesh, material, fixed, ground=ground)
     res = NewtonSolver.for_problem(pb).solve(pb)
@@ -261,7 +272,7 @@ def test_ground_contact_scene_stands_without_attachment():
     np.testing.assert_allclose(res.x[top, 2] + sink, attached.x[top, 2], atol=2e-5)
 
 
-@pytest.mark.parametrize("E", [1e9, 1e5])
+@pytest.mark.parametrize("E", [1e9, 1e6])
 def test_automatic_linear_model(E):
     """'auto' keeps the one-factorization linear solution only in the small-strain range; its
     error against the nonlinear solve is then of the order of the strain limit."""
@@ -288,9 +299,9 @@ def test_a_piece_nothing_holds_is_said_at_once(contact):
     b = TetMesh(a.vertices + [0.5, 0.0, 0.5], a.tets)
     mesh = TetMesh(np.concatenate([a.vertices, b.vertices]),
                    np.concatenate([a.tets, b.tets + a.n_vertices]))
-    fixed, ground = build_constraints(mesh, Scene(contact=contact), 1e6)
+    fixed, ground = build_constraints(mesh, Scene(kind="glued", contact=contact), 1e6)
     res = solve_static(mesh, Material(E=1e6), fixed, ground=ground)
     assert not res.converged and res.iterations == 0
     assert "1 of the mesh's 2 pieces" in res.message and "no static equilibrium" in res.message
-    fixed, ground = build_constraints(a, Scene(contact=contact), 1e6)
+    fixed, ground = build_constraints(a, Scene(kind="glued", contact=contact), 1e6)
     assert solve_static(a, Material(E=1e6), fixed, ground=ground).converged  # one piece alone

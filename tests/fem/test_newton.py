@@ -92,7 +92,7 @@ def test_reference_forward_solve(shared_data):
     folder = shared_data / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
     mesh = read_tetmesh(folder / "reconstruct_res.veg")
     reference = read_tetmesh(folder / "static_eq_debug.veg").vertices
-    fixed = fixed_mask(mesh, Scene())
+    fixed = fixed_mask(mesh, Scene(kind="glued"))
     np.testing.assert_array_equal(np.flatnonzero(fixed), np.sort(np.loadtxt(folder / "fixed.txt", dtype=int)))
     res = solve_static(mesh, Material(E=5e5, nu=0.45, rho=1000), fixed)
     assert res.converged and res.iterations <= 200
@@ -129,7 +129,12 @@ def test_a_watchdog_solve_ending_on_a_saddle_is_solved_again_monotonically(monke
     solver = NewtonSolver.for_problem(problem, straight)
     calls = []
     real = solver._ends_stable
-    monkeypatch.setattr(solver, "_ends_stable", lambda *a: bool(calls.append(1)) and real(*a))
+
+    def fails_once(*a):
+        calls.append(1)
+        return len(calls) > 1 and real(*a)
+
+    monkeypatch.setattr(solver, "_ends_stable", fails_once)
     res = solver.solve(problem)
     assert calls and res.converged and "unstable equilibrium" in res.message
     monotone = solve_static(mesh, Material(E=1e6, nu=0.45), fixed,

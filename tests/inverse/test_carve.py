@@ -18,7 +18,7 @@ from physcomp.inverse.carve import (CarveSettings, carve, inward_edges, min_wall
                                     remaining_margin, threshold_scan)
 from physcomp.mesh.io import write_surface
 from physcomp.mesh.tetmesh import TetMesh, box_mesh, boundary_faces
-from physcomp.metrics.standability import center_of_mass, stand_margin, support_polygon, tet_masses
+from physcomp.metrics.stand import center_of_mass, stand_margin, support_polygon, tet_masses
 
 SIZE = 0.05
 RHO = 1000.0

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from physcomp.errors import NotPositiveDefinite
 from physcomp.fem.material import Material
+from physcomp.fem.scene import Scene
 from physcomp.mesh.io import read_tetmesh, write_vtu
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
 from physcomp.inverse import parameters as fp
@@ -213,12 +214,12 @@ def test_both_task_keeps_standing_over_an_exact_match(monkeypatch):
     """Method fp, task both: when the refined (exactly matching) static shape would not stand
     but the Fp stage's does, the Fp stage's rest shape is kept, and the summary says why."""
     from physcomp.inverse import paper
-    from physcomp.inverse.standing import Verdict
+    from physcomp.inverse.standing import StandingVerdicts
 
     mesh, fixed, material = soft_beam()
     target = mesh.vertices
     # Stand-in verdicts: the target itself "does not stand", any sagged shape does.
-    monkeypatch.setattr(paper, "verdict_of", lambda stage, X, x: Verdict(
+    monkeypatch.setattr(paper, "rest_verdicts", lambda stage, X, x: StandingVerdicts(
         -1.0 if np.abs(x - target).max() < 1e-6 else 1.0, True, 0.0))
     res = optimize_rest_shape(mesh, material, holding(fixed),
                               OptimizeSettings(task="both", method="fp", max_iter=2))
@@ -257,7 +258,7 @@ def leaning_column():
 def test_fp_method_makes_a_leaning_column_standable():
     """Method fp (the paper's), task stand: the standing penalty moves the centre of mass
     inside the support polygon."""
-    from physcomp.metrics.standability import stand_margin, support_polygon
+    from physcomp.metrics.stand import stand_margin, support_polygon
 
     mesh = leaning_column()
     fixed = mesh.vertices[:, 2] < 1e-9
@@ -350,11 +351,11 @@ def test_optimize_status_budget_stalled_dropped(monkeypatch):
                             "no refinement step lowered the error")
 
     from physcomp.inverse import driver
-    from physcomp.inverse.standing import Verdict
+    from physcomp.inverse.standing import StandingVerdicts
 
     monkeypatch.setattr(realize, "refine_rest_positions", astray)
     monkeypatch.setattr(realize, "verify_rest", lambda stage, X, warm: (warm, None))
-    monkeypatch.setattr(driver, "verdict_of", lambda stage, X, x: Verdict(-1.0, False, 90.0))
+    monkeypatch.setattr(driver, "rest_verdicts", lambda stage, X, x: StandingVerdicts(-1.0, False, 90.0))
     res = optimize_rest_shape(mesh, material, scene, tight)
     assert res.summary["optimize_status"] == "dropped" and res.summary["method"] == "baseline"
     np.testing.assert_array_equal(res.X_rest, mesh.vertices)
@@ -388,11 +389,12 @@ def test_a_stalled_line_search_restarts_with_shorter_steps():
 
 def test_the_fp_stage_takes_over_where_the_refinement_falls_short():
     """Method inverse: where inverse statics and Gauss-Newton run out of steps, the Fp stage
-    runs towards the goal (then the same refinement from its rest shape), within max_iter."""
+    runs towards the goal (then the same refinement from its rest shape), within max_iter.
+    (E 5e6: the cantilever's RMS sag, 2 % of its length, within fp_max_sag.)"""
     mesh = box_mesh(10, 2, 2, size=(0.5, 0.05, 0.05))
     scene = holding(mesh.vertices[:, 0] < 1e-9)
     settings = OptimizeSettings(task="match", max_iter=3, refine_max_iter=1, solve_baseline=True)
-    res = optimize_rest_shape(mesh, Material(E=5e5), scene, settings)
+    res = optimize_rest_shape(mesh, Material(E=5e6), scene, settings)
     s = res.summary
     assert 1 <= s["fp_iterations"] <= 3 and len(res.history) == s["fp_iterations"] + 1
     assert s["optimize_status"] in ("budget", "converged")
@@ -408,12 +410,54 @@ def test_optimize_file_takes_the_material_rules_choice(tmp_path):
 
     mesh = box_mesh(2, 2, 3, size=(0.02, 0.02, 0.03))
     write_vtu(tmp_path / "box.vtu", mesh)
-    scene = Scene(contact=True)
+    scene = Scene(kind="glued", contact=True)
     choice = choose_material(mesh, scene)
     s = optimize_file(tmp_path / "box.vtu", tmp_path / "opt", scene=scene,
-                      settings=OptimizeSettings(task="both"), material_choice=choice)
+                      settings=OptimizeSettings(task="both"), material=choice)
     assert s["E"] == choice.material.E == 5e4 and s["E_held"] and "softest" in s["E_reason"]
     assert s["optimize_status"] == "converged" and s["lever"] == "none"
     assert "baseline" not in s["timings_s"]          # the rule's solve was reused
     saved = json.loads((tmp_path / "opt" / "summary.json").read_text())
     assert saved["optimize_status"] == "converged"
+
+
+def test_a_refinement_that_failed_at_its_start_is_never_the_closer():
+    """A failed start reports the goal itself as its x (RMS 0): it must not replace a
+    refinement that got somewhere (octopus: the Fp fallback's failure replaced it)."""
+    from physcomp.inverse.realize import _closer
+    from physcomp.inverse.rest_shape import RefineResult
+
+    goal = np.zeros((4, 3))
+    failed = RefineResult(goal.copy(), goal.copy(), False, 0, [], "the target has no finite forces",
+                          solved=False)
+    partial = RefineResult(goal.copy(), goal + 1e-3, False, 2, [{}, {}, {}], "budget")
+    assert not _closer(failed, partial, goal)
+    assert _closer(partial, failed, goal)
+
+
+@pytest.mark.parametrize("sag, tried", [(0.001, True), (0.02, False)])
+def test_the_fp_fallback_runs_only_where_the_material_holds_the_shape(monkeypatch, sag, tried):
+    """Where inverse statics does not converge, the Fp fallback is tried, unless the
+    baseline's RMS sag exceeds fp_max_sag of the size (15 %: 7.5 mm of this 5 cm column):
+    at a collapsing material it cost 67-224 s per shared shape for no result."""
+    from physcomp.fem.static import StaticResult
+    from physcomp.inverse import realize
+    from physcomp.inverse.rest_shape import RefineResult
+
+    mesh = box_mesh(2, 2, 10, size=(0.005, 0.005, 0.05))
+    T = mesh.vertices
+
+    def stalls(stage, goal, X):
+        rows = [{"iteration": 0, "method": "inverse"}, {"iteration": 1, "method": "inverse"}]
+        return RefineResult(X, goal + 1e-4, False, 1, rows, "stalled"), "inverse statics", 1
+
+    calls = []
+    monkeypatch.setattr(realize, "refine", stalls)
+    monkeypatch.setattr(realize, "_fp_fallback", lambda *a: calls.append(1) or (None, None))
+    sagged = T - np.array([0.0, 0.0, sag]) * (T[:, 2:] / 0.05)
+    baseline = StaticResult(x=sagged, converged=True, iterations=1, rel_residual=0.0,
+                            residual_history=np.zeros(1))
+    settings = OptimizeSettings(task="match", max_iter=3, verify_cold=False)
+    optimize_rest_shape(mesh, Material(E=5e5, nu=0.45, rho=1000.0), Scene(kind="glued"),
+                        settings, baseline=baseline)
+    assert bool(calls) == tried

@@ -16,10 +16,10 @@ from physcomp.inverse.losses import StandTarget, margin_gradient, stand_loss
 from physcomp.inverse.material_rule import MaterialRuleSettings, choose_material, unstable_target
 from physcomp.inverse.standing import StandContext, nearest_inner_point, nearest_standing
 from physcomp.mesh.tetmesh import TetMesh, box_mesh
-from physcomp.metrics.standability import standability, tet_masses
+from physcomp.metrics.stand import standability, tet_masses
 
 NO_CARVE = CarveSettings(enabled=False)
-SCENE = Scene(contact=True)          # the profiles' scene: attachment band and ground contact
+SCENE = Scene(kind="glued", contact=True)   # the reference's band with ground contact
 MATERIAL = Material(E=5e5, nu=0.45, rho=1000.0)
 
 
@@ -69,11 +69,29 @@ def cube_on_a_corner() -> TetMesh:
     return mesh.with_vertices(V - np.array([0.0, 0.0, V[:, 2].min()]))
 
 
+#: An allowed change large enough for the levers' mechanics (the leaning column's lean moves
+#: its top 8 % of its size; the default bound, 5 %, is tested on its own below).
+WIDE = 0.2
+
+
 def context(mesh: TetMesh, levers, **stand) -> StandContext:
-    """The search with the given levers alone (no carving: tests/test_carve.py has it)."""
+    """The search with the given levers alone (no carving: tests/inverse/test_carve.py has
+    it)."""
+    stand = {"max_change": WIDE, **stand}
     return StandContext(mesh, mesh.vertices, MATERIAL, SCENE,
                         StandSettings(levers=levers, **{"carve": NO_CARVE, **stand}),
                         SolverSettings())
+
+
+def test_the_allowed_change_bounds_the_largest_move_not_the_rms():
+    """The cube on its corner stands only once its corner is squashed flat; at the default
+    bound (5 % of the size, a maximum) no squash that moves a vertex farther is taken, however
+    small its RMS (issue 19: a sole crushed by 10-50x within an RMS bound)."""
+    ctx = context(cube_on_a_corner(), ("squash",), max_change=0.05)
+    choice = nearest_standing(ctx)
+    allowed = 0.05 * ctx.size
+    assert all(c.change_max_m <= allowed for c in choice.feasible)
+    assert any(c.change_max_m > allowed and c.change_rms_m < allowed for c in choice.tried)
 
 
 def test_the_lean_makes_a_leaning_column_stand():
@@ -141,7 +159,8 @@ def test_both_task_realizes_the_lever_and_the_evaluators_scene_confirms_it():
     from physcomp.fem.scene import build_constraints
 
     mesh = leaning_column()
-    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="both"))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE,
+                              OptimizeSettings(task="both", stand=StandSettings(max_change=WIDE)))
     s = res.summary
     assert s["optimize_status"] == "converged" and s["lever"] == "lean"
     assert s["standable"] and s["standable_dynamic"] and s["stand_margin_m"] >= s["safe_margin_m"]
@@ -189,14 +208,14 @@ def test_the_baseline_is_kept_where_only_it_stands(monkeypatch):
     from physcomp.inverse import outcome
 
     mesh = leaning_column()
-    real = outcome.verdict
+    real = outcome.standing_verdicts
 
     def only_the_baseline(x, tets, masses, settings, tol, gravity):
         v = real(x, tets, masses, settings, tol, gravity)
         sagged = np.abs(x - mesh.vertices).max() > 1e-7
         return dataclasses.replace(v, margin=1.0 if sagged else -1.0, dynamic=sagged)
 
-    monkeypatch.setattr(outcome, "verdict", only_the_baseline)
+    monkeypatch.setattr(outcome, "standing_verdicts", only_the_baseline)
     settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0,
                                                                    carve=NO_CARVE))
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
@@ -260,7 +279,7 @@ def soft_cantilever() -> TetMesh:
 def test_material_rule_takes_the_softest_candidate_that_holds():
     """A short block holds at 5e4: the softest candidate is taken, no other is tried."""
     mesh = box_mesh(2, 2, 2, size=(0.02, 0.02, 0.02))
-    choice = choose_material(mesh, Scene(), candidates=[5e5, 5e4])
+    choice = choose_material(mesh, Scene(kind="glued"), candidates=[5e5, 5e4])
     assert choice.held and choice.material.E == 5e4 and choice.rejected == ()
     assert choice.baseline.converged and choice.sag_rms_m < 0.15 * 0.02
     assert "softest of" in choice.reason
@@ -270,7 +289,8 @@ def test_material_rule_rejects_a_candidate_that_collapses():
     """A thin cantilever held at one end collapses at 1e4 (it sags far over 15 % of its
     length) and holds at 5e8: the rule takes 5e8 and says why 1e4 was rejected."""
     mesh = soft_cantilever()
-    scene = Scene(fix_below=None, fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))
+    scene = Scene(fix_below=None, contact=False,
+                  fixed_vertices=tuple(np.flatnonzero(mesh.vertices[:, 0] < 1e-9)))
     choice = choose_material(mesh, scene, candidates=[1e4, 5e8])
     assert choice.held and choice.material.E == 5e8
     (E, why), = choice.rejected
@@ -289,7 +309,7 @@ def test_material_rule_rejects_a_candidate_too_soft_to_hold_the_target():
     baseline counts as held, the rule still rejects 5e4 for it and takes 5e6 (29 cm critical
     height); without ``hold_target`` it takes 5e4."""
     mesh = box_mesh(1, 1, 20, size=(0.001, 0.001, 0.05))
-    scene = Scene(contact=False)
+    scene = Scene(kind="glued", contact=False)
     assert "not a stable one" in unstable_target(mesh, Material(E=5e4), scene)
     assert unstable_target(mesh, Material(E=5e6), scene) == ""
     lifted = MaterialRuleSettings(max_sag=10.0)
@@ -318,9 +338,47 @@ def test_the_stand_task_changes_the_rest_shape_by_the_lever_only():
     """Task stand on the leaning column: the lean deforms the baseline's static shape (sag
     allowed), and the rest shape found is X_init changed by about as much, not the sag too."""
     mesh = leaning_column()
-    res = optimize_rest_shape(mesh, MATERIAL, SCENE, OptimizeSettings(task="stand"))
+    res = optimize_rest_shape(mesh, MATERIAL, SCENE,
+                              OptimizeSettings(task="stand", stand=StandSettings(max_change=WIDE)))
     s = res.summary
     assert s["optimize_status"] == "converged" and s["lever"] == "lean"
     assert s["standable"] and s["standable_dynamic"]
     lever_change = min(c["change_rms_m"] for c in s["candidates"] if c["lever"] == "lean")
     assert abs(s["rest_change_rms_m"] - lever_change) < 0.2 * lever_change
+
+
+def test_a_lever_whose_rest_shape_is_not_found_is_an_attempt_not_a_failure(monkeypatch):
+    """The stand search goes on past a candidate whose realization raises (octopus's squash
+    did: the whole ours row failed); here the only one fails, and the target is matched."""
+    from physcomp.errors import NotConvergedError
+    from physcomp.inverse import driver
+
+    def not_found(stage, base, cand, progress):
+        raise NotConvergedError("no rest shape was found for the goal shape: made up")
+
+    monkeypatch.setattr(driver, "_realize_candidate", not_found)
+    settings = OptimizeSettings(task="both", stand=StandSettings(levers=("lean",), max_change=WIDE))
+    res = optimize_rest_shape(leaning_column(), MATERIAL, SCENE, settings)
+    assert res.summary["optimize_status"] in ("cannot_stand", "dropped", "thin")
+    assert "lean: its rest shape was not found (no rest shape was found for the goal shape: " \
+           "made up)" in res.summary["optimize_reason"]
+
+
+@pytest.mark.parametrize("shift, status", [(0.0, "converged"), (0.005, "off_goal")])
+def test_a_result_whose_resting_equilibrium_lands_off_the_target_is_not_converged(
+        monkeypatch, shift, status):
+    """Resting: 'converged' also asks the resting equilibrium the verdicts come from to lie
+    within the allowed change of the target (5 % of 4 cm: 2 mm); one 5 mm off is 'off_goal'
+    (the holding model's floor pulled, the resting solve let go and the body tilted)."""
+    from physcomp.inverse import outcome
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    real = outcome.resting_verdict
+
+    def landing(rest, *args, **kwargs):
+        v = real(rest, *args, **kwargs)
+        return dataclasses.replace(v, x=v.x + np.array([shift, 0.0, 0.0]))
+
+    monkeypatch.setattr(outcome, "resting_verdict", landing)
+    res = optimize_rest_shape(mesh, MATERIAL, Scene(), OptimizeSettings(task="both"))
+    assert res.summary["optimize_status"] == status
