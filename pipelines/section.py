@@ -41,9 +41,11 @@ def write_section(path: str | Path, rest: TetMesh, rho: float, contact_tol: floa
                   removed_fraction: float) -> None:
     """Draw the cut of the carved rest shape ``rest`` through its centre of mass (density
     rho [kg/m^3]) into the PNG ``path``; ``removed_fraction``: the carving's volume [-]."""
+    # heavy (matplotlib): imported where a picture is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # pyplot after the backend is set (no display)
     import matplotlib.pyplot as plt
     from matplotlib.collections import PolyCollection
 

@@ -271,6 +271,7 @@ def read_tetmesh(path: str | Path) -> TetMesh:
 
 def read_point_data(path: str | Path, name: str) -> np.ndarray | None:
     """The point data array ``name`` (N, ...) of a .vtu file, None where it has none."""
+    # heavy (meshio): imported when a tet file is read
     import meshio
 
     path = existing_file(path)

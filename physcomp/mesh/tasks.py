@@ -215,6 +215,7 @@ def ftetwild_task(arrays: dict, options: dict) -> tuple[dict, dict]:
 def fill_task(arrays: dict, options: dict) -> tuple[dict, dict]:
     """gmsh's fill of a closed surface, its triangles and vertices kept as they are (the
     carving's interior refill, physcomp.inverse.carve); ``options``: size_max (unit frame)."""
+    # heavy (gmsh): imported in the child process that runs the task
     from physcomp.mesh.volume import tetrahedralize_closed
 
     tv, tt = tetrahedralize_closed(arrays["vertices"], np.asarray(arrays["faces"], dtype=np.int64),

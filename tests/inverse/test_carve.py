@@ -162,15 +162,22 @@ def test_too_thin_point_support_and_upright_say_why():
     assert body is None and "no carving is needed" in why
 
 
-def test_bent_column_stands_by_carving_alone():
+def test_bent_column_stands_by_carving_alone(tmp_path):
     """A bent column whose centre of mass lies 0.5 mm inside its base (below the 1 mm safe
-    margin) stands by carving alone: its static shape lands on the target, outer surface
-    unchanged, the rest shape hollow."""
+    margin) stands by carving alone, resting on the floor: its static shape lands on the
+    target, outer surface unchanged, the rest shape hollow; the evaluate stage, simulating
+    rest.vtu (voids included) on its own, measures its landing against the target carried in
+    rest.vtu (carved_target) and finds it standing with the target's own image."""
+    from pipelines.evaluate import BASELINE, OURS, ShapeInputs, evaluate_shape, ours_inputs
+    from pipelines.optimize import optimize_file
+    from physcomp.mesh.io import read_tetmesh, write_vtu
+    from physcomp.metrics.evaluation import Conditions
+
     mesh = bent_column(6.5)
-    scene = Scene(contact=True)          # the profiles' scene
-    result = optimize_rest_shape(mesh, Material(E=1e8), scene, OptimizeSettings(task="both"),
-                                 SolverSettings())
-    s = result.summary
+    write_vtu(tmp_path / "column.vtu", mesh)
+    scene, material = Scene(), Material(E=1e8)       # the default scene: resting on a floor
+    s = optimize_file(tmp_path / "column.vtu", tmp_path / "opt", material=material,
+                      scene=scene, settings=OptimizeSettings(task="both"))
     assert s["lever"] == "carve" and s["optimize_status"] == "converged", s["optimize_reason"]
     assert s["target_margin_m"] < s["safe_margin_m"] <= s["stand_margin_m"]
     assert s["standable_dynamic"]
@@ -178,8 +185,16 @@ def test_bent_column_stands_by_carving_alone():
     assert s["final_rms_m"] <= OptimizeSettings().verify_rms_tol * SIZE
     assert s["carved_volume_fraction"] > 0 and s["mass_after_kg"] < s["mass_before_kg"]
     assert s["min_wall_m"] >= CarveSettings().min_wall * SIZE * (1 - 1e-3)
-    assert result.mesh.n_tets == len(result.mesh.tets) and result.X_rest.shape == \
-        result.mesh.vertices.shape
+    rest_path = tmp_path / "opt" / "rest.vtu"
+    ours = read_tetmesh(rest_path)
+    assert ours.n_tets > mesh.n_tets                  # the refilled, carved body
+    rows = {v.row["variant"]: v.row for v in evaluate_shape(
+        ShapeInputs("column", "made", mesh, ours, **ours_inputs(rest_path)),
+        Conditions(material, scene)).variants}
+    row, base = rows[OURS], rows[BASELINE]
+    assert row["status"] == "ok" and row["standable"] and row["standable_dynamic"]
+    assert row["change_max_m"] < 1e-4 * SIZE and row["target_gap_max_m"] < 1e-4 * SIZE
+    assert row["image_l1"] <= base["image_l1"] + 1e-4
 
 
 def test_plane_sections_cover_the_cut():

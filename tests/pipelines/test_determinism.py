@@ -2,8 +2,7 @@
 
 The embedded manifest (data_manifest.yaml, fast profile), reduced to two entries of
 different methods to keep it fast, is run twice into fresh folders by two separate
-``physcomp run`` processes (nothing shared but the inputs), and a third time, in its own
-folder and process, from the first run's tet meshes.  Compared byte for byte:
+``physcomp run`` processes at once (nothing shared but the inputs).  Compared byte for byte:
 metrics.csv, summary.csv/.md/.tex, fracture_curves.csv and .png; and every dataset of
 metrics.h5 with the variant attributes that are not timings (``*_s``) or provenance
 (which records the host and the time on purpose).  Wall times live in timings.csv.
@@ -13,13 +12,13 @@ the same tet meshes and the same tables byte for byte.  An entry that fell back 
 (pytetwild 0.2.3 meshes the same input differently in every fresh process:
 wildmeshing/fTetWild#72) is a regression of the default mesher on the embedded data and
 fails the test, naming the entry and the reason the default failed; no case is expected to
-fail.  The third run (the same meshes) checks the stages after the mesher on their own.
+fail.  (With the meshes equal, the stages after the mesher are compared too; a third run
+from the first one's meshes, 94 s of the suite, checked nothing more and was dropped.)
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -103,26 +102,6 @@ def two_runs(tmp_path_factory):
     runs = [folder / "run1", folder / "run2"]
     _run(manifest, runs)
     return manifest, runs
-
-
-def test_the_same_meshes_give_identical_tables_in_a_fresh_process(two_runs):
-    """The stages after the mesher: a third run in its own folder and process, handed the
-    first run's tet meshes, must reproduce the first run's tables exactly (nothing may
-    depend on the time, host, folder or order of completion)."""
-    manifest, (first, _) = two_runs
-    third = first.with_name("run3")
-    for entry in ENTRIES:
-        target = third / "entries" / entry
-        target.mkdir(parents=True)
-        shutil.copytree(first / "entries" / entry / "tetrahedralize", target / "tetrahedralize")
-        shutil.copy2(first / "entries" / entry / "tetrahedralize.json", target)
-    _run(manifest, [third])
-    for entry in ENTRIES:      # the meshes were reused, the later stages computed afresh
-        assert Store(third).load(entry, "tetrahedralize") == \
-            Store(first).load(entry, "tetrahedralize")
-        assert Store(third).load(entry, "evaluate").finished_at > \
-            Store(first).load(entry, "evaluate").finished_at
-    assert differences(first, third) == []
 
 
 def test_two_independent_runs_give_identical_metric_tables(two_runs):
