@@ -21,6 +21,7 @@ pipelines.runner (``physcomp evaluate``, ``physcomp run``), whose evaluate stage
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +30,8 @@ import numpy as np
 
 from physcomp.fem.material import Material
 from physcomp.fem.static import StaticResult
-from physcomp.mesh.io import mesh_kind, read_surface, read_tetmesh, read_vertex_colours
+from physcomp.mesh.io import (CARVED_TARGET, mesh_kind, read_point_data, read_surface,
+                              read_tetmesh, read_vertex_colours)
 from physcomp.mesh.surface import count_components
 from physcomp.mesh.tetmesh import TetMesh
 from physcomp.metrics.evaluation import (Conditions, Target, evaluate_rest, make_target,
@@ -191,6 +193,12 @@ class ShapeInputs:
     colours: np.ndarray | None = None
     """The baseline's vertex colours (N, 3) in [0, 1] (the tet mesh's ``rgb``), drawn on every
     render of a mesh with its vertices, or None (grey)."""
+    ours_target: np.ndarray | None = None
+    """The target on the vertices of an ``ours`` whose connectivity is not the baseline's (a
+    carved body, :data:`physcomp.inverse.carve.CARVED_TARGET`) (N', 3) [m], or None."""
+    ours_colours: np.ndarray | None = None
+    """That ``ours``'s vertex colours (N', 3) in [0, 1], or None (the baseline's colours where
+    ours has its vertices)."""
 
 
 def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
@@ -222,10 +230,11 @@ def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
         start = time.perf_counter()
         count = mesh.pieces[0] if variant == OURS else shape.n_components
         try:
+            drawn = (dataclasses.replace(target, colours=shape.ours_colours)
+                     if variant == OURS and shape.ours_colours is not None else target)
             out.append(evaluate_variant(
-                ids[variant], mesh, conditions, target, n_components=count,
-                target_shape=(shape.baseline.vertices if variant == OURS
-                              and np.array_equal(mesh.tets, shape.baseline.tets) else None),
+                ids[variant], mesh, conditions, drawn, n_components=count,
+                target_shape=_target_shape(shape) if variant == OURS else None,
                 solved=shape.baseline_solve if variant == BASELINE else None))
         except Exception as exc:
             out.append(failed_variant(ids[variant], conditions.material, one_line(exc),
@@ -236,6 +245,24 @@ def evaluate_shape(shape: ShapeInputs, conditions: Conditions = Conditions(), *,
         v.extra.update(view_s=view_s, **({"view_search_iou": target.search_iou}
                                          if target.search_iou is not None else {}))
     return ShapeEvaluation(shape.shape_id, shape.method, out, target.image, made)
+
+
+def _target_shape(shape: ShapeInputs) -> np.ndarray | None:
+    """The target on ours's vertices (N', 3) [m]: the carved body's, or the baseline's
+    vertices where ours has its connectivity; None otherwise."""
+    if shape.ours_target is not None:
+        return shape.ours_target
+    return shape.baseline.vertices if np.array_equal(shape.ours.tets, shape.baseline.tets) \
+        else None
+
+
+def ours_inputs(rest_path: Path) -> dict:
+    """The :class:`ShapeInputs` fields a carved rest.vtu adds (its target and colours on its
+    own vertices); {} for a rest shape on the baseline's vertices."""
+    target = read_point_data(rest_path, CARVED_TARGET)
+    if target is None:
+        return {}
+    return {"ours_target": target, "ours_colours": read_vertex_colours(rest_path)}
 
 
 def add_stage_columns(rows: list[dict], *, E_reason: str | None = None,
@@ -283,6 +310,7 @@ def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
         baseline = read_tetmesh(tet_path)
         colours = read_vertex_colours(tet_path)
         ours = read_tetmesh(rest_path) if rest_path is not None else None
+        carved = ours_inputs(rest_path) if rest_path is not None else {}
     except Exception as exc:
         error = one_line(exc)
     if error is not None:
@@ -291,5 +319,6 @@ def evaluate_entry(entry, tet_path: Path, conditions: Conditions, *,
                            n_components=n_components) for v in variants], None,
             recorded(conditions, more, {**inputs, "image": entry.image}))
     return evaluate_shape(ShapeInputs(entry.id, entry.method, baseline, ours, n_components,
-                                      entry.image, entry.view, baseline_solve, colours),
+                                      entry.image, entry.view, baseline_solve, colours,
+                                      **carved),
                           conditions, recorded_settings=more, inputs=inputs)

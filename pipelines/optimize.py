@@ -1,9 +1,13 @@
 """The optimize stage: rest shape of one tet mesh, written as rest/static meshes and tables.
 
-OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free)
+OUTDIR/rest.vtu     the rest shape to fabricate or simulate (Fp = I, stress-free); a carved
+                    body's with point data ``input_vertex`` and ``carved_target``
+                    (physcomp.inverse.carve)
 OUTDIR/static.vtu   its static equilibrium under gravity, with ``von_mises`` [Pa] cell data
                     (both with the input's vertex colours ``rgb``, point data, where it has them)
-OUTDIR/rest.stl     the rest shape's boundary surface
+OUTDIR/rest.stl     the rest shape's boundary surface (with a carving: the void's surface too,
+                    its normals pointing into the void)
+OUTDIR/section.png  with a carving: a cut through the carved rest shape at its centre of mass
 OUTDIR/history.csv  one row per iteration (phase fp or refine, and the refinement's method):
                     losses, gradient norm, RMS from the target (gap_m: the inverse-statics
                     estimate of it), equilibrium solves, Newton iterations, wall time
@@ -20,6 +24,7 @@ import io
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import pandas as pd
 
 from physcomp.errors import InputError
@@ -28,12 +33,14 @@ from physcomp.fem.scene import Scene, fixed_mask
 from physcomp.fem.static import SolverSettings
 from physcomp.fem.stress import von_mises
 from physcomp.inverse import OptimizeSettings, optimize_rest_shape
+from physcomp.inverse.carve import carved_point_data
 from physcomp.inverse.material_rule import MaterialChoice
 from physcomp.mesh.io import (VERTEX_COLOURS, read_tetmesh, read_vertex_colours, write_surface,
                               write_text, write_vtu)
 from pipelines.checks import check_tetmesh, writable_folder
 from pipelines.config import check_solver
 from pipelines.provenance import provenance
+from pipelines.section import write_section
 from pipelines.store import to_json
 
 HISTORY_COLUMNS = ["phase", "method", "iteration", "loss", "match", "stand", "reg", "grad_norm",
@@ -81,14 +88,23 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *,
         material, baseline = material_choice.material, material_choice.baseline
     result = optimize_rest_shape(mesh, material, scene, settings, solver, target=target,
                                  baseline=baseline, progress=progress)
-    rest = mesh.with_vertices(result.X_rest)
+    rest = result.mesh.with_vertices(result.X_rest)
     vm = von_mises(rest, result.x_static, material)
+    carved = result.carving is not None
+    point_data = carved_point_data(result.carving) if carved else {}
     colours = read_vertex_colours(tet_path)     # a coloured input's, moving with the vertices
-    colour_data = {} if colours is None else {VERTEX_COLOURS: colours}
-    write_vtu(outdir / "rest.vtu", rest, point_data=colour_data or None)
-    write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static), cell_data={"von_mises": vm},
-              point_data={"displacement": result.x_static - result.X_rest, **colour_data})
+    if colours is not None:
+        # A carved body's void vertices take vertex 0's colour: they are never drawn.
+        point_data[VERTEX_COLOURS] = colours[np.maximum(result.carving.source, 0)] if carved \
+            else colours
+    write_vtu(outdir / "rest.vtu", rest, point_data=point_data or None)
+    moved = {"displacement": result.x_static - result.X_rest, **point_data}
+    write_vtu(outdir / "static.vtu", rest.with_vertices(result.x_static),
+              cell_data={"von_mises": vm}, point_data=moved)
     write_surface(outdir / "rest.stl", result.X_rest, rest.boundary_faces())
+    if carved:
+        write_section(outdir / "section.png", rest, material.rho, scene.contact_tol,
+                      result.summary["carved_volume_fraction"])
     buf = io.StringIO()
     history_frame(result.history, result.refine_history).to_csv(buf, index=False)
     write_text(outdir / "history.csv", buf.getvalue())
@@ -97,8 +113,8 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *,
         "mean_von_mises_kpa": float(vm.mean() / 1e3),
         "input": str(tet_path),
         "target": str(target_path) if target_path else None,
-        "n_vertices": mesh.n_vertices,
-        "n_tets": mesh.n_tets,
+        "n_vertices": rest.n_vertices,
+        "n_tets": rest.n_tets,
         "n_fixed": int(fixed_mask(rest, scene, str(tet_path)).sum()),
         **({"E_reason": material_choice.reason, "E_held": material_choice.held}
            if material_choice is not None else {}),

@@ -8,7 +8,9 @@ Method ``inverse`` (the default):
 * both: the goal is T where T stands with the safe margin by both verdicts, else the nearest
   standing deformation T' of T (:func:`physcomp.inverse.standing.nearest_standing`, or the
   baseline's own static shape where that stands and is nearer); candidates are realized in
-  order of least change until one's verified static shape stands.
+  order of least change until one's verified static shape stands.  A carved candidate
+  ('carve', 'carve+lean', ...: physcomp.inverse.carve) is realized on its carved body
+  (:meth:`Stage.carved`), and the result's mesh is that body.
 * stand: the same search from the baseline's static shape (sag allowed); the baseline itself
   where it stands.
 
@@ -41,6 +43,7 @@ from physcomp.fem.material import Material
 from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import levers, paper
+from physcomp.inverse.carve import Carving
 from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
 from physcomp.inverse.realize import Realized, Stage, realize
 from physcomp.inverse.rest_shape import rms
@@ -72,6 +75,11 @@ class OptimizeResult:
     refine_history: list = field(default_factory=list)
     """Rest-position refinement rows (with their method)."""
     summary: dict = field(default_factory=dict)
+    mesh: TetMesh | None = None
+    """The rest shape's connectivity and initial vertices: the input mesh, or the carved
+    body (physcomp.inverse.carve), whose vertices X_rest, x_static and goal give."""
+    carving: Carving | None = None
+    """The carving of the result (None: not carved)."""
 
 
 def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
@@ -106,22 +114,25 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
         return OptimizeResult(X_rest=r.X, x_static=r.x, goal=r.goal,
                               p=fp.state.p if fp else None, x_fp=fp.state.result.x if fp else None,
                               history=fp.history if fp else [], refine_history=r.history,
-                              summary=summarize(stage, base.result, out))
+                              summary=summarize(stage, base.result, out),
+                              mesh=out.where(stage).mesh,
+                              carving=out.chosen.deformation.carving if out.chosen else None)
 
 
 def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
     """``out``, or the baseline ('dropped') where the result is farther from the target than
     the baseline's static shape and stands no better (rank: stands with the safe margin,
     stands, topples)."""
-    r, T = out.final, stage.target
-    if r.method == "baseline" or rms(r.x, T) <= stage.settings.verify_rms_tol * stage.size:
+    r, where = out.final, out.where(stage)
+    near = stage.settings.verify_rms_tol * stage.size
+    if r.method == "baseline" or rms(r.x, where.target) <= near:
         return out
     b = base.get()
-    if rms(r.x, T) <= rms(b.x, T):
+    if rms(r.x, where.target) <= rms(b.x, stage.target):
         return out
     safe = stage.settings.stand.safe_margin * stage.size
     rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731
-    if rank(rest_verdicts(stage, r.X, r.x)) > rank(base.verdicts()):
+    if rank(rest_verdicts(where, r.X, r.x)) > rank(base.verdicts()):
         return out
     kept = dataclasses.replace(base.realized(), fp=r.fp)      # what the Fp stage did, if it ran
     return Outcome(kept, "dropped", f"{out.reason}; that result is farther from the target "
@@ -144,7 +155,7 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
     S = stage.target if stage.settings.task == "both" else base.get().x
     with stage.timed("levers"):
         ctx = StandContext(stage.mesh, S, stage.material, stage.scene, stage.settings.stand,
-                           stage.solver)
+                           stage.solver, stage.target)
         search = nearest_standing(ctx)
         feasible = list(search.feasible)
         if stage.settings.task == "both" and search.tried[0] not in feasible:
@@ -154,22 +165,26 @@ def stand(stage: Stage, base: Baseline, progress) -> Outcome:
         if stage.out_of_time():
             attempts.append("time budget reached before the next candidate")
             break
+        where = stage.carved(cand.deformation.carving.mesh) if cand.deformation.carving \
+            else stage
         try:
-            r = _realize_candidate(stage, base, cand, progress)
+            r = _realize_candidate(where, base, cand, progress)
         except NotConvergedError as err:     # the next candidate may still be realized
             attempts.append(f"{cand.deformation.lever}: its rest shape was not found ({err})")
             continue
-        v = rest_verdicts(stage, r.X, r.x)
+        v = rest_verdicts(where, r.X, r.x)
         how = "stands as it is" if cand.deformation.lever == "none" else \
             f"made to stand by the lever {cand.deformation.lever}"
+        carved = where if where is not stage else None
         if r.converged and v.stands(safe):
-            off = _landing_off(stage, v)
+            off = _landing_off(where, v)
             status, how = ("off_goal", f"{how}, but {off}") if off else ("converged", how)
             return Outcome(r, status, f"{how}: margin {v.margin:.3g} m, rigid-body test stands",
-                           cand, search, attempts)
+                           cand, search, attempts, carved)
         if r.converged and v.stands(0.0) and thin is None:   # 'converged' only at the safe margin
             thin = Outcome(r, "thin", f"{how} below the safe margin {safe:.3g} m: margin "
-                           f"{v.margin:.3g} m, rigid-body test stands", cand, search, attempts)
+                           f"{v.margin:.3g} m, rigid-body test stands", cand, search, attempts,
+                           carved)
         attempts.append(f"{cand.deformation.lever}: " + (
             f"its rest shape was not found ({r.message})" if not r.converged else
             f"its verified static shape does not stand (margin {v.margin:.3g} m, rigid-body "
@@ -207,8 +222,11 @@ def _with_baseline(ctx: StandContext, base: Baseline, feasible: list) -> list:
 
 def _realize_candidate(stage: Stage, base: Baseline, cand: Candidate, progress) -> Realized:
     """X for the candidate's shape: the baseline itself for the baseline's own static shape
-    (or task stand's unchanged one), else inverse statics."""
+    (or task stand's unchanged one), else inverse statics (in ``stage``: a carved body's for
+    the carved candidates, which keep the target, so start from their goal)."""
     lever = cand.deformation.lever
+    if cand.deformation.carving is not None:
+        return realize(stage, cand.deformation.shape, progress)
     if stage.settings.task == "stand":
         if lever == "none":
             return base.realized()

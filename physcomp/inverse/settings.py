@@ -25,6 +25,37 @@ between 10 and 40 %."""
 
 
 @dataclass(frozen=True)
+class CarveSettings:
+    """The carving lever (physcomp.inverse.carve); lengths as fractions of the size."""
+
+    enabled: bool = True
+    """Try carving before the deformation levers (and combined with them)."""
+    min_wall: float = 0.03
+    """Minimum wall thickness between the void and the outer surface, as a fraction of the
+    size [-] (1.5 mm at 5 cm, a common minimum for FDM and resin prints)."""
+    cell: float = 0.02
+    """Interior tet size of the refill, as a fraction of the size [-] (1 mm at 5 cm): the
+    resolution of the void."""
+    aim: float = 1.25
+    """The carving aims at this multiple of the safe margin [-] (the rest shape's masses
+    differ slightly from the target's)."""
+    directions: int = 32
+    """Directions scanned around the circle (besides the support edges' inward normals),
+    and again across the best one's neighbourhood in each refinement round."""
+    rounds: int = 2
+    """Refinement rounds of the direction (each narrower by directions / 2)."""
+    time_limit_s: float = 300.0
+    """Wall-time limit of the refill's gmsh child process [s]."""
+    memory_limit_gb: float = 8.0
+    """Address-space limit of that child [GiB] (0: none)."""
+
+    def __post_init__(self):
+        check_ranges(self, {"min_wall": "positive", "cell": "positive", "aim": ">= 0",
+                            "directions": "int >= 1", "rounds": "int >= 0", "time_limit_s": "positive",
+                            "memory_limit_gb": ">= 0"})
+
+
+@dataclass(frozen=True)
 class StandSettings:
     """The nearest standing shape (tasks both and stand: physcomp.inverse.standing). Lengths
     relative to the shape's size (the longest side of its bounding box, size_m)."""
@@ -64,6 +95,11 @@ class StandSettings:
     """Lean: stop when the centre of mass is this fraction of the safe margin from the aim [-]."""
     lean_max_iter: int = 8
     """Lean: iterations (static solves) of the root finding on the acceleration."""
+    carve: CarveSettings = field(default_factory=CarveSettings)
+    """The carving lever, tried first (physcomp.inverse.carve): voids inside, the outer
+    surface untouched; where it does not reach the safe margin, the levers above are tried
+    on the carved body ('carve+lean', ...), and, where none of those stands either, on the
+    solid."""
     rigid: RigidSettings = field(default_factory=RigidSettings)
     """The rigid-body standing test of the candidates: the evaluation's (a run's settings with
     another than evaluate.rigid are refused, physcomp.profiles.PipelineSettings), so that the

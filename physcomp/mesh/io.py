@@ -26,6 +26,13 @@ from physcomp.mesh.tetmesh import TetMesh
 
 #: Point-data name of the vertex colours (N, 3) in [0, 1] stored with a tet mesh.
 VERTEX_COLOURS = "rgb"
+#: Point data of a carved rest.vtu / static.vtu (physcomp.inverse.carve): the input mesh's
+#: vertex at the same place (outer surface), -1 for the refill's own vertices.
+INPUT_VERTEX = "input_vertex"
+#: Point data of a carved rest.vtu / static.vtu: the target on the carved body's vertices
+#: (N', 3) [m] (its outer vertices the input's), what the evaluate stage measures the carved
+#: result's landing and change against.
+CARVED_TARGET = "carved_target"
 #: Surface formats that are text only (a binary file under such a name is refused).
 TEXT_SURFACES = (".obj", ".off")
 #: Bytes read from the start of a text-format file to tell text from binary data.
@@ -260,6 +267,19 @@ def read_tetmesh(path: str | Path) -> TetMesh:
         return TetMesh.oriented(vertices, np.concatenate(blocks))
     except (ValueError, IndexError):  # connectivity that names missing vertices
         raise InputError(path, "tet vertex ids out of range") from None
+
+
+def read_point_data(path: str | Path, name: str) -> np.ndarray | None:
+    """The point data array ``name`` (N, ...) of a .vtu file, None where it has none."""
+    # heavy (meshio): imported when a tet file is read
+    import meshio
+
+    path = existing_file(path)
+    try:
+        m = meshio.vtu.read(str(path))
+    except Exception as exc:  # meshio raises ReadError, ValueError, ... on bad files
+        raise InputError(path, f"cannot read as a tet mesh ({type(exc).__name__}: {exc})") from None
+    return np.asarray(m.point_data[name]) if name in m.point_data else None
 
 
 def write_tetmesh(path: str | Path, mesh: TetMesh, cell_data: dict | None = None,
