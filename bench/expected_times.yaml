@@ -6,44 +6,44 @@
 # is remeasured (with its factor) on an idle machine.
 figures:
   - id: e547_simulate_solve
-    what: "e547 forward solve, the solve inside `physcomp simulate` (its printed time; since
-      issue 23 with the problem's set-up and the kernels' first load, before it the Newton
-      iterations alone)"
-    readme_s: 0.67          # README: 0.65-0.69 s in three runs (Newton alone: to remeasure)
-    factor: null
-    measured: 2026-12-15
+    what: "e547 forward solve in the default resting scene, the solve inside `physcomp
+      simulate` (its printed time: the problems' set-up, the kernels' first load, every
+      Newton solve of the active set)"
+    readme_s: 5.21        # README: 5.2 s, the default resting scene, idle (glued with fixed.txt: 1.4-1.6 s)
+    factor: 0.56
+    measured: 2026-12-20
   - id: e547_simulate_command
     what: e547 `physcomp simulate` command, start-up and files included
-    readme_s: 2.3           # README: 2.2-2.4 s
-    factor: null
-    measured: 2026-12-15
+    readme_s: 6.43        # README: 6.4 s, resting, idle
+    factor: 0.56
+    measured: 2026-12-20
   - id: e547_optimize_stage
     what: e547 `physcomp optimize --task match`, the stage (summary.json wall_s)
-    readme_s: 2.35          # README: 2.3-2.4 s
-    factor: null
-    measured: 2026-12-15
+    readme_s: 4.37        # README: 4.4 s, idle
+    factor: 0.56
+    measured: 2026-12-20
   - id: e547_optimize_command
     what: e547 `physcomp optimize --task match` command
-    readme_s: 3.9           # README: 3.8-4.0 s in three runs
-    factor: null
-    measured: 2026-12-15
+    readme_s: 6.78        # README: 6.8 s, idle
+    factor: 0.56
+    measured: 2026-12-20
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
-    readme_s: 363           # README: 6 min 3 s, resting scene, load 4-6 (an upper bound)
-    factor: null
+    readme_s: 178         # README: 2 min 58 s, resting scene with the carving, idle
+    factor: 0.56
     measured: 2026-12-20
   - id: shared_run
     what: "`physcomp run bench/shared_manifest.yaml --jobs 2` (13 entries)"
-    readme_s: 984           # README: 16 min 24 s, resting scene, load 4-6 (an upper bound)
-    factor: null
+    readme_s: 437         # README: 7 min 17 s, resting scene with the carving, idle
+    factor: 0.56
     measured: 2026-12-20
   - id: tetrahedralize_bunny_paper
     what: stanford-bunny.obj at the paper profile (bench/bench_tetrahedralize.py's wall s)
-    readme_s: 14.4          # README / docs/tetrahedralize.md table
-    factor: null
-    measured: 2026-12-15
+    readme_s: 25.5        # README / docs/tetrahedralize.md: 25.5 s, idle
+    factor: 0.56
+    measured: 2026-12-20
   - id: scaling_105k_solve
     what: forward solve of the 105,456-tet box (bench/bench_scaling.py's solve s)
-    readme_s: 2.56          # README / docs/tradeoff.md scaling table
-    factor: null
-    measured: 2026-12-15
+    readme_s: 3.50        # README / docs/tradeoff.md: 3.50 s, idle
+    factor: 0.56
+    measured: 2026-12-20
