@@ -94,7 +94,7 @@ def optimize_file(tet_path: str | Path, outdir: str | Path, *,
     point_data = carved_point_data(result.carving) if carved else {}
     colours = read_vertex_colours(tet_path)     # a coloured input's, moving with the vertices
     if colours is not None:
-        # A carved body's void vertices take vertex 0's colour: they are never drawn.
+        # The refill's own vertices (inside, on the void) take vertex 0's: none is drawn.
         point_data[VERTEX_COLOURS] = colours[np.maximum(result.carving.source, 0)] if carved \
             else colours
     write_vtu(outdir / "rest.vtu", rest, point_data=point_data or None)
