@@ -171,3 +171,39 @@ def test_silhouette_l1_counts_the_pixels_that_differ():
     assert silhouette_l1(a, a) == 0.0 and silhouette_l1(a, b) == pytest.approx(3 / 20)
     with pytest.raises(ValueError):
         silhouette_l1(a, np.zeros((2, 2), dtype=bool))
+
+
+def test_a_carved_ours_keeps_its_colours_and_is_measured_against_the_target_it_carries(tmp_path):
+    """An ours on vertices of its own (a carved body: physcomp.inverse.carve) is drawn in the
+    colours its rest.vtu carries and measured against its ``carved_target``: the same box
+    meshed finer, coloured by the same linear field, lands on its target and scores like the
+    target's own render; drawn grey it would not."""
+    from physcomp.mesh.io import CARVED_TARGET, VERTEX_COLOURS, read_tetmesh, write_vtu
+    from pipelines.evaluate import OURS, ours_inputs
+
+    size = (0.02, 0.02, 0.03)
+    mesh, fine = box_mesh(2, 2, 3, size=size), box_mesh(4, 4, 6, size=size)
+    # A colour linear in x: drawn alike on both meshes (vertex colours are interpolated).
+    paint = lambda v: np.stack([v[:, 0] / 0.02, 0 * v[:, 0], 1 - v[:, 0] / 0.02], axis=1)  # noqa: E731
+    write_vtu(tmp_path / "rest.vtu", fine, point_data={CARVED_TARGET: fine.vertices,
+                                                       VERTEX_COLOURS: paint(fine.vertices)})
+    ours = read_tetmesh(tmp_path / "rest.vtu")
+    extra = ours_inputs(tmp_path / "rest.vtu")
+    np.testing.assert_array_equal(extra["ours_target"], fine.vertices)
+    rows = {}
+    for name, fields in (("coloured", extra), ("grey", {"ours_target": fine.vertices})):
+        shape = evaluate_shape(ShapeInputs("b", "M", mesh, ours=ours, colours=paint(mesh.vertices),
+                                           **fields), STIFF)
+        rows[name] = next(v.row for v in shape.variants if v.row["variant"] == OURS)
+    row = rows["coloured"]
+    assert row["status"] == "ok" and row["target_gap_max_m"] < 1e-6 and row["change_max_m"] < 1e-6
+    assert row["image_l1"] < 1e-3 < rows["grey"]["image_l1"]
+    assert ours_inputs(_plain(tmp_path, mesh)) == {}
+
+
+def _plain(folder, mesh):
+    """A rest.vtu without carved_target (a rest shape on the baseline's vertices)."""
+    from physcomp.mesh.io import write_vtu
+
+    write_vtu(folder / "plain.vtu", mesh)
+    return folder / "plain.vtu"
