@@ -126,8 +126,9 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     pull it down), they are let go and the goal is realized again on the others, so that the
     rest shape's own resting equilibrium, which the evaluation finds, has the goal's
     contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
-    left), the last one found is returned and its message says that the floor pulls: the
-    resting evaluation of it then says what that does."""
+    left), the last one found is returned and its message says that the floor pulls and why
+    the rest shape on fewer is none (:func:`_fewer`): the resting evaluation of it then says
+    what that does."""
     if stage.scene.glued:
         return _realize_held(stage, goal, progress, start, None, fp)
     floor, held = floor_vertices(goal, stage.scene), None
@@ -135,7 +136,9 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     for _ in range(stage.scene.active_set_rounds):
         r = _realize_held(stage, goal, progress, start, floor, fp)
         if not r.converged:       # on fewer floor vertices no rest shape: the last one found
-            return r if held is None else held
+            return r if held is None else dataclasses.replace(
+                held, message=f"{held.message}; {_fewer(r, goal, floor, held_floor)}")
+        held_floor = floor
         pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -pull)
         if not pulling.any():
             return r
@@ -146,6 +149,20 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
             return held
         floor = floor & ~pulling
     return held
+
+
+def _fewer(r: Realized, goal: np.ndarray, floor: np.ndarray, before: np.ndarray) -> str:
+    """Why the goal (N, 3) [m] realized on the floor vertices ``floor`` (N,) bool, those of
+    ``before`` that push, is no design: its rest shape dips below the floor at vertices let go
+    (the body tipping about the vertices held must have them sunk to bring them down to the
+    floor; put on a table it rests on them instead), or its static shape lands off the goal."""
+    let_go = before & ~floor
+    dip = goal[floor, 2].min() - r.X[let_go, 2]
+    head = f"realized on the {int(floor.sum())} that push"
+    if np.any(dip > 0):
+        return (f"{head}, its rest shape dips {float(dip.max()):.3g} m below the floor at "
+                f"{int((dip > 0).sum())} of the {int(let_go.sum())} let go")
+    return f"{head}, its static shape lands {rms(r.x, goal):.3g} m RMS from the goal"
 
 
 def _realize_held(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,

@@ -435,6 +435,26 @@ def test_a_refinement_that_failed_at_its_start_is_never_the_closer():
     assert _closer(partial, failed, goal)
 
 
+def test_a_design_on_fewer_floor_vertices_says_why_it_is_none():
+    """Realized on the floor vertices that push, a rest shape whose let-go sole vertices lie
+    below the floor is no design (on a table it would rest on them): the message says how
+    deep and how many (the carved bent column at 5e5: 0.1 mm, 3 of 6); otherwise it says how
+    far its static shape lands."""
+    from physcomp.inverse.realize import Realized, _fewer
+
+    goal = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0.5, 0.5, 1]]) * 0.01
+    before = np.array([True, True, True, True, False])
+    floor = np.array([True, True, False, False, False])
+    X = goal.copy()
+    X[2, 2], X[3, 2] = -1e-4, 2e-5                   # one let-go vertex sunk, one above
+    r = Realized(goal, X, goal + 1e-4, False, "inverse statics", "")
+    assert _fewer(r, goal, floor, before) == ("realized on the 2 that push, its rest shape "
+                                              "dips 0.0001 m below the floor at 1 of the 2 let go")
+    r = dataclasses.replace(r, X=np.where(X < 0, 0.0, X))
+    assert _fewer(r, goal, floor, before).endswith("its static shape lands 0.000173 m RMS from "
+                                                   "the goal")
+
+
 @pytest.mark.parametrize("sag, tried", [(0.001, True), (0.02, False)])
 def test_the_fp_fallback_runs_only_where_the_material_holds_the_shape(monkeypatch, sag, tried):
     """Where inverse statics does not converge, the Fp fallback is tried, unless the
