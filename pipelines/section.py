@@ -12,11 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from physcomp.mesh.io import atomic_output
-from physcomp.mesh.tetmesh import TetMesh
+from physcomp.mesh.tetmesh import TET_EDGES, TetMesh
 from physcomp.metrics.stand import center_of_mass, support_polygon, tet_masses
-
-_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
-
 
 def plane_sections(vertices: np.ndarray, tets: np.ndarray, y: float) -> list[np.ndarray]:
     """The cross-sections of the tets (Z, 4) at ``vertices`` (N, 3) [m] with the plane
@@ -26,7 +23,7 @@ def plane_sections(vertices: np.ndarray, tets: np.ndarray, y: float) -> list[np.
     crossing = (sd.min(axis=1) < 0) & (sd.max(axis=1) > 0)
     out = []
     for t in tets[crossing]:
-        a, b = t[_EDGES[:, 0]], t[_EDGES[:, 1]]
+        a, b = t[TET_EDGES[:, 0]], t[TET_EDGES[:, 1]]
         cut = (d[a] < 0) != (d[b] < 0)
         a, b = a[cut], b[cut]
         s = d[a] / (d[a] - d[b])

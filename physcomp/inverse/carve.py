@@ -46,8 +46,8 @@ from physcomp.mesh.child import run_task
 from physcomp.mesh.implicit import surface_distances
 from physcomp.mesh.io import CARVED_TARGET, INPUT_VERTEX
 from physcomp.mesh.quality import sample_surface
-from physcomp.mesh.tetmesh import TetMesh, boundary_faces, face_adjacency
-from physcomp.metrics.stand import stand_margin, support_polygon, tet_masses
+from physcomp.mesh.tetmesh import TET_EDGES, TetMesh, boundary_faces, face_adjacency
+from physcomp.metrics.stand import center_of_mass, stand_margin, support_polygon, tet_masses
 
 #: Relative distance [-] (of the size) within which gmsh's output vertex is the input's.
 _SAME_POINT_RTOL = 1e-9
@@ -113,10 +113,8 @@ def refill(tets: np.ndarray, shape: np.ndarray, cell_m: float, settings: CarveSe
     outer vertex, -1 for new ones).  The outer vertices keep their coordinates bit for bit and
     the outer triangles are the input's; MeshingError where gmsh does not keep them."""
     faces = boundary_faces(tets)
-    used = np.unique(faces)
-    local = np.full(len(shape), -1)
-    local[used] = np.arange(len(used))
-    V, F = shape[used], local[faces]
+    used, inverse = np.unique(faces, return_inverse=True)
+    V, F = shape[used], inverse.reshape(faces.shape)
     lo, length = V.min(axis=0), float(np.ptp(V, axis=0).max())
     out = run_task("fill", {"vertices": (V - lo) / length, "faces": F},
                    {"size_max": cell_m / length}, time_limit_s=settings.time_limit_s,
@@ -219,9 +217,6 @@ def shell_piece(tets: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return out
 
 
-_TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
-
-
 def manifold_void(tets: np.ndarray, keep: np.ndarray, max_rounds: int = 50) -> np.ndarray:
     """``keep`` (Z,) bool with the removed tets around every boundary edge that more than
     two boundary triangles share (two void pieces touching along an edge: a surface that
@@ -229,7 +224,7 @@ def manifold_void(tets: np.ndarray, keep: np.ndarray, max_rounds: int = 50) -> n
     keep = keep.copy()
     n = int(tets.max()) + 1
     code = lambda e: e.min(axis=-1) * n + e.max(axis=-1)  # noqa: E731
-    tet_edges = code(tets[:, _TET_EDGES])                 # (Z, 6)
+    tet_edges = code(tets[:, TET_EDGES])                 # (Z, 6)
     for _ in range(max_rounds):
         faces = boundary_faces(tets[keep])
         edges, counts = np.unique(code(faces[:, [[0, 1], [1, 2], [2, 0]]]).ravel(),
@@ -244,11 +239,8 @@ def manifold_void(tets: np.ndarray, keep: np.ndarray, max_rounds: int = 50) -> n
 def sub_mesh(mesh: TetMesh, keep: np.ndarray) -> tuple[TetMesh, np.ndarray]:
     """The tets ``keep`` (Z,) bool of ``mesh`` on their own vertices: (sub-mesh, the index
     in ``mesh`` of each of its vertices (N',))."""
-    tets = mesh.tets[keep]
-    used = np.unique(tets)
-    local = np.full(mesh.n_vertices, -1)
-    local[used] = np.arange(len(used))
-    return TetMesh(mesh.vertices[used], local[tets]), used
+    used, inverse = np.unique(mesh.tets[keep], return_inverse=True)
+    return TetMesh(mesh.vertices[used], inverse.reshape(-1, 4)), used
 
 
 def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, safe_m: float,
@@ -262,7 +254,7 @@ def carve(tets: np.ndarray, shape: np.ndarray, rho: float, contact_tol: float, s
         kind = "a point" if len(polygon) == 1 else "a segment"
         return None, f"the support is {kind}: no centre of mass can lie inside it"
     m0 = tet_masses(shape, tets, rho)
-    solid_margin = stand_margin(m0 @ shape[tets].mean(axis=1)[:, :2] / m0.sum(), polygon)
+    solid_margin = stand_margin(center_of_mass(shape, tets, m0)[:2], polygon)
     if solid_margin >= settings.aim * safe_m:
         return None, (f"the centre of mass already lies {solid_margin:.3g} m inside the "
                       "support: no carving is needed for it")

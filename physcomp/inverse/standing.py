@@ -217,8 +217,8 @@ def carved(ctx: StandContext, fits) -> list:
     """The carving (physcomp.inverse.carve) of the target with its candidate 'carve', and,
     where that does not ``fit``, the lever families on the carved body ('carve+lean', ...):
     their changes are from the target.  Where the centre of mass already lies at the aim
-    inside the support (a shape the rigid-body test topples), there is nothing to carve.  [] where carving is off; one failed candidate
-    saying why where there is no carving."""
+    inside the support (a shape the rigid-body test topples), there is nothing to carve.
+    [] where carving is off; one failed candidate saying why where there is no carving."""
     s = ctx.settings.carve
     if not s.enabled:
         return []

@@ -34,6 +34,9 @@ def orient_positive(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return tets
 
 
+#: Local edges (6, 2) of a tet: the vertex pairs of its four corners.
+TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
+
 # Local faces of a tet, ordered so that their normals point out of a positive tet.
 _TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 
