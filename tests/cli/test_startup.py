@@ -96,6 +96,18 @@ def test_lazy_public_names_resolve(package, names):
     assert missing.returncode != 0 and "has no attribute 'no_such_name'" in missing.stderr
 
 
+def test_parsing_a_commands_options_skips_a_validation_library(tmp_path):
+    """A command's options are parsed without pydantic (typer from 0.29 on validates with it:
+    0.2-0.3 s at the start of every command, hence the pin below 0.29)."""
+    code = ("import sys\nfrom typer.testing import CliRunner\nfrom physcomp_cli.app import app\n"
+            f"r = CliRunner().invoke(app, ['simulate', {str(tmp_path / 'none.veg')!r}, '-o', "
+            f"{str(tmp_path / 'out.vtu')!r}])\n"
+            "print(r.exit_code, 'pydantic' in sys.modules)")
+    out = _python(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["1", "False"]
+
+
 def test_settings_modules_skip_the_solver_stack():
     """The modules the command line takes its defaults from stay light."""
     modules = ("pipelines.config", "pipelines.manifest", "pipelines.stages", "pipelines.backends",
