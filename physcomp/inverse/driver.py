@@ -44,8 +44,8 @@ from physcomp.fem.scene import Scene
 from physcomp.fem.static import SolverSettings, StaticResult
 from physcomp.inverse import levers, paper
 from physcomp.inverse.carve import Carving
-from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
-from physcomp.inverse.realize import Realized, Stage, realize
+from physcomp.inverse.outcome import Baseline, Outcome
+from physcomp.inverse.realize import Realized, Stage, realize, rest_verdicts
 from physcomp.inverse.rest_shape import rms
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings

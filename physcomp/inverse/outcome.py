@@ -4,15 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from physcomp.errors import NotConvergedError
 from physcomp.fem.static import StaticResult
-from physcomp.inverse.realize import Realized, Stage
+from physcomp.inverse.realize import Realized, Stage, rest_verdicts
 from physcomp.inverse.rest_shape import rms
-from physcomp.inverse.standing import (Candidate, StandingChoice, StandingVerdicts,
-                                       resting_verdict, standing_verdicts)
-from physcomp.metrics.stand import tet_masses
+from physcomp.inverse.standing import Candidate, StandingChoice, StandingVerdicts
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,17 +68,4 @@ class Baseline:
 
     def verdicts(self) -> StandingVerdicts:
         return rest_verdicts(self.stage, self.stage.mesh.vertices, self.get().x)
-
-
-def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray) -> StandingVerdicts:
-    """Both standing verdicts of the rest shape X: resting, those of the evaluate stage (its
-    own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
-    glued, of its static shape x (support band, masses of X)."""
-    if not stage.scene.glued:
-        return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
-                               stage.solver, stage.settings.stand, stage.target)
-    masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
-    return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
-                             stage.scene.contact_tol, stage.scene.gravity)
-
 

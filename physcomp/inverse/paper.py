@@ -16,10 +16,10 @@ import dataclasses
 
 import numpy as np
 
-from physcomp.inverse.outcome import Baseline, Outcome, rest_verdicts
+from physcomp.inverse.outcome import Baseline, Outcome
 from physcomp.inverse.fp_stage import FpTask, fp_optimize, fp_rest
 from physcomp.inverse.losses import stand_target
-from physcomp.inverse.realize import Realized, Stage, realize, refine, verify_rest
+from physcomp.inverse.realize import Realized, Stage, realize, refine, rest_verdicts, verify_rest
 from physcomp.inverse.rest_shape import rms
 
 

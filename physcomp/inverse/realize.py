@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -33,7 +34,9 @@ from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
                                          refine_rest_positions, rms, tag_history)
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings
+from physcomp.inverse.standing import StandingVerdicts, resting_verdict, standing_verdicts
 from physcomp.mesh.tetmesh import TetMesh
+from physcomp.metrics.stand import tet_masses
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +57,10 @@ class Stage:
     """Wall seconds spent per part ('baseline', 'levers', 'inverse', 'fp', 'verify')."""
     cpu_timings: dict = field(default_factory=dict)
     """CPU seconds (this process) per part."""
+    memo: dict = field(default_factory=dict, repr=False)
+    """:func:`realize`'s and :func:`rest_verdicts`' results in this stage, by their inputs
+    (the arrays' digests): the lever search, its fallbacks and the summary ask for the same
+    goals' rest shapes and the same rest shapes' verdicts."""
 
     @property
     def size(self) -> float:
@@ -126,29 +133,97 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     pull it down), they are let go and the goal is realized again on the others, so that the
     rest shape's own resting equilibrium, which the evaluation finds, has the goal's
     contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
-    left), the last one found is returned and its message says that the floor pulls and why
-    the rest shape on fewer is none (:func:`_fewer`): the resting evaluation of it then says
-    what that does."""
+    left), its message says why (:func:`_fewer`).  Of the designs of these rounds, the one
+    whose resting equilibrium on the floor (the evaluation's model, from its rest shape)
+    lands closest to the goal is returned (:func:`_closest_landing`): a design on fewer
+    vertices can land farther than one whose floor pulls (its rest shape dips below the
+    floor where it was let go, and the floor pushes it there).  Realized once per stage and
+    input (:attr:`Stage.memo`)."""
+    key = ("realize", _digest(goal), None if start is None else _digest(start), fp)
+    if key not in stage.memo:
+        stage.memo[key] = _realize(stage, goal, progress, start, fp)
+    return stage.memo[key]
+
+
+def _realize(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
+             fp: Callable[[], bool]) -> Realized:
     if stage.scene.glued:
         return _realize_held(stage, goal, progress, start, None, fp)
-    floor, held = floor_vertices(goal, stage.scene), None
+    floor = floor_vertices(goal, stage.scene)
     pull = pull_force(element_masses(goal, stage.mesh.tets, stage.material.rho), stage.scene)
+    designs: list[tuple[int, Realized]] = []     # (floor vertices held, design) that pull
     for _ in range(stage.scene.active_set_rounds):
         r = _realize_held(stage, goal, progress, start, floor, fp)
-        if not r.converged:       # on fewer floor vertices no rest shape: the last one found
-            return r if held is None else dataclasses.replace(
-                held, message=f"{held.message}; {_fewer(r, goal, floor, held_floor)}")
+        if not r.converged:       # on fewer floor vertices no rest shape
+            if not designs:
+                return r
+            n, last = designs[-1]
+            designs[-1] = n, dataclasses.replace(
+                last, message=f"{last.message}; {_fewer(r, goal, floor, held_floor)}")
+            break
         held_floor = floor
         pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -pull)
         if not pulling.any():
-            return r
-        held = dataclasses.replace(r, message=(
+            if not designs:
+                return r
+            designs.append((int(floor.sum()), r))
+            break
+        designs.append((int(floor.sum()), dataclasses.replace(r, message=(
             f"{r.message}; the floor pulls {int(pulling.sum())} of its {int(floor.sum())} "
-            "floor vertices down"))
+            "floor vertices down"))))
         if (floor & ~pulling).sum() < MIN_FLOOR:
-            return held
+            break
         floor = floor & ~pulling
-    return held
+    return _closest_landing(stage, goal, designs)
+
+
+def _closest_landing(stage: Stage, goal: np.ndarray,
+                     designs: list[tuple[int, Realized]]) -> Realized:
+    """Of the designs (floor vertices held, design) of the rounds of :func:`realize`, the
+    one whose resting equilibrium on the floor, solved from its rest shape as the evaluation
+    solves it (physcomp.fem.resting.rest_on_floor), lands closest to the goal (N, 3) [m]
+    (RMS); its message says where each lands."""
+    if len(designs) == 1:
+        return designs[0][1]
+    gaps = [_landing(stage, r.X, goal) for _, r in designs]
+    k = int(np.argmin(gaps))
+    n, r = designs[k]
+    landed = ", ".join(f"{g:.3g} m held on {m}" for (m, _), g in zip(designs, gaps))
+    return dataclasses.replace(r, message=(
+        f"{r.message}; resting on the floor the designs land {landed} (RMS from the goal): "
+        f"the one held on {n} kept"))
+
+
+def _landing(stage: Stage, X: np.ndarray, goal: np.ndarray) -> float:
+    """RMS distance [m] from the goal (N, 3) of the resting equilibrium of the rest shape X
+    (N, 3), the one its verdicts are of (inf where it has none)."""
+    v = rest_verdicts(stage, X, None)
+    return rms(v.x, goal) if v.x is not None else float("inf")
+
+
+def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray | None) -> StandingVerdicts:
+    """Both standing verdicts of the rest shape X (N, 3) [m]: resting, those of the evaluate
+    stage (its own resting equilibrium from X, :func:`~physcomp.inverse.standing.resting_verdict`);
+    glued, of its static shape x (N, 3) (support band, masses of X).  Solved once per stage
+    and input (:attr:`Stage.memo`)."""
+    key = ("verdicts", _digest(X), _digest(x) if stage.scene.glued else None)
+    if key not in stage.memo:
+        stage.memo[key] = _rest_verdicts(stage, X, x)
+    return stage.memo[key]
+
+
+def _digest(a: np.ndarray) -> bytes:
+    return hashlib.blake2b(np.ascontiguousarray(a, dtype=np.float64).tobytes(),
+                           digest_size=16).digest()
+
+
+def _rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray | None) -> StandingVerdicts:
+    if not stage.scene.glued:
+        return resting_verdict(stage.mesh.with_vertices(X), stage.material, stage.scene,
+                               stage.solver, stage.settings.stand, stage.target)
+    masses = tet_masses(X, stage.mesh.tets, stage.material.rho)
+    return standing_verdicts(x, stage.mesh.tets, masses, stage.settings.stand,
+                             stage.scene.contact_tol, stage.scene.gravity)
 
 
 def _fewer(r: Realized, goal: np.ndarray, floor: np.ndarray, before: np.ndarray) -> str:

@@ -17,8 +17,8 @@ import numpy as np
 
 from physcomp.fem.static import StaticResult
 from physcomp.inverse.carve import min_wall
-from physcomp.inverse.outcome import Outcome, rest_verdicts
-from physcomp.inverse.realize import Stage
+from physcomp.inverse.outcome import Outcome
+from physcomp.inverse.realize import Stage, rest_verdicts
 from physcomp.inverse.rest_shape import rms
 from physcomp.mesh.tetmesh import signed_volumes
 

@@ -455,6 +455,84 @@ def test_a_design_on_fewer_floor_vertices_says_why_it_is_none():
                                                    "the goal")
 
 
+@pytest.mark.parametrize("gaps, kept", [((4.4e-5, 5.0e-4), 4), ((5.0e-4, 4.4e-5), 3)])
+def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps, kept):
+    """Of the active-set rounds' designs (held on all four floor vertices, one pulls; held
+    on the three that push, none pulls) the one whose resting equilibrium lands closest to
+    the goal is returned, also where the later one pushes everywhere (the carved bent
+    column at 5e5: 4.4e-5 m held on 17, 5.0e-4 m held on the 11 that push)."""
+    from physcomp.inverse import realize as rz
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    goal = mesh.vertices
+    designs = {}
+
+    def held(stage, goal, progress, start, floor, fp):
+        designs[int(floor.sum())] = r = rz.Realized(goal, goal + floor.sum() * 1e-9, goal,
+                                                    True, "inverse statics", "converged")
+        return r
+
+    def reactions(stage, X, goal, floor):
+        n = np.where(floor, 1.0, 0.0)
+        if floor.sum() == 4:
+            n[np.flatnonzero(floor)[0]] = -1.0
+        return n
+
+    floor4 = np.zeros(len(goal), dtype=bool)
+    floor4[np.flatnonzero(goal[:, 2] == 0)[:4]] = True
+    monkeypatch.setattr(rz, "floor_vertices", lambda shape, scene: floor4.copy())
+    monkeypatch.setattr(rz, "_realize_held", held)
+    monkeypatch.setattr(rz, "_floor_reactions", reactions)
+    monkeypatch.setattr(rz, "_landing", lambda stage, X, goal: gaps[0] if np.allclose(
+        X, designs[4].X, rtol=0, atol=1e-12) else gaps[1])
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None, goal, 0.0)
+    r = rz.realize(stage, goal)
+    assert r.X is designs[kept].X
+    assert r.message.endswith(f"resting on the floor the designs land {gaps[0]:.3g} m held on 4, "
+                              f"{gaps[1]:.3g} m held on 3 (RMS from the goal): the one held on "
+                              f"{kept} kept")
+
+
+def test_a_rest_shapes_verdicts_are_solved_once_per_stage(monkeypatch):
+    """The lever search, the choice of a design and the summary ask for the same rest
+    shapes' verdicts: each is solved once (the resting equilibrium and the rigid-body run)."""
+    from physcomp.inverse import realize as rz
+    from physcomp.inverse.standing import StandingVerdicts
+
+    calls = []
+    monkeypatch.setattr(rz, "resting_verdict", lambda rest, *a: calls.append(rest.vertices.copy())
+                        or StandingVerdicts(1.0, True, 0.0, rest.vertices))
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
+                     mesh.vertices, 0.0)
+    X2 = mesh.vertices * 1.01
+    for X in (mesh.vertices, X2, mesh.vertices.copy(), X2):
+        rz.rest_verdicts(stage, X, None)
+    assert len(calls) == 2
+    other = dataclasses.replace(stage, memo={})     # another stage: its own
+    rz.rest_verdicts(other, mesh.vertices, None)
+    assert len(calls) == 3
+
+
+def test_a_goals_rest_shape_is_realized_once_per_stage(monkeypatch):
+    """The target that stands geometrically but whose rest shape is not found (the shared
+    human at 5e5: an unstable equilibrium) is realized by the lever search and again by the
+    fallback to matching: the second time it is the first one's result."""
+    from physcomp.inverse import realize as rz
+
+    calls = []
+    monkeypatch.setattr(rz, "_realize", lambda stage, goal, progress, start, fp: calls.append(1)
+                        or rz.Realized(goal, goal, goal, False, "inverse statics", "stalled"))
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
+                     mesh.vertices, 0.0)
+    first = rz.realize(stage, mesh.vertices)
+    assert rz.realize(stage, mesh.vertices.copy()) is first and len(calls) == 1
+    rz.realize(stage, mesh.vertices, start=mesh.vertices * 1.01)     # another start
+    rz.realize(stage, mesh.vertices * 1.01)                          # another goal
+    assert len(calls) == 3
+
+
 @pytest.mark.parametrize("sag, tried", [(0.001, True), (0.02, False)])
 def test_the_fp_fallback_runs_only_where_the_material_holds_the_shape(monkeypatch, sag, tried):
     """Where inverse statics does not converge, the Fp fallback is tried, unless the

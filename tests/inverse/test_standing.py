@@ -205,17 +205,17 @@ def test_the_stand_task_keeps_a_standing_baseline_as_it_is():
 def test_the_baseline_is_kept_where_only_it_stands(monkeypatch):
     """The target cannot stand, its sagged baseline does: ours is never worse than the
     baseline, so the baseline is returned ('dropped')."""
-    from physcomp.inverse import outcome
+    from physcomp.inverse import realize
 
     mesh = leaning_column()
-    real = outcome.standing_verdicts
+    real = realize.standing_verdicts
 
     def only_the_baseline(x, tets, masses, settings, tol, gravity):
         v = real(x, tets, masses, settings, tol, gravity)
         sagged = np.abs(x - mesh.vertices).max() > 1e-7
         return dataclasses.replace(v, margin=1.0 if sagged else -1.0, dynamic=sagged)
 
-    monkeypatch.setattr(outcome, "standing_verdicts", only_the_baseline)
+    monkeypatch.setattr(realize, "standing_verdicts", only_the_baseline)
     settings = OptimizeSettings(task="both", stand=StandSettings(levers=(), max_change=0.0,
                                                                    carve=NO_CARVE))
     res = optimize_rest_shape(mesh, MATERIAL, SCENE, settings)
@@ -370,15 +370,15 @@ def test_a_result_whose_resting_equilibrium_lands_off_the_target_is_not_converge
     """Resting: 'converged' also asks the resting equilibrium the verdicts come from to lie
     within the allowed change of the target (5 % of 4 cm: 2 mm); one 5 mm off is 'off_goal'
     (the holding model's floor pulled, the resting solve let go and the body tilted)."""
-    from physcomp.inverse import outcome
+    from physcomp.inverse import realize
 
     mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    real = outcome.resting_verdict
+    real = realize.resting_verdict
 
     def landing(rest, *args, **kwargs):
         v = real(rest, *args, **kwargs)
         return dataclasses.replace(v, x=v.x + np.array([shift, 0.0, 0.0]))
 
-    monkeypatch.setattr(outcome, "resting_verdict", landing)
+    monkeypatch.setattr(realize, "resting_verdict", landing)
     res = optimize_rest_shape(mesh, MATERIAL, Scene(), OptimizeSettings(task="both"))
     assert res.summary["optimize_status"] == status
