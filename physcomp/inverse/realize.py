@@ -132,8 +132,8 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     their reactions at the goal checked: where some pull (the goal would need the floor to
     pull it down), they are let go and the goal is realized again on the others, so that the
     rest shape's own resting equilibrium, which the evaluation finds, has the goal's
-    contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
-    left), its message says why (:func:`_fewer`).  Of the designs of these rounds, the one
+    contacts; each round starts from the last one's rest shape.  Where no rest shape is found
+    on fewer vertices (or fewer than three would be left), its message says why (:func:`_fewer`).  Of the designs of these rounds, the one
     whose resting equilibrium on the floor (the evaluation's model, from its rest shape)
     lands closest to the goal is returned (:func:`_closest_landing`): a design on fewer
     vertices can land farther than one whose floor pulls (its rest shape dips below the
@@ -151,7 +151,7 @@ def _realize(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
         return _realize_held(stage, goal, progress, start, None, fp)
     floor = floor_vertices(goal, stage.scene)
     pull = pull_force(element_masses(goal, stage.mesh.tets, stage.material.rho), stage.scene)
-    designs: list[tuple[int, Realized]] = []     # (floor vertices held, design) that pull
+    designs: list[tuple[int, Realized]] = []     # (floor vertices held, design) per round
     for _ in range(stage.scene.active_set_rounds):
         r = _realize_held(stage, goal, progress, start, floor, fp)
         if not r.converged:       # on fewer floor vertices no rest shape
@@ -173,7 +173,7 @@ def _realize(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
             "floor vertices down"))))
         if (floor & ~pulling).sum() < MIN_FLOOR:
             break
-        floor = floor & ~pulling
+        floor, start = floor & ~pulling, r.X     # the next round starts from this design
     return _closest_landing(stage, goal, designs)
 
 
