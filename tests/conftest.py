@@ -12,6 +12,21 @@ SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 E547 = SHARED_DATA / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
 
 
+def pytest_configure(config):
+    """Compile the solver's numba loops into their on-disk cache once, in the main process
+    before pytest-xdist starts its workers (pyproject.toml: ``-n auto``), so that the workers
+    load them instead of compiling them at once and racing to write the same cache files."""
+    if hasattr(config, "workerinput"):
+        return
+    from physcomp.fem.kernels import kernels_cached
+
+    if not kernels_cached():
+        from physcomp.fem.material import Material
+        from physcomp.fem.simulation import simulate
+
+        simulate(box_mesh(1, 1, 1), Material(E=1e5))
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """``../shared/data``; the test is skipped with a message when it is absent."""

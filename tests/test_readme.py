@@ -1,6 +1,7 @@
 """The README's "Python" snippet runs as it stands from the repository root, imports nothing
 from pipelines or the CLI, and gives exactly the numbers of its shape's metrics.csv rows of
-``physcomp run`` with the embedded manifest's settings."""
+``physcomp run`` with the embedded manifest's settings; that run (tests/conftest.py, one per
+test process: both tests are in this file) is what the README says of the leaning figure."""
 
 from __future__ import annotations
 
@@ -69,3 +70,32 @@ def test_the_readme_snippet_reproduces_the_cli_rows(leaning_figure_run):
             # CSV floats are Python reprs, which read back exactly; booleans are True/False
             read = float(cell == "True") if cell in ("True", "False") else float(cell)
             assert read == value, (variant, column, cell, value)
+
+
+@pytest.mark.slow
+def test_real_stages_on_the_embedded_leaning_figure(leaning_figure_run):
+    """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
+    material rule; the embedded manifest's): the figure stands as designed, but at E 5e4 the
+    rest shape made for it tips over on the floor (its heel must pull where the floor held
+    it; on a table it lifts and the soft body bends further over), so the rule takes 5e5,
+    where both stand and the optimized rest shape matches the target closer."""
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from physcomp_cli.app import app
+
+    manifest, out = leaning_figure_run
+    table = pd.read_csv(out / "metrics.csv").set_index("variant")
+    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e5}
+    assert "5e+04 rejected: holds" in table.loc["baseline", "E_reason"]
+    assert "put on the floor, topples" in table.loc["baseline", "E_reason"]
+    for variant in ("baseline", "ours"):
+        assert table.loc[variant, "standable"] and table.loc[variant, "standable_dynamic"]
+    assert table.loc["ours", "optimize_status"] == "converged"
+    assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
+    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
+    assert table.loc["ours", "tilt_deg"] < table.loc["baseline", "tilt_deg"]
+    again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(out)])
+    assert again.exit_code == 0, again.output
+    for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
+        assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed

@@ -132,8 +132,8 @@ def realize(stage: Stage, goal: np.ndarray, progress: Callable[[dict], None] | N
     their reactions at the goal checked: where some pull (the goal would need the floor to
     pull it down), they are let go and the goal is realized again on the others, so that the
     rest shape's own resting equilibrium, which the evaluation finds, has the goal's
-    contacts; each round starts from the last one's rest shape.  Where no rest shape is found
-    on fewer vertices (or fewer than three would be left), its message says why (:func:`_fewer`).  Of the designs of these rounds, the one
+    contacts.  Where no rest shape is found on fewer vertices (or fewer than three would be
+    left), its message says why (:func:`_fewer`).  Of the designs of these rounds, the one
     whose resting equilibrium on the floor (the evaluation's model, from its rest shape)
     lands closest to the goal is returned (:func:`_closest_landing`): a design on fewer
     vertices can land farther than one whose floor pulls (its rest shape dips below the
@@ -173,7 +173,7 @@ def _realize(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
             "floor vertices down"))))
         if (floor & ~pulling).sum() < MIN_FLOOR:
             break
-        floor, start = floor & ~pulling, r.X     # the next round starts from this design
+        floor = floor & ~pulling
     return _closest_landing(stage, goal, designs)
 
 

@@ -62,35 +62,6 @@ def test_rotation_is_applied_after_the_up_axis(tmp_path):
     assert np.allclose(np.sort(got, axis=0), np.sort(expected, axis=0), atol=1e-6)
 
 
-@pytest.mark.slow
-def test_real_stages_on_the_embedded_leaning_figure(leaning_figure_run):
-    """All four real stages through `physcomp run`, at the defaults users get (5 cm, the
-    material rule; the embedded manifest's): the figure stands as designed, but at E 5e4 the
-    rest shape made for it tips over on the floor (its heel must pull where the floor held
-    it; on a table it lifts and the soft body bends further over), so the rule takes 5e5,
-    where both stand and the optimized rest shape matches the target closer."""
-    import pandas as pd
-    from typer.testing import CliRunner
-
-    from physcomp_cli.app import app
-
-    manifest, out = leaning_figure_run
-    table = pd.read_csv(out / "metrics.csv").set_index("variant")
-    assert set(table["status"]) == {"ok"} and set(table["E"]) == {5e5}
-    assert "5e+04 rejected: holds" in table.loc["baseline", "E_reason"]
-    assert "put on the floor, topples" in table.loc["baseline", "E_reason"]
-    for variant in ("baseline", "ours"):
-        assert table.loc[variant, "standable"] and table.loc[variant, "standable_dynamic"]
-    assert table.loc["ours", "optimize_status"] == "converged"
-    assert table.loc["ours", "lever"] == "none"       # the target stands: matching is enough
-    assert table.loc["ours", "image_l1"] < table.loc["baseline", "image_l1"]
-    assert table.loc["ours", "tilt_deg"] < table.loc["baseline", "tilt_deg"]
-    again = CliRunner().invoke(app, ["run", str(manifest), "-o", str(out)])
-    assert again.exit_code == 0, again.output
-    for stage in ("tetrahedralize", "material", "optimize", "evaluate"):
-        assert f"{stage:<15} 1 cached" in again.output      # resumed, nothing recomputed
-
-
 def test_set_options_become_nested_overrides():
     from physcomp_cli.common import parse_sets
 
