@@ -29,14 +29,14 @@ figures:
     measured: 2026-12-20
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
-    readme_s: 178         # README: 2 min 58 s, resting scene with the carving, idle
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 291         # README: 4 min 51 s, resting scene with the carving, idle
+    factor: 1.10
+    measured: 2026-12-25
   - id: shared_run
     what: "`physcomp run bench/shared_manifest.yaml --jobs 2` (13 entries)"
-    readme_s: 437         # README: 7 min 17 s, resting scene with the carving, idle
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 607         # README: 10 min 7 s, resting scene with the carving, idle
+    factor: 1.10
+    measured: 2026-12-25
   - id: tetrahedralize_bunny_paper
     what: stanford-bunny.obj at the paper profile (bench/bench_tetrahedralize.py's wall s)
     readme_s: 25.5        # README / docs/tetrahedralize.md: 25.5 s, idle
