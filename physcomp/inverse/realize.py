@@ -182,9 +182,13 @@ def _closest_landing(stage: Stage, goal: np.ndarray,
     """Of the designs (floor vertices held, design) of the rounds of :func:`realize`, the
     one whose resting equilibrium on the floor, solved from its rest shape as the evaluation
     solves it (physcomp.fem.resting.rest_on_floor), lands closest to the goal (N, 3) [m]
-    (RMS); its message says where each lands."""
-    if len(designs) == 1:
-        return designs[0][1]
+    (RMS); its message says where each lands.  The last round's design comes first: where it
+    lands on the goal (within ``verify_rms_tol`` of the size) it is kept as it is and the
+    others are not solved (the shared armadillo: 7 rounds, the last lands 4.5e-7 m off)."""
+    last = designs[-1][1]
+    if len(designs) == 1 or _landing(stage, last.X, goal) <= (stage.settings.verify_rms_tol
+                                                               * stage.size):
+        return last
     gaps = [_landing(stage, r.X, goal) for _, r in designs]
     k = int(np.argmin(gaps))
     n, r = designs[k]

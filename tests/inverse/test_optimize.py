@@ -455,12 +455,14 @@ def test_a_design_on_fewer_floor_vertices_says_why_it_is_none():
                                                    "the goal")
 
 
-@pytest.mark.parametrize("gaps, kept", [((4.4e-5, 5.0e-4), 4), ((5.0e-4, 4.4e-5), 3)])
+@pytest.mark.parametrize("gaps, kept", [((4.4e-5, 5.0e-4), 4), ((5.0e-4, 4.4e-5), 3),
+                                        ((4.4e-5, 1e-8), 3)])
 def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps, kept):
     """Of the active-set rounds' designs (held on all four floor vertices, one pulls; held
     on the three that push, none pulls) the one whose resting equilibrium lands closest to
     the goal is returned, also where the later one pushes everywhere (the carved bent
-    column at 5e5: 4.4e-5 m held on 17, 5.0e-4 m held on the 11 that push)."""
+    column at 5e5: 4.4e-5 m held on 17, 5.0e-4 m held on the 11 that push); the last one,
+    where it lands on the goal, without solving the others."""
     from physcomp.inverse import realize as rz
 
     mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
@@ -483,11 +485,16 @@ def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps
     monkeypatch.setattr(rz, "floor_vertices", lambda shape, scene: floor4.copy())
     monkeypatch.setattr(rz, "_realize_held", held)
     monkeypatch.setattr(rz, "_floor_reactions", reactions)
-    monkeypatch.setattr(rz, "_landing", lambda stage, X, goal: gaps[0] if np.allclose(
-        X, designs[4].X, rtol=0, atol=1e-12) else gaps[1])
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None, goal, 0.0)
+    solved = []
+    monkeypatch.setattr(rz, "_landing", lambda stage, X, goal: solved.append(1) or (
+        gaps[0] if np.allclose(X, designs[4].X, rtol=0, atol=1e-12) else gaps[1]))
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
+                     goal, 0.0)
     r = rz.realize(stage, goal)
     assert r.X is designs[kept].X
+    if gaps[1] <= OptimizeSettings().verify_rms_tol * 0.04:      # the last lands on the goal
+        assert r.message == "converged" and len(solved) == 1
+        return
     assert r.message.endswith(f"resting on the floor the designs land {gaps[0]:.3g} m held on 4, "
                               f"{gaps[1]:.3g} m held on 3 (RMS from the goal): the one held on "
                               f"{kept} kept")
