@@ -34,8 +34,8 @@ figures:
     measured: 2026-12-25
   - id: shared_run
     what: "`physcomp run bench/shared_manifest.yaml --jobs 2` (13 entries)"
-    readme_s: 607         # README: 10 min 7 s, resting scene with the carving, idle
-    factor: 1.10
+    readme_s: 513         # README: 8 min 33 s, resting scene with the carving, idle
+    factor: 1.04
     measured: 2026-12-25
   - id: tetrahedralize_bunny_paper
     what: stanford-bunny.obj at the paper profile (bench/bench_tetrahedralize.py's wall s)

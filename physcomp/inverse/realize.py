@@ -11,6 +11,9 @@
    closest of these is kept.
 3. Verification: the rest shape simulated stress-free from itself (cold), under the scene
    built on it, as ``physcomp simulate rest.vtu`` and the evaluate stage do.
+4. Resting: the holding model's active set over the goal's floor vertices (:func:`realize`),
+   its designs judged by where they come to rest on the floor, solved as the evaluate stage
+   solves them (:func:`rest_verdicts`).
 """
 
 from __future__ import annotations
