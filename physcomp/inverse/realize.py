@@ -167,8 +167,6 @@ def _realize(stage: Stage, goal: np.ndarray, progress, start: np.ndarray | None,
         held_floor = floor
         pulling = floor & (_floor_reactions(stage, r.X, goal, floor) < -pull)
         if not pulling.any():
-            if not designs:
-                return r
             designs.append((int(floor.sum()), r))
             break
         designs.append((int(floor.sum()), dataclasses.replace(r, message=(
