@@ -30,8 +30,6 @@ def support_polygon(x: np.ndarray, tol: float = CONTACT_TOL) -> np.ndarray:
     counter-clockwise hull vertices (K, 2) for K >= 3, a segment's end points (K = 2)
     or one point (K = 1).
     """
-    from scipy.spatial import ConvexHull, QhullError  # heavy: scipy, imported where needed
-
     x = np.asarray(x, dtype=np.float64)
     return hull_2d(x[x[:, 2] <= x[:, 2].min() + tol, :2])
 

@@ -90,6 +90,28 @@ def test_single_contact_vertex_and_collinear_contacts_never_stand():
     assert stand_margin([3.0, 2.0], seg) == pytest.approx(-1.0)  # beyond the end point (2, 2)
 
 
+@pytest.mark.parametrize("kind", ["normal", "grid", "circle", "small and far"])
+def test_the_support_hull_has_qhulls_vertices_counter_clockwise(kind):
+    """physcomp.fem.support.hull_2d (a monotone chain) against scipy's Qhull: the same
+    vertices, collinear points on a grid's edges dropped, a circle's close points kept."""
+    from scipy.spatial import ConvexHull
+
+    from physcomp.fem.support import hull_2d, polygon_area
+
+    rng = np.random.default_rng(7)
+    for n in rng.integers(3, 300, size=200):
+        p = {"normal": lambda: rng.normal(size=(n, 2)),
+             "grid": lambda: np.round(rng.uniform(size=(n, 2)) * 5) / 5,
+             "circle": lambda: 0.003 * np.exp(1j * rng.uniform(0, 2 * np.pi, n)).view(float).reshape(n, 2),
+             "small and far": lambda: rng.uniform(size=(n, 2)) * 1e-3 + [0.01, -0.02]}[kind]()
+        q = np.unique(p, axis=0)
+        hull = hull_2d(p)
+        assert {tuple(v) for v in hull} == {tuple(v) for v in q[ConvexHull(q).vertices]}
+        nxt = np.roll(hull, -1, axis=0)
+        assert np.sum(hull[:, 0] * nxt[:, 1] - nxt[:, 0] * hull[:, 1]) > 0
+        assert polygon_area(hull) == pytest.approx(ConvexHull(q).volume, rel=1e-12)
+
+
 @pytest.mark.parametrize("margin, tol, verdict", [
     (1e-3, 5e-4, "stands"), (5e-4, 5e-4, "stands"), (4.9e-4, 5e-4, "marginal"),
     (0.0, 5e-4, "marginal"), (-4.9e-4, 5e-4, "marginal"), (-5e-4, 5e-4, "topples"),
