@@ -120,15 +120,15 @@ def optimize_rest_shape(mesh: TetMesh, material: Material, scene: Scene,
 
 
 def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
-    """``out``, or the baseline ('dropped') where the result is farther from the target than
-    the baseline's static shape and stands no better (rank: stands with the safe margin,
-    stands, topples)."""
+    """``out``, or the baseline ('dropped') where the result lands farther from the target
+    than the baseline does (resting: where each comes to rest on the floor from its rest
+    shape, as the evaluate stage solves them) and stands no better (rank: stands with the
+    safe margin, stands, topples)."""
     r, where = out.final, out.where(stage)
     near = stage.settings.verify_rms_tol * stage.size
     if r.method == "baseline" or rms(r.x, where.target) <= near:
         return out
-    b = base.get()
-    if rms(r.x, where.target) <= rms(b.x, stage.target):
+    if rms(r.x, where.target) <= rms(base.landing(), stage.target):
         return out
     safe = stage.settings.stand.safe_margin * stage.size
     rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731

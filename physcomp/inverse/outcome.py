@@ -69,3 +69,9 @@ class Baseline:
     def verdicts(self) -> StandingVerdicts:
         return rest_verdicts(self.stage, self.stage.mesh.vertices, self.get().x)
 
+    def landing(self):
+        """Where X_init comes to rest as the evaluate stage solves it (N, 3) [m]: resting, its
+        resting equilibrium (the static shape where it has none); glued, its static shape."""
+        x = None if self.stage.scene.glued else self.verdicts().x
+        return self.get().x if x is None else x
+

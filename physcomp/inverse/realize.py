@@ -13,7 +13,8 @@
    built on it, as ``physcomp simulate rest.vtu`` and the evaluate stage do.
 4. Resting: the holding model's active set over the goal's floor vertices (:func:`realize`),
    its designs judged by where they come to rest on the floor, solved as the evaluate stage
-   solves them (:func:`rest_verdicts`).
+   solves them (:func:`rest_verdicts`), and the one kept moved against where it lands
+   (:func:`_settled`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from physcomp.inverse.rest_shape import (RefineResult, inverse_rest_positions,
 from physcomp.inverse.scene_rule import SceneRule
 from physcomp.inverse.settings import OptimizeSettings
 from physcomp.inverse.standing import StandingVerdicts, resting_verdict, standing_verdicts
-from physcomp.mesh.tetmesh import TetMesh
+from physcomp.mesh.tetmesh import TetMesh, signed_volumes
 from physcomp.metrics.stand import tet_masses
 
 
@@ -104,9 +105,11 @@ class Realized:
     X: np.ndarray
     """The rest shape (N, 3) [m]."""
     x: np.ndarray
-    """Its verified static shape (N, 3) [m]."""
+    """Its verified static shape (N, 3) [m]; resting, of a design that does not land on G
+    from its rest shape, where it lands (:func:`_settled`)."""
     converged: bool
-    """x lies within ``verify_rms_tol`` of the size of G (RMS)."""
+    """Its verified static shape in the scene it was made in (resting: the holding model)
+    lies within ``verify_rms_tol`` of the size of G (RMS): a rest shape for G was found."""
     method: str
     """What found X: 'inverse statics', 'gauss-newton', 'fp', or 'baseline' (X = X_init)."""
     message: str
@@ -183,27 +186,79 @@ def _closest_landing(stage: Stage, goal: np.ndarray,
     """Of the designs (floor vertices held, design) of the rounds of :func:`realize`, the
     one whose resting equilibrium on the floor, solved from its rest shape as the evaluation
     solves it (physcomp.fem.resting.rest_on_floor), lands closest to the goal (N, 3) [m]
-    (RMS); its message says where each lands.  The last round's design comes first: where it
-    lands on the goal (within ``verify_rms_tol`` of the size) it is kept as it is and the
-    others are not solved (the shared armadillo: 7 rounds, the last lands 4.5e-7 m off)."""
+    (RMS), settled (:func:`_settled`); its message says where each lands.  The last round's
+    design comes first: where it lands on the goal (within ``verify_rms_tol`` of the size) it
+    is kept as it is and the others are not solved (the shared armadillo: 7 rounds, the last
+    lands 4.5e-7 m off)."""
     last = designs[-1][1]
-    if len(designs) == 1 or _landing(stage, last.X, goal) <= (stage.settings.verify_rms_tol
-                                                               * stage.size):
+    if _landing(stage, last.X, goal) <= stage.settings.verify_rms_tol * stage.size:
         return last
+    if len(designs) == 1:
+        return _settled(stage, goal, last)
     gaps = [_landing(stage, r.X, goal) for _, r in designs]
     k = int(np.argmin(gaps))
     n, r = designs[k]
     landed = ", ".join(f"{g:.3g} m held on {m}" for (m, _), g in zip(designs, gaps))
-    return dataclasses.replace(r, message=(
+    return _settled(stage, goal, dataclasses.replace(r, message=(
         f"{r.message}; resting on the floor the designs land {landed} (RMS from the goal): "
-        f"the one held on {n} kept"))
+        f"the one held on {n} kept")))
+
+
+def _settled(stage: Stage, goal: np.ndarray, r: Realized) -> Realized:
+    """The design r moved against where it comes to rest: X <- X - (x_rest(X) - G), where
+    x_rest is its resting equilibrium (:func:`_landing_shape`), for at most
+    ``landing_rounds`` rounds while the landing's RMS distance from the goal G (N, 3) falls.
+    The holding model makes the goal an equilibrium with its floor vertices held; resting,
+    the floor lets go of those it would pull, and the body lands off (tilted: the shared
+    bunny at 5e4, 3.1 degrees).  The step is first taken with the goal's floor vertices kept
+    at the goal's height: a vertex that lifts off because the floor would have to pull it
+    cannot be brought down by lowering it in the rest shape (it would become the lowest point
+    and lift the body instead: without this the carved bent column and the embedded leaning
+    figure stall 18 and 14 um up); where that does not lower the error, the whole step (which
+    also turns the sole: the bunny's tilt).  Steps that shrink a tet below ``min_volume_ratio`` are not taken.
+    The design returned has its resting equilibrium as its x: where it lands is what the
+    never-worse check and the summary compare with the baseline's."""
+    s, tol = stage.settings, stage.settings.verify_rms_tol * stage.size
+    X, x = r.X, _landing_shape(stage, r.X)
+    if x is None:
+        return r
+    floor = floor_vertices(goal, stage.scene)
+    volumes = signed_volumes(X, stage.mesh.tets)
+    first = gap = rms(x, goal)
+    rounds = 0
+    while rounds < s.landing_rounds and gap > tol and not stage.out_of_time():
+        step = None
+        for keep_floor in (True, False):
+            Xn = X - (x - goal)
+            if keep_floor:
+                Xn[floor, 2] = goal[floor, 2]
+            if np.any(signed_volumes(Xn, stage.mesh.tets) <= s.min_volume_ratio * volumes):
+                continue
+            xn = _landing_shape(stage, Xn)
+            if xn is not None and rms(xn, goal) < gap:
+                step = Xn, xn
+                break
+        if step is None:
+            break
+        (X, x), rounds = step, rounds + 1
+        gap = rms(x, goal)
+    if rounds == 0:
+        return dataclasses.replace(r, x=x)
+    return dataclasses.replace(r, X=X, x=x, message=(
+        f"{r.message}; moved against its landing {rounds} time(s): it lands {first:.3g} -> "
+        f"{gap:.3g} m RMS from the goal"))
 
 
 def _landing(stage: Stage, X: np.ndarray, goal: np.ndarray) -> float:
     """RMS distance [m] from the goal (N, 3) of the resting equilibrium of the rest shape X
     (N, 3), the one its verdicts are of (inf where it has none)."""
-    v = rest_verdicts(stage, X, None)
-    return rms(v.x, goal) if v.x is not None else float("inf")
+    x = _landing_shape(stage, X)
+    return rms(x, goal) if x is not None else float("inf")
+
+
+def _landing_shape(stage: Stage, X: np.ndarray) -> np.ndarray | None:
+    """The resting equilibrium (N, 3) [m] of the rest shape X (N, 3) (None: it has none)."""
+    return rest_verdicts(stage, X, None).x
 
 
 def rest_verdicts(stage: Stage, X: np.ndarray, x: np.ndarray | None) -> StandingVerdicts:

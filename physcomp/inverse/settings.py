@@ -161,6 +161,11 @@ class OptimizeSettings:
     """The verified static shape counts as the goal when it lies within this fraction of the
     size (RMS) of it [-] (5e-7 m at 5 cm): the scene built on the rest shape may hold a vertex
     at the attachment band's edge where the rest shape has it, a few micrometres off the goal."""
+    landing_rounds: int = 4
+    """Resting: rounds that move the chosen design's rest shape by minus the error of where it
+    comes to rest on the floor (its resting equilibrium, solved as the evaluate stage solves
+    it), kept while that error (RMS from the goal) falls [-] (0: the design as the holding
+    model makes it).  Each round is one or two resting solves (physcomp.inverse.realize)."""
     stand: StandSettings = field(default_factory=StandSettings)
     """The nearest standing shape: safe margin, allowed change, levers (tasks both, stand)."""
     gd_step: float = 0.2
@@ -234,7 +239,8 @@ class OptimizeSettings:
     def __post_init__(self):
         check_ranges(self, {
             "max_iter": "int >= 0", "fp_max_sag": "positive or inf", "max_seconds": "positive or inf", "lbfgs_restarts": "int >= 0",
-            "scene_rounds": "int >= 1", "verify_rms_tol": "positive", "gd_step": "positive",
+            "scene_rounds": "int >= 1", "landing_rounds": "int >= 0",
+            "verify_rms_tol": "positive", "gd_step": "positive",
             "adam_lr": "positive", "adam_beta1": "[0, 1)", "adam_beta2": "[0, 1)",
             "adam_eps": "positive", "failed_step_halvings": "int >= 0",
             "lbfgs_memory": "int >= 1", "lbfgs_armijo": "(0, 1)",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import time
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -488,8 +490,9 @@ def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps
     solved = []
     monkeypatch.setattr(rz, "_landing", lambda stage, X, goal: solved.append(1) or (
         gaps[0] if np.allclose(X, designs[4].X, rtol=0, atol=1e-12) else gaps[1]))
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
-                     goal, 0.0)
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(landing_rounds=0),
+                     SolverSettings(), None, goal, 0.0)
+    monkeypatch.setattr(rz, "_landing_shape", lambda stage, X: X)
     r = rz.realize(stage, goal)
     assert r.X is designs[kept].X
     if gaps[1] <= OptimizeSettings().verify_rms_tol * 0.04:      # the last lands on the goal
@@ -566,3 +569,44 @@ def test_the_fp_fallback_runs_only_where_the_material_holds_the_shape(monkeypatc
     optimize_rest_shape(mesh, Material(E=5e5, nu=0.45, rho=1000.0), Scene(kind="glued"),
                         settings, baseline=baseline)
     assert bool(calls) == tried
+
+
+@pytest.mark.parametrize("lift", [0.0, 2e-5])
+def test_a_design_is_moved_against_where_it_lands(monkeypatch, lift):
+    """A design that lands off its goal is moved by minus the landing's error while that
+    error falls.  The landing is a fake: the rest shape put on the floor (its lowest point at
+    z = 0), sagged by a fixed field, off by 1.1 times its own error (so each step divides the
+    error by ten); where a floor vertex lifts off by ``lift`` (the floor would pull it),
+    lowering it would make it the lowest point and lift the body by as much: the step keeps
+    the floor at the goal's height."""
+    from physcomp.inverse import realize as rz
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    goal = mesh.vertices
+    sag = np.zeros_like(goal)
+    sag[:, 0] = 1e-4 * goal[:, 2] / 0.04
+    exact = goal - sag                                  # the rest shape that lands on the goal
+    corner = int(np.flatnonzero(np.all(goal == 0.0, axis=1))[0])
+
+    def lands(stage, X):
+        Xp = X - [0.0, 0.0, X[:, 2].min()]
+        x = Xp + sag + 0.1 * (Xp - exact)
+        x[corner, 2] = max(x[corner, 2], lift)
+        return x
+
+    monkeypatch.setattr(rz, "_landing_shape", lands)
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(landing_rounds=3),
+                     SolverSettings(), None, goal, time.perf_counter())
+    design = rz.Realized(goal, goal - 0.9 * sag, goal, True, "inverse statics", "converged")
+    r = rz._settled(stage, goal, design)
+    first, final = rz.rms(lands(stage, design.X), goal), rz.rms(r.x, goal)
+    rounds = 2 if lift == 0 else 3                      # on the goal after two; the lift stays
+    assert r.message == (f"converged; moved against its landing {rounds} time(s): it lands "
+                         f"{first:.3g} -> {final:.3g} m RMS from the goal")
+    assert np.array_equal(r.x, lands(stage, r.X))
+    if lift == 0:
+        assert final <= OptimizeSettings().verify_rms_tol * 0.04
+    else:
+        assert final < first / 2 and r.X[corner, 2] == r.X[:, 2].min() == 0.0
+    unmoved = rz._settled(stage, goal, dataclasses.replace(design, X=exact))  # nothing to gain
+    assert unmoved.message == "converged" and np.array_equal(unmoved.x, lands(stage, exact))
