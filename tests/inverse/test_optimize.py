@@ -610,3 +610,31 @@ def test_a_design_is_moved_against_where_it_lands(monkeypatch, lift):
         assert final < first / 2 and r.X[corner, 2] == r.X[:, 2].min() == 0.0
     unmoved = rz._settled(stage, goal, dataclasses.replace(design, X=exact))  # nothing to gain
     assert unmoved.message == "converged" and np.array_equal(unmoved.x, lands(stage, exact))
+
+
+def test_a_design_whose_sole_must_turn_takes_the_whole_step(monkeypatch):
+    """Where the step with the goal's floor kept at its height finds no equilibrium (a fake:
+    the landing is tilted, and a flat sole has none), the whole step is taken, which turns
+    the sole (the shared bunny: 3.1 degrees of tilt)."""
+    from physcomp.inverse import realize as rz
+    from physcomp.fem.scene import floor_vertices
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    goal = mesh.vertices
+    floor = floor_vertices(goal, Scene())
+    tilt = np.zeros_like(goal)
+    tilt[:, 2] = 1e-5 * goal[:, 0] / 0.02
+    design = rz.Realized(goal, goal.copy(), goal, True, "inverse statics", "converged")
+
+    def lands(stage, X):
+        if X is not design.X and np.array_equal(X[floor, 2], goal[floor, 2]):
+            return None
+        return X + tilt
+
+    monkeypatch.setattr(rz, "_landing_shape", lands)
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
+                     goal, time.perf_counter())
+    r = rz._settled(stage, goal, design)
+    assert r.message == (f"converged; moved against its landing 1 time(s): it lands "
+                         f"{rz.rms(tilt, 0.0):.3g} -> 0 m RMS from the goal")
+    assert np.array_equal(r.X, goal - tilt) and np.any(r.X[floor, 2] != goal[floor, 2])

@@ -364,24 +364,27 @@ def test_a_lever_whose_rest_shape_is_not_found_is_an_attempt_not_a_failure(monke
            "made up)" in res.summary["optimize_reason"]
 
 
-@pytest.mark.parametrize("shift, rounds, status", [(0.0, 4, "converged"), (0.005, 0, "off_goal"),
-                                                   (0.005, 4, "converged")])
+@pytest.mark.parametrize("shift, far, rounds, status", [
+    (0.0, 2.0, 4, "converged"), (0.005, 2.0, 0, "off_goal"), (0.005, 2.0, 4, "converged"),
+    (0.005, 0.0, 0, "dropped")])
 def test_a_result_whose_resting_equilibrium_lands_off_the_target_is_not_converged(
-        monkeypatch, shift, rounds, status):
+        monkeypatch, shift, far, rounds, status):
     """Resting: 'converged' also asks the resting equilibrium the verdicts come from to lie
     within the allowed change of the target (5 % of 4 cm: 2 mm); one 5 mm off is 'off_goal'
     (the holding model's floor pulled, the resting solve let go and the body tilted; the
-    baseline lands farther, so it is kept), unless the rest shape moved against where it lands
-    (``landing_rounds``) brings it back."""
+    baseline lands ``far`` times as far off, so the design is kept), unless the rest shape
+    moved against where it lands (``landing_rounds``) brings it back; where the baseline
+    lands closer the baseline is returned ('dropped': the shared bunny at 5e4), although the
+    design's static shape in the holding model is the target."""
     from physcomp.inverse import realize
 
     mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
     real = realize.resting_verdict
 
-    def landing(rest, *args, **kwargs):       # the baseline lands twice as far off
+    def landing(rest, *args, **kwargs):
         v = real(rest, *args, **kwargs)
-        far = 2.0 if np.array_equal(rest.vertices, mesh.vertices) else 1.0
-        return dataclasses.replace(v, x=v.x + np.array([far * shift, 0.0, 0.0]))
+        k = far if np.array_equal(rest.vertices, mesh.vertices) else 1.0
+        return dataclasses.replace(v, x=v.x + np.array([k * shift, 0.0, 0.0]))
 
     monkeypatch.setattr(realize, "resting_verdict", landing)
     res = optimize_rest_shape(mesh, MATERIAL, Scene(), OptimizeSettings(task="both",
