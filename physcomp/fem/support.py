@@ -15,7 +15,7 @@ COLLINEAR_RTOL = 1e-9
 #: A hull's turn (the cross product of its two edges) below this fraction of the points'
 #: extent squared counts as straight: the vertex lies on the edge within rounding (the hull
 #: then has the vertices Qhull gives it, checked on random, grid and circle point sets).
-STRAIGHT_RTOL = 1e-14
+STRAIGHT_RTOL = 1e-15
 
 
 def hull_2d(points: np.ndarray) -> np.ndarray:
@@ -43,7 +43,7 @@ def _monotone_chain(pts: np.ndarray) -> list[int]:
     pulls in scipy.linalg and scipy.special (0.3 s on a 2-core VM), which a command that
     only needs the hull of its floor vertices would pay at every start."""
     xy = pts.tolist()
-    tol = 1e-15 * float(np.ptp(pts, axis=0).max()) ** 2  # a turn this small is straight
+    tol = STRAIGHT_RTOL * float(np.ptp(pts, axis=0).max()) ** 2
 
     def chain(order):
         out: list[int] = []

@@ -215,9 +215,10 @@ def _settled(stage: Stage, goal: np.ndarray, r: Realized) -> Realized:
     cannot be brought down by lowering it in the rest shape (it would become the lowest point
     and lift the body instead: without this the carved bent column and the embedded leaning
     figure stall 18 and 14 um up); where that does not lower the error, the whole step (which
-    also turns the sole: the bunny's tilt).  Steps that shrink a tet below ``min_volume_ratio`` are not taken.
-    The design returned has its resting equilibrium as its x: where it lands is what the
-    never-worse check and the summary compare with the baseline's."""
+    also turns the sole: the bunny's tilt).  Steps that shrink a tet below
+    ``min_volume_ratio`` are not taken.  The design returned has its resting equilibrium as
+    its x: where it lands is what the never-worse check and the summary compare with the
+    baseline's."""
     s, tol = stage.settings, stage.settings.verify_rms_tol * stage.size
     X, x = r.X, _landing_shape(stage, r.X)
     if x is None:
