@@ -9,24 +9,24 @@ figures:
     what: "e547 forward solve in the default resting scene, the solve inside `physcomp
       simulate` (its printed time: the problems' set-up, the kernels' first load, every
       Newton solve of the active set)"
-    readme_s: 5.21        # README: 5.2 s, the default resting scene, idle (glued with fixed.txt: 1.4-1.6 s)
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 4.92        # README: 4.9 s, the default resting scene (glued with fixed.txt: 1.4-1.6 s on 2026-12-20)
+    factor: 0.80
+    measured: 2026-12-25
   - id: e547_simulate_command
     what: e547 `physcomp simulate` command, start-up and files included
-    readme_s: 6.43        # README: 6.4 s, resting, idle
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 6.15        # README: 6.2 s, resting
+    factor: 0.80
+    measured: 2026-12-25
   - id: e547_optimize_stage
     what: e547 `physcomp optimize --task match`, the stage (summary.json wall_s)
-    readme_s: 4.37        # README: 4.4 s, idle
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 4.25        # README: 4.3 s
+    factor: 0.80
+    measured: 2026-12-25
   - id: e547_optimize_command
     what: e547 `physcomp optimize --task match` command
-    readme_s: 6.78        # README: 6.8 s, idle
-    factor: 0.56
-    measured: 2026-12-20
+    readme_s: 6.58        # README: 6.6 s
+    factor: 0.80
+    measured: 2026-12-25
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
     readme_s: 214         # README: 3 min 34 s, resting scene with the carving and the landing step, idle
