@@ -125,18 +125,20 @@ def never_worse(stage: Stage, base: Baseline, out: Outcome) -> Outcome:
     shape, as the evaluate stage solves them) and stands no better (rank: stands with the
     safe margin, stands, topples)."""
     r, where = out.final, out.where(stage)
-    near = stage.settings.verify_rms_tol * stage.size
-    if r.method == "baseline" or rms(r.x, where.target) <= near:
+    ours = rms(r.x, where.target)
+    if r.method == "baseline" or ours <= stage.settings.verify_rms_tol * stage.size:
         return out
-    if rms(r.x, where.target) <= rms(base.landing(), stage.target):
+    baseline = rms(base.landing(), stage.target)
+    if ours <= baseline:
         return out
     safe = stage.settings.stand.safe_margin * stage.size
     rank = lambda v: int(v.stands(0.0)) + int(v.stands(safe))  # noqa: E731
     if rank(rest_verdicts(where, r.X, r.x)) > rank(base.verdicts()):
         return out
     kept = dataclasses.replace(base.realized(), fp=r.fp)      # what the Fp stage did, if it ran
-    return Outcome(kept, "dropped", f"{out.reason}; that result is farther from the target "
-                   "than the baseline and stands no better: the baseline is returned", None,
+    return Outcome(kept, "dropped", f"{out.reason}; that result lands farther from the target "
+                   f"than the baseline ({ours:.3g} m RMS against {baseline:.3g} m) and stands no "
+                   "better: the baseline is returned", None,
                    out.search, out.attempts)
 
 

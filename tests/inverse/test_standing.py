@@ -390,3 +390,6 @@ def test_a_result_whose_resting_equilibrium_lands_off_the_target_is_not_converge
     res = optimize_rest_shape(mesh, MATERIAL, Scene(), OptimizeSettings(task="both",
                                                                         landing_rounds=rounds))
     assert res.summary["optimize_status"] == status
+    if status == "dropped":
+        assert "lands farther from the target than the baseline (0.005 m RMS against " \
+               in res.summary["optimize_reason"]
