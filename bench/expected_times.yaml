@@ -29,13 +29,13 @@ figures:
     measured: 2026-12-25
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
-    readme_s: 214         # README: 3 min 34 s, resting scene with the carving and the landing step, idle
-    factor: 0.88
+    readme_s: 205         # README: 3 min 25 s, resting scene with the carving and the landing step, idle
+    factor: 0.79
     measured: 2026-12-25
   - id: shared_run
     what: "`physcomp run bench/shared_manifest.yaml --jobs 2` (13 entries)"
-    readme_s: 439         # README: 7 min 19 s, resting scene with the carving and the landing step, idle
-    factor: 0.88
+    readme_s: 408         # README: 6 min 48 s, resting scene with the carving and the landing step, idle
+    factor: 0.79
     measured: 2026-12-25
   - id: tetrahedralize_bunny_paper
     what: stanford-bunny.obj at the paper profile (bench/bench_tetrahedralize.py's wall s)

@@ -5,10 +5,11 @@
    (:class:`~physcomp.inverse.scene_rule.SceneRule`); where the scene built on the result is
    not the one it was solved with (the attachment band gained or lost a vertex), solved again
    with that one, at most ``scene_rounds`` times.  Converges in 2-5 Newton steps where it does.
-2. Where it does not: Gauss-Newton steps through forward solves from its end, and then the
-   paper's Fp optimization towards G (:mod:`physcomp.inverse.fp_stage`) followed by the same
-   refinement from the Fp rest shape, within the stage's iteration and time budgets; the
-   closest of these is kept.
+2. Where it does not (its confirmed static shape farther than ``verify_rms_tol`` of the size
+   from G: :func:`_within_verification`): Gauss-Newton steps through forward solves from its
+   end, and then the paper's Fp optimization towards G (:mod:`physcomp.inverse.fp_stage`)
+   followed by the same refinement from the Fp rest shape, within the stage's iteration and
+   time budgets; the closest of these is kept.
 3. Verification: the rest shape simulated stress-free from itself (cold), under the scene
    built on it, as ``physcomp simulate rest.vtu`` and the evaluate stage do.
 4. Resting: the holding model's active set over the goal's floor vertices (:func:`realize`),
@@ -345,6 +346,7 @@ def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult,
         return _gauss_newton(stage, problem, goal, np.where(problem.fixed[:, None], goal, X)), \
             "gauss-newton", 1
     ref, problem, rounds = inverse_with_scene(stage, goal, X)
+    ref = _within_verification(stage, ref, goal)
     if ref.converged:
         return ref, "inverse statics", rounds
     gn = _gauss_newton(stage, problem, goal, ref.X, ref.x if _confirmed(ref) else None)
@@ -352,6 +354,21 @@ def refine(stage: Stage, goal: np.ndarray, X: np.ndarray) -> tuple[RefineResult,
                         f"inverse statics: {ref.message}; gauss-newton: {gn.message}",
                         solved=gn.solved), \
         "gauss-newton", rounds
+
+
+def _within_verification(stage: Stage, ref: RefineResult, goal: np.ndarray) -> RefineResult:
+    """``ref``, counted as converged where inverse statics stopped short of its own aim
+    (``refine_rms_tol``, 1e-9 m) with a confirmed static shape already within
+    ``verify_rms_tol`` of the size of the goal (N, 3), what the verification asks: no
+    Gauss-Newton or Fp fallback is run for the last nanometres (the shared scorpion: a scene
+    round ends 8e-9 m off, and those fallbacks took 80 of its 123 s)."""
+    if ref.converged or ref.unstable or not _confirmed(ref):
+        return ref
+    gap = rms(ref.x, goal)
+    if gap > stage.settings.verify_rms_tol * stage.size:
+        return ref
+    return dataclasses.replace(ref, converged=True, message=(
+        f"within the verification tolerance at {gap:.3g} m RMS ({ref.message})"))
 
 
 def _confirmed(ref: RefineResult) -> bool:

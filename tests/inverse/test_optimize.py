@@ -638,3 +638,29 @@ def test_a_design_whose_sole_must_turn_takes_the_whole_step(monkeypatch):
     assert r.message == (f"converged; moved against its landing 1 time(s): it lands "
                          f"{rz.rms(tilt, 0.0):.3g} -> 0 m RMS from the goal")
     assert np.array_equal(r.X, goal - tilt) and np.any(r.X[floor, 2] != goal[floor, 2])
+
+
+def test_inverse_statics_within_the_verification_tolerance_needs_no_fallback():
+    """Inverse statics that stops short of its own aim (1e-9 m) with a confirmed static shape
+    within ``verify_rms_tol`` of the size counts as converged (no Gauss-Newton or Fp run for
+    the last nanometres); one farther off, unconfirmed or unstable does not."""
+    from physcomp.inverse import realize as rz
+    from physcomp.inverse.rest_shape import RefineResult
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    goal = mesh.vertices
+    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
+                     goal, time.perf_counter())
+    tol = OptimizeSettings().verify_rms_tol * 0.04
+    stalled = RefineResult(goal.copy(), goal + [0.5 * tol, 0.0, 0.0], False, 2,
+                           [{"iteration": 0}, {"iteration": 1, "rms_m": 0.5 * tol}],
+                           "no inverse step lowered the gap")
+    near = rz._within_verification(stage, stalled, goal)
+    assert near.converged and near.message == (f"within the verification tolerance at "
+                                               f"{0.5 * tol:.3g} m RMS (no inverse step "
+                                               "lowered the gap)")
+    far = dataclasses.replace(stalled, x=goal + [2.0 * tol, 0.0, 0.0])
+    unconfirmed = dataclasses.replace(stalled, history=[{"iteration": 0}])
+    unstable = dataclasses.replace(stalled, unstable=True)
+    for ref in (far, unconfirmed, unstable):
+        assert rz._within_verification(stage, ref, goal) is ref
