@@ -229,11 +229,11 @@ def _settled(stage: Stage, goal: np.ndarray, r: Realized) -> Realized:
     first = gap = rms(x, goal)
     rounds = 0
     while rounds < s.landing_rounds and gap > tol and not stage.out_of_time():
+        whole = X - (x - goal)
+        kept = whole.copy()
+        kept[floor, 2] = goal[floor, 2]
         step = None
-        for keep_floor in (True, False):
-            Xn = X - (x - goal)
-            if keep_floor:
-                Xn[floor, 2] = goal[floor, 2]
+        for Xn in (kept, whole):
             if np.any(signed_volumes(Xn, stage.mesh.tets) <= s.min_volume_ratio * volumes):
                 continue
             xn = _landing_shape(stage, Xn)

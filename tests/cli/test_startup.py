@@ -137,7 +137,9 @@ def test_an_empty_kernel_cache_is_announced(tmp_path):
 def test_a_resting_simulate_skips_scipys_spatial_package(tmp_path, shared_data):
     """The resting scene's support hulls are computed without scipy.spatial (0.3 s of
     imports: scipy.linalg, scipy.special) on the e547 simulate command's path."""
-    mesh = shared_data / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d" / "reconstruct_res.veg"
+    from conftest import E547
+
+    mesh = E547 / "reconstruct_res.veg"
     code = ("import sys\nfrom physcomp_cli.app import main\n"
             f"sys.argv = ['physcomp', 'simulate', {str(mesh)!r}, '-o', {str(tmp_path / 'x.vtu')!r}]\n"
             "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"

@@ -457,6 +457,16 @@ def test_a_design_on_fewer_floor_vertices_says_why_it_is_none():
                                                    "the goal")
 
 
+def _box_stage(settings: OptimizeSettings = OptimizeSettings(), t0: float = 0.0):
+    """The optimize stage of a 2 x 2 x 4 box, 2 x 2 x 4 cm, resting, E 5e5, its target its
+    own vertices, its clock started at ``t0`` (0: long out of time)."""
+    from physcomp.inverse import realize as rz
+
+    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
+    return rz.Stage(mesh, Material(E=5e5), Scene(), settings, SolverSettings(), None,
+                    mesh.vertices, t0)
+
+
 @pytest.mark.parametrize("gaps, kept", [((4.4e-5, 5.0e-4), 4), ((5.0e-4, 4.4e-5), 3),
                                         ((4.4e-5, 1e-8), 3)])
 def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps, kept):
@@ -467,8 +477,8 @@ def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps
     where it lands on the goal, without solving the others."""
     from physcomp.inverse import realize as rz
 
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    goal = mesh.vertices
+    stage = _box_stage(OptimizeSettings(landing_rounds=0))
+    goal = stage.target
     designs = {}
 
     def held(stage, goal, progress, start, floor, fp):
@@ -490,8 +500,6 @@ def test_the_design_kept_is_the_one_that_lands_closest_resting(monkeypatch, gaps
     solved = []
     monkeypatch.setattr(rz, "_landing", lambda stage, X, goal: solved.append(1) or (
         gaps[0] if np.allclose(X, designs[4].X, rtol=0, atol=1e-12) else gaps[1]))
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(landing_rounds=0),
-                     SolverSettings(), None, goal, 0.0)
     monkeypatch.setattr(rz, "_landing_shape", lambda stage, X: X)
     r = rz.realize(stage, goal)
     assert r.X is designs[kept].X
@@ -512,9 +520,8 @@ def test_a_rest_shapes_verdicts_are_solved_once_per_stage(monkeypatch):
     calls = []
     monkeypatch.setattr(rz, "resting_verdict", lambda rest, *a: calls.append(rest.vertices.copy())
                         or StandingVerdicts(1.0, True, 0.0, rest.vertices))
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
-                     mesh.vertices, 0.0)
+    stage = _box_stage()
+    mesh = stage.mesh
     X2 = mesh.vertices * 1.01
     for X in (mesh.vertices, X2, mesh.vertices.copy(), X2):
         rz.rest_verdicts(stage, X, None)
@@ -533,9 +540,8 @@ def test_a_goals_rest_shape_is_realized_once_per_stage(monkeypatch):
     calls = []
     monkeypatch.setattr(rz, "_realize", lambda stage, goal, progress, start, fp: calls.append(1)
                         or rz.Realized(goal, goal, goal, False, "inverse statics", "stalled"))
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
-                     mesh.vertices, 0.0)
+    stage = _box_stage()
+    mesh = stage.mesh
     first = rz.realize(stage, mesh.vertices)
     assert rz.realize(stage, mesh.vertices.copy()) is first and len(calls) == 1
     rz.realize(stage, mesh.vertices, start=mesh.vertices * 1.01)     # another start
@@ -581,8 +587,8 @@ def test_a_design_is_moved_against_where_it_lands(monkeypatch, lift):
     the floor at the goal's height."""
     from physcomp.inverse import realize as rz
 
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    goal = mesh.vertices
+    stage = _box_stage(OptimizeSettings(landing_rounds=3), time.perf_counter())
+    goal = stage.target
     sag = np.zeros_like(goal)
     sag[:, 0] = 1e-4 * goal[:, 2] / 0.04
     exact = goal - sag                                  # the rest shape that lands on the goal
@@ -595,8 +601,6 @@ def test_a_design_is_moved_against_where_it_lands(monkeypatch, lift):
         return x
 
     monkeypatch.setattr(rz, "_landing_shape", lands)
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(landing_rounds=3),
-                     SolverSettings(), None, goal, time.perf_counter())
     design = rz.Realized(goal, goal - 0.9 * sag, goal, True, "inverse statics", "converged")
     r = rz._settled(stage, goal, design)
     first, final = rz.rms(lands(stage, design.X), goal), rz.rms(r.x, goal)
@@ -619,8 +623,8 @@ def test_a_design_whose_sole_must_turn_takes_the_whole_step(monkeypatch):
     from physcomp.inverse import realize as rz
     from physcomp.fem.scene import floor_vertices
 
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    goal = mesh.vertices
+    stage = _box_stage(t0=time.perf_counter())
+    goal = stage.target
     floor = floor_vertices(goal, Scene())
     tilt = np.zeros_like(goal)
     tilt[:, 2] = 1e-5 * goal[:, 0] / 0.02
@@ -632,8 +636,6 @@ def test_a_design_whose_sole_must_turn_takes_the_whole_step(monkeypatch):
         return X + tilt
 
     monkeypatch.setattr(rz, "_landing_shape", lands)
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
-                     goal, time.perf_counter())
     r = rz._settled(stage, goal, design)
     assert r.message == (f"converged; moved against its landing 1 time(s): it lands "
                          f"{rz.rms(tilt, 0.0):.3g} -> 0 m RMS from the goal")
@@ -647,10 +649,8 @@ def test_inverse_statics_within_the_verification_tolerance_needs_no_fallback():
     from physcomp.inverse import realize as rz
     from physcomp.inverse.rest_shape import RefineResult
 
-    mesh = box_mesh(2, 2, 4, size=(0.02, 0.02, 0.04))
-    goal = mesh.vertices
-    stage = rz.Stage(mesh, Material(E=5e5), Scene(), OptimizeSettings(), SolverSettings(), None,
-                     goal, time.perf_counter())
+    stage = _box_stage(t0=time.perf_counter())
+    goal = stage.target
     tol = OptimizeSettings().verify_rms_tol * 0.04
     stalled = RefineResult(goal.copy(), goal + [0.5 * tol, 0.0, 0.0], False, 2,
                            [{"iteration": 0}, {"iteration": 1, "rms_m": 0.5 * tol}],
