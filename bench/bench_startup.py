@@ -7,13 +7,15 @@ Every figure is a fresh process of this interpreter (``-m physcomp_cli.app``, as
 ``physcomp`` script runs it), its wall time from the parent's clock and its CPU time (user +
 system) from ``getrusage``; the runs' figures are printed in order, then their median.  The
 simulate runs mark, from the child, the moments its phases end (the same clock as the
-parent's): the app imported, the solver stack imported (``pipelines.simulate``: numba, scipy,
-CHOLMOD), the command's options parsed and its settings loaded (the work starts: the mesh is
-read), the first problem set up (``StaticProblem.create``: the kernels' first call loads
-them from numba's cache), the solve (``physcomp.fem.simulation.simulate``, from the mesh read:
+parent's): the app imported, the solver stack imported (``pipelines.simulate``: scipy,
+CHOLMOD, the compiled loops: ahead of time, else numba), the command's options parsed and its
+settings loaded (the work starts: the mesh is read), the first problem set up
+(``StaticProblem.create``: the loops' first call, where numba's loads them from its cache), the
+solve (``physcomp.fem.simulation.simulate``, from the mesh read:
 the problems' set-up and every Newton solve; the time the command prints), the output
 written, the interpreter's exit.  ``--fixed`` simulates the reference's glued scene (its
-fixed.txt) instead of the default resting one.  A first run after a change of the kernels
+fixed.txt) instead of the default resting one.  It prints which form of the loops ran
+(``physcomp.fem.compiled``); where it is numba's, a first run after a change of the kernels
 compiles them (numba's cache): run twice.
 """
 
@@ -124,8 +126,10 @@ def simulate_phases(runs: int, fixed: bool) -> None:
                 wall - (marks["solved"] - marks["mesh read"]))
             phases.setdefault("wall", []).append(wall)
             phases.setdefault("CPU", []).append(cpu)
-    print(f"e547 simulate ({'glued: fixed.txt' if fixed else 'resting'}), seconds per phase "
-          f"(until: ...):")
+    from physcomp.fem import compiled
+
+    print(f"e547 simulate ({'glued: fixed.txt' if fixed else 'resting'}; the loops "
+          f"{compiled.FORM}), seconds per phase (until: ...):")
     for name, values in phases.items():
         print(_row(f"  {name}", values))
 

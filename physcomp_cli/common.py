@@ -79,12 +79,12 @@ def add_command(app: typer.Typer, name: str, command) -> None:
 
 
 def compile_note() -> str:
-    """"compiling kernels (first run only)" when numba's compiled loops are not cached yet (the
-    work that follows compiles them first: once per install or source change, numba's cache
-    keeps them for every later run), else ""."""
-    from physcomp.fem.kernels import kernels_cached   # heavy: numba (the work needs it anyway)
+    """"compiling kernels (first run only)" when the compiled loops are neither built ahead of
+    time nor in numba's cache (the work that follows compiles them first: once per install or
+    source change, numba's cache keeps them for every later run), else ""."""
+    from physcomp.fem.compiled import cached   # heavy: the loops (the work needs them anyway)
 
-    return "" if kernels_cached() else "compiling kernels (first run only)"
+    return "" if cached() else "compiling kernels (first run only)"
 
 
 @contextlib.contextmanager
@@ -92,6 +92,9 @@ def working(text: str):
     """A spinner on stderr saying ``text`` while the work runs, and first, where it applies,
     that the kernels are being compiled (:func:`compile_note`).  Shown on a terminal only,
     like every progress display, so that a log keeps its one line per error."""
+    if not err_console.is_terminal:      # (rich's status display: 13 ms of imports)
+        yield
+        return
     note = compile_note()
     with err_console.status(f"{note}, then {text}" if note else text):
         yield

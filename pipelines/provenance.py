@@ -36,20 +36,39 @@ LIBRARIES = ("numpy", "scipy", "numba", "meshio", "trimesh", "h5py", "gmsh", "mm
 
 @functools.cache
 def software_versions() -> dict:
-    """{name: version} of physcomp, Python, :data:`LIBRARIES` and the usable linear solvers."""
-    # heavy (importlib.metadata ~0.1 s: the email package; physcomp.fem.linsolve: the solver
-    # stack): imported when used
-    from importlib.metadata import PackageNotFoundError, version
+    """{name: version} of physcomp, Python, :data:`LIBRARIES`, the usable linear solvers and
+    the form of the compiled loops (:mod:`physcomp.fem.compiled`: ahead of time, as its module,
+    or numba)."""
+    # heavy (physcomp.fem.linsolve, physcomp.fem.compiled: the solver stack): imported when used
+    from physcomp.fem import compiled
     from physcomp.fem.linsolve import available_backends
 
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
-    for name in LIBRARIES:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
+    out.update({name: distribution_version(name) for name in LIBRARIES})
     out["linear_solvers"] = available_backends()
+    out["compiled_loops"] = (compiled.FORM if compiled.FORM == compiled.NUMBA
+                             else f"{compiled.FORM}: {compiled.module_name()}")
     return out
+
+
+def distribution_version(name: str) -> str | None:
+    """The installed version of distribution ``name`` (None if it is not installed): the
+    ``Version`` field of its core metadata's header, read without parsing the whole file as
+    ``importlib.metadata.version`` does (16 ms for mujoco's 230 kB of metadata; 50 ms for
+    :data:`LIBRARIES`, at every command)."""
+    from importlib.metadata import PackageNotFoundError, distribution   # heavy: 0.09 s alone
+
+    try:
+        dist = distribution(name)
+    except PackageNotFoundError:
+        return None
+    text = dist.read_text("METADATA") or dist.read_text("PKG-INFO") or ""   # (an .egg-info)
+    for line in text.splitlines():
+        if not line:                          # the header ends at the first empty line
+            break
+        if line.startswith("Version:"):
+            return line.removeprefix("Version:").strip()
+    return None
 
 
 def host() -> dict:

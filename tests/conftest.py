@@ -13,14 +13,15 @@ E547 = SHARED_DATA / "physcomp_examples" / "e547b70f8bb549e3ad5cea9a4eed800d"
 
 
 def pytest_configure(config):
-    """Compile the solver's numba loops into their on-disk cache once, in the main process
-    before pytest-xdist starts its workers (pyproject.toml: ``-n auto``), so that the workers
-    load them instead of compiling them at once and racing to write the same cache files."""
+    """Where the solver's loops are numba's (not compiled ahead of time), compile them into
+    numba's on-disk cache once, in the main process before pytest-xdist starts its workers
+    (pyproject.toml: ``-n auto``), so that the workers load them instead of compiling them at
+    once and racing to write the same cache files."""
     if hasattr(config, "workerinput"):
         return
-    from physcomp.fem.kernels import kernels_cached
+    from physcomp.fem.compiled import cached
 
-    if not kernels_cached():
+    if not cached():
         from physcomp.fem.material import Material
         from physcomp.fem.simulation import simulate
 

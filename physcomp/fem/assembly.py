@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from physcomp.fem.kernels import scatter_blocks, sparsity_pattern
+from physcomp.fem.compiled import scatter_blocks, sparsity_pattern
 
 
 def element_dofs(tets: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physcomp.fem import neohookean as nh
-from physcomp.fem.kernels import hessian_blocks
+from physcomp.fem.compiled import hessian_blocks
 from physcomp.mesh.tetmesh import edge_matrices
 
 

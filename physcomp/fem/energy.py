@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from physcomp.fem import kernels
+from physcomp.fem import compiled
 from physcomp.fem.elements import deformation_gradient
 from physcomp.fem.elements import element_hessians as _element_hessians
 from physcomp.fem.problem import StaticProblem
@@ -35,8 +35,8 @@ def deformation_gradients(problem: StaticProblem, x: np.ndarray) -> np.ndarray:
 def displacement_potential(problem: StaticProblem, u: np.ndarray, with_gravity: bool = True) -> float:
     """Total potential Pi [J] at displacements u (N, 3) [m] from the reference positions."""
     rest = problem.rest
-    e = kernels.elastic_energy(u, problem.mesh.tets, rest.G, rest.W, problem.strain_offset,
-                               problem.mu, problem.lam_s)
+    e = compiled.elastic_energy(u, problem.mesh.tets, rest.G, rest.W, problem.strain_offset,
+                                problem.mu, problem.lam_s)
     if problem.ground is not None:
         e += problem.ground.energy(problem.reference, u)   # keeps a tiny u's digits
     return e - float(np.sum(problem.f_ext * u)) if with_gravity else e
@@ -45,8 +45,8 @@ def displacement_potential(problem: StaticProblem, u: np.ndarray, with_gravity: 
 def displacement_residual(problem: StaticProblem, u: np.ndarray, with_gravity: bool = True) -> np.ndarray:
     """Free-DOF net force f_int - f_ext (n_free,) [N] at displacements u (N, 3): dPi/du."""
     rest = problem.rest
-    fe = kernels.element_forces(u, problem.mesh.tets, rest.G, rest.W, problem.strain_offset,
-                                problem.mu, problem.lam_s, np.empty((problem.mesh.n_tets, 4, 3)))
+    fe = compiled.element_forces(u, problem.mesh.tets, rest.G, rest.W, problem.strain_offset,
+                                 problem.mu, problem.lam_s, np.empty((problem.mesh.n_tets, 4, 3)))
     r = problem.pattern.vector(fe)
     if problem.ground is not None:
         r += problem.gather(problem.ground.gradient(problem.reference, u))
@@ -79,9 +79,9 @@ def newton_matrix(problem: StaticProblem, u: np.ndarray, *, project: bool = Fals
     as CSC."""
     rest, pattern = problem.rest, problem.pattern
     slots, nnz = pattern.slots(lower)
-    data = kernels.assemble(u, problem.mesh.tets, rest.G, rest.W, rest.GG, rest.cross,
-                            problem.strain_offset, problem.mu, problem.lam_s, problem.alpha,
-                            project, slots, nnz)
+    data = compiled.assemble(u, problem.mesh.tets, rest.G, rest.W, rest.GG, rest.cross,
+                             problem.strain_offset, problem.mu, problem.lam_s, problem.alpha,
+                             project, slots, nnz)
     return pattern.wrap(data, _diagonal(problem, problem.reference + u, shift), lower)
 
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from physcomp.fem import kernels
+from physcomp.fem import compiled
 from physcomp.fem.contact import GroundContact, ground_contact
 from physcomp.fem.material import Material
 from physcomp.fem.newton import NewtonSolver
@@ -240,9 +240,9 @@ def reactions(problem: StaticProblem, x: np.ndarray) -> np.ndarray:
     with some vertices held, the forces the supports exert on them (zero elsewhere up to the
     solve's tolerance); +z pushes up."""
     rest, tets = problem.rest, problem.mesh.tets
-    fe = kernels.element_forces(x - problem.reference, tets, rest.G, rest.W,
-                                problem.strain_offset, problem.mu, problem.lam_s,
-                                np.empty((len(tets), 4, 3)))
+    fe = compiled.element_forces(x - problem.reference, tets, rest.G, rest.W,
+                                 problem.strain_offset, problem.mu, problem.lam_s,
+                                 np.empty((len(tets), 4, 3)))
     f = np.zeros_like(x)
     np.add.at(f, tets, fe)
     return f - problem.f_ext

@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from physcomp.fem import kernels
+from physcomp.fem import compiled
 from physcomp.fem.energy import deformation_gradients, displacement_residual
 from physcomp.fem.factorization import StiffnessFactorization
 from physcomp.fem.linesearch import Direction, Iterate, LineSearch
@@ -36,8 +36,8 @@ def newton_direction(factorization: StiffnessFactorization, problem: StaticProbl
     t = min(1.0, settings.max_step_ratio * problem.size / longest) if longest > 0 else 1.0
     omega = None
     if settings.rotation_aware and longest > 0:
-        omega = kernels.vertex_rotations(problem.reference + cur.u, step, problem.mesh.tets,
-                                         settings.rotation_smoothing)
+        omega = compiled.vertex_rotations(problem.reference + cur.u, step, problem.mesh.tets,
+                                          settings.rotation_smoothing)
     return Direction(step, t, slope, omega)
 
 

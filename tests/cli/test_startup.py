@@ -23,11 +23,12 @@ ROOT = Path(__file__).resolve().parents[2]
 #: library's and the pipelines' modules of arrays and solvers (each imports numpy or more).
 HEAVY = ("numpy", "scipy", "numba", "sksparse", "gmsh", "mujoco", "trimesh", "h5py", "pandas",
          "matplotlib", "meshio", "igl", "mmgpy", "pytetwild", "dask", "joblib",
-         "physcomp.fem.newton", "physcomp.fem.kernels", "physcomp.fem.scene",
-         "physcomp.fem.simulation", "physcomp.mesh.tetmesh", "physcomp.mesh.io",
-         "physcomp.mesh.tetrahedralize", "physcomp.metrics.stand", "physcomp.metrics.render",
-         "physcomp.metrics.view", "physcomp.inverse.driver", "pipelines.simulate",
-         "pipelines.optimize", "pipelines.evaluate", "pipelines.runner", "pipelines.report")
+         "physcomp.fem.newton", "physcomp.fem.kernels", "physcomp.fem.compiled",
+         "physcomp.fem.scene", "physcomp.fem.simulation", "physcomp.mesh.tetmesh",
+         "physcomp.mesh.io", "physcomp.mesh.tetrahedralize", "physcomp.metrics.stand",
+         "physcomp.metrics.render", "physcomp.metrics.view", "physcomp.inverse.driver",
+         "pipelines.simulate", "pipelines.optimize", "pipelines.evaluate", "pipelines.runner",
+         "pipelines.report")
 
 COMMANDS = ("tetrahedralize", "simulate", "optimize", "evaluate", "run", "report", "tradeoff",
             "ablation")
@@ -123,27 +124,36 @@ def test_settings_modules_skip_the_solver_stack():
     assert out.stdout.strip() == "[]"
 
 
-def test_an_empty_kernel_cache_is_announced(tmp_path):
-    """With nothing in numba's cache (NUMBA_CACHE_DIR: an empty folder) the compiled loops
-    are not cached, and the commands say that they compile them first."""
-    code = ("from physcomp.fem.kernels import kernels_cached\n"
+@pytest.mark.parametrize("ahead_of_time, expected", [
+    (True, "True|"), (False, "False|compiling kernels (first run only)")])
+def test_an_empty_kernel_cache_is_announced(tmp_path, ahead_of_time, expected):
+    """With nothing in numba's cache (NUMBA_CACHE_DIR: an empty folder) and no loops compiled
+    ahead of time (their module made unimportable) the loops are not ready, and the commands
+    say that they compile them first; compiled ahead of time, numba's cache is not needed."""
+    hide = ("" if ahead_of_time else
+            "from physcomp.fem import compiled as c0\n"   # (imports the module, then drops it)
+            "sys.modules[f'physcomp.fem.{c0.module_name()}'] = None\n"
+            "del sys.modules['physcomp.fem.compiled']\n")
+    code = ("import sys\n" + hide +
+            "from physcomp.fem.compiled import cached\n"
             "from physcomp_cli.common import compile_note\n"
-            "print(kernels_cached(), compile_note(), sep='|')")
+            "print(cached(), compile_note(), sep='|')")
     out = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path)})
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False|compiling kernels (first run only)"
+    assert out.stdout.strip() == expected
 
 
-def test_a_resting_simulate_skips_scipys_spatial_package(tmp_path, shared_data):
+def test_a_resting_simulate_skips_scipys_spatial_package_and_numba(tmp_path, shared_data):
     """The resting scene's support hulls are computed without scipy.spatial (0.3 s of
-    imports: scipy.linalg, scipy.special) on the e547 simulate command's path."""
+    imports: scipy.linalg, scipy.special), and the loops compiled ahead of time without numba
+    (1 s: its imports and its compiler's set-up), on the e547 simulate command's path."""
     from conftest import E547
 
     mesh = E547 / "reconstruct_res.veg"
     code = ("import sys\nfrom physcomp_cli.app import main\n"
             f"sys.argv = ['physcomp', 'simulate', {str(mesh)!r}, '-o', {str(tmp_path / 'x.vtu')!r}]\n"
             "try:\n    main()\nexcept SystemExit as exc:\n    assert not exc.code, exc.code\n"
-            "print('scipy.spatial' in sys.modules)")
+            "print('scipy.spatial' in sys.modules, 'numba' in sys.modules)")
     out = _python(code)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert out.stdout.strip().splitlines()[-1] == "False False"
