@@ -44,11 +44,16 @@ def rest_matrices(vertices: np.ndarray, tets: np.ndarray, Fp: np.ndarray | None 
     return Dm if Fp is None else Fp @ Dm
 
 
+def shape_gradients(B: np.ndarray) -> np.ndarray:
+    """The shape-function gradients G (Z, 4, 3) [1/m] of inverse rest matrices B (Z, 3, 3)."""
+    return np.concatenate([-B.sum(axis=1, keepdims=True), B], axis=1)
+
+
 def rest_data(R: np.ndarray) -> ElementRest:
     """Element rest data from rest matrices R (Z, 3, 3) (positively oriented)."""
     B = np.linalg.inv(R)
     W = nh.det3(R) / 6.0
-    G = np.concatenate([-B.sum(axis=1, keepdims=True), B], axis=1)
+    G = shape_gradients(B)
     GG = np.einsum("zac,zbc->zab", G, G)
     cross = np.cross(G[:, :, None, :], G[:, None, :, :]).reshape(len(G), 16, 3)
     return ElementRest(B=B, W=W, G=G, GG=GG, cross=cross)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from physcomp.fem import neohookean as nh
-from physcomp.fem.elements import deformation_gradient, rest_data, rest_matrices
+from physcomp.fem.elements import deformation_gradient, rest_matrices, shape_gradients
 from physcomp.fem.material import Material, lame
 from physcomp.mesh.tetmesh import TetMesh
 
@@ -24,6 +24,6 @@ def von_mises_of(sigma: np.ndarray) -> np.ndarray:
 
 def von_mises(mesh: TetMesh, x: np.ndarray, material: Material, Fp: np.ndarray | None = None) -> np.ndarray:
     """von Mises stress per tet (Z,) [Pa] of positions x (N, 3), rest = mesh (under Fp)."""
-    rest = rest_data(rest_matrices(mesh.vertices, mesh.tets, Fp))
-    F = deformation_gradient(np.asarray(x, dtype=np.float64)[mesh.tets], rest.G)
+    G = shape_gradients(np.linalg.inv(rest_matrices(mesh.vertices, mesh.tets, Fp)))
+    F = deformation_gradient(np.asarray(x, dtype=np.float64)[mesh.tets], G)
     return von_mises_of(cauchy_stress(F, *lame(material)))
