@@ -4,10 +4,11 @@
 
 Measures this machine's factor (bench/calibrate.py), then reruns each timed figure of
 bench/expected_times.yaml as the README measured it (the commands through the installed
-``physcomp`` beside this Python, the bench figures in a fresh child process) and prints per
-figure: the measured seconds, the README's seconds scaled to this machine (readme_s times
-this machine's factor over the factor of the machine that measured it; unscaled where that
-factor is not recorded yet) and the ratio measured / expected.  A ratio near 1 reproduces the
+``physcomp`` beside this Python, the bench figures in a fresh child process), measuring the
+factor again after each run, and prints per figure: the measured seconds, the README's
+seconds scaled to this machine (readme_s times the mean factor around its run over the
+factor of the machine that measured it; unscaled where that factor is not recorded yet), the
+ratio measured / expected and the factors before and after its run.  A ratio near 1 reproduces the
 README; the load average is printed with it, since other processes slow every figure.
 Asserts nothing.
 """
@@ -109,7 +110,11 @@ def expected_here(figure: dict, factor: float) -> tuple[float, bool]:
 
 
 def check(only: list[str] | None = None) -> list[dict]:
-    """Measure the figures (all, or the ids ``only``) and print the comparison table."""
+    """Measure the figures (all, or the ids ``only``) and print the comparison table.
+
+    The machine factor is measured before the first run and after each: a figure is scaled
+    by the mean of the factors just before and just after its run, since a shared VM's speed
+    drifts within minutes (1.7x within 20 minutes on the project's machine, 2026-12-25)."""
     figures = [f for f in expected_figures() if not only or f["id"] in only]
     unknown = sorted(set(only or ()) - {f["id"] for f in expected_figures()})
     if unknown:
@@ -120,22 +125,28 @@ def check(only: list[str] | None = None) -> list[dict]:
           f"{load[1]:.1f} {load[2]:.1f}", flush=True)
     wanted = {f["id"] for f in figures}
     measured: dict[str, float] = {}
+    around: dict[str, tuple[float, float]] = {}    # figure -> factors before and after its run
     with tempfile.TemporaryDirectory(prefix="physcomp_check_") as work:
         for run, ids in RUNS.items():
             if wanted & set(ids):
+                before = factor
                 try:
                     measured.update(run(Path(work)))
                 except Exception as exc:    # a failed run is a row, not the end of the check
                     print(f"  {run.__name__}: FAILED: {exc}", flush=True)
+                factor, _ = calibrate.machine_factor()
+                around.update({i: (before, factor) for i in ids})
     print(f"\n{'figure':28s} {'measured s':>10s} {'README s':>9s} {'expected s':>10s} "
-          f"{'ratio':>6s}  README's machine factor")
+          f"{'ratio':>6s}  {'factor here':>11s}  README's machine factor")
     rows = []
     for f in figures:
-        expected, scaled = expected_here(f, factor)
+        before, after = around.get(f["id"], (factor, factor))
+        expected, scaled = expected_here(f, (before + after) / 2)
         got = measured.get(f["id"])
         ratio = got / expected if got is not None else None
-        rows.append({"id": f["id"], "measured_s": got, "expected_s": expected, "ratio": ratio})
+        rows.append({"id": f["id"], "measured_s": got, "expected_s": expected, "ratio": ratio,
+                     "factor_before": before, "factor_after": after})
         print(f"{f['id']:28s} {'failed' if got is None else f'{got:10.2f}':>10s} "
               f"{f['readme_s']:9.2f} {expected:10.2f} {'' if ratio is None else f'{ratio:6.2f}':>6s}"
-              f"  {f['factor'] if scaled else 'not recorded (unscaled)'}")
+              f"  {before:5.2f}-{after:<5.2f}  {f['factor'] if scaled else 'not recorded (unscaled)'}")
     return rows

@@ -4,6 +4,7 @@ bits from both, whatever the layout and dtype of their arguments."""
 from __future__ import annotations
 
 import importlib.util
+import os
 import shutil
 
 import numpy as np
@@ -17,11 +18,18 @@ from physcomp.fem.problem import StaticProblem
 from conftest import box_mesh
 from fem_cases import RNG
 
+#: numba.pycc compiles with the platform's C compiler; without one the loops stay numba's.
+NO_COMPILER = shutil.which(os.environ.get("CC", "cc")) is None
+WHY = "no C compiler: the loops cannot be compiled ahead of time"
+needs_compiler = pytest.mark.skipif(NO_COMPILER, reason=WHY)
+
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """The loops compiled ahead of time into a fresh folder (beside a module of other
     sources, which the build removes), imported from there (20 s)."""
+    if NO_COMPILER:
+        pytest.skip(WHY)
     folder = tmp_path_factory.mktemp("loops")
     stale = folder / "_loops_0123456789abcdef.so"
     stale.write_bytes(b"")
@@ -65,6 +73,7 @@ def _same(a, b) -> bool:
     return np.asarray(a).dtype == np.asarray(b).dtype and np.array_equal(a, b)
 
 
+@needs_compiler
 def test_this_process_runs_the_loops_compiled_ahead_of_time():
     """scripts/setup.sh builds them: a command starts without numba."""
     assert compiled.FORM == compiled.AHEAD_OF_TIME, \
