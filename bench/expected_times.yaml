@@ -9,23 +9,23 @@ figures:
     what: "e547 forward solve in the default resting scene, the solve inside `physcomp
       simulate` (its printed time: the problems' set-up, the kernels' first load, every
       Newton solve of the active set)"
-    readme_s: 4.92        # README: 4.9 s, the default resting scene (glued with fixed.txt: 1.4-1.6 s on 2026-12-20)
-    factor: 0.80
+    readme_s: 4.40        # README: 4.4 s, the default resting scene, the loops compiled ahead of time
+    factor: 0.77
     measured: 2026-12-25
   - id: e547_simulate_command
     what: e547 `physcomp simulate` command, start-up and files included
-    readme_s: 6.15        # README: 6.2 s, resting
-    factor: 0.80
+    readme_s: 5.19        # README: 5.2 s, resting, the loops compiled ahead of time
+    factor: 0.77
     measured: 2026-12-25
   - id: e547_optimize_stage
     what: e547 `physcomp optimize --task match`, the stage (summary.json wall_s)
-    readme_s: 4.25        # README: 4.3 s
-    factor: 0.80
+    readme_s: 3.84        # README: 3.8 s, the loops compiled ahead of time
+    factor: 0.77
     measured: 2026-12-25
   - id: e547_optimize_command
     what: e547 `physcomp optimize --task match` command
-    readme_s: 6.58        # README: 6.6 s
-    factor: 0.80
+    readme_s: 5.60        # README: 5.6 s, the loops compiled ahead of time
+    factor: 0.77
     measured: 2026-12-25
   - id: embedded_run
     what: "`physcomp run data_manifest.yaml` (command 1, five shapes)"
