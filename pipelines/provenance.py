@@ -46,8 +46,7 @@ def software_versions() -> dict:
     out: dict[str, Any] = {"physcomp": __version__, "python": platform.python_version()}
     out.update({name: distribution_version(name) for name in LIBRARIES})
     out["linear_solvers"] = available_backends()
-    out["compiled_loops"] = (compiled.FORM if compiled.FORM == compiled.NUMBA
-                             else f"{compiled.FORM}: {compiled.module_name()}")
+    out["compiled_loops"] = compiled.description()
     return out
 
 

@@ -123,6 +123,12 @@ def cached() -> bool:
     return kernels_cached()
 
 
+def description() -> str:
+    """The loops this process runs, as its provenance records them: "numba", or "ahead of
+    time: " and the name of the module it imported."""
+    return NUMBA if FORM == NUMBA else f"{FORM}: {_MODULE.__name__.rpartition('.')[2]}"
+
+
 def build(output_dir: Path = _HERE) -> Path:
     """Compile the loops of :data:`SIGNATURES` ahead of time into the extension module
     :func:`module_name` in ``output_dir`` (default this package, where :func:`load` looks),
